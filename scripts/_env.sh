@@ -1,0 +1,21 @@
+# Sourced by scripts/*: make sure .venv exists and matches pyproject.toml, then activate it.
+# The venv is rebuilt when pyproject.toml changes (its hash is kept inside the venv);
+# a venv made with the test extra also serves the commands that need no extra.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${ETGOA_VENV:-$ROOT/.venv}"
+EXTRAS="${ETGOA_EXTRAS:-}"
+hash="$(sha256sum "$ROOT/pyproject.toml" | cut -c1-16)"
+read -r have_hash have_extras < "$VENV/.etgoa-installed" 2>/dev/null || { have_hash=""; have_extras=""; }
+if [ "$have_hash" != "$hash" ] || { [ -n "$EXTRAS" ] && [ "$have_extras" != "$EXTRAS" ]; }; then
+  echo "[etgoa] preparing the virtual environment in $VENV (the first run takes a few minutes)..." >&2
+  python3 -m venv "$VENV"
+  "$VENV/bin/python" -m pip install -q --upgrade pip >&2
+  target="$ROOT"
+  [ -n "$EXTRAS" ] && target="$ROOT[$EXTRAS]"
+  "$VENV/bin/python" -m pip install -q -e "$target" >&2
+  echo "$hash $EXTRAS" > "$VENV/.etgoa-installed"
+fi
+export PATH="$VENV/bin:$PATH"
+export MAVLINK20=1
+cd "$ROOT"
