@@ -38,11 +38,15 @@ def _generate(gen: Generator, spec: MissionSpec, rng: np.random.Generator) -> np
     size = (spec.world.width, spec.world.height)
     parts = []
     if gen.kind == "clusters":
-        pool = [spec.goal_index(n) for n in gen.goals] if gen.goals else list(range(len(spec.goals)))
-        chosen = rng.choice(pool, size=gen.clusters, replace=False)
-        for gi in chosen:
-            g = spec.goals[int(gi)]
-            centre = np.array([g.x, g.y], float) + rng.uniform(-gen.centre_jitter, gen.centre_jitter, 2)
+        if gen.around:
+            anchors = [np.array(c, float) for c in gen.around]
+        else:
+            names = gen.goals or tuple(g.name for g in spec.goals)
+            anchors = [np.array([spec.goals[spec.goal_index(n)].x, spec.goals[spec.goal_index(n)].y], float)
+                       for n in names]
+        chosen = rng.choice(len(anchors), size=gen.clusters, replace=False)
+        for i in chosen:
+            centre = anchors[int(i)] + rng.uniform(-gen.centre_jitter, gen.centre_jitter, 2)
             sigma = rng.uniform(*gen.spread)
             for count, sig, code in ((gen.craters, sigma, CRATER), (gen.dust, sigma + gen.dust_extra_spread, DUST)):
                 xy = _clip_round(centre + rng.normal(0.0, sig, (count, 2)), size)

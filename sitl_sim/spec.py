@@ -56,6 +56,7 @@ class Generator:
     dust_extra_spread: float = 4.0  # dust sigma = crater sigma + this
     radius: float = 2.0
     goals: tuple[str, ...] = ()  # clusters around these goals; empty = drawn from all goals
+    around: tuple[tuple[float, float], ...] = ()  # or around these cells instead of goals
     keep_clear: float = 0.0  # uniform: no hazard centre within this distance of start / goals
 
 
@@ -326,7 +327,7 @@ def _read_hazard_set(r: _Reader, d: dict, fpath: str, spec_goals: list[str], siz
             r.problem(gp, "must be a table")
             continue
         r.unknown(g, {"kind", "craters", "dust", "clusters", "centre_jitter", "spread", "dust_extra_spread",
-                      "radius", "goals", "keep_clear"}, gp)
+                      "radius", "goals", "keep_clear", "around"}, gp)
         kind = r.string(g, "kind", f"{gp}.kind", choices=GENERATORS, required=True)
         craters = r.number(g, "craters", f"{gp}.craters", 0, integer=True, lo=0)
         dust = r.number(g, "dust", f"{gp}.dust", 0, integer=True, lo=0)
@@ -345,12 +346,22 @@ def _read_hazard_set(r: _Reader, d: dict, fpath: str, spec_goals: list[str], siz
         for n in goals:
             if n not in spec_goals:
                 r.problem(f"{gp}.goals", f"unknown goal {n!r} (goals: {', '.join(spec_goals)})")
-        if kind == "clusters" and clusters is not None and len(spec_goals) and clusters > len(goals or spec_goals):
-            r.problem(f"{gp}.clusters", f"{clusters} clusters need as many distinct goals, have {len(goals or spec_goals)}")
+        around = g.get("around", [])
+        if not isinstance(around, list) or not all(
+                isinstance(c, list) and len(c) == 2 and all(isinstance(e, (int, float)) and not isinstance(e, bool)
+                                                            for e in c) for c in around):
+            r.problem(f"{gp}.around", f"must be a list of [x, y] cells, got {around!r}")
+            around = []
+        if around and goals:
+            r.problem(f"{gp}.around", "give either goals or around, not both")
+        pool = len(around) or len(goals) or len(spec_goals)
+        if kind == "clusters" and clusters is not None and pool and clusters > pool:
+            r.problem(f"{gp}.clusters", f"{clusters} clusters need as many distinct centres, have {pool}")
         if kind:
             gens.append(Generator(kind, craters or 0, dust or 0, clusters or 2, float(jitter or 0),
                                   tuple(map(float, spread or (2.0, 7.0))), float(dextra or 0), float(radius or 2.0),
-                                  tuple(goals), float(keep or 0)))
+                                  tuple(goals), tuple((float(c[0]), float(c[1])) for c in around),
+                                  float(keep or 0)))
     return HazardSet(tuple(explicit), tuple(gens))
 
 

@@ -1,0 +1,158 @@
+"""The ET-GOA core: a pure state machine, `update(observation) -> decision`, with no I/O.
+
+Algorithm 1 of the paper: at t = 0 simulate M, keep the chosen goal's per-step predicted
+marginals (the experience buffer), assess and report. Then at each step t, with k steps
+since the last assessment,
+
+    si_min = min_i SI(s_{t,i}, p(s_hat_{t,i}))     over the monitored marginals (craters, dust)
+
+and re-assess when si_i <= delta_i for some i, or when the predictions ran out (k past the
+rollout horizon, or every predicted rollout had ended). The in-process experiments and the
+live companion both drive this object; the transport never sees inside it.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sitl_sim.spec import MissionSpec
+from sitl_sim.world import Observation
+
+from .belief import BeliefMap
+from .goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
+from .surprise import PredictionTables
+
+MARGINAL_FIELDS = {"craters": "craters", "dust": "dust"}  # marginal -> Observation attribute
+
+
+@dataclass(frozen=True)
+class AssessmentRecord:
+    step: int
+    trigger: str  # initial | surprise | exhausted | periodic | resume
+    si: dict  # marginal -> SI at the trigger (None when there was no prediction)
+    goals: tuple[GoalAssessment, ...]
+    chosen: int
+    previous: int | None
+    rollouts: int
+    steps: int  # rollout length
+    compute_ms: float
+
+    @property
+    def chosen_assessment(self) -> GoalAssessment:
+        return next(g for g in self.goals if g.goal == self.chosen)
+
+
+@dataclass(frozen=True)
+class Decision:
+    step: int
+    goal: int
+    changed: bool  # the goal differs from the one before this decision
+    si: dict  # marginal -> SI of this observation (None without a prediction)
+    assessment: AssessmentRecord | None = None
+
+    @property
+    def trigger(self) -> str | None:
+        return self.assessment.trigger if self.assessment else None
+
+
+@dataclass
+class EtGoaCore:
+    """One agent's ET-GOA state. `strategy` is random | goa | etgoa | periodic."""
+
+    spec: MissionSpec
+    policies: np.ndarray
+    rng: np.random.Generator
+    strategy: str | None = None
+    model: Model = field(init=False)
+
+    def __post_init__(self):
+        a = self.spec.assessment
+        self.strategy = self.strategy or a.strategy
+        self.model = Model.for_spec(self.spec, self.policies)
+        self.goal_xy = np.array([(g.x, g.y) for g in self.spec.goals], float)
+        self.names = [g.name for g in self.spec.goals]
+        self.delta = dict(a.delta)
+
+    # -- life cycle
+    def reset(self, obs: Observation, known_hazards: np.ndarray, trigger: str = "initial",
+              goal: int | None = None) -> Decision:
+        """Start (or resume, mid-episode) from an observation and the a-priori map."""
+        self.belief = BeliefMap(known_hazards, self.spec.vehicle.fov_radius)
+        self._model_version = -1
+        self.goal = goal
+        self.predictions: PredictionTables | None = None
+        self.t_assess = obs.step
+        self.history: list[AssessmentRecord] = []
+        self.belief.update(obs.x, obs.y, obs.detections)
+        if self.strategy == "random":
+            previous = self.goal
+            self.goal = int(self.rng.integers(len(self.spec.goals)))
+            return Decision(obs.step, self.goal, previous is not None and previous != self.goal, self._no_si())
+        rec = self._assess(obs, trigger, self._no_si())
+        return Decision(obs.step, self.goal, rec.previous is not None and rec.previous != rec.chosen, rec.si, rec)
+
+    def update(self, obs: Observation) -> Decision:
+        """One observation in, one decision out."""
+        self.belief.update(obs.x, obs.y, obs.detections)
+        if self.strategy == "random":
+            return Decision(obs.step, self.goal, False, self._no_si())
+        si = self.surprise(obs)
+        k = obs.step - self.t_assess
+        trigger = None
+        if self.strategy == "etgoa":
+            if any(v is None for v in si.values()):
+                trigger = "exhausted"
+            elif any(si[m] <= d for m, d in self.delta.items()):
+                trigger = "surprise"
+        elif self.strategy == "periodic" and k >= self.spec.assessment.period:
+            trigger = "periodic"
+        if trigger is None or self._steps_left(obs.step) <= 0:
+            return Decision(obs.step, self.goal, False, si)
+        rec = self._assess(obs, trigger, si)
+        return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
+
+    # -- pieces
+    def _no_si(self) -> dict:
+        return {m: None for m in self.delta}
+
+    def surprise(self, obs: Observation) -> dict:
+        """SI of each monitored marginal against the experience buffer (None: no prediction)."""
+        k = obs.step - self.t_assess
+        p = self.predictions
+        if p is None or not p.covers(k):
+            return self._no_si()
+        return {m: p.surprise(k, m, getattr(obs, MARGINAL_FIELDS[m])) for m in self.delta}
+
+    def _steps_left(self, t: int) -> int:
+        e = self.spec.episode
+        return max(e.delivery_budget - t, e.steps - t)
+
+    def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
+        a = self.spec.assessment
+        t0 = time.perf_counter()
+        if self._model_version != self.belief.version:
+            self.model.set_map(self.belief.hazards)
+            self._model_version = self.belief.version
+        steps = max(1, min(a.horizon, self._steps_left(obs.step)))
+        budget = self.spec.episode.delivery_budget - obs.step
+        cell = self.model.grid.cell(obs.x, obs.y)
+        goals = np.arange(len(self.spec.goals))
+        ro = simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
+        results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
+        chosen = choose_goal(results, self.goal_xy, obs.x, obs.y)
+        # experience buffer: the chosen goal's predicted FOV counts, step by step
+        cols = ro.columns(chosen)
+        P = ro.path[:, cols]
+        alive = np.arange(1, steps + 1)[:, None] <= ro.done_step[cols][None, :]
+        tables = self.model.tables
+        self.predictions = PredictionTables.from_samples(
+            {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}, alive,
+            a.si_method, a.gaussian_sigma_floor)
+        ms = (time.perf_counter() - t0) * 1e3
+        rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms)
+        self.goal = chosen
+        self.t_assess = obs.step
+        self.history.append(rec)
+        return rec

@@ -1,0 +1,169 @@
+"""The zenoh feed's key names and JSON messages (docs/feed.md), with no zenoh in sight.
+
+Keys, for a root `prefix` (default "etgoa") and a vehicle id that is one key chunk:
+
+    <prefix>/<id>/assessment   put, each GOA
+    <prefix>/<id>/telemetry    put, each step
+    <prefix>/<id>/event        put, each event (kind inside the payload)
+    <prefix>/<id>/status       queryable: the latest state, for late joiners
+    <prefix>/<id>/alive        liveliness token, held while the feed is open
+
+Every message is a JSON object with `"schema": 1`, `"vehicle"` and `"time"` (unix seconds);
+readers must accept extra keys and missing ones. `encode` never fails: numpy scalars and
+arrays become numbers and lists, NaN and infinities become null, anything else its str().
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any, Mapping
+
+SCHEMA = 1
+DEFAULT_PREFIX = "etgoa"
+CHANNELS = ("assessment", "telemetry", "event")
+STATUS, ALIVE = "status", "alive"
+EVENT_KINDS = ("started", "goal_changed", "delivered", "broken", "link_lost", "link_restored", "stopped")
+TRIGGERS = ("initial", "surprise", "exhausted", "periodic", "resume")
+EVENT_FIELDS = ("schema", "vehicle", "time", "step", "kind", "detail")  # the rest goes into detail
+ENCODING = "application/json"
+_BAD_CHUNK = set("/*$?#")
+
+
+def check_chunk(text: str, what: str = "vehicle id") -> str:
+    """`text` if it can be one zenoh key chunk (no / * $ ? #, not empty), else ValueError."""
+    if not isinstance(text, str) or not text or _BAD_CHUNK & set(text) or text != text.strip():
+        raise ValueError(f"{what} must be a non-empty key chunk without / * $ ? # or spaces around: {text!r}")
+    return text
+
+
+def check_prefix(prefix: str) -> str:
+    """A root prefix such as "etgoa" or "fleet/site1" (chunks without wildcards)."""
+    if not isinstance(prefix, str) or not prefix.strip("/"):
+        raise ValueError(f"feed prefix must be a non-empty key expression: {prefix!r}")
+    for chunk in prefix.strip("/").split("/"):
+        check_chunk(chunk, "feed prefix chunk")
+    return prefix.strip("/")
+
+
+def key(prefix: str, vehicle: str, leaf: str) -> str:
+    return f"{prefix}/{vehicle}/{leaf}"
+
+
+def split_key(prefix: str, key_expr: str) -> tuple[str, str] | None:
+    """(vehicle, leaf) for `<prefix>/<vehicle>/<leaf...>`, None for keys outside the feed."""
+    head = prefix + "/"
+    if not key_expr.startswith(head):
+        return None
+    rest = key_expr[len(head):].split("/", 1)
+    if len(rest) != 2 or not rest[0] or not rest[1]:
+        return None
+    return rest[0], rest[1]
+
+
+# ---- building messages -------------------------------------------------------------------
+
+def envelope(vehicle: str, payload: Mapping[str, Any] | None, now: float | None = None) -> dict:
+    """`{"schema":1,"vehicle":..,"time":..}` followed by the payload's keys (its time wins)."""
+    msg: dict[str, Any] = {"schema": SCHEMA, "vehicle": vehicle, "time": time.time() if now is None else now}
+    if payload:
+        msg.update(payload)
+    msg["schema"], msg["vehicle"] = SCHEMA, vehicle
+    return msg
+
+
+def event_message(vehicle: str, kind: str, payload: Mapping[str, Any] | None = None,
+                  now: float | None = None) -> dict:
+    """An event: step (or null), kind, and detail; payload keys other than the envelope's
+    (schema, vehicle, time, step, kind, detail) are merged into detail."""
+    payload = dict(payload or {})
+    detail = payload.pop("detail", None)
+    detail = dict(detail) if isinstance(detail, Mapping) else ({} if detail is None else {"value": detail})
+    for name in [k for k in payload if k not in EVENT_FIELDS]:
+        detail[name] = payload.pop(name)
+    msg = envelope(vehicle, payload, now)
+    msg.setdefault("step", None)
+    msg["kind"] = str(kind)
+    msg["detail"] = detail
+    return msg
+
+
+def _default(obj: Any) -> Any:
+    tolist = getattr(obj, "tolist", None)  # numpy arrays and scalars
+    if callable(tolist):
+        return tolist()
+    if isinstance(obj, (set, frozenset, tuple)):
+        return list(obj)
+    if isinstance(obj, Mapping):
+        return dict(obj)
+    return str(obj)
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def encode(msg: Mapping[str, Any]) -> str:
+    """Compact JSON text of `msg`; never raises (see module doc)."""
+    try:
+        return json.dumps(msg, separators=(",", ":"), allow_nan=False, default=_default)
+    except (ValueError, TypeError):  # NaN/inf somewhere, or keys json cannot take
+        plain = json.loads(json.dumps(msg, default=_default, skipkeys=True))
+        return json.dumps(_finite(plain), separators=(",", ":"), allow_nan=False)
+
+
+def decode(data: bytes | str) -> dict | None:
+    """The JSON object in `data`, or None when it is not one (other publishers, garbage)."""
+    try:
+        value = json.loads(data)
+    except (ValueError, UnicodeDecodeError, TypeError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+# ---- the current goal, confidence and label ------------------------------------------------
+
+def goal_entry(assessment: Mapping[str, Any] | None, name: Any) -> Mapping[str, Any] | None:
+    if not assessment or name is None:
+        return None
+    goals = assessment.get("goals")
+    if not isinstance(goals, list):
+        return None
+    for entry in goals:
+        if isinstance(entry, Mapping) and entry.get("name") == name:
+            return entry
+    return None
+
+
+def summary(assessment: Mapping[str, Any] | None, telemetry: Mapping[str, Any] | None) -> dict:
+    """Current goal, confidence and label from the latest assessment and telemetry.
+
+    The goal is the telemetry's `goal` when present (what the vehicle is doing now), else the
+    assessment's `chosen`; confidence is the telemetry's when given, else that goal's entry in
+    the assessment; the label always comes from the assessment's entry for that goal.
+    """
+    goal = None
+    if telemetry and telemetry.get("goal") is not None:
+        goal = telemetry.get("goal")
+    elif assessment:
+        goal = assessment.get("chosen")
+    entry = goal_entry(assessment, goal)
+    confidence = telemetry.get("confidence") if telemetry and telemetry.get("goal") == goal else None
+    if confidence is None and entry is not None:
+        confidence = entry.get("confidence")
+    label = entry.get("label") if entry is not None else None
+    return {"goal": goal, "confidence": _number(confidence), "label": label}
+
+
+def _number(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None

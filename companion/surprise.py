@@ -1,0 +1,100 @@
+"""Surprise Index (Zagorecki et al.), as ET-GOA uses it to decide when to re-assess.
+
+Exact, for a discrete predicted pmf p and an observed value e (inclusive of ties):
+
+    SI(e) = sum_{E : p(E) <= p(e)} p(E)
+
+so a certain and correct prediction gives 1 and a value the model gave no mass gives 0.
+Gaussian (the authors' code, which had only 25 rollouts): with d = |x - mu|,
+
+    SI(x) = F(mu - d) + 1 - F(mu + d) = erfc(d / (sigma sqrt 2)),  sigma floored.
+
+`PredictionTables` precomputes, when an assessment is made, SI for every step and every
+possible count, so checking an observation is one lookup.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def si_exact(pmf, e: int) -> float:
+    """Reference definition over an explicit pmf (index = value); values outside have p = 0."""
+    p = np.asarray(pmf, float)
+    if e < 0 or e >= len(p) or p[e] <= 0.0:
+        return 0.0
+    return float(p[p <= p[e]].sum())
+
+
+def si_gaussian(mu: float, sigma: float, x: float, sigma_floor: float = 1.0) -> float:
+    sigma = max(float(sigma), sigma_floor)
+    d = abs(float(x) - float(mu))
+    return math.erfc(d / (sigma * math.sqrt(2.0)))
+
+
+def si_table_from_counts(counts: np.ndarray) -> np.ndarray:
+    """counts (T, V) of rollouts per step and value -> SI (T, V) for every value.
+
+    Works on integer counts, so ties are exact: SI[t, e] = sum_{E: n_E <= n_e} n_E / n_t.
+    """
+    counts = np.asarray(counts, np.int64)
+    n = counts.sum(axis=1, keepdims=True)
+    le = counts[:, None, :] <= counts[:, :, None]  # le[t, e, E] = n_E <= n_e
+    mass = (le * counts[:, None, :]).sum(axis=2)
+    si = np.where(n > 0, mass / np.maximum(n, 1), 0.0)
+    return np.where(counts > 0, si, 0.0)
+
+
+@dataclass
+class PredictionTables:
+    """The experience buffer: per-step predicted marginals of the chosen goal's rollouts.
+
+    Row k - 1 holds the prediction for k steps after the assessment. Only rollouts still
+    running at that step (not yet delivered or broken) contribute, since the vehicle is
+    observed only while it runs.
+    """
+
+    marginals: tuple[str, ...]
+    counts: dict[str, np.ndarray]  # marginal -> (T, V) rollout counts per value
+    si: dict[str, np.ndarray]  # marginal -> (T, V) exact SI per value
+    mean: dict[str, np.ndarray]  # marginal -> (T,)
+    std: dict[str, np.ndarray]  # marginal -> (T,)
+    alive: np.ndarray  # (T,) rollouts contributing at each step
+    method: str = "exact"
+    sigma_floor: float = 1.0
+
+    @classmethod
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, method="exact", sigma_floor=1.0):
+        """samples: marginal -> (T, N) observed values per step and rollout; alive (T, N) bool."""
+        counts, si, mean, std = {}, {}, {}, {}
+        T = alive.shape[0]
+        n_alive = alive.sum(axis=1)
+        for m, s in samples.items():
+            V = int(s.max()) + 1 if s.size else 1
+            flat = (np.arange(T)[:, None] * V + s)[alive]
+            c = np.bincount(flat, minlength=T * V).reshape(T, V)
+            counts[m] = c
+            si[m] = si_table_from_counts(c) if method == "exact" else np.zeros((T, 0))
+            vals = np.arange(V)
+            nz = np.maximum(n_alive, 1)
+            mu = (c * vals).sum(axis=1) / nz
+            mean[m] = mu
+            std[m] = np.sqrt(np.maximum((c * vals**2).sum(axis=1) / nz - mu**2, 0.0))
+        return cls(tuple(samples), counts, si, mean, std, n_alive, method, sigma_floor)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.alive.shape[0])
+
+    def covers(self, k: int) -> bool:
+        """Whether there is a prediction for k steps after the assessment."""
+        return 1 <= k <= self.horizon and self.alive[k - 1] > 0
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        """SI of an observed value k steps after the assessment (caller checks covers(k))."""
+        if self.method == "gaussian":
+            return si_gaussian(self.mean[marginal][k - 1], self.std[marginal][k - 1], value, self.sigma_floor)
+        row = self.si[marginal][k - 1]
+        return float(row[value]) if 0 <= value < row.shape[0] else 0.0
