@@ -26,8 +26,10 @@ from companion.zenoh_config import open_session
 
 log = logging.getLogger("etgoa.feed")
 
-_PRIORITY = {"telemetry": zenoh.Priority.DATA, "assessment": zenoh.Priority.DATA_HIGH,
-             "event": zenoh.Priority.DATA_HIGH}
+# One priority for every channel: zenoh keeps one queue per priority, so a single priority keeps
+# a vehicle's messages in publication order across keys (an event never overtakes the telemetry
+# published before it).
+_PRIORITY = zenoh.Priority.DATA
 
 
 class Feed:
@@ -157,7 +159,7 @@ class Feed:
             for channel in fs.CHANNELS:
                 publishers[channel] = session.declare_publisher(
                     self.keys[channel], encoding=zenoh.Encoding.APPLICATION_JSON,
-                    congestion_control=zenoh.CongestionControl.DROP, priority=_PRIORITY[channel], express=True)
+                    congestion_control=zenoh.CongestionControl.DROP, priority=_PRIORITY, express=True)
                 declared.append(publishers[channel])
             declared.append(session.declare_queryable(self.keys[fs.STATUS], self._on_query, complete=True))
             declared.append(session.liveliness().declare_token(self.keys[fs.ALIVE]))
