@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_sim.spec import Outcome
-from sitl_sim.world import Grid, MapTables, transition
+from sitl_sim.world import Grid, MapTables, noise_offsets, step_cells
 
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))
 
@@ -173,21 +173,22 @@ def simulate(model: Model, cell: int, hits: int, goals, n: int, steps: int, budg
     goals = np.asarray(goals, np.int64)
     G, C = len(goals), model.grid.n_cells
     N = G * n
-    offs = np.repeat(goals * C, n)
+    offs = np.repeat(goals * C, n).astype(np.int32)
     pol = model.policies.reshape(-1)
     t = model.tables
-    u = rng.random((steps, 2, N), dtype=np.float32)
+    u = rng.random((2, steps, N), dtype=np.float32)
+    act_off = noise_offsets(u[0], model.action_noise)  # all steps' noise at once, outside the loop
+    dust_off = noise_offsets(u[1], model.dust_slip)
     path = np.empty((steps + 1, N), np.int32)
     path[0] = cell
     for k in range(steps):
         c = path[k]
-        path[k + 1] = transition(c, pol[offs + c], u[k, 0], u[k, 1], t.in_dust, model.next_cell,
-                                 model.action_noise, model.dust_slip)
+        path[k + 1] = step_cells(c, np.take(pol, offs + c), act_off[k], dust_off[k], t.in_dust, model.next_cell)
     P = path[1:]
-    hits_t = hits + np.cumsum(t.in_crater[P], axis=0, dtype=np.int32)  # (T, N)
+    hits_t = hits + np.cumsum(np.take(t.in_crater, P), axis=0, dtype=np.int32)  # (T, N)
     never = steps + 1
     break_step = _first_true(hits_t >= model.breaking_hits, never)
-    reach_step = _first_true(model.reach.reshape(-1)[offs + P], never)
+    reach_step = _first_true(np.take(model.reach.reshape(-1), offs + P), never)
     delivered = (reach_step < break_step) & (reach_step <= budget)
     done_step = np.minimum(np.minimum(reach_step, break_step), steps)
     final_hits = np.minimum(hits_t[done_step - 1, np.arange(N)], model.breaking_hits) if steps else \

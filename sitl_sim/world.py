@@ -87,29 +87,36 @@ class MapTables:
         return cls(hazards, in_crater, in_dust, cfov, dfov)
 
 
-def perturb_actions(actions, u, p):
-    """With probability p replace each action by one of the other three, uniformly.
+def noise_offsets(u, p):
+    """Action offsets from uniforms: with probability p one of the other three actions.
 
-    One uniform u serves both draws: u < p selects, and u / p (uniform on [0, 1) given
-    the selection) picks the offset 1, 2 or 3.
+    On the ring of 4 actions "one of the other three" is an offset 1, 2 or 3; one uniform
+    serves both draws: u < p selects, and u / p (uniform on [0, 1) given the selection)
+    picks the offset. Vectorized over any shape, so rollouts draw all steps at once.
     """
+    u = np.asarray(u)
     if p <= 0.0:
-        return actions
-    hit = u < p
-    offset = np.minimum((u * (3.0 / p)).astype(np.int64), 2) + 1
-    return np.where(hit, (actions + offset) % N_ACTIONS, actions)
+        return np.zeros(u.shape, np.int32)
+    off = np.minimum((u * (3.0 / p)).astype(np.int32), 2) + 1
+    return np.where(u < p, off, 0).astype(np.int32)
+
+
+def step_cells(cells, actions, act_offset, dust_offset, in_dust, next_cell):
+    """The move: actuation noise everywhere, then inside dust a second slip of the result."""
+    a = (actions + act_offset + np.take(in_dust, cells) * dust_offset) & (N_ACTIONS - 1)
+    return np.take(next_cell.reshape(-1), cells * N_ACTIONS + a)
 
 
 def transition(cells, actions, u_act, u_dust, in_dust, next_cell, action_noise, dust_slip):
     """One step of N vehicles: cells (N,), commanded actions (N,), two uniforms each -> new cells.
 
-    Actuation noise applies everywhere; inside dust the (possibly already perturbed) action
-    slips again with probability dust_slip. Hits, counts and reaching are read off the new
-    cells by the caller from MapTables, so the kernel does only what must be sequential.
+    Actuation noise (action_noise) applies everywhere; inside dust the (possibly already
+    perturbed) action slips again with probability dust_slip. Hits, counts and reaching
+    are read off the new cells by the caller from MapTables, so the kernel does only what
+    must be sequential.
     """
-    a = perturb_actions(actions, u_act, action_noise)
-    a = np.where(in_dust[cells], perturb_actions(a, u_dust, dust_slip), a)
-    return next_cell[cells, a]
+    return step_cells(cells, actions, noise_offsets(u_act, action_noise), noise_offsets(u_dust, dust_slip),
+                      in_dust, next_cell)
 
 
 def greedy_action_towards(x: int, y: int, tx: int, ty: int) -> int:
