@@ -107,7 +107,7 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--zenoh-listen", metavar="EP", action="append", default=[],
                        help="listen on this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
     group.add_argument("--zenoh-connect", metavar="EP", action="append", default=[],
-                       help="connect to this endpoint, e.g. tcp/192.168.1.10:7447 (repeatable)")
+                       help="connect to this endpoint, e.g. tcp/<router-host>:7447 (repeatable)")
     group.add_argument("--zenoh-config", metavar="FILE", default=None,
                        help="zenoh JSON5 config file to start from (the flags above override it)")
     group.add_argument("--zenoh-multicast", action="store_true",
