@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from companion.feed import Feed
 from companion.zenoh_config import embedded_router, free_tcp_endpoint, make_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,6 +29,32 @@ def wait_until(predicate, timeout: float = 5.0, step: float = 0.02) -> bool:
     return bool(predicate())
 
 
+ASSESSMENT = {"step": 0, "trigger": "initial", "si": {"craters": None, "dust": None},
+              "goals": [{"name": "A1", "confidence": 0.41, "label": "unlikely", "success_probability": 0.41,
+                         "outcomes": {"delivered": {"p": 0.41}, "crater_hits": {"mean": 1.2}}},
+                        {"name": "A2", "confidence": 0.83, "label": "likely", "success_probability": 0.83,
+                         "outcomes": {"delivered": {"p": 0.83}, "crater_hits": {"mean": 0.1}}}],
+              "chosen": "A2", "goal_changed": False, "rollouts": 1000, "compute_ms": 35.2}
+
+
+def telemetry(step: int, **extra) -> dict:
+    return {"step": step, "x": step, "y": 2, "lat": 0.0001 * step, "lon": 0.0002, "craters": 0, "dust": 1,
+            "hits": 0, "si": {"craters": 0.01, "dust": 0.2}, "mode": "AUTO", "mission_item": 1,
+            "goal": "A2", "confidence": 0.83, **extra}
+
+
+def until_received(feed: Feed, collector: Collector, timeout: float = 5.0) -> int:
+    """Publish telemetry until the subscriber sees one (the link comes up asynchronously)."""
+    step = 0
+    def seen():
+        nonlocal step
+        step += 1
+        feed.publish_telemetry(telemetry(-step))
+        return bool(collector.json(feed.keys["telemetry"]))
+    assert wait_until(seen, timeout, step=0.05), "the subscriber never heard the feed"
+    return step
+
+
 class Collector:
     """A subscriber (or liveliness subscriber) that keeps what it receives."""
 
@@ -41,7 +68,7 @@ class Collector:
 
     def _on(self, sample: zenoh.Sample) -> None:
         with self._lock:
-            self.samples.append((str(sample.key_expr), sample.kind.name, sample.payload.to_bytes(),
+            self.samples.append((str(sample.key_expr), "PUT" if sample.kind == zenoh.SampleKind.PUT else "DELETE", sample.payload.to_bytes(),
                                  str(sample.encoding)))
 
     def json(self, key: str | None = None) -> list[dict]:
