@@ -1,0 +1,132 @@
+"""The companion's side of the MAVLink mission and command protocols.
+
+Upload (https://mavlink.io/en/services/mission.html):
+    -> MISSION_COUNT(n)
+    <- MISSION_REQUEST_INT(seq)   (or legacy MISSION_REQUEST)   -> MISSION_ITEM_INT(seq)   ... n times
+    <- MISSION_ACK(MAV_MISSION_ACCEPTED)
+The vehicle drives the exchange; we answer each request (repeats included, as the spec
+requires when our item was lost) and time out when nothing arrives for TIMEOUT_S, resending
+what we sent last, at most RETRIES times. Download is the mirror image. Make-current is
+MAV_CMD_DO_SET_MISSION_CURRENT, confirmed by COMMAND_ACK and then MISSION_CURRENT.
+
+A goal mission is ArduPilot-shaped: item 0 is home, item 1 a NAV_WAYPOINT at the goal.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sitl_sim.mavlink import etgoa as mav
+
+from .vehicle_link import LinkError, VehicleLink
+
+TIMEOUT_S = 1.5  # the mission protocol's default timeout
+ITEM_TIMEOUT_S = 0.25  # while items flow, a missing request is re-provoked sooner
+RETRIES = 5
+COMMAND_TIMEOUT_S = 1.0
+COMMAND_RETRIES = 3
+
+ROVER_MODE = {"MANUAL": 0, "HOLD": 4, "AUTO": 10, "RTL": 11, "GUIDED": 15}
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    lat: float
+    lon: float
+    alt: float = 0.0
+    command: int = mav.MAV_CMD_NAV_WAYPOINT
+    frame: int = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+
+def goal_mission(home: tuple[float, float], goal: tuple[float, float]) -> list[Waypoint]:
+    return [Waypoint(home[0], home[1], frame=mav.MAV_FRAME_GLOBAL_INT), Waypoint(goal[0], goal[1])]
+
+
+def _item(target, seq: int, wp: Waypoint, current: int):
+    return mav.MAVLink_mission_item_int_message(
+        target[0], target[1], seq, wp.frame, wp.command, current, 1, 0, 0, 0, float("nan"),
+        int(round(wp.lat * 1e7)), int(round(wp.lon * 1e7)), wp.alt, mav.MAV_MISSION_TYPE_MISSION)
+
+
+def upload(link: VehicleLink, items: list[Waypoint]) -> None:
+    """Write a mission; returns when the vehicle accepted it, raises LinkError otherwise."""
+    tgt = link.target
+    count = mav.MAVLink_mission_count_message(tgt[0], tgt[1], len(items), mav.MAV_MISSION_TYPE_MISSION)
+    last_sent = count
+    link.send(count)
+    tries = 0
+    deadline = link.clock() + TIMEOUT_S
+    while True:
+        if link.clock() > deadline:
+            tries += 1
+            if tries > RETRIES:
+                raise LinkError(f"mission upload to system {tgt[0]}: no request or ack after {RETRIES} retries")
+            link.send(last_sent)
+            deadline = link.clock() + TIMEOUT_S
+        for m in link.poll(0.02):
+            t = m.get_type()
+            if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.target_component == link.link.compid \
+                    and getattr(m, "mission_type", 0) == mav.MAV_MISSION_TYPE_MISSION:
+                if not 0 <= m.seq < len(items):
+                    continue  # out of range: ignore, the vehicle will time out and re-request
+                last_sent = _item(tgt, m.seq, items[m.seq], int(m.seq == 1))
+                link.send(last_sent)
+                deadline = link.clock() + TIMEOUT_S
+            elif t == "MISSION_ACK" and m.target_component == link.link.compid \
+                    and getattr(m, "mission_type", 0) == mav.MAV_MISSION_TYPE_MISSION:
+                if m.type == mav.MAV_MISSION_ACCEPTED:
+                    return
+                raise LinkError(f"mission upload to system {tgt[0]} refused: MISSION_ACK type {m.type}")
+            else:
+                link.backlog.append(m)
+
+
+def download(link: VehicleLink) -> list[Waypoint]:
+    """Read the vehicle's mission (used by a restarted companion to resume)."""
+    tgt = link.target
+    cid = link.link.compid
+    n = link.request(
+        lambda: link.send(mav.MAVLink_mission_request_list_message(tgt[0], tgt[1], mav.MAV_MISSION_TYPE_MISSION)),
+        lambda m: m.count if m.get_type() == "MISSION_COUNT" and m.target_component == cid else None,
+        TIMEOUT_S, RETRIES, "mission download (count)")
+    items = []
+    for seq in range(n):
+        it = link.request(
+            lambda: link.send(mav.MAVLink_mission_request_int_message(tgt[0], tgt[1], seq,
+                                                                      mav.MAV_MISSION_TYPE_MISSION)),
+            lambda m: m if m.get_type() == "MISSION_ITEM_INT" and m.seq == seq else None,
+            TIMEOUT_S, RETRIES, f"mission download (item {seq})")
+        items.append(Waypoint(it.x / 1e7, it.y / 1e7, it.z, it.command, it.frame))
+    link.send(mav.MAVLink_mission_ack_message(tgt[0], tgt[1], mav.MAV_MISSION_ACCEPTED, mav.MAV_MISSION_TYPE_MISSION))
+    return items
+
+
+def command(link: VehicleLink, cmd: int, *params: float, what: str = "") -> None:
+    """COMMAND_LONG until its COMMAND_ACK; raises LinkError on refusal or silence."""
+    tgt = link.target
+    p = list(params) + [0.0] * (7 - len(params))
+    attempt = [0]
+
+    def send():
+        link.send(mav.MAVLink_command_long_message(tgt[0], tgt[1], cmd, min(attempt[0], 255), *p))
+        attempt[0] += 1  # the confirmation field counts retransmissions
+
+    result = link.request(send, lambda m: m.result if m.get_type() == "COMMAND_ACK" and m.command == cmd else None,
+                          COMMAND_TIMEOUT_S, COMMAND_RETRIES, what or f"command {cmd}")
+    if result != mav.MAV_RESULT_ACCEPTED:
+        raise LinkError(f"{what or f'command {cmd}'} refused by system {tgt[0]}: MAV_RESULT {result}")
+
+
+def set_current(link: VehicleLink, seq: int) -> None:
+    """Make item `seq` current and wait until MISSION_CURRENT says so."""
+    command(link, mav.MAV_CMD_DO_SET_MISSION_CURRENT, seq, what=f"set mission current {seq}")
+    link.request(lambda: None, lambda m: True if m.get_type() == "MISSION_CURRENT" and m.seq == seq else None,
+                 TIMEOUT_S, 0, f"MISSION_CURRENT {seq}")
+
+
+def arm(link: VehicleLink) -> None:
+    command(link, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+
+
+def set_mode(link: VehicleLink, mode: str) -> None:
+    command(link, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODE[mode],
+            what=f"mode {mode}")

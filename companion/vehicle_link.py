@@ -1,0 +1,134 @@
+"""The companion's MAVLink link to its vehicle: heartbeats as an onboard computer, a message
+pump, request/response transactions, and link health.
+
+The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system.
+One thread: `poll()` drains the socket, sends the 1 Hz heartbeat when due and keeps the
+vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
+other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
+"""
+from __future__ import annotations
+
+import select
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable
+
+from sitl_sim.mavlink import etgoa as mav
+from sitl_sim.mavlink.links import UdpLink, parse_url
+from sitl_sim.mavlink import signing
+
+COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
+HEARTBEAT_PERIOD_S = 1.0
+LINK_TIMEOUT_S = 2.0  # two missed 1 Hz heartbeats: lost is declared within 3 s of the last one
+
+
+class LinkError(Exception):
+    """A transaction with the vehicle failed: which one, and why."""
+
+
+@dataclass
+class VehicleState:
+    sysid: int | None = None
+    armed: bool = False
+    custom_mode: int | None = None
+    last_heartbeat: float = 0.0
+
+
+class VehicleLink:
+    def __init__(self, url: str, signing_key: bytes | None = None, sysid: int | None = None,
+                 on_frame: Callable[[str, bytes], None] | None = None, clock=time.monotonic):
+        self.clock = clock
+        self.link = UdpLink("vehicle", parse_url(url), sysid or 1, COMPANION_COMPID, on_frame=on_frame)
+        if signing_key:
+            signing.enable(self.link, signing_key, link_id=COMPANION_COMPID)
+        self.vehicle = VehicleState(sysid=sysid)
+        self.backlog: deque = deque()
+        self._next_heartbeat = 0.0
+        self.lost = False
+
+    # -- basics
+    def close(self) -> None:
+        self.link.close()
+
+    @property
+    def target(self) -> tuple[int, int]:
+        return self.vehicle.sysid or 1, AUTOPILOT_COMPID
+
+    def send(self, msg) -> None:
+        self.link.send(msg)
+
+    def _heartbeat(self) -> None:
+        self.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                mav.MAV_STATE_ACTIVE, 3))
+
+    def poll(self, timeout: float = 0.05) -> list:
+        """Wait up to `timeout` for datagrams; returns new messages from our vehicle's system."""
+        now = self.clock()
+        if now >= self._next_heartbeat:
+            self._heartbeat()
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+        wait = max(0.0, min(timeout, self._next_heartbeat - now))
+        try:
+            ready, _, _ = select.select([self.link.sock], [], [], wait)
+        except (OSError, ValueError):
+            return []
+        if not ready:
+            return []
+        out = []
+        for m in self.link.receive():
+            src = m.get_srcSystem()
+            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
+                    and m.type != mav.MAV_TYPE_GCS and (self.vehicle.sysid is None or src == self.vehicle.sysid):
+                if self.vehicle.sysid is None:
+                    self.vehicle.sysid = src
+                    self.link.encoder.srcSystem = src  # an onboard component shares its vehicle's system id
+                self.vehicle.last_heartbeat = self.clock()
+                self.vehicle.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.vehicle.custom_mode = m.custom_mode
+            if self.vehicle.sysid is not None and src != self.vehicle.sysid:
+                continue  # another vehicle's traffic on a shared port
+            out.append(m)
+        return out
+
+    def healthy(self) -> bool:
+        """Heartbeats arriving (not lost for LINK_TIMEOUT_S)."""
+        return self.vehicle.last_heartbeat > 0 and self.clock() - self.vehicle.last_heartbeat <= LINK_TIMEOUT_S
+
+    def next_message(self, timeout: float = 0.05):
+        """The next message: first from the backlog, then from the socket (None on timeout)."""
+        if not self.backlog:
+            self.backlog.extend(self.poll(timeout))
+        return self.backlog.popleft() if self.backlog else None
+
+    def wait_autopilot(self, timeout: float) -> int:
+        """Block until the autopilot's heartbeat; returns its system id."""
+        deadline = self.clock() + timeout
+        while self.clock() < deadline:
+            self.backlog.extend(self.poll(0.1))
+            if self.vehicle.last_heartbeat:
+                return self.vehicle.sysid
+        raise LinkError(f"no autopilot heartbeat on {self.link.endpoint} within {timeout:.0f} s")
+
+    # -- transactions
+    def request(self, send: Callable[[], None], match: Callable[[object], object], timeout: float,
+                retries: int, what: str):
+        """Send, then pump until `match(msg)` returns a value (not None); resend on timeout.
+
+        Returns the match value. Messages that do not match go to the backlog in order.
+        """
+        for _attempt in range(retries + 1):
+            send()
+            deadline = self.clock() + timeout
+            while True:
+                left = deadline - self.clock()
+                if left <= 0:
+                    break
+                for m in self.poll(min(left, 0.05)):
+                    r = match(m)
+                    if r is not None:
+                        return r
+                    self.backlog.append(m)
+        raise LinkError(f"{what}: no answer from system {self.vehicle.sysid} after {retries + 1} tries "
+                        f"of {timeout * 1e3:.0f} ms")
