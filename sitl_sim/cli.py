@@ -1,0 +1,92 @@
+"""`etgoa sitl SPEC`: run the grid rover as a MAVLink 2 autopilot on UDP (docs/mavlink.md)."""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from .clock import BASE_RATE_HZ
+
+DEFAULT_GCS = "udpout:127.0.0.1:14550"  # PX4 SITL's GCS port: QGroundControl/MAVProxy listen here
+DEFAULT_COMPANION = "udpout:127.0.0.1:14540"  # PX4 SITL's onboard/API port: MAVSDK, the companion
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", metavar="SPEC", help="mission-spec TOML file")
+    parser.add_argument("--gcs", default=DEFAULT_GCS, metavar="URL",
+                        help=f"ground-station link, pymavlink URL or 'none' (default {DEFAULT_GCS})")
+    parser.add_argument("--companion", default=DEFAULT_COMPANION, metavar="URL",
+                        help=f"onboard/API link, pymavlink URL or 'none' (default {DEFAULT_COMPANION})")
+    parser.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id (default 1)")
+    parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                        help=f"steps per second = {BASE_RATE_HZ:g} x X; 0 = as fast as possible (default 1)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="take each step only after the companion's ETGOA_STEP_ACK for the previous one")
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
+    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
+    parser.add_argument("--tlog", metavar="PATH", help="write every frame in and out to this .tlog")
+    parser.add_argument("--quiet", action="store_true", help="do not echo status texts on stderr")
+
+
+def main(args) -> int:
+    from .mavlink import signing
+    from .mavlink.links import UdpLink, parse_url
+    from .mavlink.tlog import TlogWriter
+    from .policies import spec_policies
+    from .spec import SpecError, load_spec
+    from .vehicle import Vehicle
+
+    try:
+        spec = load_spec(args.spec)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"etgoa sitl: {e}", file=sys.stderr)
+        return 2
+    if not 1 <= args.sysid <= 255:
+        print("etgoa sitl: --sysid must be 1..255", file=sys.stderr)
+        return 2
+    if args.speedup < 0:
+        print("etgoa sitl: --speedup must be >= 0", file=sys.stderr)
+        return 2
+    key = None
+    if args.signing_key:
+        try:
+            key = signing.parse_key(args.signing_key)
+        except ValueError as e:
+            print(f"etgoa sitl: {e}", file=sys.stderr)
+            return 2
+    links = []
+    try:
+        for name, url in (("gcs", args.gcs), ("companion", args.companion)):
+            if url and url.lower() != "none":
+                links.append(UdpLink(name, parse_url(url), args.sysid))
+    except (ValueError, OSError) as e:
+        print(f"etgoa sitl: {e}", file=sys.stderr)
+        return 2
+    if not links:
+        print("etgoa sitl: no links (both --gcs and --companion are 'none')", file=sys.stderr)
+        return 2
+
+    tlog = TlogWriter(args.tlog) if args.tlog else None
+    log = (lambda text: None) if args.quiet else (lambda text: print(f"sitl[{args.sysid}]: {text}", file=sys.stderr, flush=True))
+    vehicle = Vehicle(spec, spec_policies(spec), links, sysid=args.sysid, speedup=args.speedup,
+                      lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log)
+    stopping = []
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stopping.append(1))
+    print(f"etgoa sitl: system {args.sysid} ready: {spec.name}, "
+          + ", ".join(f"{l.name} {l.endpoint}" for l in links)
+          + f", {'lockstep' if args.lockstep else 'real time'}, speedup {args.speedup:g}"
+          + (", signed" if key else ""), flush=True)
+    try:
+        vehicle.serve(stop=lambda: bool(stopping))
+    finally:
+        if tlog:
+            tlog.close()
+        for l in links:
+            l.close()
+        print(f"etgoa sitl: stopped: {vehicle.summary()}", file=sys.stderr, flush=True)
+    return 0
