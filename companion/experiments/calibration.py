@@ -5,10 +5,15 @@ With B equal-width bins over [0, 1] (the last closed), bin b holding n_b of the 
     ECE = sum_b (n_b / N) |observed_b - predicted_b|
 
 observed_b the fraction delivered and predicted_b the mean reported probability in bin b.
+Beside it, Spiegelhalter's z needs no bins (H0: every p_i is the true probability):
+
+    Z = sum_i (y_i - p_i)(1 - 2 p_i) / sqrt(sum_i (1 - 2 p_i)^2 p_i (1 - p_i))
 """
 from __future__ import annotations
 
 from typing import Sequence
+
+import math
 
 import numpy as np
 
@@ -49,11 +54,22 @@ def brier(predicted, outcome) -> float:
     return float(np.mean((p - y) ** 2)) if len(p) else float("nan")
 
 
+def spiegelhalter(predicted, outcome) -> tuple[float | None, float | None]:
+    """(Z, two-sided p) of Spiegelhalter's calibration test; (None, None) without variance."""
+    p, y = np.asarray(predicted, float), np.asarray(outcome, float)
+    var = float(np.sum((1 - 2 * p) ** 2 * p * (1 - p)))
+    if var <= 0:
+        return None, None
+    z = float(np.sum((y - p) * (1 - 2 * p))) / math.sqrt(var)
+    return z, math.erfc(abs(z) / math.sqrt(2))
+
+
 def calibration(predicted, outcome, bins: int = 10) -> dict:
     predicted, outcome = list(predicted), list(outcome)
     table = reliability_table(predicted, outcome, bins)
+    z, pz = spiegelhalter(predicted, outcome)
     return {"episodes": len(predicted),
             "bins": bins, "ece": expected_calibration_error(table), "brier": brier(predicted, outcome),
             "mean_predicted": float(np.mean(predicted)) if len(predicted) else None,
             "observed_rate": float(np.mean(outcome)) if len(outcome) else None,
-            "table": table}
+            "spiegelhalter_z": z, "spiegelhalter_p": pz, "table": table}

@@ -54,7 +54,8 @@ def _calibration(cal: dict) -> list[str]:
              f"goal.", "",
              f"- **ECE = {cal['ece']:.4f}** (target <= 0.05: {'met' if cal['ece'] <= 0.05 else 'NOT met'}); "
              f"Brier score {cal['brier']:.4f}; mean reported {fx(cal['mean_predicted'])}, observed delivery rate "
-             f"{fx(cal['observed_rate'])}.", "",
+             f"{fx(cal['observed_rate'])}; Spiegelhalter's z = {fx(cal['spiegelhalter_z'], 2)} (p = "
+             f"{fp(cal['spiegelhalter_p'])}; a small p would mean miscalibration).", "",
              "| bin | n | mean reported | observed | observed - reported |", "|---|---|---|---|---|"]
     for r in cal["table"]:
         lines.append(f"| [{r['lo']:.1f}, {r['hi']:.1f}{']' if r['hi'] >= 1 else ')'} | {r['n']} | "
