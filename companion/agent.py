@@ -96,6 +96,7 @@ class Companion:
         self.last_decision: Decision | None = None
         self.last_confidence = None
         self.outcome: str | None = None
+        self.final: Observation | None = None  # the observation that ended the episode
         self.decisions: list[dict] = []  # step, goal, trigger: for transport-equivalence checks
         self._text_id = 0
         self._was_healthy = False
@@ -236,6 +237,7 @@ class Companion:
         self.step_times.append(time.perf_counter() - t0)
 
     def _finish(self, obs: Observation) -> None:
+        self.final = obs
         if obs.reached and not obs.broken:
             self.outcome = "delivered"
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {self.names[self.goal]} t={obs.step}")
@@ -315,6 +317,15 @@ class Companion:
             if m is not None and m.get_type() == "ETGOA_SENSOR" and m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
                 self._ack(m.step)
         return self.outcome or "stopped"
+
+    def summary(self) -> dict:
+        """The episode as `EpisodeResult.summary()` reports it in-process (for equivalence checks)."""
+        f = self.final
+        return {"seed": self.seed, "strategy": self.strategy, "delivered": self.outcome == "delivered",
+                "broken": bool(f and f.broken), "steps": f.step if f else self.last_step, "hits": f.hits if f else None,
+                "goal": None if self.goal is None else self.names[self.goal], "assessments": len(self.decisions),
+                "trigger_steps": [d["step"] for d in self.decisions],
+                "goals_chosen": [d["goal"] for d in self.decisions]}
 
     def close(self) -> None:
         if self.log_file:

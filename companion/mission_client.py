@@ -117,10 +117,28 @@ def command(link: VehicleLink, cmd: int, *params: float, what: str = "") -> None
 
 
 def set_current(link: VehicleLink, seq: int) -> None:
-    """Make item `seq` current and wait until MISSION_CURRENT says so."""
-    command(link, mav.MAV_CMD_DO_SET_MISSION_CURRENT, seq, what=f"set mission current {seq}")
-    link.request(lambda: None, lambda m: True if m.get_type() == "MISSION_CURRENT" and m.seq == seq else None,
-                 TIMEOUT_S, 0, f"MISSION_CURRENT {seq}")
+    """Make item `seq` current: COMMAND_ACK accepted and MISSION_CURRENT(seq), in either order."""
+    tgt = link.target
+    cmd = mav.MAV_CMD_DO_SET_MISSION_CURRENT
+    seen = {"ack": None, "current": False}
+
+    def match(m):
+        t = m.get_type()
+        if t == "COMMAND_ACK" and m.command == cmd:
+            seen["ack"] = m.result
+        elif t == "MISSION_CURRENT" and m.seq == seq:
+            seen["current"] = True
+        else:
+            return None
+        if seen["ack"] is not None and seen["ack"] != mav.MAV_RESULT_ACCEPTED:
+            return False
+        return True if seen["ack"] is not None and seen["current"] else None
+
+    ok = link.request(lambda: link.send(mav.MAVLink_command_long_message(tgt[0], tgt[1], cmd, 0, seq, 0, 0, 0, 0, 0,
+                                                                         0)),
+                      match, COMMAND_TIMEOUT_S, COMMAND_RETRIES, f"set mission current {seq}")
+    if not ok:
+        raise LinkError(f"set mission current {seq} refused by system {tgt[0]}: MAV_RESULT {seen['ack']}")
 
 
 def arm(link: VehicleLink) -> None:
