@@ -145,7 +145,11 @@ class EtGoaCore:
         # experience buffer: the chosen goal's predicted FOV counts, step by step
         cols = ro.columns(chosen)
         P = ro.path[:, cols]
-        alive = np.arange(1, steps + 1)[:, None] <= ro.done_step[cols][None, :]
+        # A rollout that delivers or breaks at step k ends there, and so would the episode: the
+        # vehicle is not observed at k, so only rollouts still running contribute to step k.
+        ended = (ro.reach_step[cols] <= steps) | (ro.final_hits[cols] >= self.model.breaking_hits)
+        last_seen = ro.done_step[cols] - ended
+        alive = np.arange(1, steps + 1)[:, None] <= last_seen[None, :]
         tables = self.model.tables
         self.predictions = PredictionTables.from_samples(
             {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}, alive,
