@@ -184,7 +184,8 @@ class Vehicle:
         lat, lon = self.frame.ned_to_latlon(north, east)
         hx, hy = self.home_cell
         hlat, hlon = self.frame.cell_to_e7(hx, hy)
-        speed = cs / self.step_dt if (self.step_dt > 0 and self.move != (0, 0)) else 0.0
+        # wall-clock speed of the last move; capped to what int16 cm/s fields can carry at high speedups
+        speed = min(cs / self.step_dt, 300.0) if (self.step_dt > 0 and self.move != (0, 0)) else 0.0
         heading = {(1, 0): 90.0, (-1, 0): 270.0, (0, 1): 0.0, (0, -1): 180.0}.get(self.move, self._heading)
         self._heading = heading
         if self.store.has_mission:
@@ -583,9 +584,13 @@ class Vehicle:
         """Do everything due at `now`; return when something is next due."""
         for link, table in self.streams.items():
             for msg_id in table.due(now):
-                msg = self.build_message(msg_id)
-                if msg is not None:
-                    link.send(msg)
+                try:
+                    msg = self.build_message(msg_id)
+                    if msg is not None:
+                        link.send(msg)
+                except Exception as e:  # a telemetry bug must not stop the clock or the other streams
+                    self.errors += 1
+                    self.log(f"error sending stream {msg_id}: {e!r}")
         self._sendall(self.mission.poll(now))
         if self.clock.step_due(now, self.running):
             self._step(now)

@@ -38,6 +38,7 @@ class Client:
                  link_id: int = 7):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port or 0))
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)  # lockstep at full speed is bursty
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
         self.mav = mav.MAVLink(None, sysid, compid)
@@ -110,6 +111,15 @@ class Client:
 
     def flush(self) -> None:
         self.pending = {}
+
+    def drain(self, quiet: float = 0.1) -> list:
+        """Receive until nothing arrived for `quiet` seconds; return the whole history."""
+        while self.pump(quiet):
+            pass
+        return self.history
+
+    def texts(self) -> list[str]:
+        return [m.text for m in self.drain() if m.get_type() == "STATUSTEXT"]
 
     # -- sending
     def send(self, msg) -> None:
