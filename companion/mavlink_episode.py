@@ -39,7 +39,16 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
     try:
         agent.run(timeout_s=min(timeout_s, 30.0), linger_s=0.2,
                   stop=lambda: proc.poll() is not None)
-        return agent.summary()
+        rec = agent.summary()
+        history = agent.core.history if agent.core else []
+        rec["compute_ms"] = round(sum(a.compute_ms for a in history), 3)
+        rec["initial_success_probability"] = (history[0].chosen_assessment.success_probability
+                                              if history and history[0].step == 0 else None)
+        rec["records"] = [{"step": a.step, "trigger": a.trigger, "goal": spec.goals[a.chosen].name,
+                           "confidence": float(a.chosen_assessment.confidence),
+                           "success_probability": float(a.chosen_assessment.success_probability),
+                           "compute_ms": round(float(a.compute_ms), 3)} for a in history]
+        return rec
     finally:
         proc.terminate()
         try:
