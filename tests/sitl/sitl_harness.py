@@ -201,7 +201,8 @@ class Sitl:
         self.companion = Client(sysid=sysid, compid=191, key=companion_key if companion_key is not None else key,
                                 link_id=9)
         self.sysid = sysid
-        self.out = open(tmp / f"sitl{sysid}-{self.gcs.port}.out", "w+")
+        self.out_path = tmp / f"sitl{sysid}-{self.gcs.port}.out"
+        self.out = open(self.out_path, "w")
         env = dict(os.environ, MAVLINK20="1")
         env.pop("PYTHONDONTWRITEBYTECODE", None)  # let the 2 MB generated dialect be compiled once
         cmd = [sys.executable, "-m", "sitl_sim", str(spec), "--gcs", f"udpout:127.0.0.1:{self.gcs.port}",
@@ -219,9 +220,8 @@ class Sitl:
         return self.proc.poll() is None
 
     def output(self) -> str:
-        self.out.flush()
-        self.out.seek(0)
-        return self.out.read()
+        """What the process printed (stdout and stderr), so far or in all once stopped."""
+        return self.out_path.read_text()
 
     def stop(self) -> None:
         if self.proc.poll() is None:
@@ -233,7 +233,8 @@ class Sitl:
                 self.proc.wait(5)
         for c in (self.gcs, self.companion):
             c.close()
-        self.out.close()
+        if not self.out.closed:
+            self.out.close()
 
 
 def goal_e7(spec, goal_index: int) -> tuple[int, int]:
