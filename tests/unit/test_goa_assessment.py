@@ -70,14 +70,14 @@ def test_margin_mapping_is_israelsen_rescaled(upm, lpm, want):
         assert map_confidence(upm, lpm, "margin") == pytest.approx(((upm - lpm) / (upm + lpm) + 1) / 2)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.floats(0.0, 1.0))
 def test_margin_equals_success_probability_for_the_binary_outcome(p):
     upm, lpm = partial_moments([1.0 - p, p], 1)
     assert map_confidence(upm, lpm, "margin") == pytest.approx(p, abs=1e-12)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(st.floats(0.0, 1.0), min_size=2, max_size=8).filter(lambda w: sum(w) > 1e-6), st.data())
 def test_every_mapping_lies_in_the_unit_interval(weights, data):
     pmf = np.array(weights) / sum(weights)

@@ -112,7 +112,7 @@ VALUES = ['"text"', "-1", "0", "1", "2.5", "1e9", "-0.0", "inf", "nan", "true", 
           "[1, 2, 3]", "[[1, 2], [3]]", '["A1", "A9"]', "{}", "{ a = 1 }", "99999999999999999999", "1979-05-27"]
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.integers(0, 200), st.sampled_from(VALUES + ["<delete>", "<rename>"])),
                 min_size=1, max_size=4))
 def test_mutated_specs_raise_nothing_but_spec_error(mutations):

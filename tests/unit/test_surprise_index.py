@@ -143,7 +143,7 @@ def test_prediction_tables_gaussian_method_uses_mean_and_std():
 counts_rows = st.lists(st.integers(0, 12), min_size=1, max_size=12).filter(lambda r: sum(r) > 0)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(counts_rows)
 def test_si_properties(row):
     counts = np.array(row)
@@ -172,7 +172,7 @@ def test_si_properties(row):
         assert counts[mass <= alpha_n].sum() <= alpha_n
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.lists(st.floats(0.0, 1.0, allow_nan=False), min_size=1, max_size=10).filter(lambda r: sum(r) > 1e-6),
        st.floats(0.0, 1.0))
 def test_si_p_value_property_on_float_pmfs(weights, alpha):
@@ -182,7 +182,7 @@ def test_si_p_value_property_on_float_pmfs(weights, alpha):
     assert pmf[si <= alpha].sum() <= alpha + 1e-9
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.floats(-50, 50), st.floats(0, 20), st.floats(-100, 100), st.floats(0.5, 3))
 def test_si_gaussian_in_unit_interval_and_decreasing_in_distance(mu, sigma, x, floor):
     a = si_gaussian(mu, sigma, x, floor)
