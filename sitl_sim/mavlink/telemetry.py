@@ -52,8 +52,13 @@ SENSORS = (dialect.MAV_SYS_STATUS_SENSOR_GPS | dialect.MAV_SYS_STATUS_SENSOR_MOT
            | dialect.MAV_SYS_STATUS_SENSOR_3D_GYRO | dialect.MAV_SYS_STATUS_SENSOR_3D_ACCEL)
 
 
+# health also carries GEOFENCE (not present, not enabled), as ArduPilot reports a fence that is not
+# breached; without it MAVProxy announces "fence breach" on the first SYS_STATUS
+HEALTH = SENSORS | dialect.MAV_SYS_STATUS_GEOFENCE
+
+
 def sys_status(s: Snapshot):
-    return dialect.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 100, 12600, -1, -1, 0,
+    return dialect.MAVLink_sys_status_message(SENSORS, SENSORS, HEALTH, 100, 12600, -1, -1, 0,
                                              min(s.errors_comm, 65535), 0, 0, 0, 0)
 
 

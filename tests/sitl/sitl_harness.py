@@ -196,25 +196,31 @@ class Sitl:
     """One SITL process with a GCS client and a companion client listening for it."""
 
     def __init__(self, tmp: Path, spec=DEMO, *args, sysid: int = 1, key: bytes | None = None,
-                 companion_key: bytes | None = None):
-        self.gcs = Client(key=key)
+                 companion_key: bytes | None = None, gcs_port: int | None = None):
+        # gcs_port: a third-party GCS (MAVSDK, MAVProxy) listens there instead of our client
+        self.gcs = Client(key=key) if gcs_port is None else None
+        gcs_port = gcs_port or self.gcs.port
         self.companion = Client(sysid=sysid, compid=191, key=companion_key if companion_key is not None else key,
                                 link_id=9)
         self.sysid = sysid
-        self.out_path = tmp / f"sitl{sysid}-{self.gcs.port}.out"
+        self.out_path = tmp / f"sitl{sysid}-{gcs_port}.out"
         self.out = open(self.out_path, "w")
         env = dict(os.environ, MAVLINK20="1")
         env.pop("PYTHONDONTWRITEBYTECODE", None)  # let the 2 MB generated dialect be compiled once
-        cmd = [sys.executable, "-m", "sitl_sim", str(spec), "--gcs", f"udpout:127.0.0.1:{self.gcs.port}",
+        cmd = [sys.executable, "-m", "sitl_sim", str(spec), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
                "--companion", f"udpout:127.0.0.1:{self.companion.port}", "--sysid", str(sysid), *map(str, args)]
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=self.out, stderr=subprocess.STDOUT)
 
     def ready(self, timeout: float = 20.0) -> "Sitl":
         """Both clients have a heartbeat (so they know where to answer)."""
-        for c in (self.gcs, self.companion):
+        for c in self.clients:
             c.wait("HEARTBEAT", lambda m: m.get_srcSystem() == self.sysid, timeout)
             c.heartbeat()
         return self
+
+    @property
+    def clients(self) -> list:
+        return [c for c in (self.gcs, self.companion) if c is not None]
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -231,7 +237,7 @@ class Sitl:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)
-        for c in (self.gcs, self.companion):
+        for c in self.clients:
             c.close()
         if not self.out.closed:
             self.out.close()
