@@ -94,7 +94,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _p(p) -> str:
-    return report.fp(p)
+    return report.pv(p).replace(" ", "")
 
 
 def summary(res: dict, out: Path) -> str:
@@ -106,7 +106,7 @@ def summary(res: dict, out: Path) -> str:
                                                     f" ({v['assessments_mean']:.1f} assessments)"
                                                     for s, v in by_s.items()))
         for h, v in res["stats"]["hypotheses"].items():
-            checks = ", ".join(f"{k} p={_p(c['p'])}" for k, c in v["checks"].items())
+            checks = ", ".join(f"{k} {_p(c['p'])}" for k, c in v["checks"].items())
             lines.append(f"  {h} {'holds' if v['holds'] else 'FAILS'}: {checks}")
         cal = res.get("calibration")
         if cal:
@@ -116,7 +116,7 @@ def summary(res: dict, out: Path) -> str:
         a, b = res["stats"]["arms"]
         for name, t in res["stats"]["points"].items():
             lines.append(f"  {name:13s} {a} {report.fx(t['mean_a'])} (n {t['n_a']})  {b} {report.fx(t['mean_b'])} "
-                         f"(n {t['n_b']})  p={_p(t['p'])}  {'ok' if t['holds'] else 'NOT ok'}")
+                         f"(n {t['n_b']})  {_p(t['p'])}  {'ok' if t['holds'] else 'NOT ok'}")
         h3 = res["stats"]["hypotheses"]["H3"]
         lines.append(f"  H3 {'holds' if h3['holds'] else 'FAILS'} (alpha {ALPHA})")
     lines.append(f"  wall {res['timing']['total_s']:.1f} s; wrote {out}/results.json, episodes.csv, report.md, "

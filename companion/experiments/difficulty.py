@@ -66,18 +66,28 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     with EpisodeRunner(specs, cfg.transport, cfg.jobs, cfg.progress) as runner:
         recs = runner.run(tasks_for(groups, seeds), "experiment 2")
 
-    out_arms, points, phases, rows = {}, {}, {}, []
+    out_arms, points, points_settled, phases, rows = {}, {}, {}, {}, []
     for i, (arm, spec) in enumerate(zip(arms, specs)):
         chunk = recs[i * len(seeds): (i + 1) * len(seeds)]
         pts = [event_points(r["records"], events) for r in chunk]
         conf = {p: [None if e[p] is None else e[p]["confidence"] for e in pts] for p in names}
+        starts = dict(zip(names, [0] + events))
+        ended = {p: [e[p] is None and r["steps"] < starts[p] for r, e in zip(chunk, pts)] for p in names}
+        # sensitivity: an episode that ended before the event has a known outcome (broken 0, delivered 1)
+        settled = {p: [c if c is not None else (float(bool(r["delivered"])) if gone else None)
+                       for c, r, gone in zip(conf[p], chunk, ended[p])] for p in names}
+        missing = {p: {"ended_before_event": sum(ended[p]),
+                       "no_assessment_in_window": sum(c is None and not g for c, g in zip(conf[p], ended[p]))}
+                   for p in names}
         steps = {p: [None if e[p] is None else e[p]["step"] for e in pts] for p in names}
         length = spec.episode.steps + 1
         trace = trace_stats([confidence_trace(r["records"], r["steps"], length) for r in chunk])
         points[arm] = conf
+        points_settled[arm] = settled
         phases[arm] = phases_of(arm, len(events))
         out_arms[arm] = {"confidence": conf, "assessment_steps": steps,
-                         "n": {p: sum(v is not None for v in conf[p]) for p in names},
+                         "n": {p: sum(v is not None for v in conf[p]) for p in names}, "missing": missing,
+                         "confidence_settled": settled,
                          "phases": phases[arm], "trace": trace, **summarize(chunk)}
         for e, (r, pt) in enumerate(zip(chunk, pts)):
             row = csv_row(arm, e, r)
@@ -93,6 +103,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
         "events": events, "points": names, "episode_seeds": seeds,
         "arms": out_arms,
         "stats": difficulty_stats(points, phases),
+        "stats_settled": difficulty_stats(points_settled, phases),
         "timing": {"experiment_s": round(time.perf_counter() - t0, 3)},
     }
     return results, rows

@@ -86,7 +86,8 @@ def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> P
         s = np.array([np.nan if v is None else v for v in tr["std"]], float)
         t = np.arange(len(m))
         c = ARM_COLORS[j % len(ARM_COLORS)]
-        ax.plot(t, m, color=c, lw=2, drawstyle="steps-post", label=f"{arm.replace('_', ' -> ')} (n = {tr['n'][0]} at t = 0)")
+        label = f"{arm.replace('_', ' -> ')} (n = {tr['n'][0]} at t = 0, {tr['n'][-1]} at t = {len(m) - 1})"
+        ax.plot(t, m, color=c, lw=2, drawstyle="steps-post", label=label)
         ax.fill_between(t, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1), color=c, alpha=0.2, lw=0,
                         step="post")
     for e in events:
@@ -151,7 +152,10 @@ def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Pa
     rows = [r for r in table if r["n"]]
     xs = [r["predicted"] for r in rows]
     ys = [r["observed"] for r in rows]
-    ax.plot(xs, ys, "o-", color="#d62728", label=f"GOA at t = 0 (ECE = {ece:.3f})")
+    ci = np.array([wilson(round(r["observed"] * r["n"]), r["n"]) for r in rows]).reshape(-1, 2)
+    yerr = np.clip(np.vstack([np.array(ys) - ci[:, 0], ci[:, 1] - np.array(ys)]), 0, None)
+    ax.errorbar(xs, ys, yerr=yerr, fmt="o-", color="#d62728", capsize=3,
+                label=f"GOA at t = 0 (ECE = {ece:.3f}); 95 % Wilson")
     for r in rows:
         ax.annotate(str(r["n"]), (r["predicted"], r["observed"]), xytext=(4, -10), textcoords="offset points",
                     fontsize=7)

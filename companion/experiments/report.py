@@ -20,6 +20,12 @@ def fp(p) -> str:
     return "< 1e-16" if p < 1e-16 else f"{p:.3g}"
 
 
+def pv(p) -> str:
+    """'p = 0.0123' or 'p < 1e-16'."""
+    f = fp(p)
+    return f"p {f}" if f.startswith("<") else f"p = {f}"
+
+
 def fx(x, nd: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{nd}f}"
 
@@ -29,7 +35,7 @@ def verdict(ok) -> str:
 
 
 def _t(t: dict) -> str:
-    return f"t({fx(t['df'], 1)}) = {fx(t['t'], 2)}, p = {fp(t['p'])}"
+    return f"t({fx(t['df'], 1)}) = {fx(t['t'], 2)}, {pv(t['p'])}"
 
 
 def _label(s: str) -> str:
@@ -54,8 +60,8 @@ def _calibration(cal: dict) -> list[str]:
              f"goal.", "",
              f"- **ECE = {cal['ece']:.4f}** (target <= 0.05: {'met' if cal['ece'] <= 0.05 else 'NOT met'}); "
              f"Brier score {cal['brier']:.4f}; mean reported {fx(cal['mean_predicted'])}, observed delivery rate "
-             f"{fx(cal['observed_rate'])}; Spiegelhalter's z = {fx(cal['spiegelhalter_z'], 2)} (p = "
-             f"{fp(cal['spiegelhalter_p'])}; a small p would mean miscalibration).", "",
+             f"{fx(cal['observed_rate'])}; Spiegelhalter's z = {fx(cal['spiegelhalter_z'], 2)} ("
+             f"{pv(cal['spiegelhalter_p'])}; a small p would mean miscalibration).", "",
              "| bin | n | mean reported | observed | observed - reported |", "|---|---|---|---|---|"]
     for r in cal["table"]:
         lines.append(f"| [{r['lo']:.1f}, {r['hi']:.1f}{']' if r['hi'] >= 1 else ')'} | {r['n']} | "
@@ -86,8 +92,8 @@ def performance(res: dict) -> str:
     for env, e in st["per_environment"].items():
         a, a4 = e["anova"], e["anova_all"]
         L.append(f"- {env}: one-way ANOVA over {', '.join(map(_label, a['groups']))}: F({a['df_between']}, "
-                 f"{a['df_within']}) = {fx(a['F'], 2)}, p = {fp(a['p'])}; over all four: F({a4['df_between']}, "
-                 f"{a4['df_within']}) = {fx(a4['F'], 2)}, p = {fp(a4['p'])}.")
+                 f"{a['df_within']}) = {fx(a['F'], 2)}, {pv(a['p'])}; over all four: F({a4['df_between']}, "
+                 f"{a4['df_within']}) = {fx(a4['F'], 2)}, {pv(a4['p'])}.")
     L += ["", "Tukey HSD (diff = mean of the first minus the second, in deliveries per episode):", "",
           "| environment | pair | diff | p (three conditions) | p (all four) |", "|---|---|---|---|---|"]
     for env, e in st["per_environment"].items():
@@ -98,7 +104,7 @@ def performance(res: dict) -> str:
     for h, v in st["hypotheses"].items():
         L.append(f"- **{h}** ({v['statement']}): {verdict(v['holds'])}")
         for name, c in v["checks"].items():
-            L.append(f"  - {name}: diff {fx(c['diff'], 2)}, p = {fp(c['p'])} -> {'yes' if c['holds'] else 'no'}")
+            L.append(f"  - {name}: diff {fx(c['diff'], 2)}, {pv(c['p'])} -> {'yes' if c['holds'] else 'no'}")
     L += ["", "## Assessments and compute per strategy", "",
           "Assessment time is the ET-GOA core's own time (rollouts, outcome assessment, experience buffer); episode "
           "wall time includes the truth world.", ""]
@@ -146,6 +152,19 @@ def difficulty(res: dict) -> str:
                 steps_lines.append(f"- {arm}, {p}: assessment step median {sorted(got)[len(got) // 2]}, "
                                    f"range {min(got)}-{max(got)}, missing {len(s) - len(got)}")
     L += ["When the after-event assessments happened:", ""] + steps_lines
+    L += ["", "Missing values per point (ended before the event / no assessment in the window):", ""]
+    for arm, v in arms.items():
+        L.append(f"- {arm}: " + "; ".join(f"{p} {m['ended_before_event']} / {m['no_assessment_in_window']}"
+                                          for p, m in v["missing"].items()))
+    ss = res.get("stats_settled")
+    if ss:
+        L += ["", "Sensitivity: dropping episodes that ended before an event keeps only the survivors of the hard "
+              "phase. Counting them at their known outcome instead (broken 0, delivered 1):", ""]
+        for name, t in ss["points"].items():
+            L.append(f"- {name}: {a} {fx(t['mean_a'])} (n {t['n_a']}) vs {b} {fx(t['mean_b'])} (n {t['n_b']}), "
+                     f"Welch t({fx(t['df'], 1)}) = {fx(t['t'], 2)}, {pv(t['p'])}: "
+                     f"{'yes' if t['holds'] else 'no'}")
+        L.append(f"- H3 on these values: {verdict(ss['hypotheses']['H3']['holds'])}")
     L += ["", "## Assessments and compute per arm", ""]
     L += _compute_table({arm: {res["strategy"]: v} for arm, v in arms.items()})
     L += ["", "## Files", "", "`results.json`, `episodes.csv` (one row per arm and episode), "

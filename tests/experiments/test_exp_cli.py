@@ -88,6 +88,11 @@ def test_difficulty_writes_documented_results(difficulty):
                 "n_a" if arm == "easy_hard_easy" else "n_b"]
             steps = v["assessment_steps"][p]
             assert all((s is None) == (x is None) for s, x in zip(steps, xs))
+            m = v["missing"][p]
+            assert m["ended_before_event"] + m["no_assessment_in_window"] == 4 - v["n"][p]
+            settled = v["confidence_settled"][p]
+            assert all(s == x for s, x in zip(settled, xs) if x is not None)  # only gaps are filled
+            assert sum(s is not None for s in settled) == v["n"][p] + m["ended_before_event"]
         assert all(s is None or 10 <= s < 30 for s in v["assessment_steps"]["after_first"])
         assert len(v["trace"]["mean"]) == 36 and v["trace"]["n"][0] == 4
         assert v["trace"]["mean"][0] == pytest.approx(sum(conf["initial"]) / 4)
