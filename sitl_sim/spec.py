@@ -136,7 +136,6 @@ class Assessment:
     mapping: str = "margin"
     period: int = 10
     outcomes: tuple[Outcome, ...] = (Outcome("delivered"),)
-    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -920,7 +919,7 @@ def parse_spec(text: str, path: str = "<spec>") -> MissionSpec:
 
     a = r.table(doc, "assessment", "assessment")
     r.unknown(a, {"strategy", "rollouts", "horizon", "delta", "si_method", "gaussian_sigma_floor", "mapping",
-                  "period", "outcomes", "seed"}, "assessment")
+                  "period", "outcomes"}, "assessment")
     delta = _read_delta(r, a)
     outcomes = _read_outcomes(r, a, vehicle.breaking_hits)
     assessment = Assessment(
@@ -934,7 +933,6 @@ def parse_spec(text: str, path: str = "<spec>") -> MissionSpec:
         mapping=r.string(a, "mapping", "assessment.mapping", "margin", choices=MAPPINGS),
         period=r.number(a, "period", "assessment.period", 10, integer=True, lo=1),
         outcomes=tuple(outcomes) or (Outcome("delivered"),),
-        seed=r.number(a, "seed", "assessment.seed", 0, integer=True, lo=0),
     )
 
     p = r.table(doc, "policy", "policy")
