@@ -133,13 +133,13 @@ class UdpLink:
                     continue
                 break
             self.stats.rx_datagrams += 1
-            msgs = self._decode_datagram(data)
+            msgs = self.decode_datagram(data)
             if msgs:
                 self.peer = addr
                 out.extend(msgs)
         return out
 
-    def _decode_datagram(self, data: bytes) -> list:
+    def decode_datagram(self, data: bytes) -> list:
         msgs = []
         pos = 0
         while pos < len(data):
@@ -161,12 +161,16 @@ class UdpLink:
                     self.stats.rx_bad += 1
                     pos = start + 1  # a false magic byte: resync on the next one
                 continue
+            if isinstance(m, dialect.MAVLink_unknown):
+                # An id we have no CRC_EXTRA for cannot be checked, so it may well be junk that
+                # merely starts with a magic byte: count it and rescan from the next byte, so
+                # that it cannot swallow a real frame behind it.
+                self.stats.rx_unknown += 1
+                pos = start + 1
+                continue
             pos = start + size
             if self.on_frame:
                 self.on_frame("in", bytes(frame))
-            if isinstance(m, dialect.MAVLink_unknown):
-                self.stats.rx_unknown += 1
-                continue
             self.stats.rx_messages += 1
             msgs.append(m)
         return msgs
