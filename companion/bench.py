@@ -33,6 +33,7 @@ from sitl_sim.world import DeliveryWorld, Observation, episode_streams, transiti
 
 from .core import EtGoaCore
 from .goa import simulate
+from .surprise import si_exact
 
 AUTHORS_ASSESSMENT_S = 10.0  # one 3-goal GOA at 25 rollouts took 10-12 s in the authors' code (BRIEF §3)
 ROOT = Path(__file__).resolve().parent.parent
@@ -77,13 +78,19 @@ def baseline_rollouts(model, cell: int, hits: int, goals, n: int, steps: int, bu
     return np.array(delivered)
 
 
-def bench_assessment(report: dict) -> None:
+def _assessed_core():
+    """A core that has made its initial assessment on the benchmark spec, and its observation."""
     spec = _bench_spec()
     policies = spec_policies(spec)
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
     core = EtGoaCore(spec, policies, episode_streams(spec.seed, 0)[2], "etgoa")
     core.reset(obs, world.initial_hazards)
+    return spec, obs, core
+
+
+def bench_assessment(report: dict) -> None:
+    spec, obs, core = _assessed_core()
     full = _timeit(lambda: core._assess(obs, "bench", core._no_si()), repeat=15)
     model = core.model
     cell = model.grid.cell(obs.x, obs.y)
@@ -104,12 +111,7 @@ def bench_assessment(report: dict) -> None:
 
 
 def bench_si(report: dict) -> None:
-    spec = _bench_spec()
-    policies = spec_policies(spec)
-    world = DeliveryWorld(spec, policies)
-    obs = world.reset(0)
-    core = EtGoaCore(spec, policies, episode_streams(spec.seed, 0)[2], "etgoa")
-    core.reset(obs, world.initial_hazards)
+    _, obs, core = _assessed_core()
     p = core.predictions
     n = 20000
     observations = [Observation(step=1 + i % 200, x=obs.x, y=obs.y, craters=i % 7, dust=i % 5, hits=0,
@@ -124,7 +126,6 @@ def bench_si(report: dict) -> None:
     per_lookup = (time.perf_counter() - t0) / n
     t0 = time.perf_counter()
     for i in range(n // 10):  # baseline: the definition evaluated from the pmf at every step
-        from .surprise import si_exact
         c = p.counts["craters"][i % 200]
         si_exact(c / max(c.sum(), 1), i % 7)
     per_naive = (time.perf_counter() - t0) / (n // 10)
