@@ -49,7 +49,7 @@ class Feed:
         self._config = None if isinstance(config, zenoh.Session) else config
         self._shared = config if isinstance(config, zenoh.Session) else None
         self._retry_s = retry_s
-        self._lock = threading.Lock()  # guards the state below
+        self._lock = threading.RLock()  # guards the state below (re-entrant: local callbacks)
         self._last: dict[str, str | None] = {"assessment": None, "telemetry": None}
         self._last_msg: dict[str, Mapping | None] = {"assessment": None, "telemetry": None}
         self._events: collections.deque[str] = collections.deque(maxlen=events_kept)
@@ -59,6 +59,7 @@ class Feed:
         self.counts = {channel: 0 for channel in fs.CHANNELS}  # messages handed to zenoh
         self.failures = {channel: 0 for channel in fs.CHANNELS}  # puts that raised or had no session
         self.status_queries = 0
+        self._seq = {channel: 0 for channel in fs.CHANNELS}  # per-channel message number, from 1
         self._failing: set[str] = set()
         self._closed = threading.Event()
         self._session: zenoh.Session | None = None
@@ -94,31 +95,36 @@ class Feed:
             self._info.update(fields)
 
     def _publish(self, channel: str, msg: dict) -> bool:
-        text = fs.encode(msg)
-        with self._lock:
+        with self._lock:  # one at a time: seq order is publication order
+            msg["seq"] = self._seq[channel] = self._seq[channel] + 1
+            text = fs.encode(msg)
             if channel == "event":
                 self._events.append(text)
             else:
-                self._last[channel], self._last_msg[channel] = text, msg
+                self._last[channel] = text
+                if channel == "assessment":  # a private copy: the caller may reuse its dicts
+                    self._last_msg["assessment"] = fs.decode(text)
+                else:
+                    self._last_msg["telemetry"] = {"goal": msg.get("goal"), "confidence": msg.get("confidence")}
                 self._summary = fs.summary(self._last_msg["assessment"], self._last_msg["telemetry"])
-        publisher = self._publishers.get(channel)
-        if publisher is None:
-            self.failures[channel] += 1
-            return False
-        try:
-            publisher.put(text)
-        except Exception as exc:
-            self.failures[channel] += 1
-            if channel not in self._failing:
-                self._failing.add(channel)
-                log.warning("zenoh feed: publishing %s failed (%s); further failures are counted, not logged",
-                            self.keys[channel], exc)
-            return False
-        self.counts[channel] += 1
-        if self._failing and channel in self._failing:
-            self._failing.discard(channel)
-            log.info("zenoh feed: publishing %s works again", self.keys[channel])
-        return True
+            publisher = self._publishers.get(channel)
+            if publisher is None:
+                self.failures[channel] += 1
+                return False
+            try:
+                publisher.put(text)
+            except Exception as exc:
+                self.failures[channel] += 1
+                if channel not in self._failing:
+                    self._failing.add(channel)
+                    log.warning("zenoh feed: publishing %s failed (%s); further failures are counted, not logged",
+                                self.keys[channel], exc)
+                return False
+            self.counts[channel] += 1
+            if self._failing and channel in self._failing:
+                self._failing.discard(channel)
+                log.info("zenoh feed: publishing %s works again", self.keys[channel])
+            return True
 
     # ---- the status queryable ----------------------------------------------------------------
 

@@ -31,11 +31,19 @@ from companion.zenoh_config import add_zenoh_arguments, open_session, settings_f
 class GroundStation:
     """Subscribes to `<prefix>/<vehicle>/**` and to the vehicles' liveliness tokens.
 
-    `get(timeout)` returns the next `Message` (or None); when it returns a vehicle's
-    appearance it has already sent that vehicle a `status` query, whose answer comes later as
-    a `status` message. Payloads that are not JSON objects are skipped; `warn` is called once
-    per key that carried one (`skipped` counts them all).
+    `get(timeout)` returns the next `Message` (or None). Vehicles are found both by querying
+    the tokens present at start and by a liveliness subscriber (with history); a vehicle's
+    appearance is reported once per transition, and when `get` returns it the vehicle has
+    already been sent a `status` query, whose answer comes later as a `status` message (asked
+    again, up to 3 times, if no queryable answered yet). A gap in a vehicle's event or
+    assessment `seq` (messages dropped on congestion) also asks for status, whose last events
+    fill the gap. Payloads that are not JSON objects are skipped; `warn` is called once per
+    key that carried one (`skipped` counts them all).
     """
+
+    STATUS_ATTEMPTS = 3
+    STATUS_RETRY_S = 0.5
+    GAP_QUERY_EVERY_S = 1.0
 
     def __init__(self, session: zenoh.Session, prefix: str = fs.DEFAULT_PREFIX, vehicle: str = "*",
                  *, status_timeout: float = 3.0, warn: Callable[[str], None] | None = None):
@@ -45,29 +53,65 @@ class GroundStation:
         self.status_timeout = status_timeout
         self.warn = warn or (lambda text: print(text, file=sys.stderr, flush=True))
         self.skipped: dict[str, int] = {}
-        self._queue: queue.Queue[Message] = queue.Queue()
+        self.gaps = 0  # event/assessment messages known lost (seq jumps)
+        self._queue: queue.Queue[Message | tuple] = queue.Queue()
         self._entities: list = []
+        self._lock = threading.Lock()
+        self._alive: dict[str, bool] = {}
+        self._seq: dict[tuple[str, str], int] = {}
+        self._last_gap_query: dict[str, float] = {}
+        self._retries: list[tuple[float, str, int]] = []  # (due, vehicle, attempt)
 
     def start(self) -> "GroundStation":
         base = f"{self.prefix}/{self.vehicle}"
+        # the tokens already there: asked before the liveliness subscriber exists (with zenoh
+        # 1.10, a client's liveliness get through a router can come back empty once that
+        # client has a liveliness subscriber); the subscriber's history reports them too
+        try:
+            self.session.liveliness().get(f"{base}/{fs.ALIVE}", self._on_alive_reply, timeout=self.status_timeout)
+        except Exception as exc:
+            self.warn(f"etgoa gcs: liveliness query failed: {exc}")
         self._entities.append(self.session.declare_subscriber(f"{base}/**", self._on_sample))
         self._entities.append(self.session.liveliness().declare_subscriber(
             f"{base}/{fs.ALIVE}", self._on_alive, history=True))
         return self
 
     def get(self, timeout: float | None = None) -> Message | None:
-        try:
-            message = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
-        except queue.Empty:
-            return None
-        if message.channel == fs.ALIVE and message.alive:
-            self.query_status(message.vehicle)
-        return message
+        deadline = time.monotonic() + (timeout or 0.0)
+        while True:
+            self._due_retries()
+            wait = deadline - time.monotonic()
+            try:
+                item = self._queue.get(timeout=min(wait, 0.1)) if wait > 0 else self._queue.get_nowait()
+            except queue.Empty:
+                if time.monotonic() >= deadline:
+                    return None
+                continue
+            if isinstance(item, tuple):  # ("no status", vehicle, attempt) from a finished query
+                _, vehicle, attempt = item
+                if attempt < self.STATUS_ATTEMPTS and self._alive.get(vehicle):
+                    self._retries.append((time.monotonic() + self.STATUS_RETRY_S, vehicle, attempt + 1))
+                continue
+            if item.channel == fs.ALIVE and item.alive:
+                self.query_status(item.vehicle)
+            elif item.channel in ("event", "assessment") and item.payload is not None:
+                self._check_seq(item)
+            return item
 
-    def query_status(self, vehicle: str) -> None:
+    def query_status(self, vehicle: str, attempt: int = 1) -> None:
         """Ask `vehicle`'s status queryable; the answer arrives as a `status` Message."""
+        answered = []
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            if self._on_reply(reply):
+                answered.append(True)
+
+        def on_done() -> None:
+            if not answered:
+                self._queue.put(("no status", vehicle, attempt))
         try:
-            self.session.get(fs.key(self.prefix, vehicle, fs.STATUS), self._on_reply, timeout=self.status_timeout)
+            self.session.get(fs.key(self.prefix, vehicle, fs.STATUS), zenoh.handlers.Callback(on_reply, on_done),
+                             timeout=self.status_timeout)
         except Exception as exc:
             self.warn(f"etgoa gcs: status query to {vehicle} failed: {exc}")
 
@@ -78,6 +122,30 @@ class GroundStation:
             except Exception:
                 pass
         self._entities = []
+
+    def _due_retries(self) -> None:
+        if not self._retries:
+            return
+        now = time.monotonic()
+        due = [r for r in self._retries if r[0] <= now]
+        self._retries = [r for r in self._retries if r[0] > now]
+        for _, vehicle, attempt in due:
+            self.query_status(vehicle, attempt)
+
+    def _check_seq(self, message: Message) -> None:
+        seq = message.payload.get("seq")
+        if not isinstance(seq, int) or isinstance(seq, bool):
+            return
+        key = (message.vehicle, message.channel)
+        last = self._seq.get(key)
+        self._seq[key] = seq
+        if last is None or seq <= last or seq == last + 1:
+            return  # first seen, in order, or a restarted feed counting from 1 again
+        self.gaps += seq - last - 1
+        now = time.monotonic()
+        if now - self._last_gap_query.get(message.vehicle, -1e9) >= self.GAP_QUERY_EVERY_S:
+            self._last_gap_query[message.vehicle] = now
+            self.query_status(message.vehicle)
 
     # ---- zenoh callbacks (zenoh's threads): decode, then queue ------------------------------
 
@@ -91,22 +159,32 @@ class GroundStation:
             return
         self._accept(key, parts[0], parts[1].split("/", 1)[0], sample.payload.to_bytes())
 
-    def _on_reply(self, reply: zenoh.Reply) -> None:
+    def _on_reply(self, reply: zenoh.Reply) -> bool:
         sample = reply.ok
         if sample is None:
-            return
+            return False
         key = str(sample.key_expr)
         parts = self._split(key)
-        if parts is not None:
-            self._accept(key, parts[0], fs.STATUS, sample.payload.to_bytes())
+        return parts is not None and self._accept(key, parts[0], fs.STATUS, sample.payload.to_bytes())
+
+    def _on_alive_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self._alive_change(str(reply.ok.key_expr), True)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        parts = self._split(key)
-        if parts is not None:
-            self._queue.put(Message(key, parts[0], fs.ALIVE, alive=sample.kind == zenoh.SampleKind.PUT))
+        self._alive_change(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
-    def _accept(self, key: str, vehicle: str, channel: str, data: bytes) -> None:
+    def _alive_change(self, key: str, alive: bool) -> None:
+        parts = self._split(key)
+        if parts is None or parts[1] != fs.ALIVE:
+            return
+        with self._lock:  # one message per transition (history and the query overlap)
+            if self._alive.get(parts[0]) == alive:
+                return
+            self._alive[parts[0]] = alive
+            self._queue.put(Message(key, parts[0], fs.ALIVE, alive=alive))
+
+    def _accept(self, key: str, vehicle: str, channel: str, data: bytes) -> bool:
         payload = fs.decode(data)
         if payload is None:
             count = self.skipped.get(key, 0)
@@ -114,8 +192,9 @@ class GroundStation:
             if count == 0:
                 self.warn(f"etgoa gcs: skipping a payload that is not a JSON object on {key} "
                           f"({len(data)} bytes; further ones on this key are skipped silently)")
-            return
+            return False
         self._queue.put(Message(key, vehicle, channel, payload))
+        return True
 
 
 class Output:

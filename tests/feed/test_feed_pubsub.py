@@ -20,7 +20,7 @@ def test_assessment_telemetry_event_arrive_with_documented_fields(endpoint, sess
                              "alive": "etgoa/rover1/alive"}
         sub = sessions(peer_connecting(endpoint))
         got = Collector(sub, "etgoa/rover1/**")
-        until_received(feed, got)
+        sent = until_received(feed, got)
         before = time.time()
         assert feed.publish_assessment(ASSESSMENT)
         assert feed.publish_telemetry(telemetry(1))
@@ -29,36 +29,43 @@ def test_assessment_telemetry_event_arrive_with_documented_fields(endpoint, sess
     (assessment,) = got.json("etgoa/rover1/assessment")
     assert assessment["schema"] == 1 and assessment["vehicle"] == "rover1"
     assert before <= assessment["time"] <= time.time()
-    assert {k: assessment[k] for k in ASSESSMENT} == ASSESSMENT
+    assert {k: assessment[k] for k in ASSESSMENT} == ASSESSMENT and assessment["seq"] == 1
     tel = got.json("etgoa/rover1/telemetry")[-1]
-    assert tel == {"schema": 1, "vehicle": "rover1", "time": tel["time"], **telemetry(1)}
+    assert tel == {"schema": 1, "vehicle": "rover1", "time": tel["time"], "seq": sent + 1, **telemetry(1)}
     (event,) = got.json("etgoa/rover1/event")
-    assert event == {"schema": 1, "vehicle": "rover1", "time": event["time"], "step": 1, "kind": "goal_changed",
-                     "detail": {"from": "A1", "to": "A2"}}
+    assert event == {"schema": 1, "vehicle": "rover1", "time": event["time"], "seq": 1, "step": 1,
+                     "kind": "goal_changed", "detail": {"from": "A1", "to": "A2"}}
     assert {enc for _, _, _, enc in got.samples} == {"application/json"}
 
 
 def test_messages_keep_publication_order_across_keys(endpoint, sessions):
+    """One priority for all keys: what arrives arrives in publication order, and each channel's
+    seq counts what was sent (a burst may lose messages to congestion, never reorder them)."""
     with Feed(peer_listening(endpoint), "r") as feed:
         got = Collector(sessions(peer_connecting(endpoint)), "etgoa/r/**")
         until_received(feed, got)
+        expected = []
         for step in range(200):
             feed.publish_telemetry({"step": step})
+            expected.append(("telemetry", step))
             if step % 3 == 0:
                 feed.publish_event("started", {"step": step})
+                expected.append(("event", step))
             if step % 7 == 0:
                 feed.publish_assessment({"step": step})
-        assert wait_until(lambda: len([s for s in got.json() if s.get("step", -1) >= 0]) >= 200 + 67 + 29)
-    seen = [(json.loads(p).get("kind") or k.rsplit("/", 1)[1], json.loads(p)["step"])
-            for k, _, p, _ in got.samples if json.loads(p)["step"] >= 0]
-    expected = []
-    for step in range(200):
-        expected.append(("telemetry", step))
-        if step % 3 == 0:
-            expected.append(("started", step))
-        if step % 7 == 0:
-            expected.append(("assessment", step))
-    assert seen == expected
+                expected.append(("assessment", step))
+        def last_arrived():
+            feed.publish_event("stopped", {"step": 1000})
+            return any(m.get("kind") == "stopped" for m in got.json("etgoa/r/event"))
+        assert wait_until(last_arrived, 10, step=0.1)
+    seen = [(k.rsplit("/", 1)[1], json.loads(p)) for k, _, p, _ in got.samples]
+    seen = [(channel, msg) for channel, msg in seen if 0 <= msg["step"] < 1000]
+    order = [expected.index((channel, msg["step"])) for channel, msg in seen]
+    assert order == sorted(order) and len(set(order)) == len(order)
+    assert len(order) > len(expected) // 2  # most of the burst arrived
+    for channel in ("telemetry", "event", "assessment"):
+        seqs = [msg["seq"] for c, msg in seen if c == channel]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
 
 
 def test_status_answers_a_late_joiner_with_the_latest_state(endpoint, sessions):

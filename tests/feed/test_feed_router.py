@@ -29,7 +29,10 @@ def test_feed_queryable_and_liveliness_through_a_router(router, sessions):
         status = json.loads(replies[0].payload.to_bytes())
         assert status["telemetry"]["step"] == 3 and status["events"][-1]["detail"] == {"goal": "A2"}
         assert (status["goal"], status["label"]) == ("A2", "likely")
-        tokens = [str(r.ok.key_expr) for r in ground.liveliness().get("etgoa/**", timeout=3) if r.ok]
+        # (a fresh client: with zenoh 1.10 a liveliness get from a client that already has a
+        # liveliness subscriber can come back empty through a router; the gcs asks first)
+        fresh = sessions(make_config("client", connect=[router.endpoint]))
+        tokens = [str(r.ok.key_expr) for r in fresh.liveliness().get("etgoa/**", timeout=3) if r.ok]
         assert tokens == ["etgoa/rover1/alive"]
     finally:
         feed.close()
