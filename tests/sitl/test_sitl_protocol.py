@@ -169,15 +169,19 @@ def test_tlog_readable_by_mavlogdump(sitl, tmp_path):
     s.gcs.param_get("SIM_SEED")
     s.gcs.arm()
     s.stop()
-    out = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--no-timestamps", str(tlog)],
+    out = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", str(tlog)],
                          capture_output=True, text=True, timeout=60, env={"MAVLINK20": "1", "PATH": ""})
     if out.returncode != 0 or not out.stdout:  # older pymavlink: the tool is a script, not a module
         import pymavlink.tools.mavlogdump as tool
-        out = subprocess.run([sys.executable, tool.__file__, "--no-timestamps", str(tlog)],
+        out = subprocess.run([sys.executable, tool.__file__, str(tlog)],
                              capture_output=True, text=True, timeout=60, env={"MAVLINK20": "1", "PATH": ""})
     text = out.stdout
     assert "HEARTBEAT" in text and "PARAM_REQUEST_READ" in text and "PARAM_VALUE" in text  # in and out
     assert "COMMAND_LONG" in text and "COMMAND_ACK" in text
+    import time as _time
+    year = _time.strftime("%Y")
+    stamped = [line for line in text.splitlines() if line.strip()]
+    assert stamped and all(line.startswith(year) for line in stamped)  # real timestamps, frames aligned
 
 
 def test_two_instances_side_by_side(sitl):
