@@ -4,15 +4,14 @@ Every session etgoa opens goes through `make_config`: multicast scouting is off 
 for, the listen endpoints are always explicit (an empty list means "listen nowhere"; zenoh's
 own default is every interface), and nothing here ever names an address other than
 127.0.0.1. Commands add the same flags with `add_zenoh_arguments(parser)` and turn them into a
-config with `config_from_args(args, role=...)`; the role only picks the defaults used when the
-user gave no endpoint at all:
+config with `config_from_args(args, role=...)`; the role picks what the user did not say:
 
-    role         mode     listen                   connect
-    companion    peer     (none)                   tcp/127.0.0.1:7447   (retried in background)
-    gcs          router   tcp/127.0.0.1:7447       (none)
-    gcs + --zenoh-connect only:  client, (none), the given endpoints
-    --zenoh-mode client alone:   client, (none), tcp/127.0.0.1:7447
-    None         peer     (none)                   (none)
+    flags given                  companion (and None*)          gcs
+    none                         peer, connect :7447            router, listen :7447
+    --zenoh-connect only         peer                           client
+    --zenoh-listen (+ connect)   peer                           router
+    --zenoh-mode client alone    client, connect :7447          client, connect :7447
+    (:7447 is tcp/127.0.0.1:7447; *role None: peer with no endpoint when no flag is given)
 
 so on one machine `etgoa gcs` and any number of `etgoa companion` find each other with no
 flag, and across machines every node is pointed at a zenoh router with `--zenoh-connect`.
@@ -154,8 +153,12 @@ def settings_from_args(args: argparse.Namespace, role: str | None = None) -> Set
         if mode == "client" and not connect:  # a client listens nowhere: dial the default instead
             listen, connect = (), (DEFAULT_ENDPOINT,)
     elif mode is None and not base_file:
-        # given only somewhere to connect to, a ground station is a plain client of it
-        mode = "client" if role == "gcs" and connect and not listen else "peer"
+        # a ground station given only somewhere to connect to is a plain client of it; one
+        # that listens is a router (it relays to other ground stations); the rest are peers
+        if role == "gcs":
+            mode = "client" if connect and not listen else "router"
+        else:
+            mode = "peer"
     return Settings(mode, listen, connect, multicast, base_file)
 
 

@@ -30,7 +30,9 @@ def read(config, key):
     (("--zenoh-connect", "tcp/127.0.0.1:9000"), "companion", "peer", [], ["tcp/127.0.0.1:9000"]),
     (("--zenoh-mode", "client", "--zenoh-connect", "tcp/127.0.0.1:1", "--zenoh-connect", "tcp/127.0.0.1:2"),
      "companion", "client", [], ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"]),
-    (("--zenoh-listen", "tcp/127.0.0.1:9001"), "gcs", "peer", ["tcp/127.0.0.1:9001"], []),
+    (("--zenoh-listen", "tcp/127.0.0.1:9001"), "gcs", "router", ["tcp/127.0.0.1:9001"], []),
+    (("--zenoh-listen", "tcp/127.0.0.1:9001"), "companion", "peer", ["tcp/127.0.0.1:9001"], []),
+    (("--zenoh-mode", "peer", "--zenoh-listen", "tcp/127.0.0.1:9001"), "gcs", "peer", ["tcp/127.0.0.1:9001"], []),
     (("--zenoh-mode", "router", "--zenoh-listen", "tcp/127.0.0.1:9001"), "gcs", "router", ["tcp/127.0.0.1:9001"], []),
 ])
 def test_role_defaults_and_flags(argv, role, mode, listen, connect):

@@ -1,12 +1,17 @@
 """`etgoa gcs` as a real subprocess against real feeds on 127.0.0.1."""
 from __future__ import annotations
 
+import io
 import json
+import signal
+import subprocess
 import time
 
 from companion.feed import Feed
 from companion.zenoh_config import free_tcp_endpoint, make_config
-from feedkit import ASSESSMENT, Gcs, router, sessions, telemetry, wait_until  # noqa: F401
+from companion.commands.gcs import Output
+from companion.feed_view import FleetView, Message
+from feedkit import ASSESSMENT, PYTHON, ROOT, Gcs, router, sessions, telemetry, wait_until  # noqa: F401
 
 
 def channels(records, vehicle):
@@ -46,7 +51,7 @@ def test_two_vehicles_side_by_side_in_one_gcs_through_a_router(router):
             feed.close()
     assert wait_until(lambda: sum(r.get("alive") is False for r in everyone.records()) == 2, 5)
     t0 = time.monotonic()
-    assert everyone.stop() == 0 and only_v2.stop() == 0  # SIGTERM: clean exit
+    assert everyone.stop() == 0 and only_v2.stop(sig=signal.SIGINT) == 0  # SIGTERM, Ctrl-C: clean exit
     assert time.monotonic() - t0 < 5
     records = everyone.records()
     assert {r["vehicle"] for r in records} == {"v1", "v2"}
@@ -139,3 +144,40 @@ def test_bad_arguments_exit_2():
     gcs = Gcs("--vehicle", "a/b", "--duration", "1")
     assert gcs.proc.wait(timeout=20) == 2
     gcs.stop()
+
+
+def test_a_reader_that_leaves_ends_the_gcs_quietly(router):
+    """`etgoa gcs --json | head -1`: the pipe closes, the gcs exits 0 without a traceback."""
+    proc = subprocess.Popen([PYTHON, "-m", "companion.cli", "gcs", "--zenoh-connect", router.endpoint, "--json",
+                             "--duration", "30"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    feed = Feed(make_config("client", connect=[router.endpoint]), "r")
+    try:
+        first = proc.stdout.readline()
+        assert json.loads(first)["vehicle"] == "r"
+        proc.stdout.close()
+        assert wait_until(lambda: feed.publish_telemetry(telemetry(1)) and proc.poll() is not None, 15, step=0.05)
+    finally:
+        feed.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.wait() == 0
+    assert proc.stderr.read() == b""
+
+
+class FakeTerminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_terminal_output_redraws_a_table_only_when_something_changed():
+    out = FakeTerminal()
+    output = Output(out, as_json=False, record=None, refresh=0.0, describe="zenoh router")
+    view = FleetView()
+    output.tick(view, 100.0)
+    view.fold(Message("etgoa/r1/telemetry", "r1", "telemetry", {"step": 3, "goal": "A2", "confidence": 0.5}))
+    output.tick(view, 101.0)
+    output.tick(view, 102.0)  # nothing new: no redraw
+    frames = out.getvalue().split("\x1b[H\x1b[J")[1:]
+    assert len(frames) == 2
+    assert "(no vehicle yet)" in frames[0]
+    assert frames[1].splitlines()[1].startswith("VEHICLE") and "r1 " in frames[1] and "0.50" in frames[1]
