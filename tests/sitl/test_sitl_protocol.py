@@ -192,3 +192,33 @@ def test_two_instances_side_by_side(sitl):
     assert a.gcs.wait("HEARTBEAT").get_srcSystem() == 1
     assert b.gcs.wait("HEARTBEAT").get_srcSystem() == 2
     assert b.gcs.param_get("SYSID_THISMAV", target=(2, 1)).param_value == 2
+
+
+def test_rtl_home_and_a_new_episode_by_reboot(sitl):
+    s = sitl(DEMO, "--speedup", 50)
+    c = s.gcs
+    from sitl_sim.spec import load_spec
+    from sitl_sim.geo import GridFrame
+    spec = load_spec(DEMO)
+    frame = GridFrame.from_spec(spec)
+    sx, sy = spec.world.start
+    c.param_set("SIM_ACT_NOISE", 0.0)
+    lat, lon = frame.cell_to_e7(sx, sy + 6)
+    assert c.command_int(mav.MAV_CMD_DO_REPOSITION, mav.MAV_FRAME_GLOBAL_INT, p2=1, x=lat, y=lon).result == 0
+    assert c.arm().result == 0
+    c.wait("STATUSTEXT", lambda m: m.text == "Reached destination", timeout=10)
+    assert c.command(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == 0
+    c.wait("HEARTBEAT", lambda m: m.custom_mode == 11)
+    c.wait("STATUSTEXT", lambda m: m.text == "Reached home", timeout=10)
+    c.wait("HEARTBEAT", lambda m: m.custom_mode == 4)  # RTL ends in HOLD
+    # a new home: here; HOME_POSITION follows
+    assert c.command(mav.MAV_CMD_DO_SET_HOME, 1).result == 0
+    c.wait("HOME_POSITION")
+    # reboot = a new episode with SIM_SEED: step 0, disarmed, at the start cell
+    assert c.param_set("SIM_SEED", 5, mav.MAV_PARAM_TYPE_INT32).param_value == 5
+    assert c.param_get("SIM_STEP").param_value > 0
+    assert c.command(mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1).result == 0
+    c.wait("STATUSTEXT", lambda m: m.text == "New episode, seed 5")
+    sensor = c.wait("ETGOA_SENSOR", lambda m: m.step == 0)
+    assert (sensor.x, sensor.y) == (sx, sy) and not sensor.flags & mav.ETGOA_SENSOR_FLAGS_ARMED
+    assert c.param_get("SIM_STEP").param_value == 0
