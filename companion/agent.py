@@ -40,6 +40,7 @@ F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 MODE_NAME = {v: k for k, v in mc.ROVER_MODE.items()}
 SCHEMA = 1
 STALE_STEPS = 8  # frames this far from the current step are leftovers
+REORDER_MS = 500  # a frame whose vehicle clock lies this far behind the newest one seen: a rebooted vehicle
 
 
 def severity_for(confidence: float) -> int:
@@ -57,6 +58,7 @@ class Frame:
 
     sensor: object = None
     detections: dict = field(default_factory=dict)  # first index -> list of Hazard
+    arrived: float = 0.0  # perf_counter when the datagram that completed the frame was read
 
     def complete(self) -> bool:
         return self.sensor is not None and sum(len(v) for v in self.detections.values()) >= self.sensor.n_detections
@@ -70,6 +72,27 @@ def assessment_payload(vehicle: str, rec: AssessmentRecord, names, changed: bool
             "si": rec.si, "goals": [g.as_dict() for g in rec.goals], "chosen": names[rec.chosen],
             "previous": None if rec.previous is None else names[rec.previous], "goal_changed": changed,
             "rollouts": rec.rollouts, "rollout_steps": rec.steps, "compute_ms": rec.compute_ms}
+
+
+@dataclass
+class StepWork:
+    """What one step's frame still asks of the companion, in order, each part once: make the
+    decided goal the vehicle's mission, announce a goal change, report the assessment, start
+    driving (an episode's first step), end the episode, publish telemetry, acknowledge (lockstep).
+
+    Kept in `Companion.work` until done, so a link failure mid-way is finished, not repeated,
+    when the vehicle answers again (the core has already decided; it must not decide twice).
+    """
+
+    obs: Observation
+    dec: Decision | None
+    lockstep: bool
+    arrived: float  # perf_counter when the frame's last datagram was read
+    previous: int | None = None  # the confirmed goal before this step's decision
+    start: dict | None = None  # the `started` event's detail, on an episode's first step
+    finish: bool = False
+    announced: bool = False
+    reported: bool = False
 
 
 class Companion:
@@ -90,17 +113,25 @@ class Companion:
         self.log_file = open(log_path, "a", buffering=1) if log_path else None  # line-buffered: flushed per record
         self.frames: dict[int, Frame] = {}
         self.core = None
-        self.goal: int | None = None
+        self.goal: int | None = None  # the goal the vehicle's mission is confirmed to drive to
         self.last_step = -1
+        self.vehicle_ms: int | None = None  # newest ETGOA_SENSOR time_boot_ms of the vehicle's current boot
+        self.work: StepWork | None = None  # the step being acted on (left over when the link failed mid-way)
         self.mission_item = None
         self.last_decision: Decision | None = None
         self.last_confidence = None
         self.outcome: str | None = None
         self.final: Observation | None = None  # the observation that ended the episode
         self.decisions: list[dict] = []  # step, goal, trigger: for transport-equivalence checks
+        self.goals_per_step: list[int] = []  # the decided goal at each step, as EpisodeResult.goals_per_step
+        self.episodes = 0  # episodes started or resumed (a restarted vehicle starts a new one)
+        self.vehicle_restarts = 0
         self._text_id = 0
         self._was_healthy = False
+        self._resync_due = False
         self.step_times: list[float] = []  # per-step processing seconds (frame complete -> ack sent)
+        self.step_log: list[tuple] = []  # (step, seconds, assessed, goal changed) per processed step
+        self.mission_latency: list[tuple] = []  # (step, seconds from the frame's arrival to the mission confirmed)
 
     # ------------------------------------------------------------------ reporting
     def _event(self, kind: str, step=None, **detail) -> None:
@@ -137,12 +168,14 @@ class Companion:
             "confidence": self.last_confidence})
 
     # ------------------------------------------------------------------ acting
-    def _send_goal(self, goal: int) -> None:
+    def _send_goal(self, goal: int, work: StepWork | None = None) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.spec.goals[goal]
         mc.upload(self.link, mc.goal_mission(self.home, self.frame.cell_to_latlon(g.x, g.y)))
         mc.set_current(self.link, 1)
         self.mission_item = 1
+        if work is not None:
+            self.mission_latency.append((work.obs.step, time.perf_counter() - work.arrived))
 
     def _ensure_driving(self) -> None:
         if self.link.vehicle.custom_mode != mc.ROVER_MODE["AUTO"]:
@@ -160,17 +193,32 @@ class Companion:
                 return i
         return None
 
-    def _apply(self, dec: Decision) -> None:
-        if dec.assessment is not None:
-            self.decisions.append({"step": dec.step, "goal": self.names[dec.goal], "trigger": dec.trigger})
-        if dec.goal != self.goal:
-            previous = self.goal
-            self._send_goal(dec.goal)
-            self.goal = dec.goal
-            if previous is not None:
-                self._event("goal_changed", dec.step, previous=self.names[previous], goal=self.names[dec.goal])
-        if dec.assessment is not None:
-            self._report(dec.assessment, dec.changed)
+    def _act(self, w: StepWork) -> None:
+        """Carry out what `w` still asks (see StepWork); raises LinkError, leaving the rest for later."""
+        self.work = w
+        dec = w.dec
+        if dec is not None:
+            if dec.goal != self.goal:
+                self._send_goal(dec.goal, w)
+                self.goal = dec.goal
+            if not w.announced:
+                if w.previous is not None and dec.goal != w.previous:
+                    self._event("goal_changed", dec.step, previous=self.names[w.previous], goal=self.names[dec.goal])
+                w.announced = True
+            if dec.assessment is not None and not w.reported:
+                self._report(dec.assessment, dec.changed)
+                w.reported = True
+        if w.start is not None:
+            self._ensure_driving()
+            self._event("started", w.obs.step, goal=self.names[self.goal], **w.start)
+            w.start = None
+        if w.finish:
+            self._finish(w.obs)
+            w.finish = False
+        self._telemetry(w.obs, self.last_decision.si if self.last_decision else {})
+        if w.lockstep:
+            self._ack(w.obs.step)
+        self.work = None
 
     # ------------------------------------------------------------------ per step
     def _observation(self, fr: Frame) -> Observation:
@@ -182,22 +230,23 @@ class Companion:
                            reached=bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED),
                            broken=bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN))
 
-    def _start(self, obs: Observation, resume: bool) -> None:
-        """First frame: assess from scratch (t = 0) or resume a vehicle already on its way."""
+    def _start(self, obs: Observation, resume: bool) -> tuple[Decision, dict]:
+        """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way."""
         self.core = new_core(self.spec, self.policies, self.strategy, self.seed)
+        self.episodes += 1
+        self.decisions, self.goals_per_step = [], []
         known = known_map(self.spec, self.seed)
-        current_goal = None
+        mission_goal = None
         if resume:
             try:
-                current_goal = self._goal_of_mission(mc.download(self.link))
+                mission_goal = self._goal_of_mission(mc.download(self.link))
             except LinkError as e:
                 log.warning("resume: %s", e)
-        self.goal = current_goal
-        dec = self.core.reset(obs, known, trigger="resume" if resume else "initial", goal=current_goal)
-        self._apply(dec)
-        self._ensure_driving()
-        self._event("started", obs.step, resumed=resume, goal=self.names[self.goal], strategy=self.strategy)
-        self.last_decision = dec
+        self.goal = mission_goal
+        dec = self.core.reset(obs, known, trigger="resume" if resume else "initial", goal=mission_goal)
+        detail = {"resumed": resume, "mission_goal": None if mission_goal is None else self.names[mission_goal],
+                  "strategy": self.strategy, "episode": self.episodes, "vehicle_restarts": self.vehicle_restarts}
+        return dec, detail
 
     def _ack(self, step: int) -> None:
         sysid, comp = self.link.target
@@ -206,41 +255,41 @@ class Companion:
     def _on_frame(self, fr: Frame) -> None:
         t0 = time.perf_counter()
         s = fr.sensor
-        lockstep = bool(s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP)
-        if self.core is not None and s.step < self.last_step:
-            # the vehicle's clock went back: it restarted; start over from what it reports now
-            log.warning("vehicle step went back from %d to %d: restarting the assessment", self.last_step, s.step)
-            self.core = None
         if self.core is None:
             self.position = PositionEstimator(s.x, s.y, self.spec.vehicle.dust_position_noise_m
                                               / self.spec.world.cell_size_m, self.spec.world.width,
                                               self.spec.world.height)
         obs = self._observation(fr)
         over = obs.reached or obs.broken or bool(s.flags & F.ETGOA_SENSOR_FLAGS_EPISODE_OVER)
+        w = StepWork(obs, None, bool(s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP), fr.arrived or t0, previous=self.goal)
         if self.core is None:
             if over:
-                self._finish(obs)
+                w.finish = True
             else:
-                self._start(obs, resume=s.step > 0 or self.link.vehicle.armed)
+                w.dec, w.start = self._start(obs, resume=s.step > 0 or self.link.vehicle.armed)
+                w.previous = self.goal  # the goal of the mission found on the vehicle (resume), or None
         elif obs.reached or obs.broken:
-            self._finish(obs)
+            w.finish = True
         else:
-            dec = self.core.update(obs)
-            self._apply(dec)
-            self.last_decision = dec
-            if over:
-                self._finish(obs)
-        self._telemetry(obs, self.last_decision.si if self.last_decision else {})
+            w.dec = self.core.update(obs)
+            w.finish = over
+        if w.dec is not None:
+            self.last_decision = w.dec
+            self.goals_per_step.append(w.dec.goal)
+            if w.dec.assessment is not None:
+                self.decisions.append({"step": w.dec.step, "goal": self.names[w.dec.goal], "trigger": w.dec.trigger})
         self.last_step = s.step
-        if lockstep:
-            self._ack(s.step)
-        self.step_times.append(time.perf_counter() - t0)
+        self._act(w)
+        dt = time.perf_counter() - t0
+        self.step_times.append(dt)
+        self.step_log.append((s.step, dt, bool(w.dec and w.dec.assessment), w.previous != self.goal))
 
     def _finish(self, obs: Observation) -> None:
         self.final = obs
+        goal = "?" if self.goal is None else self.names[self.goal]
         if obs.reached and not obs.broken:
             self.outcome = "delivered"
-            self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {self.names[self.goal]} t={obs.step}")
+            self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} t={obs.step}")
         elif obs.broken:
             self.outcome = "broken"
             self._statustext(mav.MAV_SEVERITY_CRITICAL, f"ETGOA broken after {obs.hits} hits t={obs.step}")
@@ -250,17 +299,57 @@ class Companion:
         self._event(self.outcome if self.outcome != "not_delivered" else "stopped", obs.step,
                     goal=None if self.goal is None else self.names[self.goal], hits=obs.hits)
 
+    def _classify(self, m) -> str:
+        """new | resend | duplicate | restart, for an ETGOA_SENSOR, from its step and the vehicle's clock.
+
+        Within one boot the vehicle's time_boot_ms only grows, and it republishes only its
+        current step. So a frame whose clock lies well behind the newest one seen comes from a
+        rebooted vehicle; a frame of an earlier step with a newer clock means the vehicle started
+        a new episode; an earlier step with an older clock is a late duplicate.
+        """
+        if self.vehicle_ms is not None and m.time_boot_ms + REORDER_MS < self.vehicle_ms:
+            return "restart"
+        if self.last_step < 0 or m.step > self.last_step:
+            return "new"
+        if m.step == self.last_step:
+            return "resend"
+        if self.vehicle_ms is not None and m.time_boot_ms > self.vehicle_ms:
+            return "restart"
+        return "duplicate"
+
+    def _vehicle_restarted(self, m) -> None:
+        """The vehicle rebooted (or began a new episode): a new episode from what it reports now."""
+        log.warning("vehicle restarted (step %d -> %d, clock %s -> %d ms): starting a new episode",
+                    self.last_step, m.step, self.vehicle_ms, m.time_boot_ms)
+        self.vehicle_restarts += 1
+        self.frames.clear()
+        self.core = self.work = self.vehicle_ms = self.goal = self.mission_item = None
+        self.last_decision = self.last_confidence = None
+        self.last_step = -1
+        self._resync_due = False  # nothing to resync: the new episode starts from scratch
+        self._statustext(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
+
     def _on_message(self, m) -> None:
         t = m.get_type()
         if t == "ETGOA_SENSOR":
-            if self.core is not None and m.step == self.last_step:
-                if m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
-                    self._ack(m.step)  # a resend: our ack was lost, the vehicle still waits
+            kind = self._classify(m)
+            if kind == "duplicate":
                 return
-            if self.core is not None and self.last_step - STALE_STEPS <= m.step < self.last_step:
-                return  # a late duplicate of a step already handled
+            if kind == "restart":
+                self._vehicle_restarted(m)
+            self.vehicle_ms = m.time_boot_ms if self.vehicle_ms is None else max(self.vehicle_ms, m.time_boot_ms)
+            if self._resync_due:
+                self._resync()
+            if kind == "resend":
+                if self.work is not None:
+                    self._act(self.work)  # finish what a link failure interrupted (it acks at the end)
+                elif m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
+                    self._ack(m.step)  # our ack was lost: the vehicle still waits
+                return
             self.frames.setdefault(m.step, Frame()).sensor = m
         elif t == "ETGOA_DETECTIONS":
+            if self.last_step >= 0 and m.step <= self.last_step:
+                return  # detections of a step already handled (a republished frame)
             self.frames.setdefault(m.step, Frame()).detections[m.first] = [
                 Hazard(KIND_NAME.get(int(m.kind[i]), "crater"), float(m.x[i]), float(m.y[i]), float(m.radius[i]))
                 for i in range(min(m.count, 16))]
@@ -270,8 +359,13 @@ class Companion:
         else:
             return
         for step in sorted(self.frames):
-            if self.frames[step].complete():
-                self._on_frame(self.frames.pop(step))
+            fr = self.frames[step]
+            if fr.complete():
+                del self.frames[step]
+                fr.arrived = getattr(m, "_etgoa_rx", 0.0)
+                self._on_frame(fr)
+                if self.outcome:
+                    return
         newest = max(self.frames, default=0)
         for step in [st for st in self.frames if st < newest - STALE_STEPS]:
             del self.frames[step]  # incomplete leftovers of lost datagrams
@@ -284,19 +378,27 @@ class Companion:
         elif healthy and not self._was_healthy and self.core is not None:
             self._event("link_restored", self.last_step)
             self._statustext(mav.MAV_SEVERITY_NOTICE, "ETGOA link restored")
-            self._resync()
+            # Resync with the vehicle's next frame, which tells whether it is the same episode
+            # (resync: our mission, AUTO, armed) or a restarted vehicle (a new episode).
+            self._resync_due = True
         self._was_healthy = healthy
 
     def _resync(self) -> None:
-        """After a link loss: the vehicle must still drive our goal, in AUTO, armed."""
-        if self.outcome or self.goal is None:
+        """After a link loss: the vehicle must drive our goal, in AUTO, armed; then finish the step in hand."""
+        self._resync_due = False
+        if self.outcome or self.core is None:
             return
         try:
-            if self._goal_of_mission(mc.download(self.link)) != self.goal:
-                self._send_goal(self.goal)
+            target = self.core.goal  # the latest decision (confirmed or not)
+            if self._goal_of_mission(mc.download(self.link)) != target:
+                self._send_goal(target)
+            self.goal = target
             self._ensure_driving()
+            if self.work is not None:
+                self._act(self.work)
         except LinkError as e:
             log.warning("resync: %s", e)
+            self._resync_due = True  # again with the next frame
 
     def run(self, timeout_s: float = 30.0, linger_s: float = 0.5, stop=None) -> str:
         """Run until the episode is over (or `stop()`); returns the outcome."""
@@ -325,7 +427,8 @@ class Companion:
                 "broken": bool(f and f.broken), "steps": f.step if f else self.last_step, "hits": f.hits if f else None,
                 "goal": None if self.goal is None else self.names[self.goal], "assessments": len(self.decisions),
                 "trigger_steps": [d["step"] for d in self.decisions],
-                "goals_chosen": [d["goal"] for d in self.decisions]}
+                "goals_chosen": [d["goal"] for d in self.decisions], "goals_per_step": list(self.goals_per_step),
+                "episodes": self.episodes, "vehicle_restarts": self.vehicle_restarts}
 
     def close(self) -> None:
         if self.log_file:

@@ -3,6 +3,10 @@
 The MAVLink counterpart of `companion.episode.run_episode`, used by
 `etgoa experiment --transport mavlink` and the transport-equivalence tests: for the same spec,
 strategy and seed both must make the same goal choices at the same steps with the same outcome.
+
+An episode that does not end (the SITL process exited early, or nothing happened for
+`timeout_s`) raises `EpisodeError` with the SITL's last output: a truncated episode must never
+pass for a result.
 """
 from __future__ import annotations
 
@@ -10,11 +14,17 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
+import time
 
 from sitl_sim.spec import MissionSpec
 
 from .agent import Companion
 from .vehicle_link import VehicleLink
+
+
+class EpisodeError(RuntimeError):
+    """A MAVLink episode did not reach its end: why, at which step, and the SITL's stderr tail."""
 
 
 def _free_udp_port() -> int:
@@ -23,38 +33,57 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def sitl_command(spec_path: str, companion_port: int, gcs_port: int, sysid: int, seed: int,
+                 speedup: float = 0.0, lockstep: bool = True) -> list[str]:
+    """`etgoa sitl` sending its onboard stream to a companion listening on `companion_port`."""
+    return [sys.executable, "-m", "companion.cli", "sitl", str(spec_path), "--companion",
+            f"udpout:127.0.0.1:{companion_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--sysid", str(sysid),
+            "--seed", str(seed), "--speedup", str(speedup)] + (["--lockstep"] if lockstep else [])
+
+
+def _tail(f, n: int = 800) -> str:
+    f.flush()
+    f.seek(0)
+    return f.read().decode("utf-8", "replace")[-n:]
+
+
 def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, sysid: int = 1,
-                        timeout_s: float = 120.0) -> dict:
-    """Run one lockstep episode through a real SITL process; returns the companion's summary."""
+                        timeout_s: float = 120.0, feed=None, keep_agent: list | None = None,
+                        on_start=None) -> dict:
+    """Run one lockstep episode through a real SITL process; returns the companion's summary.
+
+    `timeout_s` bounds the whole episode. `keep_agent`, a list, receives the Companion (for
+    its step timings); `on_start(proc)` is called with the SITL process once it is started.
+    """
     port = _free_udp_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
-    gcs_port = _free_udp_port()
-    cmd = [sys.executable, "-m", "companion.cli", "sitl", spec.path, "--companion", f"udpout:127.0.0.1:{port}",
-           "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--sysid", str(sysid), "--seed", str(seed), "--lockstep",
-           "--speedup", "0"]
-    stderr_file = open(os.environ.get("ETGOA_SITL_STDERR", os.devnull), "a")
+    cmd = sitl_command(spec.path, port, _free_udp_port(), sysid, seed)
+    err_path = os.environ.get("ETGOA_SITL_STDERR")
+    stderr_file = open(err_path, "a+b") if err_path else tempfile.TemporaryFile()
     proc = subprocess.Popen(cmd, env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.DEVNULL,
-                            stderr=stderr_file, text=True)
-    agent = Companion(spec, link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies)
+                            stderr=stderr_file)
+    agent = Companion(spec, link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed)
+    if keep_agent is not None:
+        keep_agent.append(agent)
+    deadline = time.monotonic() + timeout_s
     try:
-        agent.run(timeout_s=min(timeout_s, 30.0), linger_s=0.2,
-                  stop=lambda: proc.poll() is not None)
-        rec = agent.summary()
-        history = agent.core.history if agent.core else []
-        rec["compute_ms"] = round(sum(a.compute_ms for a in history), 3)
-        rec["initial_success_probability"] = (history[0].chosen_assessment.success_probability
-                                              if history and history[0].step == 0 else None)
-        rec["records"] = [{"step": a.step, "trigger": a.trigger, "goal": spec.goals[a.chosen].name,
-                           "confidence": float(a.chosen_assessment.confidence),
-                           "success_probability": float(a.chosen_assessment.success_probability),
-                           "compute_ms": round(float(a.compute_ms), 3)} for a in history]
-        return rec
+        if on_start:
+            on_start(proc)
+        outcome = agent.run(timeout_s=min(timeout_s, 30.0), linger_s=0.2,
+                            stop=lambda: proc.poll() is not None or time.monotonic() > deadline)
+        if agent.outcome is None:
+            why = (f"the SITL exited with code {proc.returncode}" if proc.poll() is not None
+                   else f"no end after {timeout_s:.0f} s")
+            raise EpisodeError(f"episode seed {seed} ({strategy}) did not end: {why}; the companion was at step "
+                               f"{agent.last_step} ({outcome}); SITL stderr: {_tail(stderr_file)}")
+        return agent.summary()
     finally:
         proc.terminate()
         try:
             proc.wait(5)
         except subprocess.TimeoutExpired:
             proc.kill()
+            proc.wait()
         agent.close()
         link.close()
         stderr_file.close()

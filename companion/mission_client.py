@@ -8,6 +8,7 @@ The vehicle drives the exchange; we answer each request (repeats included, as th
 requires when our item was lost) and time out when nothing arrives for TIMEOUT_S, resending
 what we sent last, at most RETRIES times. Download is the mirror image. Make-current is
 MAV_CMD_DO_SET_MISSION_CURRENT, confirmed by COMMAND_ACK and then MISSION_CURRENT.
+Every exchange gives up at once when the link is lost (VehicleLink.check_alive).
 
 A goal mission is ArduPilot-shaped: item 0 is home, item 1 a NAV_WAYPOINT at the goal.
 """
@@ -78,6 +79,7 @@ def upload(link: VehicleLink, items: list[Waypoint]) -> None:
                 raise LinkError(f"mission upload to system {tgt[0]} refused: MISSION_ACK type {m.type}")
             else:
                 link.backlog.append(m)
+        link.check_alive(f"mission upload to system {tgt[0]}")
 
 
 def download(link: VehicleLink) -> list[Waypoint]:

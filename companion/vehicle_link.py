@@ -5,6 +5,9 @@ The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's s
 One thread: `poll()` drains the socket, sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
+A transaction gives up as soon as the link is lost (no heartbeat for LINK_TIMEOUT_S), so a
+vehicle that dies mid-transaction is noticed as a lost link within 3 s, not after all retries.
+Each received message carries `_etgoa_rx`, the perf_counter when its datagram was read.
 """
 from __future__ import annotations
 
@@ -46,7 +49,6 @@ class VehicleLink:
         self.vehicle = VehicleState(sysid=sysid)
         self.backlog: deque = deque()
         self._next_heartbeat = 0.0
-        self.lost = False
 
     # -- basics
     def close(self) -> None:
@@ -77,7 +79,9 @@ class VehicleLink:
         if not ready:
             return []
         out = []
+        rx = time.perf_counter()
         for m in self.link.receive():
+            m._etgoa_rx = rx
             src = m.get_srcSystem()
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
                     and m.type != mav.MAV_TYPE_GCS and (self.vehicle.sysid is None or src == self.vehicle.sysid):
@@ -95,6 +99,16 @@ class VehicleLink:
     def healthy(self) -> bool:
         """Heartbeats arriving (not lost for LINK_TIMEOUT_S)."""
         return self.vehicle.last_heartbeat > 0 and self.clock() - self.vehicle.last_heartbeat <= LINK_TIMEOUT_S
+
+    def lost(self) -> bool:
+        """Heartbeats stopped: none for more than LINK_TIMEOUT_S (False before the first one)."""
+        return self.vehicle.last_heartbeat > 0 and self.clock() - self.vehicle.last_heartbeat > LINK_TIMEOUT_S
+
+    def check_alive(self, what: str) -> None:
+        """Raise LinkError when the link is lost: a transaction must not outlive its vehicle."""
+        if self.lost():
+            raise LinkError(f"{what}: link to system {self.vehicle.sysid} lost "
+                            f"(no heartbeat for {self.clock() - self.vehicle.last_heartbeat:.1f} s)")
 
     def next_message(self, timeout: float = 0.05):
         """The next message: first from the backlog, then from the socket (None on timeout)."""
@@ -130,5 +144,6 @@ class VehicleLink:
                     if r is not None:
                         return r
                     self.backlog.append(m)
+                self.check_alive(what)
         raise LinkError(f"{what}: no answer from system {self.vehicle.sysid} after {retries + 1} tries "
                         f"of {timeout * 1e3:.0f} ms")

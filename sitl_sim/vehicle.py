@@ -143,6 +143,7 @@ class Vehicle:
         self.store.current = 1 if self.store.has_mission else 0
         self.goal = -1  # goal index driving the current step, -1 none
         self.move = (0, 0)
+        self.heading = 0.0
         self.step_dt = 0.0
         self.last_step_wall = None
         self.mx, self.my = float(self.obs.x), float(self.obs.y)
@@ -186,8 +187,8 @@ class Vehicle:
         hlat, hlon = self.frame.cell_to_e7(hx, hy)
         # wall-clock speed of the last move; capped to what int16 cm/s fields can carry at high speedups
         speed = min(cs / self.step_dt, 300.0) if (self.step_dt > 0 and self.move != (0, 0)) else 0.0
-        heading = {(1, 0): 90.0, (-1, 0): 270.0, (0, 1): 0.0, (0, -1): 180.0}.get(self.move, self._heading)
-        self._heading = heading
+        heading = {(1, 0): 90.0, (-1, 0): 270.0, (0, 1): 0.0, (0, -1): 180.0}.get(self.move, self.heading)
+        self.heading = heading  # a held rover keeps facing where it last went
         if self.store.has_mission:
             total = self.store.last_seq
             state = (S.MISSION_STATE_COMPLETE if self.mission_complete else
@@ -204,8 +205,6 @@ class Vehicle:
             home_north_m=hy * cs, home_east_m=hx * cs, armed=self.armed, moving=self.move != (0, 0),
             mission_seq=self.store.current, mission_total=total, mission_state=state, mission_mode=mmode,
             errors_comm=sum(l.stats.rx_bad + l.stats.rx_rejected for l in self.links), sysid=self.sysid)
-
-    _heading = 0.0
 
     def build_message(self, msg_id: int):
         """The message a REQUEST_MESSAGE or a stream wants now, or None if we do not produce it."""
@@ -593,7 +592,14 @@ class Vehicle:
                     self.log(f"error sending stream {msg_id}: {e!r}")
         self._sendall(self.mission.poll(now))
         if self.clock.step_due(now, self.running):
-            self._step(now)
+            try:
+                self._step(now)
+            except Exception as e:  # a simulator bug: say so and stop the episode rather than the process
+                self.errors += 1
+                self.log(f"error in step {self.obs.step + 1}: {e!r}")
+                if not self.episode_over:
+                    self._end_episode(f"internal error: {type(e).__name__}")
+                self._publish(now)
         elif now >= self.clock.next_publish_at():
             self._publish(now)
         self._report_rejections(now)
@@ -625,7 +631,11 @@ class Vehicle:
                 continue
             for link in ready:
                 for msg in link.receive():
-                    self.handle(msg, link)
+                    try:
+                        self.handle(msg, link)
+                    except Exception as e:  # routing a hostile frame must not end the loop either
+                        self.errors += 1
+                        self.log(f"error routing {msg.get_type()}: {e!r}")
             if self.tlog is not None:
                 self.tlog.flush()
 
