@@ -254,26 +254,38 @@ class Frame(tuple):
     """(step, x, y, craters, dust, hits, flags, goal, detections): one step's telemetry, no timestamps."""
 
 
-def run_lockstep(client: Client, max_steps: int, stop=lambda frame: False, target=(1, 1), timeout: float = 10.0):
+def run_lockstep(client: Client, max_steps: int, stop=lambda frame: False, target=(1, 1), timeout: float = 10.0,
+                 lose_ack=lambda step: False):
     """Play the companion's part of lockstep: take each step's frame and detections, ack it.
 
-    Returns the frames in step order. Duplicates (the vehicle republishing an unacknowledged
-    step) are skipped; a frame whose detections went missing is completed by the republish.
+    Returns the frames in step order. A republished frame of the step just acknowledged
+    means our ack was lost: it is acknowledged again. A frame whose detections went missing
+    is completed by the republish. lose_ack(step) -> True pretends an ack got lost.
     """
     frames = []
     last = -1
+
+    def ack(step):
+        if not lose_ack(step):
+            client.send(mav.MAVLink_etgoa_step_ack_message(target[0], target[1], step))
+
     while len(frames) < max_steps:
-        s = client.wait("ETGOA_SENSOR", lambda m: m.step > last, timeout)
+        s = client.wait("ETGOA_SENSOR", lambda m: m.step >= last, timeout)
+        if s.step == last:
+            ack(last)
+            continue
         dets = {}
-        while sum(len(v) for v in dets.values()) < s.n_detections:
-            d = client.wait("ETGOA_DETECTIONS", lambda m, st=s.step: m.step == st, timeout)
-            dets[d.first] = tuple(zip(d.kind[:d.count], d.x[:d.count], d.y[:d.count], d.radius[:d.count]))
+        try:
+            while sum(len(v) for v in dets.values()) < s.n_detections:
+                d = client.wait("ETGOA_DETECTIONS", lambda m, st=s.step: m.step == st, 0.5)
+                dets[d.first] = tuple(zip(d.kind[:d.count], d.x[:d.count], d.y[:d.count], d.radius[:d.count]))
+        except AssertionError:
+            continue  # some went missing: wait for the vehicle to publish the step again
         hazards = tuple(h for k in sorted(dets) for h in dets[k])
-        assert len(hazards) == s.n_detections
         frame = Frame((s.step, round(s.x, 4), round(s.y, 4), s.craters, s.dust, s.hits, s.flags, s.goal, hazards))
         frames.append(frame)
         last = s.step
-        client.send(mav.MAVLink_etgoa_step_ack_message(target[0], target[1], s.step))
+        ack(s.step)
         if s.flags & mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER or stop(frame):
             break
     return frames

@@ -11,13 +11,19 @@ SPEC = load_spec(DEMO)
 SEED = 8  # with demo.toml: reaches A1 without breaking (seed 7 breaks; both are used below)
 
 
-def drive_to_goal(sitl, seed, goal=0):
+def drive_to_goal(sitl, seed, goal=0, lossy=False, steps=200):
     s = sitl(DEMO, "--lockstep", "--speedup", 0, "--seed", seed)
     c = s.companion
     assert c.upload([waypoint(0, 0, 0), waypoint(1, *goal_e7(SPEC, goal))]).type == 0
     assert c.set_mode(10).result == 0
     assert c.arm().result == 0
-    frames = run_lockstep(c, 200)
+    lose_ack = lambda step: False  # noqa: E731
+    if lossy:  # lose a fifth of the step telemetry and of our acks, deterministically
+        import random
+        rng = random.Random(seed)
+        c.drop = lambda m: m.get_type() in ("ETGOA_SENSOR", "ETGOA_DETECTIONS") and rng.random() < 0.2
+        lose_ack = lambda step: rng.random() < 0.2  # noqa: E731
+    frames = run_lockstep(c, steps, lose_ack=lose_ack)
     return frames, s.companion.texts()  # the companion reads all along; the idle GCS socket may overflow
 
 
@@ -60,3 +66,9 @@ def test_vehicle_waits_for_the_ack_and_republishes_the_frame(sitl):
     assert c.wait("ETGOA_SENSOR", timeout=1).step == first.step
     c.send(mav.MAVLink_etgoa_step_ack_message(1, 1, first.step))
     assert c.wait("ETGOA_SENSOR", lambda m: m.step != first.step, timeout=1).step == first.step + 1
+
+
+def test_lost_frames_and_acks_neither_stall_nor_change_the_run(sitl):
+    reference, _ = drive_to_goal(sitl, SEED)
+    lossy, _ = drive_to_goal(sitl, SEED, lossy=True, steps=40)  # each loss costs a 0.2 s resend
+    assert lossy == reference[:40]
