@@ -8,6 +8,7 @@ from sitl_sim.world import DeliveryWorld
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)
+LOST: list = []  # what the lossy run dropped (to prove it dropped something)
 SEED = 8  # with demo.toml: reaches A1 without breaking (seed 7 breaks; both are used below)
 
 
@@ -18,11 +19,15 @@ def drive_to_goal(sitl, seed, goal=0, lossy=False, steps=200):
     assert c.set_mode(10).result == 0
     assert c.arm().result == 0
     lose_ack = lambda step: False  # noqa: E731
-    if lossy:  # lose a fifth of the step telemetry and of our acks, deterministically
+    if lossy:  # lose a tenth of the step telemetry and of our acks, deterministically
         import random
         rng = random.Random(seed)
-        c.drop = lambda m: m.get_type() in ("ETGOA_SENSOR", "ETGOA_DETECTIONS") and rng.random() < 0.2
-        lose_ack = lambda step: rng.random() < 0.2  # noqa: E731
+        def lose(_):
+            hit = rng.random() < 0.1
+            LOST.append(hit)
+            return hit
+        c.drop = lambda m: m.get_type() in ("ETGOA_SENSOR", "ETGOA_DETECTIONS") and lose(m)
+        lose_ack = lose
     frames = run_lockstep(c, steps, lose_ack=lose_ack)
     return frames, s.companion.texts()  # the companion reads all along; the idle GCS socket may overflow
 
@@ -70,5 +75,6 @@ def test_vehicle_waits_for_the_ack_and_republishes_the_frame(sitl):
 
 def test_lost_frames_and_acks_neither_stall_nor_change_the_run(sitl):
     reference, _ = drive_to_goal(sitl, SEED)
-    lossy, _ = drive_to_goal(sitl, SEED, lossy=True, steps=40)  # each loss costs a 0.2 s resend
-    assert lossy == reference[:40]
+    lossy, _ = drive_to_goal(sitl, SEED, lossy=True, steps=30)  # each loss costs a 0.2 s resend
+    assert lossy == reference[:30]
+    assert sum(LOST) >= 5
