@@ -95,7 +95,7 @@ def measure(topology: str, messages: int = 3000, rate_hz: float = 1000.0) -> dic
     values = sorted(latencies.values())
     calls = sorted(call_ns)
     return {
-        "messages": messages, "rate_hz": rate_hz, "received": len(values),
+        "messages": messages, "rate_hz": rate_hz, "received": len(values), "lost": messages - len(values),
         "p50_ms": _quantile(values, 0.50) / 1e6, "p99_ms": _quantile(values, 0.99) / 1e6,
         "max_ms": (values[-1] / 1e6) if values else float("nan"),
         "publish_call_p50_us": _quantile(calls, 0.50) / 1e3, "publish_call_p99_us": _quantile(calls, 0.99) / 1e3,
@@ -109,12 +109,14 @@ def _quantile(sorted_values: list[int], q: float) -> float:
 
 
 def run(report: dict, messages: int = 3000, rate_hz: float = 1000.0) -> None:
-    """Add `report["zenoh_feed"]` = {"peer": {...}, "router": {...}, "target_p99_ms": 5.0}."""
-    figures = {"target_p99_ms": TARGET_P99_MS}
+    """Add `report["feed"]`: flat figures per topology (`peer_p99_ms`, `router_p50_ms`, ...)."""
+    figures: dict = {"target_p99_ms": TARGET_P99_MS, "messages": messages, "rate_hz": rate_hz}
     for topology in ("peer", "router"):
-        figures[topology] = measure(topology, messages, rate_hz)
-        figures[topology]["meets_target"] = figures[topology]["p99_ms"] < TARGET_P99_MS
-    report["zenoh_feed"] = figures
+        result = measure(topology, messages, rate_hz)
+        for name in ("p50_ms", "p99_ms", "max_ms", "lost", "publish_call_p50_us", "publish_call_p99_us"):
+            figures[f"{topology}_{name}"] = result[name]
+        figures[f"{topology}_meets_target"] = result["p99_ms"] < TARGET_P99_MS
+    report["feed"] = figures
 
 
 def main(argv: list[str] | None = None) -> int:
