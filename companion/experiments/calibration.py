@@ -72,4 +72,7 @@ def calibration(predicted, outcome, bins: int = 10) -> dict:
             "bins": bins, "ece": expected_calibration_error(table), "brier": brier(predicted, outcome),
             "mean_predicted": float(np.mean(predicted)) if len(predicted) else None,
             "observed_rate": float(np.mean(outcome)) if len(outcome) else None,
-            "spiegelhalter_z": z, "spiegelhalter_p": pz, "table": table}
+            "spiegelhalter_z": z, "spiegelhalter_p": pz,
+            # ECE over the bins below the top one: the top bin often holds most episodes and hides the rest
+            "ece_below_top_bin": expected_calibration_error(table[:-1]),
+            "episodes_below_top_bin": sum(r["n"] for r in table[:-1]), "table": table}

@@ -61,7 +61,9 @@ def _calibration(cal: dict) -> list[str]:
              f"- **ECE = {cal['ece']:.4f}** (target <= 0.05: {'met' if cal['ece'] <= 0.05 else 'NOT met'}); "
              f"Brier score {cal['brier']:.4f}; mean reported {fx(cal['mean_predicted'])}, observed delivery rate "
              f"{fx(cal['observed_rate'])}; Spiegelhalter's z = {fx(cal['spiegelhalter_z'], 2)} ("
-             f"{pv(cal['spiegelhalter_p'])}; a small p would mean miscalibration).", "",
+             f"{pv(cal['spiegelhalter_p'])}; a small p would mean miscalibration). "
+             f"{cal['episodes'] - cal['episodes_below_top_bin']} of the {cal['episodes']} episodes fall in the top bin; "
+             f"over the other {cal['episodes_below_top_bin']} alone the ECE is {fx(cal['ece_below_top_bin'])}.", "",
              "| bin | n | mean reported | observed | observed - reported |", "|---|---|---|---|---|"]
     for r in cal["table"]:
         lines.append(f"| [{r['lo']:.1f}, {r['hi']:.1f}{']' if r['hi'] >= 1 else ')'} | {r['n']} | "

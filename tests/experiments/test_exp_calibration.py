@@ -40,3 +40,10 @@ def test_spiegelhalter_by_hand():
     assert c["spiegelhalter_z"] == pytest.approx(0.12 / 0.48)
     assert c["spiegelhalter_p"] == pytest.approx(0.80259, abs=1e-5)
     assert calibration([0.5, 0.5], [1, 0])["spiegelhalter_z"] is None  # no variance to test against
+
+
+def test_ece_below_the_top_bin():
+    c = calibration([0.25] * 4 + [0.95] * 6, [1, 1, 0, 0] + [1] * 6)
+    assert c["episodes_below_top_bin"] == 4
+    assert c["ece_below_top_bin"] == pytest.approx(0.25)
+    assert c["ece"] == pytest.approx(0.4 * 0.25 + 0.6 * 0.05)
