@@ -25,11 +25,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import select
-import sys
 import time
 
-import numpy as np
-
+from . import vehicle_params
+from .clock import StepClock
 from .geo import GridFrame
 from .mavlink import etgoa as dialect
 from .mavlink import signing
@@ -38,12 +37,11 @@ from .mavlink.commands import CommandService
 from .mavlink.links import UdpLink
 from .mavlink.mission import MissionItem, MissionProtocol, MissionStore, Peer
 from .mavlink.modes import RoverMode, heartbeat, parse_mode
-from .mavlink.params import INT, REAL, ParamDef, ParamTable, decode_name
+from .mavlink.params import ParamTable, decode_name
 from .mavlink.routing import Routes
 from .mavlink.statustext import statustext
 from .mavlink.streams import StreamTable
-from .clock import BASE_RATE_HZ, StepClock
-from .world import DeliveryWorld, MapTables
+from .world import DeliveryWorld
 
 S = dialect  # severities and results: S.MAV_SEVERITY_INFO
 COMPID = 1  # the autopilot component (MAVSDK discovers autopilots on component 1 only)
@@ -74,61 +72,14 @@ class Vehicle:
         self.store = MissionStore()
         self.mission = MissionProtocol(self.store, self._home_item, self._on_mission_stored, self._on_mission_set_current)
         self.commands = CommandService(self)
-        self.params = ParamTable(self._param_defs(spec, sysid, speedup, lockstep, seed), self._on_param)
+        self.params = ParamTable(vehicle_params.definitions(spec, sysid, speedup, lockstep, seed),
+                                 lambda name, value: vehicle_params.apply(self.params, name, self.world, self.clock))
         self._text_id = 0
         self._reject_seen = 0
         self._reject_text_at = -math.inf
         self.signing = signing_key is not None
         self.errors = 0  # handler exceptions survived (should stay 0; counted so tests can tell)
         self._reset_episode_state(seed)
-
-    # ------------------------------------------------------------------ parameters
-    @staticmethod
-    def _param_defs(spec, sysid, speedup, lockstep, seed) -> list[ParamDef]:
-        v, w = spec.vehicle, spec.world
-        return [
-            ParamDef("SYSID_THISMAV", sysid, INT, 1, 255, readonly=True, doc="MAVLink system id (set with --sysid)"),
-            ParamDef("WP_RADIUS", w.reach_radius * w.cell_size_m, REAL, 0, 1e4,
-                     doc="waypoint/goal reach radius, metres (spec world.reach_radius x cell size)"),
-            ParamDef("SIM_SPEEDUP", speedup, REAL, 0, 1e4, doc=f"steps/s = {BASE_RATE_HZ:g} x this; 0 = unlimited"),
-            ParamDef("SIM_LOCKSTEP", int(lockstep), INT, 0, 1, doc="1: each step waits for ETGOA_STEP_ACK"),
-            ParamDef("SIM_SEED", seed, INT, 0, 2 ** 24, doc="episode seed; used by the next reboot (new episode)"),
-            ParamDef("SIM_EP_STEPS", spec.episode.steps, INT, 1, 10_000_000, doc="episode length in steps"),
-            ParamDef("SIM_STEP", 0, INT, 0, 2 ** 31, readonly=True, doc="current grid step"),
-            ParamDef("SIM_FOV_RADIUS", v.fov_radius, REAL, 0, 1000, doc="sensor field of view, cells"),
-            ParamDef("SIM_BREAK_HITS", v.breaking_hits, INT, 1, 1_000_000, doc="crater hits that break the vehicle"),
-            ParamDef("SIM_DUST_SLIP", v.dust_slip, REAL, 0, 1, doc="P(action slips) inside dust"),
-            ParamDef("SIM_ACT_NOISE", v.action_noise, REAL, 0, 1, doc="P(action replaced) anywhere"),
-            ParamDef("SIM_DUST_POS_NS", v.dust_position_noise_m, REAL, 0, 1000,
-                     doc="sigma of reported-position noise inside dust, metres"),
-            ParamDef("SIM_CELL_SIZE", w.cell_size_m, REAL, readonly=True, doc="grid cell edge, metres"),
-            ParamDef("SIM_GRID_W", w.width, INT, readonly=True, doc="grid width, cells"),
-            ParamDef("SIM_GRID_H", w.height, INT, readonly=True, doc="grid height, cells"),
-            ParamDef("SIM_SIG_REJECT", 0, INT, 0, 2 ** 31, readonly=True,
-                     doc="messages rejected by signing since start"),
-        ]
-
-    def _on_param(self, name: str, value: float) -> None:
-        """A client changed a parameter: push it into the clock or the world's spec."""
-        p = self.params
-        if name == "SIM_SPEEDUP":
-            self.clock.set_speedup(value)
-            return
-        if name == "SIM_LOCKSTEP":
-            self.clock.lockstep = bool(value)
-            return
-        if name == "SIM_SEED":
-            return
-        spec = self.world.spec
-        vehicle = dataclasses.replace(
-            spec.vehicle, breaking_hits=p.get_int("SIM_BREAK_HITS"), dust_slip=p["SIM_DUST_SLIP"],
-            action_noise=p["SIM_ACT_NOISE"], fov_radius=p["SIM_FOV_RADIUS"], dust_position_noise_m=p["SIM_DUST_POS_NS"])
-        world = dataclasses.replace(spec.world, reach_radius=p["WP_RADIUS"] / spec.world.cell_size_m)
-        episode = dataclasses.replace(spec.episode, steps=p.get_int("SIM_EP_STEPS"))
-        # DeliveryWorld reads its spec at every step; only the FOV tables are precomputed
-        self.world.spec = dataclasses.replace(spec, vehicle=vehicle, world=world, episode=episode)
-        if name == "SIM_FOV_RADIUS":
-            self.world.tables = MapTables.build(self.world.grid, self.world.hazards, vehicle.fov_radius)
 
     # ------------------------------------------------------------------ episode state
     def _reset_episode_state(self, seed: int) -> None:

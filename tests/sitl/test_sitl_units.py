@@ -125,3 +125,20 @@ def test_param_table_types_ranges_readonly():
     v = t.value_msg("A")
     assert (v.param_id, v.param_value, v.param_type, v.param_count, v.param_index) == ("A", 7.0, INT, 3, 0)
     assert t.lookup(b"B", -1) == "B" and t.lookup(b"", 2) == "C" and t.lookup(b"Z", -1) is None
+
+
+def test_param_changes_reach_the_world_without_sockets():
+    from sitl_harness import DEMO
+    from sitl_sim.policies import spec_policies
+    from sitl_sim.vehicle import Vehicle
+
+    spec = load_spec(DEMO)
+    v = Vehicle(spec, spec_policies(spec), links=[])  # no links: the autopilot alone
+    wide = v.world.tables.craters_fov.copy()
+    assert v.params.set("SIM_FOV_RADIUS", 1.0)[0]
+    assert (v.world.tables.craters_fov <= wide).all() and (v.world.tables.craters_fov < wide).any()
+    assert v.params.set("SIM_BREAK_HITS", 9)[0] and v.world.spec.vehicle.breaking_hits == 9
+    assert v.params.set("WP_RADIUS", 6.0)[0] and v.world.spec.world.reach_radius == pytest.approx(3.0)
+    assert v.params.set("SIM_SPEEDUP", 4.0)[0] and v.clock.period == pytest.approx(0.25)
+    assert v.params.set("SIM_LOCKSTEP", 1)[0] and v.clock.lockstep
+    assert spec.vehicle.breaking_hits == 5  # the loaded spec itself is untouched
