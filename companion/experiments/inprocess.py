@@ -25,13 +25,18 @@ def policies_for(spec: MissionSpec):
     return _POLICIES[key]
 
 
+def assessment_records(history, spec: MissionSpec) -> list[dict]:
+    """One plain dict per AssessmentRecord, in order (the record's `records`)."""
+    return [{"step": a.step, "trigger": a.trigger, "goal": spec.goals[a.chosen].name,
+             "confidence": float(a.chosen_assessment.confidence),
+             "success_probability": float(a.chosen_assessment.success_probability),
+             "compute_ms": round(float(a.compute_ms), 3)}
+            for a in history]
+
+
 def episode_record(result: EpisodeResult, spec: MissionSpec) -> dict:
     rec = result.summary()
-    rec["records"] = [{"step": a.step, "trigger": a.trigger, "goal": spec.goals[a.chosen].name,
-                       "confidence": float(a.chosen_assessment.confidence),
-                       "success_probability": float(a.chosen_assessment.success_probability),
-                       "compute_ms": round(float(a.compute_ms), 3)}
-                      for a in result.assessments]
+    rec["records"] = assessment_records(result.assessments, spec)
     return rec
 
 

@@ -8,9 +8,16 @@ from __future__ import annotations
 from companion.mavlink_episode import run_episode_mavlink
 from sitl_sim.spec import MissionSpec
 
-from .inprocess import policies_for
+from .inprocess import assessment_records, policies_for
 
 
 def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     """Transport contract: (spec, strategy, episode seed) -> episode record."""
-    return run_episode_mavlink(spec, policies_for(spec), strategy, seed)
+    kept: list = []
+    rec = run_episode_mavlink(spec, policies_for(spec), strategy, seed, keep_agent=kept)
+    history = kept[0].core.history if kept and kept[0].core else []
+    rec["compute_ms"] = round(sum(a.compute_ms for a in history), 3)
+    rec["initial_success_probability"] = (history[0].chosen_assessment.success_probability
+                                          if history and history[0].step == 0 else None)
+    rec["records"] = assessment_records(history, spec)
+    return rec

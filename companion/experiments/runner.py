@@ -22,6 +22,7 @@ from .progress import Progress
 
 TRANSPORTS = {
     "inprocess": "companion.experiments.inprocess:run",
+    "mavlink": "companion.experiments.over_mavlink:run",  # a SITL process in lockstep + the companion
 }
 
 SEED_STRIDE = 1_000_003  # a prime larger than any episode count: seeds of different runs never meet
