@@ -18,4 +18,5 @@ if [ "$have_hash" != "$hash" ] || { [ -n "$EXTRAS" ] && [ "$have_extras" != "$EX
 fi
 export PATH="$VENV/bin:$PATH"
 export MAVLINK20=1
+unset PYTHONDONTWRITEBYTECODE  # the generated MAVLink dialect is 2 MB: let Python cache its bytecode
 cd "$ROOT"

@@ -283,7 +283,7 @@ class Vehicle:
         if obs.reached:
             # The world ends an episode at the first reach (the paper's delivery); a mission
             # goes on to its next item, so the vehicle clears the flag and keeps stepping.
-            self.world.reached = False
+            self.world.continue_after_reach()
         self.move = (obs.x - x0, obs.y - y0)
         if self.last_step_wall is not None:
             self.step_dt = now - self.last_step_wall

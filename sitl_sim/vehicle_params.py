@@ -9,7 +9,6 @@ import dataclasses
 
 from .clock import BASE_RATE_HZ
 from .mavlink.params import INT, REAL, ParamDef, ParamTable
-from .world import MapTables
 
 
 def definitions(spec, sysid: int, speedup: float, lockstep: bool, seed: int) -> list[ParamDef]:
@@ -53,6 +52,4 @@ def apply(p: ParamTable, name: str, world, clock) -> None:
     grid = dataclasses.replace(spec.world, reach_radius=p["WP_RADIUS"] / spec.world.cell_size_m)
     episode = dataclasses.replace(spec.episode, steps=p.get_int("SIM_EP_STEPS"))
     # DeliveryWorld reads its spec at every step; only the field-of-view tables are precomputed
-    world.spec = dataclasses.replace(spec, vehicle=vehicle, world=grid, episode=episode)
-    if name == "SIM_FOV_RADIUS":
-        world.tables = MapTables.build(world.grid, world.hazards, vehicle.fov_radius)
+    world.respec(dataclasses.replace(spec, vehicle=vehicle, world=grid, episode=episode))

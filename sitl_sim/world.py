@@ -212,6 +212,17 @@ class DeliveryWorld:
     def done(self) -> bool:
         return self.broken or self.reached
 
+    def continue_after_reach(self) -> None:
+        """A mission goes on past a reached waypoint: clear the flag so stepping may continue."""
+        self.reached = False
+
+    def respec(self, spec: MissionSpec) -> None:
+        """Step on with changed parameters (the SITL's PARAM_SET); the FOV tables follow the FOV radius."""
+        fov_changed = spec.vehicle.fov_radius != self.spec.vehicle.fov_radius
+        self.spec = spec
+        if fov_changed:
+            self._set_map(self.hazards)
+
     def apply_events(self, step: int) -> list:
         """Apply the events scheduled for `step`; hazards covering the vehicle's cell are not placed."""
         fired = []
