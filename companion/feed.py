@@ -13,10 +13,12 @@ once the session opens. The `status` queryable answers the latest state from tha
 """
 from __future__ import annotations
 
+import atexit
 import collections
 import logging
 import threading
 import time
+import weakref
 from typing import Any, Mapping
 
 import zenoh
@@ -30,6 +32,26 @@ log = logging.getLogger("etgoa.feed")
 # a vehicle's messages in publication order across keys (an event never overtakes the telemetry
 # published before it).
 _PRIORITY = zenoh.Priority.DATA
+
+_open_feeds: "weakref.WeakSet[Feed]" = weakref.WeakSet()
+
+
+def _close_open_feeds() -> None:
+    """Close the feeds left open when the interpreter exits.
+
+    zenoh-python runs a Python callback (the status queryable's) on a non-daemon thread of its
+    own, which lives as long as the session: an unclosed feed would keep the interpreter
+    waiting for it forever. `threading._register_atexit` hooks run before the interpreter joins
+    non-daemon threads (plain `atexit` runs after, too late).
+    """
+    for feed in list(_open_feeds):
+        feed.close()
+
+
+try:
+    threading._register_atexit(_close_open_feeds)  # type: ignore[attr-defined]
+except (AttributeError, RuntimeError):  # another Python: at least close before teardown
+    atexit.register(_close_open_feeds)
 
 
 class Feed:
@@ -66,6 +88,7 @@ class Feed:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._entities: list = []
         self._retry_thread: threading.Thread | None = None
+        _open_feeds.add(self)
         try:
             self._open()
         except Exception as exc:
@@ -199,6 +222,7 @@ class Feed:
             if self._closed.is_set():
                 return
             self._closed.set()
+            _open_feeds.discard(self)
             session, entities = self._session, self._entities
             self._publishers, self._entities, self._session = {}, [], None
         _undeclare(reversed(entities))  # token first

@@ -170,3 +170,15 @@ def test_a_client_feed_started_before_its_router_connects_when_the_router_comes(
             assert status and [e["kind"] for e in status[0]["events"]] == ["started"]
     finally:
         feed.close()
+
+
+def test_a_program_that_forgets_close_still_exits_and_withdraws_its_token(endpoint, sessions):
+    watcher = sessions(peer_listening(endpoint))
+    alive = Collector(watcher, "etgoa/*/alive", liveliness=True)
+    code = ("from companion.feed import Feed\nfrom companion.zenoh_config import make_config, free_tcp_endpoint\n"
+            f"feed = Feed(make_config('peer', connect=[{endpoint!r}]), 'careless')\n"
+            "waiting = Feed(make_config('client', connect=[free_tcp_endpoint()]), 'early', retry_s=0.1)\n"
+            "import time; time.sleep(1.0); feed.publish_telemetry({'step': 1})\n")  # and no close()
+    proc = subprocess.run([PYTHON, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    assert wait_until(lambda: alive.kinds("etgoa/careless/alive") == ["PUT", "DELETE"], 5)
