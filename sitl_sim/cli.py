@@ -33,17 +33,11 @@ def main(args) -> int:
     from .mavlink.links import UdpLink, parse_url
     from .mavlink.tlog import TlogWriter
     from .policies import spec_policies
-    from .spec import SpecError, load_spec
+    from .spec import load_spec_or_report
     from .vehicle import Vehicle
 
-    try:
-        spec = load_spec(args.spec)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"etgoa sitl: {e}", file=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
         return 2
     if not 1 <= args.sysid <= 255:
         print("etgoa sitl: --sysid must be 1..255", file=sys.stderr)

@@ -987,3 +987,15 @@ def load_spec(path: str | Path) -> MissionSpec:
         raise SpecError([f"{p}:{line}: <file>: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}); "
                          "a spec is a TOML text file"]) from None
     return parse_spec(text, p)
+
+
+def load_spec_or_report(path, stream=None):
+    """For commands: the spec, or None after printing one line per problem (the caller exits 2)."""
+    import sys
+
+    try:
+        return load_spec(path)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=stream or sys.stderr)
+        return None

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 
-from sitl_sim.spec import SpecError, load_spec
+from sitl_sim.spec import load_spec_or_report
 from sitl_sim.policies import spec_policies
 
 from ..episode import run_episode
@@ -23,11 +23,8 @@ def _fmt_si(si: dict) -> str:
 
 
 def main(args) -> int:
-    try:
-        spec = load_spec(args.spec)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
         return 2
     policies = spec_policies(spec)
     names = [g.name for g in spec.goals]
