@@ -21,15 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import socket
 import time
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable
 
 import zenoh
 
-log = logging.getLogger("etgoa.zenoh")
 
 MODES = ("peer", "client", "router")
 LOOPBACK = "127.0.0.1"

@@ -39,6 +39,9 @@ class GroundStation:
     assessment `seq` (messages dropped on congestion) also asks for status, whose last events
     fill the gap. Payloads that are not JSON objects are skipped; `warn` is called once per
     key that carried one (`skipped` counts them all).
+
+    Call `close()` (or use it as a context manager) before the interpreter exits: zenoh runs
+    the callbacks on non-daemon threads that live until the subscribers are undeclared.
     """
 
     STATUS_ATTEMPTS = 3
@@ -122,6 +125,12 @@ class GroundStation:
             except Exception:
                 pass
         self._entities = []
+
+    def __enter__(self) -> "GroundStation":
+        return self.start() if not self._entities else self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _due_retries(self) -> None:
         if not self._retries:
