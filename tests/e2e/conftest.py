@@ -1,0 +1,54 @@
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # e2ekit, whatever pytest's import mode
+
+from e2ekit import FeedWatch, MavGcs, Procs  # noqa: E402
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
+
+
+@pytest.fixture
+def procs(request, tmp_path):
+    """Procs for this test; every process is stopped at teardown, and their output shown if the test failed."""
+    p = Procs(tmp_path)
+    yield p
+    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
+    p.close()
+    if failed:
+        print(p.outputs())
+
+
+@pytest.fixture
+def mavgcs():
+    """Factory: mavgcs(port) -> a pymavlink GCS listening there; all closed at teardown."""
+    made = []
+
+    def make(port: int) -> MavGcs:
+        g = MavGcs(port)
+        made.append(g)
+        return g
+    yield make
+    for g in made:
+        g.close()
+
+
+@pytest.fixture
+def feedwatch():
+    """Factory: feedwatch(config) -> a FeedWatch (zenoh session); all closed at teardown, before exit."""
+    made = []
+
+    def make(config) -> FeedWatch:
+        w = FeedWatch(config)
+        made.append(w)
+        return w
+    yield make
+    for w in reversed(made):
+        w.close()
