@@ -71,6 +71,28 @@ def with_spec_changes(src: Path, dst: Path, **assessment) -> Path:
 
 # ---------------------------------------------------------------------------- processes
 
+ROUTER_CODE = """
+import signal, sys, threading
+from companion.zenoh_config import make_config, open_session
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+session = open_session(make_config("router", listen=[sys.argv[1]]))
+print("router listening on", sys.argv[1], flush=True)
+stop.wait()
+session.close()
+"""
+
+
+def tcp_open(endpoint: str) -> bool:
+    """True when something accepts TCP connections at `tcp/HOST:PORT`."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    try:
+        with socket.create_connection((host, int(port)), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
 class Proc:
     """One child process; output to a file in the test's tmp dir (shown when a test fails)."""
 
@@ -129,6 +151,15 @@ class Procs:
         p = Proc(name, [PYTHON, "-m", "companion.cli", *map(str, args)], self.tmp / f"{name}-{len(self.started)}.out")
         self.started.append(p)
         return p
+
+    def python(self, name: str, code: str, *args: str) -> Proc:
+        p = Proc(name, [PYTHON, "-c", code, *map(str, args)], self.tmp / f"{name}-{len(self.started)}.out")
+        self.started.append(p)
+        return p
+
+    def router(self, endpoint: str) -> Proc:
+        """A zenoh router in its own process (a Python session in mode "router", as on another machine)."""
+        return self.python("router", ROUTER_CODE, endpoint)
 
     def sitl(self, spec: Path, companion_port: int, gcs_port: int, *args, sysid: int = 1, seed: int = 0,
              name: str = "sitl") -> Proc:
@@ -318,7 +349,7 @@ def watch_client(endpoint: str) -> FeedWatch:
 
 
 __all__ = ["AUTO", "COMPANION_COMPID", "DEMO", "DYNAMIC", "FeedWatch", "MavGcs", "Proc", "Procs", "free_tcp_endpoint",
-           "free_udp_port", "peer_listen", "peer_connect", "client_of", "watch_listening", "wait_for", "watch_peer", "watch_client", "with_spec_changes"]
+           "free_udp_port", "tcp_open", "peer_listen", "peer_connect", "client_of", "watch_listening", "wait_for", "watch_peer", "watch_client", "with_spec_changes"]
 
 
 # ---------------------------------------------------------------------------- a vehicle that dies mid-upload
