@@ -130,7 +130,8 @@ class Companion:
         self._was_healthy = False
         self._resync_due = False
         self.step_times: list[float] = []  # per-step processing seconds (frame complete -> ack sent)
-        self.step_log: list[tuple] = []  # (step, seconds, assessed, goal changed) per processed step
+        self.step_log: list[tuple] = []  # (step, seconds, seconds before the ack, assessed, goal changed) per step
+        self._ack_at = 0.0  # perf_counter just before the latest ETGOA_STEP_ACK went to the socket
         self.mission_latency: list[tuple] = []  # (step, seconds from the frame's arrival to the mission confirmed)
 
     # ------------------------------------------------------------------ reporting
@@ -250,6 +251,7 @@ class Companion:
 
     def _ack(self, step: int) -> None:
         sysid, comp = self.link.target
+        self._ack_at = time.perf_counter()
         self.link.send(mav.MAVLink_etgoa_step_ack_message(sysid, comp, step))
 
     def _on_frame(self, fr: Frame) -> None:
@@ -280,9 +282,10 @@ class Companion:
                 self.decisions.append({"step": w.dec.step, "goal": self.names[w.dec.goal], "trigger": w.dec.trigger})
         self.last_step = s.step
         self._act(w)
-        dt = time.perf_counter() - t0
-        self.step_times.append(dt)
-        self.step_log.append((s.step, dt, bool(w.dec and w.dec.assessment), w.previous != self.goal))
+        t1 = time.perf_counter()
+        self.step_times.append(t1 - t0)
+        before_ack = (self._ack_at if w.lockstep and self._ack_at >= t0 else t1) - t0
+        self.step_log.append((s.step, t1 - t0, before_ack, bool(w.dec and w.dec.assessment), w.previous != self.goal))
 
     def _finish(self, obs: Observation) -> None:
         self.final = obs

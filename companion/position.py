@@ -29,13 +29,15 @@ class PositionEstimator:
         """Fold one report in; returns the estimated cell."""
         r = self.dust_var if in_dust else 0.0
         if r == 0.0:
-            # exact report: the posterior is the measurement (K = I); skip the 0/0 of a 0-variance update
-            self.kf.predict()
+            # exact report: the posterior is the measurement whatever the prior (K = I), so the
+            # predict step is skipped too (it would only be overwritten); no 0/0 of a 0-variance update
             self.kf.x = np.array([float(x), float(y)])
             self.kf.P = np.eye(2) * 1e-9
+            ex, ey = float(x), float(y)
         else:
             self.kf.predict()  # P = FPF' + Q
             self.kf.update(np.array([x, y], float), R=np.eye(2) * r)  # x = x + K(z - Hx)
-        cx = int(np.clip(np.rint(self.kf.x[0]), 0, self.width - 1))
-        cy = int(np.clip(np.rint(self.kf.x[1]), 0, self.height - 1))
+            ex, ey = float(self.kf.x[0]), float(self.kf.x[1])
+        cx = min(max(int(round(ex)), 0), self.width - 1)  # round half to even, as np.rint
+        cy = min(max(int(round(ey)), 0), self.height - 1)
         return cx, cy
