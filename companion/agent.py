@@ -204,7 +204,7 @@ class Companion:
                 self.goal = dec.goal
             if not w.announced:
                 if w.previous is not None and dec.goal != w.previous:
-                    self._event("goal_changed", dec.step, previous=self.names[w.previous], goal=self.names[dec.goal])
+                    self._event("goal_changed", dec.step, **{"from": self.names[w.previous], "to": self.names[dec.goal]})
                 w.announced = True
             if dec.assessment is not None and not w.reported:
                 self._report(dec.assessment, dec.changed)
@@ -377,9 +377,11 @@ class Companion:
     def _check_link(self) -> None:
         healthy = self.link.healthy()
         if self._was_healthy and not healthy:
-            self._event("link_lost", self.last_step, since_s=round(time.monotonic() - self.link.vehicle.last_heartbeat, 2))
+            # link events are not tied to a step (docs/feed.md): the last step handled goes in the detail
+            self._event("link_lost", None, last_step=self.last_step,
+                        since_s=round(time.monotonic() - self.link.vehicle.last_heartbeat, 2))
         elif healthy and not self._was_healthy and self.core is not None:
-            self._event("link_restored", self.last_step)
+            self._event("link_restored", None, last_step=self.last_step)
             self._statustext(mav.MAV_SEVERITY_NOTICE, "ETGOA link restored")
             # Resync with the vehicle's next frame, which tells whether it is the same episode
             # (resync: our mission, AUTO, armed) or a restarted vehicle (a new episode).

@@ -75,7 +75,7 @@ def test_reports_reach_the_gcs_link_and_the_zenoh_feed(procs, mavgcs, tmp_path, 
         kinds = [e["kind"] for e in events]
         assert set(kinds) <= set(EVENT_KINDS)
         assert kinds == ["started", "goal_changed", "delivered"]
-        assert events[1]["step"] == 36 and events[1]["detail"] == {"previous": "A3", "goal": "A1"}
+        assert events[1]["step"] == 36 and events[1]["detail"] == {"from": "A3", "to": "A1"}
 
         # ---- the JSONL log: one record per assessment, the same as published
         records = [json.loads(line) for line in log.read_text().splitlines()]

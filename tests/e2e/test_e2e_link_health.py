@@ -50,11 +50,12 @@ def test_sitl_killed_and_restarted_gives_link_lost_then_a_new_episode(procs, mav
         wait_for(lambda: any(t["step"] >= 5 for t in watch.of("rover1", "telemetry")), 40, "step 5")
         t_kill = time.monotonic()
         sitl.kill()
-        killed_at = watch.of("rover1", "telemetry")[-1]["step"]
         wait_for(lambda: _arrival(watch, "rover1", "link_lost"), 10, "link_lost")
+        killed_at = watch.of("rover1", "telemetry")[-1]["step"]  # (the event follows the last telemetry)
         assert _arrival(watch, "rover1", "link_lost") - t_kill <= LOST_WITHIN_S
         lost = watch.events("rover1", "link_lost")[0]
-        assert lost["step"] == killed_at and lost["detail"]["since_s"] <= LOST_WITHIN_S
+        assert lost["step"] is None and lost["detail"]["last_step"] == killed_at
+        assert lost["detail"]["since_s"] <= LOST_WITHIN_S
         assert companion.alive()
 
         t_restart = time.monotonic()
