@@ -21,7 +21,7 @@ from sitl_sim.mavlink import etgoa as mav
 from .vehicle_link import LinkError, VehicleLink
 
 TIMEOUT_S = 1.5  # the mission protocol's default timeout
-ITEM_TIMEOUT_S = 0.25  # while items flow, a missing request is re-provoked sooner
+ITEM_TIMEOUT_S = 0.25  # download: an item not in within this long is requested again (the spec's item timeout)
 RETRIES = 5
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 3
@@ -96,7 +96,7 @@ def download(link: VehicleLink) -> list[Waypoint]:
             lambda: link.send(mav.MAVLink_mission_request_int_message(tgt[0], tgt[1], seq,
                                                                       mav.MAV_MISSION_TYPE_MISSION)),
             lambda m: m if m.get_type() == "MISSION_ITEM_INT" and m.seq == seq else None,
-            TIMEOUT_S, RETRIES, f"mission download (item {seq})")
+            ITEM_TIMEOUT_S, RETRIES, f"mission download (item {seq})")  # we drive the exchange: 250 ms per item
         items.append(Waypoint(it.x / 1e7, it.y / 1e7, it.z, it.command, it.frame))
     link.send(mav.MAVLink_mission_ack_message(tgt[0], tgt[1], mav.MAV_MISSION_ACCEPTED, mav.MAV_MISSION_TYPE_MISSION))
     return items

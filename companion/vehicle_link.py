@@ -116,13 +116,15 @@ class VehicleLink:
             self.backlog.extend(self.poll(timeout))
         return self.backlog.popleft() if self.backlog else None
 
-    def wait_autopilot(self, timeout: float) -> int:
-        """Block until the autopilot's heartbeat; returns its system id."""
+    def wait_autopilot(self, timeout: float, stop: Callable[[], bool] | None = None) -> int | None:
+        """Block until the autopilot's heartbeat; returns its system id (None when `stop()` came first)."""
         deadline = self.clock() + timeout
         while self.clock() < deadline:
             self.backlog.extend(self.poll(0.1))
             if self.vehicle.last_heartbeat:
                 return self.vehicle.sysid
+            if stop and stop():
+                return None
         raise LinkError(f"no autopilot heartbeat on {self.link.endpoint} within {timeout:.0f} s")
 
     # -- transactions

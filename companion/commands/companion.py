@@ -49,6 +49,20 @@ def main(args) -> int:
         except ValueError as e:
             print(f"etgoa companion: --signing-key: {e}", file=sys.stderr)
             return 2
+    feed_config = None
+    try:  # bad flags fail now, not after the vehicle appeared
+        from ..feed_schema import check_chunk, check_prefix
+
+        if args.vehicle_id is not None:
+            check_chunk(args.vehicle_id)
+        check_prefix(args.prefix)
+        if not args.no_feed:
+            from ..zenoh_config import config_from_args
+
+            feed_config = config_from_args(args, "companion")
+    except ValueError as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 2
     try:
         link = VehicleLink(args.connect, signing_key=key)
     except (ValueError, OSError) as e:
@@ -59,13 +73,14 @@ def main(args) -> int:
     feed = None
     agent = None
     try:
-        link.wait_autopilot(args.wait)
+        if link.wait_autopilot(args.wait, stop=lambda: bool(stopping)) is None:
+            print("outcome: stopped before the vehicle appeared")
+            return 0
         vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
-        if not args.no_feed:
+        if feed_config is not None:
             from ..feed import Feed
-            from ..zenoh_config import config_from_args
 
-            feed = Feed(config_from_args(args, "companion"), vehicle_id, prefix=args.prefix)
+            feed = Feed(feed_config, vehicle_id, prefix=args.prefix)
         agent = Companion(spec, link, vehicle_id, seed=args.seed, strategy=args.strategy, feed=feed,
                           log_path=args.log)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
