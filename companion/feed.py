@@ -5,8 +5,8 @@
     feed.publish_assessment({...}); feed.publish_event("goal_changed", {"step": 3, "from": "A1", "to": "A2"})
     feed.close()
 
-Publishing is a JSON encode and one zenoh put (express, drop on congestion): cheap enough for
-every step. Nothing here raises into the caller because of the transport: a failed put is
+Publishing is a JSON encode and one zenoh put (drop on congestion): cheap enough for every
+step. Nothing here raises into the caller because of the transport: a failed put is
 logged once per channel and counted; if the session cannot be opened (a client whose router
 is not up yet), the feed keeps its state, retries in the background and declares everything
 once the session opens. The `status` queryable answers the latest state from that state.
@@ -30,7 +30,10 @@ log = logging.getLogger("etgoa.feed")
 
 # One priority for every channel: zenoh keeps one queue per priority, so a single priority keeps
 # a vehicle's messages in publication order across keys (an event never overtakes the telemetry
-# published before it).
+# published before it). Puts are not express: zenoh sends at once when the link is free and
+# batches only under back-pressure, which on a busy CPU (the companion's rollouts) keeps a
+# burst from overflowing the transmit queue; express puts (one batch each) were dropped by the
+# hundred in the same conditions, for no latency gain on loopback (docs/feed.md, Measured).
 _PRIORITY = zenoh.Priority.DATA
 
 _open_feeds: "weakref.WeakSet[Feed]" = weakref.WeakSet()
@@ -188,7 +191,7 @@ class Feed:
             for channel in fs.CHANNELS:
                 publishers[channel] = session.declare_publisher(
                     self.keys[channel], encoding=zenoh.Encoding.APPLICATION_JSON,
-                    congestion_control=zenoh.CongestionControl.DROP, priority=_PRIORITY, express=True)
+                    congestion_control=zenoh.CongestionControl.DROP, priority=_PRIORITY, express=False)
                 declared.append(publishers[channel])
             declared.append(session.declare_queryable(self.keys[fs.STATUS], self._on_query, complete=True))
             declared.append(session.liveliness().declare_token(self.keys[fs.ALIVE]))

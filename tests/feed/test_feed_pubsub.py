@@ -62,7 +62,7 @@ def test_messages_keep_publication_order_across_keys(endpoint, sessions):
     seen = [(channel, msg) for channel, msg in seen if 0 <= msg["step"] < 1000]
     order = [expected.index((channel, msg["step"])) for channel, msg in seen]
     assert order == sorted(order) and len(set(order)) == len(order)
-    assert len(order) > len(expected) // 2  # most of the burst arrived
+    assert len(order) >= 0.9 * len(expected)  # a burst is batched, not dropped (see docs/feed.md, QoS)
     for channel in ("telemetry", "event", "assessment"):
         seqs = [msg["seq"] for c, msg in seen if c == channel]
         assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
