@@ -88,7 +88,7 @@ def test_sitl_frozen_then_resumed_is_the_same_episode_after_a_resync(procs, tmp_
     watch = watch_listening(ep)
     try:
         companion = procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
-        sitl = procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 10, seed=SEED)
+        sitl = procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 20, seed=SEED)
         wait_for(lambda: any(t["step"] >= 12 for t in watch.of("rover1", "telemetry")), 40, "step 12")
         t_stop = time.monotonic()
         sitl.proc.send_signal(19)  # SIGSTOP: the vehicle (or the radio) goes silent, mid-episode
