@@ -130,7 +130,8 @@ class Companion:
         self._was_healthy = False
         self._resync_due = False
         self.step_times: list[float] = []  # per-step processing seconds (frame complete -> ack sent)
-        self.step_log: list[tuple] = []  # (step, seconds, seconds before the ack, assessed, goal changed) per step
+        # per step: (step, wall s, wall s until the ack's sendto, CPU s of this thread, assessed, goal changed)
+        self.step_log: list[tuple] = []
         self._ack_at = 0.0  # perf_counter just before the latest ETGOA_STEP_ACK went to the socket
         self.mission_latency: list[tuple] = []  # (step, seconds from the frame's arrival to the mission confirmed)
 
@@ -255,7 +256,7 @@ class Companion:
         self.link.send(mav.MAVLink_etgoa_step_ack_message(sysid, comp, step))
 
     def _on_frame(self, fr: Frame) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         s = fr.sensor
         if self.core is None:
             self.position = PositionEstimator(s.x, s.y, self.spec.vehicle.dust_position_noise_m
@@ -285,7 +286,8 @@ class Companion:
         t1 = time.perf_counter()
         self.step_times.append(t1 - t0)
         before_ack = (self._ack_at if w.lockstep and self._ack_at >= t0 else t1) - t0
-        self.step_log.append((s.step, t1 - t0, before_ack, bool(w.dec and w.dec.assessment), w.previous != self.goal))
+        self.step_log.append((s.step, t1 - t0, before_ack, time.thread_time() - c0, bool(w.dec and w.dec.assessment),
+                              w.previous != self.goal))
 
     def _finish(self, obs: Observation) -> None:
         self.final = obs

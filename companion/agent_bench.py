@@ -1,12 +1,13 @@
 """Companion speed over MAVLink (scripts/bench calls `run`), each figure beside a same-run baseline.
 
-  per_step        companion processing per step without a trigger (frame complete -> lockstep ack
-                  sent: position filter, Observation, core.update, telemetry on zenoh, ack), over
-                  lockstep episodes of demo.toml with a real SITL process and a real `etgoa gcs`
-                  subscribed to the feed. Baseline: `core.update` alone, in-process, same episodes.
-                  `until_ack_send` stops before the ack's sendto: on loopback that call wakes the
-                  waiting SITL, which on a busy 2-core machine often runs first (a context switch
-                  that is the scheduler's, not the companion's work).
+  per_step        companion processing per step without a trigger, from the frame complete to the
+                  lockstep ack handed to the socket (position filter, Observation, core.update,
+                  telemetry on zenoh, ack), over lockstep episodes of demo.toml with a real SITL
+                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time, and the
+                  wall time including the ack's sendto (on loopback that call wakes the waiting
+                  SITL, which on a busy 2-core machine often runs first: a context switch that is
+                  the scheduler's, not the companion's work). Baseline: `core.update` alone,
+                  in-process, same episodes.
   mission         telemetry-to-new-mission latency on a trigger that changes the goal: from the
                   arrival of the frame's last datagram to MISSION_ACK + COMMAND_ACK + MISSION_CURRENT
                   confirmed, at the spec's 1000 rollouts. Baseline: the assessment alone (compute_ms).
@@ -119,7 +120,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
     endpoint = free_tcp_endpoint()
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
-    plain, plain_before_ack, triggered, changed, compute = [], [], [], [], []
+    plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
@@ -130,10 +131,15 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for step, dt, before_ack, assessed, goal_changed in agent.step_log:
-                (changed if goal_changed else triggered if assessed else plain).append(dt)
-                if not (goal_changed or assessed):
-                    plain_before_ack.append(before_ack)
+            for step, dt, before_ack, cpu, assessed, goal_changed in agent.step_log:
+                if goal_changed:
+                    changed.append(dt)
+                elif assessed:
+                    triggered.append(dt)
+                else:
+                    plain.append(before_ack)
+                    plain_with_send.append(dt)
+                    plain_cpu.append(cpu)
             for step, dt in agent.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
             compute += [rec.compute_ms / 1e3 for rec in agent.core.history]
@@ -149,7 +155,8 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
         "spec": spec_path.name, "episodes": episodes, "rollouts": spec.assessment.rollouts,
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
-        "per_step_no_trigger_until_ack_send": _ms(plain_before_ack),
+        "per_step_no_trigger_cpu": _ms(plain_cpu),
+        "per_step_no_trigger_with_ack_sendto": _ms(plain_with_send),
         "per_step_no_trigger_baseline_core_update": base,
         "per_step_mavlink_and_feed_overhead_p50_ms": (step["p50_ms"] or 0) - (base["p50_ms"] or 0),
         "per_step_with_assessment": _ms(triggered),
