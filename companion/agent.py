@@ -13,7 +13,6 @@ assessment settings; it never reads the spec's events (the truth).
 """
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ from sitl_sim.mavlink.statustext import statustext
 from sitl_sim.spec import Hazard, MissionSpec
 from sitl_sim.world import Observation, known_map
 
+from . import feed_schema as fs
 from . import mission_client as mc
 from .core import AssessmentRecord, Decision
 from .episode import new_core
@@ -156,7 +156,7 @@ class Companion:
         if self.feed:
             self.feed.publish_assessment(payload)
         if self.log_file:
-            self.log_file.write(json.dumps(payload) + "\n")
+            self.log_file.write(fs.encode(payload) + "\n")  # strict JSON, numpy-safe, as published
 
     def _telemetry(self, obs: Observation, si: dict) -> None:
         if not self.feed:
