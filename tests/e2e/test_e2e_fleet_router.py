@@ -37,7 +37,7 @@ def test_two_vehicles_through_a_router_side_by_side_in_one_gcs(procs):
         for vid, (sysid, seed) in VEHICLES.items():
             onboard, gcs_port = free_udp_port(), free_udp_port()
             companions[vid] = procs.companion(DEMO, onboard, vid, seed=seed, zenoh=client_of(ep), name=f"companion-{vid}")
-            procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 15, sysid=sysid, seed=seed,
+            procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 10, sysid=sysid, seed=seed,
                        name=f"sitl-{vid}")
         # both feeds and both status queryables, through the router, while both episodes run
         wait_for(lambda: all(watch.of(v, "assessment") for v in VEHICLES), 40, "assessments from both vehicles")
@@ -65,11 +65,15 @@ def test_two_vehicles_through_a_router_side_by_side_in_one_gcs(procs):
         for vid in VEHICLES:
             channels = {r["channel"] for r in records if r["vehicle"] == vid}
             assert {"alive", "status", "assessment", "telemetry", "event"} <= channels, (vid, channels)
-        # side by side: while rover1 was on the feed, rover2 was too
-        index = {vid: [i for i, r in enumerate(records) if r["vehicle"] == vid and r["channel"] == "telemetry"]
+        # side by side: both were live at once (each appeared before either left), both reporting
+        alive = {vid: [i for i, r in enumerate(records) if r["vehicle"] == vid and r["channel"] == "alive"]
                  for vid in VEHICLES}
-        first, last = index["rover1"][0], index["rover1"][-1]
-        assert any(first < i < last for i in index["rover2"])
+        came = {vid: next(i for i in alive[vid] if records[i]["alive"]) for vid in VEHICLES}
+        left = {vid: next(i for i in alive[vid] if not records[i]["alive"]) for vid in VEHICLES}
+        assert max(came.values()) < min(left.values())
+        telemetry = {vid: [i for i, r in enumerate(records) if r["vehicle"] == vid and r["channel"] == "telemetry"]
+                     for vid in VEHICLES}
+        assert any(telemetry["rover1"][0] < i < telemetry["rover1"][-1] for i in telemetry["rover2"])
     finally:
         watch.close()
     assert gcs.stop() == 0
