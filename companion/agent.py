@@ -10,6 +10,11 @@ sees exactly what an in-process run would.
 
 The companion knows only what the vehicle reports plus the spec's goals, a-priori map and
 assessment settings; it never reads the spec's events (the truth).
+
+Link health (docs/architecture.md): the core decides each step once; what the step then asks
+(mission, reports, arming, ack) is a `StepWork` finished after a link failure, not redone. A
+vehicle whose clock or steps went back was restarted: a new episode from what it reports.
+After a link loss the next frame decides between that and a resync of the same episode.
 """
 from __future__ import annotations
 
