@@ -5,7 +5,7 @@ import logging
 import signal
 import sys
 
-from sitl_sim.spec import SpecError, load_spec
+from sitl_sim.spec import load_spec_or_report
 
 STRATEGIES = ["etgoa", "goa", "random", "periodic"]
 
@@ -31,11 +31,8 @@ def configure(p):
 def main(args) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s companion %(levelname)s %(message)s", stream=sys.stderr)
-    try:
-        spec = load_spec(args.spec)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
         return 2
     from sitl_sim.mavlink.signing import parse_key
 

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl_sim.spec import SpecError, load_spec
+from sitl_sim.spec import load_spec_or_report
 
 
 def configure(p):
@@ -50,11 +50,8 @@ def _stop(proc: subprocess.Popen | None, grace: float = 3.0) -> None:
 
 
 def main(args) -> int:
-    try:
-        spec = load_spec(args.spec)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
         return 2
     from sitl_sim.policies import spec_policies
 
