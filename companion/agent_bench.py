@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl_sim.processes import stop as _stop
+
 os.environ.setdefault("MAVLINK20", "1")
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -68,15 +70,6 @@ def _gcs_process(endpoint: str) -> subprocess.Popen:
                             env=dict(os.environ, MAVLINK20="1"))
 
 
-def _stop(proc: subprocess.Popen | None) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    proc.terminate()
-    try:
-        proc.wait(5)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:

@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 
+from sitl_sim.processes import stop
 from sitl_sim.spec import MissionSpec
 
 from .agent import Companion
@@ -78,12 +79,7 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
                                f"{agent.last_step} ({outcome}); SITL stderr: {_tail(stderr_file)}")
         return agent.summary()
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop(proc)
         agent.close()
         link.close()
         stderr_file.close()

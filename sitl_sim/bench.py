@@ -19,6 +19,8 @@ import threading
 import time
 from pathlib import Path
 
+from .processes import stop as stop_process
+
 os.environ.setdefault("MAVLINK20", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,11 +152,7 @@ def measure(links: int, seconds: float = 3.0, spec: Path = SPEC) -> dict:
         return {"steps_per_s": steps / elapsed, "steps": steps, "seconds": elapsed,
                 "detections_per_step": total_dets / max(steps, 1)}
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)
         stop.set()
         if drain:
             drain.join(2)

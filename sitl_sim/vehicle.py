@@ -22,7 +22,6 @@ keeps answering.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import select
 import time

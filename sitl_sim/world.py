@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hazards import CRATER, DUST, EMPTY, apply_event, as_hazards, materialise
+from .hazards import CRATER, DUST, apply_event, as_hazards, materialise
 from .spec import Hazard, MissionSpec
 
 # Actions: 0 +x, 1 -x, 2 +y, 3 -y (the paper's 4-connected grid)

@@ -8,13 +8,13 @@ and `etgoa gcs` connects to it and shows the live view. The SITL also sends its 
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from sitl_sim.processes import stop
 from sitl_sim.spec import load_spec_or_report
 
 
@@ -36,17 +36,6 @@ def _free_port(kind=socket.SOCK_DGRAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _stop(proc: subprocess.Popen | None, grace: float = 3.0) -> None:
-    if proc is None or proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(grace)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 def main(args) -> int:
@@ -89,7 +78,7 @@ def main(args) -> int:
         time.sleep(0.5)  # let the view show the last messages
     finally:
         for name in ("sitl", "gcs", "companion"):
-            _stop(procs.get(name))
+            stop(procs.get(name), grace_s=3.0)
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
     print(f"[etgoa run] {outcome} ({time.monotonic() - t0:.1f} s); log {out / 'assessments.jsonl'}")
     return procs["companion"].returncode
