@@ -43,9 +43,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
     common.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
     common.add_argument("--rollouts", type=_positive, default=None, help="override the specs' rollouts per goal")
+    common.add_argument("--si-method", choices=["exact", "gaussian"], default=None,
+                        help="override the specs' Surprise Index (gaussian: the authors' code)")
+    common.add_argument("--mapping", choices=["margin", "expit", "tanh"], default=None,
+                        help="override the specs' GOA mapping")
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
-                        help="how episodes run (only inprocess so far)")
+                        help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
     common.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     perf = sub.add_parser("performance", parents=[common],
@@ -59,7 +63,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     module = performance if args.experiment == "performance" else difficulty
     try:
-        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts)
+        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping)
     except SpecError as e:
         for line in e.problems:
             print(line, file=sys.stderr)

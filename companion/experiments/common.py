@@ -17,11 +17,21 @@ CSV_COLUMNS = ["group", "strategy", "episode", "seed", "delivered", "broken", "s
                "assessments", "trigger_steps", "triggers", "compute_ms", "wall_ms", "initial_success_probability"]
 
 
-def load_specs(paths: Sequence[str | Path], rollouts: int | None = None) -> list[MissionSpec]:
+def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,
+               mapping: str | None = None) -> list[MissionSpec]:
+    """The specs, with the command line's assessment overrides (e.g. the authors' 25 rollouts + Gaussian SI)."""
     specs = [load_spec(p) for p in paths]
-    if rollouts:
-        specs = [replace(s, assessment=replace(s.assessment, rollouts=int(rollouts))) for s in specs]
+    changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("mapping", mapping)) if v}
+    if changes:
+        specs = [replace(s, assessment=replace(s.assessment, **changes)) for s in specs]
     return specs
+
+
+def assessment_settings(specs: Sequence[MissionSpec]) -> str:
+    """One line for reports: how the specs assess (SI method, delta, mapping)."""
+    kinds = sorted({f"SI {s.assessment.si_method}, delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
+                    f", mapping {s.assessment.mapping}" for s in specs})
+    return "; ".join(kinds)
 
 
 def group_name(spec: MissionSpec) -> str:

@@ -17,7 +17,7 @@ import numpy as np
 from sitl_sim.spec import MissionSpec
 
 from . import figures
-from .common import CSV_COLUMNS, SPEC_DIR, csv_row, group_name, summarize
+from .common import CSV_COLUMNS, SPEC_DIR, assessment_settings, csv_row, group_name, summarize
 from .maps import example_map
 from .runner import EpisodeRunner, episode_seeds, tasks_for
 from .stats import difficulty_stats
@@ -100,6 +100,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
         "transport": cfg.transport, "jobs": cfg.jobs, "strategy": STRATEGY,
         "specs": {arm: s.path for arm, s in zip(arms, specs)},
         "rollouts": {arm: s.assessment.rollouts for arm, s in zip(arms, specs)},
+        "assessment_settings": assessment_settings(specs),
         "events": events, "points": names, "episode_seeds": seeds,
         "arms": out_arms,
         "stats": difficulty_stats(points, phases),

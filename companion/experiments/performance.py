@@ -16,7 +16,7 @@ from sitl_sim.spec import MissionSpec
 
 from . import figures
 from .calibration import calibration
-from .common import SPEC_DIR, csv_row, group_name, summarize
+from .common import SPEC_DIR, assessment_settings, csv_row, group_name, summarize
 from .maps import example_map
 from .runner import EpisodeRunner, episode_seeds, tasks_for
 from .stats import performance_stats
@@ -79,6 +79,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
         "transport": cfg.transport, "jobs": cfg.jobs,
         "specs": {env: s.path for env, s in zip(envs, specs)},
         "rollouts": {env: s.assessment.rollouts for env, s in zip(envs, specs)},
+        "assessment_settings": assessment_settings(specs),
         "episode_seeds": seeds,
         "environments": environments,
         "stats": performance_stats(deliveries),

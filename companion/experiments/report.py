@@ -77,7 +77,8 @@ def performance(res: dict) -> str:
     L = ["# Experiment 1: improvements to performance", "",
          f"{res['episodes']} episodes per strategy and environment, seed {res['seed']} (episode i uses seed "
          f"{res['seed']} * 1000003 + i for every strategy and environment: the paired design), transport "
-         f"`{res['transport']}`, rollouts {', '.join(f'{k} {v}' for k, v in res['rollouts'].items())}, "
+         f"`{res['transport']}`, rollouts {', '.join(f'{k} {v}' for k, v in res['rollouts'].items())} "
+         f"({res.get('assessment_settings', '')}), "
          f"{res['jobs']} jobs. Wall time: experiment {res['timing']['experiment_s']:.1f} s, calibration "
          f"{res['timing']['calibration_s']:.1f} s ({res['timing']['calibration_extra_episodes']} extra episodes).",
          "", "## Deliveries", "",
@@ -131,7 +132,8 @@ def difficulty(res: dict) -> str:
     L = ["# Experiment 2: detecting changes in difficulty", "",
          f"{res['episodes']} episodes per arm, seed {res['seed']} (episode i uses seed {res['seed']} * 1000003 + i in "
          f"both arms), strategy {_label(res['strategy'])}, transport `{res['transport']}`, rollouts "
-         f"{', '.join(f'{k} {v}' for k, v in res['rollouts'].items())}, {res['jobs']} jobs, events at steps "
+         f"{', '.join(f'{k} {v}' for k, v in res['rollouts'].items())} ({res.get('assessment_settings', '')}), "
+         f"{res['jobs']} jobs, events at steps "
          f"{', '.join(map(str, res['events']))}. Wall time {res['timing']['experiment_s']:.1f} s.", "",
          "Points: the initial assessment (t = 0) and, after each event, the first assessment at or after the "
          "event's step and before the next event's step. An episode without one (the rover broke before the "
