@@ -7,7 +7,8 @@ Upload (https://mavlink.io/en/services/mission.html):
 The vehicle drives the exchange; we answer each request (repeats included, as the spec
 requires when our item was lost) and time out when nothing arrives for TIMEOUT_S, resending
 what we sent last, at most RETRIES times. Download is the mirror image. Make-current is
-MAV_CMD_DO_SET_MISSION_CURRENT, confirmed by COMMAND_ACK and then MISSION_CURRENT.
+MAV_CMD_DO_SET_MISSION_CURRENT, confirmed by COMMAND_ACK and then MISSION_CURRENT. The mission
+state (MISSION_CURRENT, with `mission_state`) is asked for with MAV_CMD_REQUEST_MESSAGE.
 Every exchange gives up at once when the link is lost (VehicleLink.check_alive).
 
 A goal mission is ArduPilot-shaped: item 0 is home, item 1 a NAV_WAYPOINT at the goal.
@@ -141,6 +142,25 @@ def set_current(link: VehicleLink, seq: int) -> None:
                       match, COMMAND_TIMEOUT_S, COMMAND_RETRIES, f"set mission current {seq}")
     if not ok:
         raise LinkError(f"set mission current {seq} refused by system {tgt[0]}: MAV_RESULT {seen['ack']}")
+
+
+def mission_current(link: VehicleLink):
+    """The vehicle's MISSION_CURRENT now (`seq`, `total`, `mission_state`): MAV_CMD_REQUEST_MESSAGE.
+
+    Any MISSION_CURRENT that arrives after the request counts: it is at least as new as what was
+    there when we asked, and the 1 Hz stream answers a vehicle that refuses the request.
+    Raises LinkError when none comes.
+    """
+    tgt = link.target
+    attempt = [0]
+
+    def send():
+        link.send(mav.MAVLink_command_long_message(tgt[0], tgt[1], mav.MAV_CMD_REQUEST_MESSAGE, min(attempt[0], 255),
+                                                   mav.MAVLINK_MSG_ID_MISSION_CURRENT, 0, 0, 0, 0, 0, 0))
+        attempt[0] += 1
+
+    return link.request(send, lambda m: m if m.get_type() == "MISSION_CURRENT" else None,
+                        COMMAND_TIMEOUT_S, COMMAND_RETRIES, "mission state")
 
 
 def arm(link: VehicleLink) -> None:
