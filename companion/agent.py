@@ -15,6 +15,12 @@ Link health (docs/architecture.md): the core decides each step once; what the st
 (mission, reports, arming, ack) is a `StepWork` finished after a link failure, not redone. A
 vehicle whose clock or steps went back was restarted: a new episode from what it reports.
 After a link loss the next frame decides between that and a resync of the same episode.
+
+In real time the vehicle does not wait for us, so the one frame in which it reached its goal can
+be missed (an outage over that step, or a companion started after it). Wherever frames may have
+been missed (a gap in the steps, a restored link, a companion joining a vehicle on its way) the
+companion asks the vehicle's own mission state (MISSION_CURRENT.mission_state) before acting: a
+completed mission to a goal is a delivery, reported once, and the vehicle is left alone.
 """
 from __future__ import annotations
 
@@ -45,6 +51,8 @@ F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 MODE_NAME = {v: k for k, v in mc.ROVER_MODE.items()}
 SCHEMA = 1
 STALE_STEPS = 8  # frames this far from the current step are leftovers
+ENDED = F.ETGOA_SENSOR_FLAGS_REACHED | F.ETGOA_SENSOR_FLAGS_BROKEN  # frames that carry their outcome
+OVER = ENDED | F.ETGOA_SENSOR_FLAGS_EPISODE_OVER  # frames after which the vehicle drives no more
 REORDER_MS = 500  # a frame whose vehicle clock lies this far behind the newest one seen: a rebooted vehicle
 
 
@@ -96,6 +104,7 @@ class StepWork:
     previous: int | None = None  # the confirmed goal before this step's decision
     start: dict | None = None  # the `started` event's detail, on an episode's first step
     finish: bool = False
+    recovered: bool = False  # finish as delivered: the vehicle's mission state says so, not this frame
     announced: bool = False
     reported: bool = False
 
@@ -123,6 +132,11 @@ class Companion:
         self.vehicle_ms: int | None = None  # newest ETGOA_SENSOR time_boot_ms of the vehicle's current boot
         self.work: StepWork | None = None  # the step being acted on (left over when the link failed mid-way)
         self.mission_item = None
+        self.mission_state: int | None = None  # MISSION_CURRENT.mission_state, the latest seen
+        self._goal_item_reached = False  # MISSION_ITEM_REACHED of our goal item since our last upload
+        self._check_due = False  # frames were missed: ask the vehicle's mission state before the core acts
+        self._checked_step = -1  # the frame whose step a resync has already checked
+        self._delivered_goal: int | None = None  # the goal the vehicle completed its mission to, unseen by us
         self.last_decision: Decision | None = None
         self.last_confidence = None
         self.outcome: str | None = None
@@ -178,6 +192,7 @@ class Companion:
     def _send_goal(self, goal: int, work: StepWork | None = None) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.spec.goals[goal]
+        self._goal_item_reached = False
         mc.upload(self.link, mc.goal_mission(self.home, self.frame.cell_to_latlon(g.x, g.y)))
         mc.set_current(self.link, 1)
         self.mission_item = 1
@@ -220,7 +235,7 @@ class Companion:
             self._event("started", w.obs.step, goal=self.names[self.goal], **w.start)
             w.start = None
         if w.finish:
-            self._finish(w.obs)
+            self._finish(w.obs, w.recovered)
             w.finish = False
         self._telemetry(w.obs, self.last_decision.si if self.last_decision else {})
         if w.lockstep:
@@ -237,18 +252,13 @@ class Companion:
                            reached=bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED),
                            broken=bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN))
 
-    def _start(self, obs: Observation, resume: bool) -> tuple[Decision, dict]:
-        """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way."""
+    def _start(self, obs: Observation, resume: bool, mission_goal: int | None) -> tuple[Decision, dict]:
+        """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way
+        (`mission_goal`: the goal of the mission read back from it)."""
         self.core = new_core(self.spec, self.policies, self.strategy, self.seed)
         self.episodes += 1
         self.decisions, self.goals_per_step = [], []
         known = known_map(self.spec, self.seed)
-        mission_goal = None
-        if resume:
-            try:
-                mission_goal = self._goal_of_mission(mc.download(self.link))
-            except LinkError as e:
-                log.warning("resume: %s", e)
         self.goal = mission_goal
         dec = self.core.reset(obs, known, trigger="resume" if resume else "initial", goal=mission_goal)
         detail = {"resumed": resume, "mission_goal": None if mission_goal is None else self.names[mission_goal],
@@ -260,6 +270,61 @@ class Companion:
         self._ack_at = time.perf_counter()
         self.link.send(mav.MAVLink_etgoa_step_ack_message(sysid, comp, step))
 
+    # ------------------------------------------------------------------ the vehicle's own mission state
+    def _mission_complete(self) -> bool:
+        """Is the vehicle's mission complete? Asked now (MISSION_CURRENT); raises LinkError."""
+        m = mc.mission_current(self.link)
+        self.mission_item, self.mission_state = m.seq, getattr(m, "mission_state", 0)
+        if self.mission_state == mav.MISSION_STATE_UNKNOWN:  # a vehicle that does not report it
+            return self._goal_item_reached
+        return self.mission_state == mav.MISSION_STATE_COMPLETE
+
+    def _delivered_meanwhile(self) -> int | None:
+        """After missed frames: the goal the vehicle completed its mission to meanwhile, else None.
+
+        Complete means the vehicle reached the mission's last item, our goal (docs/mavlink.md:
+        MISSION_ITEM_REACHED, then MISSION_CURRENT COMPLETE, then HOLD); the mission is read back
+        so the goal is the one the vehicle drove to. Raises LinkError.
+        """
+        if not self._mission_complete():
+            return None
+        return self._goal_of_mission(mc.download(self.link))
+
+    def _read_vehicle(self) -> tuple[int | None, bool]:
+        """A companion meeting a vehicle on its way or done: (the goal of its mission, mission complete)."""
+        goal, complete = None, False
+        try:
+            complete = self._mission_complete()
+        except LinkError as e:
+            log.warning("mission state: %s", e)
+            complete = self.mission_state == mav.MISSION_STATE_COMPLETE  # the stream's, if one came
+        try:
+            goal = self._goal_of_mission(mc.download(self.link))
+        except LinkError as e:
+            log.warning("resume: %s", e)
+        return goal, complete
+
+    def _check_missed(self) -> bool:
+        """Frames were missed (real time): before the core acts again, ask whether the vehicle
+        delivered meanwhile (sets `_delivered_goal`). False when it cannot be asked now (the link is
+        down): the frame in hand is then left unhandled, and the next one asks again."""
+        self._check_due = True
+        if not self.link.healthy():
+            return False
+        try:
+            self._delivered_goal = self._delivered_meanwhile()
+        except LinkError as e:
+            log.warning("mission state after missed frames: %s", e)
+            return False
+        self._check_due = False
+        return True
+
+    def _drop_work(self) -> None:
+        """The vehicle has finished: what an interrupted step still asked (mission, driving) is void."""
+        if self.work is not None:
+            log.warning("step %d: the vehicle has finished; its pending actions are dropped", self.work.obs.step)
+            self.work = None
+
     def _on_frame(self, fr: Frame) -> None:
         t0, c0 = time.perf_counter(), time.thread_time()
         s = fr.sensor
@@ -268,19 +333,34 @@ class Companion:
                                               / self.spec.world.cell_size_m, self.spec.world.width,
                                               self.spec.world.height)
         obs = self._observation(fr)
-        over = obs.reached or obs.broken or bool(s.flags & F.ETGOA_SENSOR_FLAGS_EPISODE_OVER)
-        w = StepWork(obs, None, bool(s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP), fr.arrived or t0, previous=self.goal)
+        ended = obs.reached or obs.broken
+        over = ended or bool(s.flags & F.ETGOA_SENSOR_FLAGS_EPISODE_OVER)
+        lockstep = bool(s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP)
+        w = StepWork(obs, None, lockstep, fr.arrived or t0, previous=self.goal)
         if self.core is None:
-            if over:
+            resume = s.step > 0 or self.link.vehicle.armed
+            mission_goal, complete = self._read_vehicle() if (over or resume) else (None, False)
+            delivered = complete and mission_goal is not None
+            if over or delivered:
+                # over, or delivered before we came: report it from what the vehicle says, never re-task it
+                self.goal = mission_goal
                 w.finish = True
+                w.recovered = delivered and not ended
             else:
-                w.dec, w.start = self._start(obs, resume=s.step > 0 or self.link.vehicle.armed)
+                w.dec, w.start = self._start(obs, resume, mission_goal)
                 w.previous = self.goal  # the goal of the mission found on the vehicle (resume), or None
-        elif obs.reached or obs.broken:
+        elif ended:
             w.finish = True
         else:
-            w.dec = self.core.update(obs)
-            w.finish = over
+            missed = not lockstep and (self._check_due or (s.step > self.last_step + 1 and s.step != self._checked_step))
+            if missed and self._delivered_goal is None and not self._check_missed():
+                return  # cannot ask the vehicle now: not a frame to decide on
+            if self._delivered_goal is not None:
+                self.goal = self._delivered_goal
+                w.finish = w.recovered = True
+            else:
+                w.dec = self.core.update(obs)
+                w.finish = over
         if w.dec is not None:
             self.last_decision = w.dec
             self.goals_per_step.append(w.dec.goal)
@@ -294,10 +374,17 @@ class Companion:
         self.step_log.append((s.step, t1 - t0, before_ack, time.thread_time() - c0, bool(w.dec and w.dec.assessment),
                               w.previous != self.goal))
 
-    def _finish(self, obs: Observation) -> None:
+    def _finish(self, obs: Observation, recovered: bool = False) -> None:
+        """The episode's end, reported once. `recovered`: delivered by the vehicle's mission state,
+        in a frame we did not see, so `obs` is a later one and the text says `by t=`."""
         self.final = obs
         goal = "?" if self.goal is None else self.names[self.goal]
-        if obs.reached and not obs.broken:
+        detail = {"goal": None if self.goal is None else self.names[self.goal], "hits": obs.hits}
+        if recovered:
+            self.outcome = "delivered"
+            detail["recovered"] = True
+            self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} by t={obs.step}")
+        elif obs.reached and not obs.broken:
             self.outcome = "delivered"
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} t={obs.step}")
         elif obs.broken:
@@ -306,8 +393,7 @@ class Companion:
         else:
             self.outcome = "not_delivered"
             self._statustext(mav.MAV_SEVERITY_WARNING, f"ETGOA episode over, not delivered t={obs.step}")
-        self._event(self.outcome if self.outcome != "not_delivered" else "stopped", obs.step,
-                    goal=None if self.goal is None else self.names[self.goal], hits=obs.hits)
+        self._event(self.outcome if self.outcome != "not_delivered" else "stopped", obs.step, **detail)
 
     def _classify(self, m) -> str:
         """new | resend | duplicate | restart, for an ETGOA_SENSOR, from its step and the vehicle's clock.
@@ -334,8 +420,9 @@ class Companion:
         self.vehicle_restarts += 1
         self.frames.clear()
         self.core = self.work = self.vehicle_ms = self.goal = self.mission_item = None
-        self.last_decision = self.last_confidence = None
-        self.last_step = -1
+        self.last_decision = self.last_confidence = self.mission_state = self._delivered_goal = None
+        self.last_step = self._checked_step = -1
+        self._check_due = self._goal_item_reached = False
         self._resync_due = False  # nothing to resync: the new episode starts from scratch
         self._statustext(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
 
@@ -349,8 +436,11 @@ class Companion:
                 self._vehicle_restarted(m)
             self.vehicle_ms = m.time_boot_ms if self.vehicle_ms is None else max(self.vehicle_ms, m.time_boot_ms)
             if self._resync_due:
-                self._resync()
+                self._resync(m)
             if kind == "resend":
+                if self._delivered_goal is not None:
+                    self._on_frame(Frame(sensor=m))  # delivered meanwhile, says the vehicle: end with this frame
+                    return
                 if self.work is not None:
                     self._act(self.work)  # finish what a link failure interrupted (it acks at the end)
                 elif m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
@@ -365,6 +455,11 @@ class Companion:
                 for i in range(min(m.count, 16))]
         elif t == "MISSION_CURRENT":
             self.mission_item = m.seq
+            self.mission_state = getattr(m, "mission_state", 0)
+            return
+        elif t == "MISSION_ITEM_REACHED":
+            if m.seq == 1 and m.get_srcComponent() == self.link.target[1]:
+                self._goal_item_reached = True  # our missions are [home, goal]: item 1 is the goal
             return
         else:
             return
@@ -395,12 +490,25 @@ class Companion:
             self._resync_due = True
         self._was_healthy = healthy
 
-    def _resync(self) -> None:
-        """After a link loss: the vehicle must drive our goal, in AUTO, armed; then finish the step in hand."""
+    def _resync(self, m) -> None:
+        """After a link loss: the vehicle must drive our goal, in AUTO, armed; then finish the step in hand.
+
+        `m` is the vehicle's first frame since. In real time the vehicle may have finished while we
+        were cut off (its frame says over, or its mission is complete): then nothing is driven and
+        the frame, or the mission state, ends the episode. Lockstep waits for us: resync as ever.
+        """
         self._resync_due = False
         if self.outcome or self.core is None:
             return
+        realtime = not m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP
         try:
+            if realtime:
+                if not m.flags & ENDED:
+                    self._delivered_goal = self._delivered_meanwhile()
+                    self._check_due, self._checked_step = False, m.step
+                if m.flags & OVER or self._delivered_goal is not None:
+                    self._drop_work()
+                    return
             target = self.core.goal  # the latest decision (confirmed or not)
             if self._goal_of_mission(mc.download(self.link)) != target:
                 self._send_goal(target)
@@ -411,6 +519,7 @@ class Companion:
         except LinkError as e:
             log.warning("resync: %s", e)
             self._resync_due = True  # again with the next frame
+            self._check_due = self._check_due or realtime
 
     def run(self, timeout_s: float = 30.0, linger_s: float = 0.5, stop=None) -> str:
         """Run until the episode is over (or `stop()`); returns the outcome."""
