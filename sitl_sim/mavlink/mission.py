@@ -313,3 +313,4 @@ class MissionProtocol:
         "MISSION_CLEAR_ALL": _on_clear,
         "MISSION_SET_CURRENT": _on_set_current,
     }
+    MESSAGES = tuple(_HANDLERS)

@@ -6,7 +6,8 @@ name is answered with PARAM_VALUE carrying the value now in force: the new one, 
 unchanged one when the set was refused (read-only, out of range, not a number), which is
 how ArduPilot tells a GCS "no". Unknown names get no answer (no PARAM_ERROR in this
 dialect), as ArduPilot does. The table knows nothing about what the values do; the vehicle
-registers a callback.
+registers a callback. `ParamService` answers the PARAM_* messages over one table and, like
+the mission protocol, returns what to send rather than sending it.
 """
 from __future__ import annotations
 
@@ -84,3 +85,34 @@ class ParamTable:
 def decode_name(param_id) -> str:
     name = param_id.decode("ascii", "replace") if isinstance(param_id, bytes) else str(param_id)
     return name.rstrip("\x00")
+
+
+class ParamService:
+    """PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET over one ParamTable.
+
+    handle(msg, peer) returns (msg, to) pairs, to = None for every link; on_refused(name, why)
+    is called before a refused set is answered, so the vehicle can say why in a STATUSTEXT.
+    """
+
+    MESSAGES = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+
+    def __init__(self, table: ParamTable, on_refused: Callable[[str, str], None]):
+        self.table = table
+        self.on_refused = on_refused
+
+    def handle(self, m, peer) -> list:
+        t = self.table
+        kind = m.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            return [(t.value_msg(name), peer) for name in t.order]
+        if kind == "PARAM_REQUEST_READ":
+            name = t.lookup(m.param_id, m.param_index)
+            return [] if name is None else [(t.value_msg(name), peer)]
+        name = decode_name(m.param_id)
+        if name not in t.defs:
+            return []  # unknown: no answer, as ArduPilot
+        ok, why = t.set(name, m.param_value)
+        if ok:
+            return [(t.value_msg(name), None)]  # everyone learns the new value
+        self.on_refused(name, why)
+        return [(t.value_msg(name), peer)]  # the value in force: "no"

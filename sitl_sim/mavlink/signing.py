@@ -9,6 +9,7 @@ unsigned clients; they can watch and read, not steer.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from . import etgoa as dialect
@@ -28,6 +29,7 @@ ALLOW_UNSIGNED = frozenset({
     dialect.MAVLINK_MSG_ID_MISSION_REQUEST,
 })
 
+REPORT_EVERY_S = 5.0  # at most one "rejected unsigned ..." STATUSTEXT per this period
 SIGNING_EPOCH = 1420070400  # 2015-01-01T00:00:00Z; signing timestamps count 10 us from here
 
 
@@ -62,3 +64,27 @@ def enable(link, key: bytes, link_id: int) -> None:
     dec = link.decoder.signing
     dec.secret_key, dec.timestamp, dec.allow_unsigned_callback = key, now, _allow_unsigned
     link.signing_clock = timestamp_now
+
+
+class Rejections:
+    """Frames the links refused for their signature: counted at once, told at most every REPORT_EVERY_S.
+
+    A flood of unsigned commands must not become a flood of STATUSTEXT, yet the count
+    (SIM_SIG_REJECT, via on_count) stays exact.
+    """
+
+    def __init__(self, links, on_count, say):
+        self.links = links
+        self.on_count = on_count  # total -> None
+        self.say = say  # text -> None
+        self._told = 0
+        self._told_at = -math.inf
+
+    def poll(self, now: float) -> None:
+        total = sum(l.stats.rx_rejected for l in self.links)
+        if total != self._told:
+            self.on_count(total)
+            if now - self._told_at >= REPORT_EVERY_S:
+                self._told_at = now
+                self.say(f"Signing: rejected {total - self._told} unsigned/bad message(s)")
+                self._told = total

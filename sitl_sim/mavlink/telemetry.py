@@ -48,6 +48,11 @@ class Snapshot:
     sysid: int
 
 
+def time_boot_ms(now: float, t0: float) -> int:
+    """time_boot_ms of a clock started at t0; wraps as the uint32 field does."""
+    return int((now - t0) * 1000) & 0xFFFFFFFF
+
+
 SENSORS = (dialect.MAV_SYS_STATUS_SENSOR_GPS | dialect.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
            | dialect.MAV_SYS_STATUS_SENSOR_3D_GYRO | dialect.MAV_SYS_STATUS_SENSOR_3D_ACCEL)
 
