@@ -1,11 +1,15 @@
 """The command protocol: COMMAND_LONG / COMMAND_INT in, exactly one COMMAND_ACK out.
 
 Both messages are normalised to one `Command`; each supported MAV_CMD maps to a handler
-that asks the autopilot (the Vehicle, through the methods named below) and returns a
+that asks the autopilot, its mission run or its telemetry (sitl_sim.autopilot,
+.mission_run, .telemetry_streams, through the methods named below) and returns a
 MAV_RESULT plus any messages that must follow the ACK (REQUEST_MESSAGE answers come after
 their ACK, as the spec orders). Anything not in the table is acknowledged UNSUPPORTED, so
 no client ever waits for an answer that will not come. A repeated command (the client's
 retry, `confirmation` > 0) is simply executed again: every handler is idempotent.
+
+The legacy SET_MODE message is handled here too because ArduPilot acknowledges it as a
+command, with a COMMAND_ACK whose command is the message id.
 """
 from __future__ import annotations
 
@@ -57,11 +61,17 @@ def _int_param(v, default=-1) -> int:
 
 
 class CommandService:
-    def __init__(self, autopilot):
+    MESSAGES = ("COMMAND_LONG", "COMMAND_INT", "SET_MODE")
+
+    def __init__(self, autopilot, mission, telemetry):
         self.ap = autopilot
+        self.mission = mission
+        self.telemetry = telemetry
 
     def handle(self, msg, sender: Peer) -> list:
         """Messages to send (ACK first): list of (msg, peer)."""
+        if msg.get_type() == "SET_MODE":
+            return self._legacy_set_mode(msg, sender)
         cmd = Command.from_message(msg, sender)
         handler = self._TABLE.get(cmd.command)
         after: list = []
@@ -73,6 +83,12 @@ class CommandService:
             except Exception:  # a bad parameter must cost the client an ACK, not the vehicle its loop
                 result, after = R.MAV_RESULT_FAILED, []
         return [(ack(cmd, result), sender)] + after
+
+    def _legacy_set_mode(self, m, sender: Peer) -> list:
+        mode = parse_mode(m.custom_mode) if m.base_mode & dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED else None
+        result = R.MAV_RESULT_DENIED if mode is None else self.ap.set_mode(mode)
+        return [(dialect.MAVLink_command_ack_message(dialect.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                                     sender.sysid, sender.compid), sender)]
 
     # -- handlers: (self, cmd) -> (MAV_RESULT, [(msg, peer) to send after the ACK])
     def _arm(self, c):
@@ -98,10 +114,10 @@ class CommandService:
         return self.ap.reposition(pos[0], pos[1], change_mode), []
 
     def _mission_start(self, c):
-        return self.ap.mission_start(_int_param(c.p[0], 0), _int_param(c.p[1], 0)), []
+        return self.mission.start(_int_param(c.p[0], 0), _int_param(c.p[1], 0)), []
 
     def _set_mission_current(self, c):
-        return self.ap.set_mission_current(_int_param(c.p[0]), _int_param(c.p[1], 0) == 1), []
+        return self.mission.set_current(_int_param(c.p[0]), _int_param(c.p[1], 0) == 1), []
 
     def _set_home(self, c):
         return self.ap.set_home(c.p[0] >= 0.5, c.latlon_e7()), []
@@ -110,24 +126,24 @@ class CommandService:
         return self.ap.pause_continue(c.p[0] >= 0.5), []
 
     def _request_message(self, c):
-        msg = self.ap.build_message(_int_param(c.p[0]))
+        msg = self.telemetry.message(_int_param(c.p[0]))
         if msg is None:
             return R.MAV_RESULT_DENIED, []
         return R.MAV_RESULT_ACCEPTED, [(msg, c.sender)]
 
     def _request_capabilities(self, c):
-        return R.MAV_RESULT_ACCEPTED, [(self.ap.build_message(dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION), c.sender)]
+        return R.MAV_RESULT_ACCEPTED, [(self.telemetry.message(dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION), c.sender)]
 
     def _request_home(self, c):
-        return R.MAV_RESULT_ACCEPTED, [(self.ap.build_message(dialect.MAVLINK_MSG_ID_HOME_POSITION), c.sender)]
+        return R.MAV_RESULT_ACCEPTED, [(self.telemetry.message(dialect.MAVLINK_MSG_ID_HOME_POSITION), c.sender)]
 
     def _set_interval(self, c):
-        ok = self.ap.set_message_interval(c.sender.link, _int_param(c.p[0]), c.p[1])
+        ok = self.telemetry.set_interval(c.sender.link, _int_param(c.p[0]), c.p[1])
         return (R.MAV_RESULT_ACCEPTED if ok else R.MAV_RESULT_DENIED), []
 
     def _get_interval(self, c):
         msg_id = _int_param(c.p[0])
-        us = self.ap.message_interval(c.sender.link, msg_id)
+        us = self.telemetry.interval_us(c.sender.link, msg_id)
         return R.MAV_RESULT_ACCEPTED, [(dialect.MAVLink_message_interval_message(msg_id, us), c.sender)]
 
     def _reboot(self, c):
