@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -15,6 +15,17 @@ SPEC_DIR = ROOT / "mission_specs"
 
 CSV_COLUMNS = ["group", "strategy", "episode", "seed", "delivered", "broken", "steps", "hits", "goal",
                "assessments", "trigger_steps", "triggers", "compute_ms", "wall_ms", "initial_success_probability"]
+
+
+@dataclass
+class RunSettings:
+    """What every experiment run takes from the command line."""
+
+    episodes: int
+    seed: int = 0
+    jobs: int = 1
+    transport: str = "inprocess"
+    progress: bool = True
 
 
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,

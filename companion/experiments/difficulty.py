@@ -8,7 +8,6 @@ assessments) for the figure. Both arms run on the same episode seeds.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -17,7 +16,7 @@ import numpy as np
 from sitl_sim.spec import MissionSpec
 
 from . import figures
-from .common import CSV_COLUMNS, SPEC_DIR, assessment_settings, csv_row, group_name, summarize
+from .common import RunSettings, CSV_COLUMNS, SPEC_DIR, assessment_settings, csv_row, group_name, summarize
 from .maps import example_map
 from .runner import EpisodeRunner, episode_seeds, tasks_for
 from .stats import difficulty_stats
@@ -27,13 +26,7 @@ DEFAULT_SPECS = [SPEC_DIR / "experiment2_easy_hard_easy.toml", SPEC_DIR / "exper
 STRATEGY = "etgoa"
 
 
-@dataclass
-class Settings:
-    episodes: int
-    seed: int = 0
-    jobs: int = 1
-    transport: str = "inprocess"
-    progress: bool = True
+Settings = RunSettings  # Experiment 2 needs nothing beyond the common run settings
 
 
 def phases_of(arm: str, n_events: int) -> list[str] | None:

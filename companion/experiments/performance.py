@@ -16,7 +16,7 @@ from sitl_sim.spec import MissionSpec
 
 from . import figures
 from .calibration import calibration
-from .common import SPEC_DIR, assessment_settings, csv_row, group_name, summarize
+from .common import RunSettings, SPEC_DIR, assessment_settings, csv_row, group_name, summarize
 from .maps import example_map
 from .runner import EpisodeRunner, episode_seeds, tasks_for
 from .stats import performance_stats
@@ -26,14 +26,9 @@ CALIBRATION_STRATEGY, CALIBRATION_ENV = "goa", "static"
 
 
 @dataclass
-class Settings:
-    episodes: int
-    seed: int = 0
-    jobs: int = 1
-    transport: str = "inprocess"
+class Settings(RunSettings):
     calibration_episodes: int = 1000
     bins: int = 10
-    progress: bool = True
     figures: bool = True
 
 
