@@ -25,6 +25,7 @@ completed mission to a goal is a delivery, reported once, and the vehicle is lef
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -40,7 +41,7 @@ from sitl_sim.world import Observation, known_map
 from . import feed_schema as fs
 from . import mission_client as mc
 from .core import AssessmentRecord, Decision
-from .episode import new_core
+from .episode import delivered, new_core
 from .position import PositionEstimator
 from .report_text import detail_report, short_report
 from .vehicle_link import LinkError, VehicleLink
@@ -77,7 +78,15 @@ class Frame:
         return self.sensor is not None and sum(len(v) for v in self.detections.values()) >= self.sensor.n_detections
 
     def hazards(self) -> tuple[Hazard, ...]:
-        return tuple(h for first in sorted(self.detections) for h in self.detections[first])
+        """The step's detections; entries that were malformed (None) count for completeness only."""
+        return tuple(h for first in sorted(self.detections) for h in self.detections[first] if h is not None)
+
+
+def _hazard(kind: int, x: float, y: float, r: float) -> Hazard | None:
+    """One ETGOA_DETECTIONS entry, or None when its numbers cannot be a hazard (NaN, inf, r <= 0)."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(r) and r > 0):
+        return None
+    return Hazard(KIND_NAME.get(int(kind), "crater"), float(x), float(y), float(r))
 
 
 def assessment_payload(vehicle: str, rec: AssessmentRecord, names, changed: bool) -> dict:
@@ -136,6 +145,7 @@ class Companion:
         self._goal_item_reached = False  # MISSION_ITEM_REACHED of our goal item since our last upload
         self._check_due = False  # frames were missed: ask the vehicle's mission state before the core acts
         self._checked_step = -1  # the frame whose step a resync has already checked
+        self.malformed = 0  # messages dropped because their content made no sense
         self._delivered_goal: int | None = None  # the goal the vehicle completed its mission to, unseen by us
         self.last_decision: Decision | None = None
         self.last_confidence = None
@@ -384,7 +394,7 @@ class Companion:
             self.outcome = "delivered"
             detail["recovered"] = True
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} by t={obs.step}")
-        elif obs.reached and not obs.broken:
+        elif delivered(obs, self.spec):
             self.outcome = "delivered"
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} t={obs.step}")
         elif obs.broken:
@@ -429,6 +439,11 @@ class Companion:
     def _on_message(self, m) -> None:
         t = m.get_type()
         if t == "ETGOA_SENSOR":
+            if not (math.isfinite(m.x) and math.isfinite(m.y)):
+                self.malformed += 1  # a position no filter can use: drop the frame, never the process
+                log.warning("ETGOA_SENSOR step %s from system %s: non-finite position, dropped", m.step,
+                            m.get_srcSystem())
+                return
             kind = self._classify(m)
             if kind == "duplicate":
                 return
@@ -451,8 +466,7 @@ class Companion:
             if self.last_step >= 0 and m.step <= self.last_step:
                 return  # detections of a step already handled (a republished frame)
             self.frames.setdefault(m.step, Frame()).detections[m.first] = [
-                Hazard(KIND_NAME.get(int(m.kind[i]), "crater"), float(m.x[i]), float(m.y[i]), float(m.radius[i]))
-                for i in range(min(m.count, 16))]
+                _hazard(m.kind[i], m.x[i], m.y[i], m.radius[i]) for i in range(min(m.count, 16))]
         elif t == "MISSION_CURRENT":
             self.mission_item = m.seq
             self.mission_state = getattr(m, "mission_state", 0)
@@ -534,6 +548,11 @@ class Companion:
                 self._on_message(m)
             except LinkError as e:
                 log.warning("%s", e)  # the vehicle went silent mid-transaction; link health takes over
+            except (ValueError, TypeError, IndexError, KeyError, OverflowError) as e:
+                # a message that decoded but makes no sense: count it and go on, never crash
+                self.malformed += 1
+                log.warning("%s from system %s dropped: %s: %s", m.get_type(), m.get_srcSystem(),
+                            type(e).__name__, e)
         end = time.monotonic() + linger_s
         while time.monotonic() < end:  # let the last acks, texts and feed messages out
             m = self.link.next_message(0.02)

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl_sim.processes import free_port as _free_port
 from sitl_sim.processes import stop as _stop
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -51,11 +52,6 @@ def _ms(values) -> dict:
     return {"n": int(v.size), "p50_ms": _pct(v, 50), "p95_ms": _pct(v, 95), "p99_ms": _pct(v, 99),
             "max_ms": float(v.max()) if v.size else None}
 
-
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _cpu_seconds(pid: int) -> float:

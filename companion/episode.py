@@ -42,6 +42,11 @@ class EpisodeResult:
                                                 if self.assessments and self.assessments[0].step == 0 else None)}
 
 
+def delivered(obs: Observation, spec: MissionSpec) -> bool:
+    """The delivery outcome: the goal reached, not broken, within the delivery budget."""
+    return obs.reached and not obs.broken and obs.step <= spec.episode.delivery_budget
+
+
 def new_core(spec: MissionSpec, policies, strategy: str, seed: int) -> EtGoaCore:
     """The core for episode `seed`, with its rollouts on the episode's model stream."""
     return EtGoaCore(spec, policies, episode_streams(spec.seed, seed)[2], strategy)
@@ -66,6 +71,5 @@ def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
         goals.append(dec.goal)
         if on_step:
             on_step(obs, dec)
-    delivered = obs.reached and not obs.broken and obs.step <= spec.episode.delivery_budget
-    return EpisodeResult(seed, core.strategy, delivered, obs.broken, obs.step, obs.hits,
+    return EpisodeResult(seed, core.strategy, delivered(obs, spec), obs.broken, obs.step, obs.hits,
                          spec.goals[dec.goal].name, list(core.history), goals)

@@ -11,13 +11,12 @@ pass for a result.
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 
-from sitl_sim.processes import stop
+from sitl_sim.processes import free_port, stop
 from sitl_sim.spec import MissionSpec
 
 from .agent import Companion
@@ -27,11 +26,6 @@ from .vehicle_link import VehicleLink
 class EpisodeError(RuntimeError):
     """A MAVLink episode did not reach its end: why, at which step, and the SITL's stderr tail."""
 
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def sitl_command(spec_path: str, companion_port: int, gcs_port: int, sysid: int, seed: int,
@@ -56,16 +50,20 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
     `timeout_s` bounds the whole episode. `keep_agent`, a list, receives the Companion (for
     its step timings); `on_start(proc)` is called with the SITL process once it is started.
     """
-    port = _free_udp_port()
+    port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
-    cmd = sitl_command(spec.path, port, _free_udp_port(), sysid, seed)
+    try:
+        agent = Companion(spec, link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed)
+    except BaseException:
+        link.close()
+        raise
+    if keep_agent is not None:
+        keep_agent.append(agent)
+    cmd = sitl_command(spec.path, port, free_port(), sysid, seed)
     err_path = os.environ.get("ETGOA_SITL_STDERR")
     stderr_file = open(err_path, "a+b") if err_path else tempfile.TemporaryFile()
     proc = subprocess.Popen(cmd, env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.DEVNULL,
                             stderr=stderr_file)
-    agent = Companion(spec, link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed)
-    if keep_agent is not None:
-        keep_agent.append(agent)
     deadline = time.monotonic() + timeout_s
     try:
         if on_start:

@@ -27,11 +27,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "mission_specs" / "demo.toml"
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 class _Companion:
     """Just enough of a companion: a socket, the dialect parser, request/answer helpers."""

@@ -63,7 +63,10 @@ class MissionRun:
         self.store.current = seq
         self.announce(S.MAVLINK_MSG_ID_MISSION_CURRENT)
         target = self.nav.resolve(self.nav.item_cell(items[seq], self.ap.home_cell))
-        if self.ap.at(target):  # already there: reached without a step
+        # A plain cell already in reach is reached at once. A spec goal is reached only by a
+        # world step, exactly as in-process, so re-targeting a goal the rover stands near
+        # cannot end the mission without the step that reports it.
+        if not isinstance(target, int) and self.ap.at(target):
             self.ap.on_reached(target, f"waypoint {seq}")
 
     def item_reached(self) -> None:

@@ -132,6 +132,8 @@ class Vehicle:
             now = self.now()
             deadline = self.poll(now)
             timeout = min(max(deadline - self.now(), 0.0), 0.2)
+            if timeout != timeout:  # NaN: a deadline got poisoned; poll again soon rather than die
+                timeout = 0.2
             try:
                 ready, _, _ = select.select(self.links, [], [], timeout)
             except InterruptedError:

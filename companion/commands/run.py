@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl_sim.processes import stop
+from sitl_sim.processes import free_port, stop
 from sitl_sim.spec import load_spec_or_report
 
 
@@ -32,11 +32,6 @@ def configure(p):
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
 
 
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
 
 def main(args) -> int:
     spec = load_spec_or_report(args.spec)
@@ -47,9 +42,9 @@ def main(args) -> int:
     spec_policies(spec)  # train (or load) the goal policies once, before three processes want them
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    onboard = _free_port()
-    gcs_url = args.gcs or f"udpout:127.0.0.1:{_free_port()}"
-    zenoh_ep = f"tcp/127.0.0.1:{_free_port(socket.SOCK_STREAM)}"
+    onboard = free_port()
+    gcs_url = args.gcs or f"udpout:127.0.0.1:{free_port()}"
+    zenoh_ep = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     py = [sys.executable, "-m", "companion.cli"]
     env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
     strategy = ["--strategy", args.strategy] if args.strategy else []
@@ -64,12 +59,13 @@ def main(args) -> int:
           f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
+    sitl_log = open(out / "sitl.log", "w")
     try:
         procs["companion"] = subprocess.Popen(companion_cmd, env=env, stdout=subprocess.PIPE, text=True)
         if not args.no_view:
             procs["gcs"] = subprocess.Popen(gcs_cmd, env=env)
         procs["sitl"] = subprocess.Popen(sitl_cmd, env=env, stdout=subprocess.DEVNULL,
-                                         stderr=open(out / "sitl.log", "w"))
+                                         stderr=sitl_log)
         try:
             comp_out, _ = procs["companion"].communicate(timeout=args.timeout)
         except subprocess.TimeoutExpired:
@@ -79,6 +75,7 @@ def main(args) -> int:
     finally:
         for name in ("sitl", "gcs", "companion"):
             stop(procs.get(name), grace_s=3.0)
+        sitl_log.close()
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
     print(f"[etgoa run] {outcome} ({time.monotonic() - t0:.1f} s); log {out / 'assessments.jsonl'}")
     return procs["companion"].returncode

@@ -42,8 +42,8 @@ class StreamTable:
 
     def set_interval(self, msg_id: int, interval_us: float, now: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, >0 microseconds."""
-        if msg_id not in STREAMABLE:
-            return False
+        if msg_id not in STREAMABLE or not math.isfinite(interval_us):
+            return False  # NaN or inf would poison every later deadline
         if interval_us < 0:
             self.interval.pop(msg_id, None)
             self.next_due.pop(msg_id, None)

@@ -101,6 +101,18 @@ def test_streams_default_rates_and_set_message_interval(sitl):
     assert count("SYS_STATUS") == 0 and count("HEARTBEAT") >= 1
 
 
+def test_non_finite_message_interval_is_denied_and_the_vehicle_keeps_running(sitl):
+    s = sitl(DEMO)
+    c = s.gcs
+    for bad in (float("nan"), float("inf")):
+        ack = c.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HEARTBEAT, bad)
+        assert ack.result == mav.MAV_RESULT_DENIED
+    got = c.collect(2.5)  # a poisoned deadline would have killed the process: it still streams
+    assert sum(m.get_type() == "HEARTBEAT" for m in got) >= 2
+    assert sum(m.get_type() == "GLOBAL_POSITION_INT" for m in got) >= 6
+    assert s.proc.poll() is None
+
+
 def test_params_list_read_set(sitl):
     s = sitl(DEMO)
     c = s.gcs

@@ -1,0 +1,57 @@
+"""The companion's handling of messages that decode but make no sense, and the shared delivery rule."""
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from companion.agent import Companion, _hazard
+from companion.episode import delivered
+from companion.vehicle_link import VehicleLink
+from sitl_sim.mavlink import etgoa as mav
+from sitl_sim.policies import spec_policies
+from sitl_sim.processes import free_port
+from sitl_sim.spec import Episode, load_spec
+from sitl_sim.world import Observation
+
+DEMO = Path(__file__).resolve().parents[2] / "mission_specs" / "demo.toml"
+
+
+@pytest.fixture
+def companion():
+    spec = load_spec(DEMO)
+    link = VehicleLink(f"udpin:127.0.0.1:{free_port()}")
+    agent = Companion(spec, link, "rover1", policies=spec_policies(spec))
+    yield agent
+    agent.close()
+    link.close()
+
+
+def sensor(step, x, y, n_detections=0, flags=0):
+    return mav.MAVLink_etgoa_sensor_message(1000 + step, step, x, y, 0, 0, 0, n_detections, flags, 0)
+
+
+@pytest.mark.parametrize("x, y", [(math.nan, 10.0), (10.0, math.inf), (-math.inf, math.nan)])
+def test_a_sensor_frame_with_a_non_finite_position_is_dropped_not_fatal(companion, x, y):
+    companion._on_message(sensor(0, x, y))
+    assert companion.malformed == 1
+    assert companion.core is None and companion.frames == {}  # nothing was decided on it
+
+
+def test_malformed_detection_entries_complete_the_frame_but_never_enter_the_belief():
+    assert _hazard(0, 3.0, 4.0, 2.0).kind == "crater"
+    assert _hazard(1, 3.0, 4.0, 2.0).kind == "dust"
+    for bad in [(0, math.nan, 4.0, 2.0), (0, 3.0, math.inf, 2.0), (0, 3.0, 4.0, 0.0), (0, 3.0, 4.0, -1.0)]:
+        assert _hazard(*bad) is None
+
+
+def test_delivery_needs_the_goal_reached_unbroken_within_the_budget():
+    spec = load_spec(DEMO)
+    spec = dataclasses.replace(spec, episode=Episode(steps=100, delivery_budget=60))
+    obs = lambda **kw: Observation(**{"step": 50, "x": 0, "y": 0, "craters": 0, "dust": 0, "hits": 0,  # noqa: E731
+                                      "in_dust": False, "crater_hit": False, "reached": True, **kw})
+    assert delivered(obs(), spec)
+    assert delivered(obs(step=60), spec)
+    assert not delivered(obs(step=61), spec)  # reached after the budget: late is not delivered
+    assert not delivered(obs(broken=True), spec)
+    assert not delivered(obs(reached=False), spec)
