@@ -34,6 +34,7 @@ import numpy as np
 from sitl_sim.geo import GridFrame
 from sitl_sim.hazards import KIND_NAME
 from sitl_sim.mavlink import etgoa as mav
+from sitl_sim.mavlink.modes import RoverMode
 from sitl_sim.mavlink.statustext import statustext
 from sitl_sim.spec import Hazard, MissionSpec
 from sitl_sim.world import Observation, known_map
@@ -49,7 +50,6 @@ from .vehicle_link import LinkError, VehicleLink
 log = logging.getLogger("etgoa.companion")
 
 F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
-MODE_NAME = {v: k for k, v in mc.ROVER_MODE.items()}
 SCHEMA = 1
 STALE_STEPS = 8  # frames this far from the current step are leftovers
 ENDED = F.ETGOA_SENSOR_FLAGS_REACHED | F.ETGOA_SENSOR_FLAGS_BROKEN  # frames that carry their outcome
@@ -80,6 +80,13 @@ class Frame:
     def hazards(self) -> tuple[Hazard, ...]:
         """The step's detections; entries that were malformed (None) count for completeness only."""
         return tuple(h for first in sorted(self.detections) for h in self.detections[first] if h is not None)
+
+
+def _mode_name(custom_mode) -> str:
+    try:
+        return RoverMode(custom_mode).name
+    except ValueError:
+        return str(custom_mode)
 
 
 def _hazard(kind: int, x: float, y: float, r: float) -> Hazard | None:
@@ -194,7 +201,7 @@ class Companion:
         self.feed.publish_telemetry({
             "schema": SCHEMA, "vehicle": self.vehicle_id, "time": time.time(), "step": obs.step, "x": obs.x,
             "y": obs.y, "lat": lat, "lon": lon, "craters": obs.craters, "dust": obs.dust, "hits": obs.hits, "si": si,
-            "mode": MODE_NAME.get(self.link.vehicle.custom_mode, str(self.link.vehicle.custom_mode)),
+            "mode": _mode_name(self.link.vehicle.custom_mode),
             "mission_item": self.mission_item, "goal": None if self.goal is None else self.names[self.goal],
             "confidence": self.last_confidence})
 
@@ -210,7 +217,7 @@ class Companion:
             self.mission_latency.append((work.obs.step, time.perf_counter() - work.arrived))
 
     def _ensure_driving(self) -> None:
-        if self.link.vehicle.custom_mode != mc.ROVER_MODE["AUTO"]:
+        if self.link.vehicle.custom_mode != RoverMode.AUTO:
             mc.set_mode(self.link, "AUTO")
         if not self.link.vehicle.armed:
             mc.arm(self.link)

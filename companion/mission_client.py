@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sitl_sim.mavlink import etgoa as mav
+from sitl_sim.mavlink.modes import MODE_BY_NAME  # ArduPilot Rover's mode numbers
 
 from .vehicle_link import LinkError, VehicleLink
 
@@ -27,7 +28,6 @@ RETRIES = 5
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 3
 
-ROVER_MODE = {"MANUAL": 0, "HOLD": 4, "AUTO": 10, "RTL": 11, "GUIDED": 15}
 
 
 @dataclass(frozen=True)
@@ -168,5 +168,5 @@ def arm(link: VehicleLink) -> None:
 
 
 def set_mode(link: VehicleLink, mode: str) -> None:
-    command(link, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_MODE[mode],
+    command(link, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_BY_NAME[mode],
             what=f"mode {mode}")
