@@ -24,7 +24,6 @@ from .belief import BeliefMap
 from .goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
 from .surprise import PredictionTables
 
-MARGINAL_FIELDS = {"craters": "craters", "dust": "dust"}  # marginal -> Observation attribute
 
 
 @dataclass(frozen=True)
@@ -123,7 +122,7 @@ class EtGoaCore:
         p = self.predictions
         if p is None or not p.covers(k):
             return self._no_si()
-        return {m: p.surprise(k, m, getattr(obs, MARGINAL_FIELDS[m])) for m in self.delta}
+        return {m: p.surprise(k, m, getattr(obs, m)) for m in self.delta}  # marginals are Observation fields
 
     def _steps_left(self, t: int) -> int:
         e = self.spec.episode

@@ -31,7 +31,6 @@ class Rover:
     def step(self, target, now: float) -> list[tuple[int, str]]:
         """One grid step toward `target` (None holds); the step's events as (severity, text), in order."""
         was_in_dust = self.obs.in_dust
-        hazards_before = self.world.hazards
         self.goal = target if isinstance(target, int) else -1
         x0, y0 = self.obs.x, self.obs.y
         self.obs = obs = self.world.step(target)
@@ -44,7 +43,7 @@ class Rover:
             self.step_dt = now - self.last_step_wall
         self.last_step_wall = now
         self.mx, self.my = self._measure()
-        return self._events(was_in_dust, hazards_before)
+        return self._events(was_in_dust)
 
     def _measure(self) -> tuple[float, float]:
         """Reported position: the true cell, plus Gaussian noise inside dust (sigma in metres)."""
@@ -55,12 +54,12 @@ class Rover:
             return o.x + float(nx), o.y + float(ny)
         return float(o.x), float(o.y)
 
-    def _events(self, was_in_dust: bool, hazards_before) -> list[tuple[int, str]]:
+    def _events(self, was_in_dust: bool) -> list[tuple[int, str]]:
         obs, spec = self.obs, self.world.spec
         out = []
-        if self.world.hazards is not hazards_before:
-            fired = [e.action for e in spec.events if e.step == obs.step]
-            out.append((dialect.MAV_SEVERITY_NOTICE, f"Map event at step {obs.step}: {', '.join(fired) or 'changed'}"))
+        if self.world.fired:
+            out.append((dialect.MAV_SEVERITY_NOTICE,
+                        f"Map event at step {obs.step}: {', '.join(e.action for e in self.world.fired)}"))
         if obs.crater_hit:
             out.append((dialect.MAV_SEVERITY_WARNING, f"Crater hit {obs.hits}/{spec.vehicle.breaking_hits}"))
         if obs.in_dust and not was_in_dust:

@@ -193,6 +193,7 @@ class DeliveryWorld:
         self._set_map(self.initial_hazards)
         sx, sy = self.spec.world.start
         self.t = 0
+        self.fired: list = []
         self.cell = self.grid.cell(sx, sy)
         self.hits = 0
         self.broken = False
@@ -250,7 +251,7 @@ class DeliveryWorld:
         if self.done:
             raise RuntimeError("episode is over; call reset()")
         self.t += 1
-        self.apply_events(self.t)
+        self.fired = self.apply_events(self.t)  # the events of this step, for whoever reports them
         a = self.commanded_action(target)
         u = self.motion_rng.random(2)  # drawn every step, held or not, so the clock alone fixes the stream
         crater_hit = False
