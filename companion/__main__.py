@@ -1,6 +1,12 @@
-"""`python -m companion` runs the onboard companion (`etgoa companion`)."""
+"""`python -m companion` is `etgoa companion`."""
+import argparse
 import sys
 
-from companion.cli import main
+from companion import command
 
-sys.exit(main(["companion", *sys.argv[1:]]))
+parser = argparse.ArgumentParser(prog="python -m companion", description=command.__doc__.splitlines()[0])
+command.configure(parser)
+try:
+    sys.exit(command.main(parser.parse_args()))
+except KeyboardInterrupt:
+    sys.exit(130)

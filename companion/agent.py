@@ -29,23 +29,21 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from sitl_sim.geo import GridFrame
-from sitl_sim.hazards import KIND_NAME
-from sitl_sim.mavlink import etgoa as mav
-from sitl_sim.mavlink.modes import RoverMode
-from sitl_sim.mavlink.statustext import statustext
-from sitl_sim.spec import Hazard, MissionSpec
-from sitl_sim.world import Observation, known_map
-
-from . import feed_schema as fs
-from . import mission_client as mc
-from .core import AssessmentRecord, Decision
-from .episode import delivered, new_core
-from .position import PositionEstimator
-from .report_text import detail_report, short_report
-from .vehicle_link import LinkError, VehicleLink
+from companion import feed_schema as fs
+from companion import mission_client as mc
+from companion.core import AssessmentRecord, Decision, new_core
+from companion.position import PositionEstimator
+from companion.report_text import detail_report, short_report
+from companion.vehicle_link import LinkError, VehicleLink
+from etgoa.mavlink import etgoa as mav
+from etgoa.mavlink.modes import RoverMode
+from etgoa.mavlink.statustext import statustext
+from etgoa.model.agent_view import AgentView
+from etgoa.model.geo import GridFrame
+from etgoa.model.goals import delivered
+from etgoa.model.hazards import KIND_NAME
+from etgoa.model.observation import Observation
+from etgoa.model.spec import Hazard
 
 log = logging.getLogger("etgoa.companion")
 
@@ -126,20 +124,20 @@ class StepWork:
 
 
 class Companion:
-    def __init__(self, spec: MissionSpec, link: VehicleLink, vehicle_id: str, seed: int = 0,
+    def __init__(self, view: AgentView, link: VehicleLink, vehicle_id: str, seed: int = 0,
                  strategy: str | None = None, feed=None, log_path: str | None = None, policies=None):
-        from sitl_sim.policies import spec_policies
+        from etgoa.model.policies import spec_policies
 
-        self.spec = spec
+        self.view = view  # the agent's view of the mission: never the truth
         self.link = link
         self.vehicle_id = vehicle_id
         self.seed = seed
         self.feed = feed
-        self.policies = spec_policies(spec) if policies is None else policies
-        self.strategy = strategy or spec.assessment.strategy
-        self.names = [g.name for g in spec.goals]
-        self.frame = GridFrame.from_spec(spec)
-        self.home = self.frame.cell_to_latlon(*spec.world.start)
+        self.policies = spec_policies(view) if policies is None else policies
+        self.strategy = strategy or view.assessment.strategy
+        self.names = list(view.goal_table.names)
+        self.frame = GridFrame.from_spec(view)
+        self.home = self.frame.cell_to_latlon(*view.world.start)
         self.log_file = open(log_path, "a", buffering=1) if log_path else None  # line-buffered: flushed per record
         self.frames: dict[int, Frame] = {}
         self.core = None
@@ -208,7 +206,7 @@ class Companion:
     # ------------------------------------------------------------------ acting
     def _send_goal(self, goal: int, work: StepWork | None = None) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
-        g = self.spec.goals[goal]
+        g = self.view.goals[goal]
         self._goal_item_reached = False
         mc.upload(self.link, mc.goal_mission(self.home, self.frame.cell_to_latlon(g.x, g.y)))
         mc.set_current(self.link, 1)
@@ -227,10 +225,7 @@ class Companion:
         if len(items) < 2:
             return None
         x, y = self.frame.latlon_to_cell(items[1].lat, items[1].lon)
-        for i, g in enumerate(self.spec.goals):
-            if np.hypot(g.x - x, g.y - y) <= self.spec.world.reach_radius:
-                return i
-        return None
+        return self.view.goal_table.resolve(x, y)  # the vehicle's own rule (sitl_sim.navigation)
 
     def _act(self, w: StepWork) -> None:
         """Carry out what `w` still asks (see StepWork); raises LinkError, leaving the rest for later."""
@@ -272,10 +267,10 @@ class Companion:
     def _start(self, obs: Observation, resume: bool, mission_goal: int | None) -> tuple[Decision, dict]:
         """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way
         (`mission_goal`: the goal of the mission read back from it)."""
-        self.core = new_core(self.spec, self.policies, self.strategy, self.seed)
+        self.core = new_core(self.view, self.policies, self.strategy, self.seed)
         self.episodes += 1
         self.decisions, self.goals_per_step = [], []
-        known = known_map(self.spec, self.seed)
+        known = self.view.known_map(self.seed)
         self.goal = mission_goal
         dec = self.core.reset(obs, known, trigger="resume" if resume else "initial", goal=mission_goal)
         detail = {"resumed": resume, "mission_goal": None if mission_goal is None else self.names[mission_goal],
@@ -346,9 +341,9 @@ class Companion:
         t0, c0 = time.perf_counter(), time.thread_time()
         s = fr.sensor
         if self.core is None:
-            self.position = PositionEstimator(s.x, s.y, self.spec.vehicle.dust_position_noise_m
-                                              / self.spec.world.cell_size_m, self.spec.world.width,
-                                              self.spec.world.height)
+            self.position = PositionEstimator(s.x, s.y, self.view.vehicle.dust_position_noise_m
+                                              / self.view.world.cell_size_m, self.view.world.width,
+                                              self.view.world.height)
         obs = self._observation(fr)
         ended = obs.reached or obs.broken
         over = ended or bool(s.flags & F.ETGOA_SENSOR_FLAGS_EPISODE_OVER)
@@ -401,7 +396,7 @@ class Companion:
             self.outcome = "delivered"
             detail["recovered"] = True
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} by t={obs.step}")
-        elif delivered(obs, self.spec):
+        elif delivered(obs.reached, obs.broken, obs.step, self.view.episode.delivery_budget):
             self.outcome = "delivered"
             self._statustext(mav.MAV_SEVERITY_INFO, f"ETGOA delivered at {goal} t={obs.step}")
         elif obs.broken:

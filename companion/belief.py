@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sitl_sim.hazards import as_array
+from etgoa.model.hazards import as_array
 
 
 class BeliefMap:

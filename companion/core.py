@@ -17,13 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl_sim.spec import MissionSpec
-from sitl_sim.world import Observation
-
-from .belief import BeliefMap
-from .goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
-from .surprise import PredictionTables
-
+from companion.belief import BeliefMap
+from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
+from companion.surprise import PredictionTables
+from etgoa.model.agent_view import AgentView
+from etgoa.model.observation import Observation
+from etgoa.model.seeds import episode_streams
 
 
 @dataclass(frozen=True)
@@ -60,25 +59,24 @@ class Decision:
 class EtGoaCore:
     """One agent's ET-GOA state. `strategy` is random | goa | etgoa | periodic."""
 
-    spec: MissionSpec
+    view: AgentView  # the agent's view of the mission: never the truth
     policies: np.ndarray
     rng: np.random.Generator
     strategy: str | None = None
     model: Model = field(init=False)
 
     def __post_init__(self):
-        a = self.spec.assessment
+        a = self.view.assessment
         self.strategy = self.strategy or a.strategy
-        self.model = Model.for_spec(self.spec, self.policies)
-        self.goal_xy = np.array([(g.x, g.y) for g in self.spec.goals], float)
-        self.names = [g.name for g in self.spec.goals]
+        self.model = Model.for_spec(self.view, self.policies)
+        self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
 
     # -- life cycle
     def reset(self, obs: Observation, known_hazards: np.ndarray, trigger: str = "initial",
               goal: int | None = None) -> Decision:
         """Start (or resume, mid-episode) from an observation and the a-priori map."""
-        self.belief = BeliefMap(known_hazards, self.spec.vehicle.fov_radius)
+        self.belief = BeliefMap(known_hazards, self.view.vehicle.fov_radius)
         self._model_version = -1
         self.goal = goal
         self.predictions: PredictionTables | None = None
@@ -87,7 +85,7 @@ class EtGoaCore:
         self.belief.update(obs.x, obs.y, obs.detections)
         if self.strategy == "random":
             previous = self.goal
-            self.goal = int(self.rng.integers(len(self.spec.goals)))
+            self.goal = int(self.rng.integers(len(self.view.goals)))
             return Decision(obs.step, self.goal, previous is not None and previous != self.goal, self._no_si())
         rec = self._assess(obs, trigger, self._no_si())
         return Decision(obs.step, self.goal, rec.previous is not None and rec.previous != rec.chosen, rec.si, rec)
@@ -105,7 +103,7 @@ class EtGoaCore:
                 trigger = "exhausted"
             elif any(si[m] <= d for m, d in self.delta.items()):
                 trigger = "surprise"
-        elif self.strategy == "periodic" and k >= self.spec.assessment.period:
+        elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
         if trigger is None or self._steps_left(obs.step) <= 0:
             return Decision(obs.step, self.goal, False, si)
@@ -125,22 +123,22 @@ class EtGoaCore:
         return {m: p.surprise(k, m, getattr(obs, m)) for m in self.delta}  # marginals are Observation fields
 
     def _steps_left(self, t: int) -> int:
-        e = self.spec.episode
+        e = self.view.episode
         return max(e.delivery_budget - t, e.steps - t)
 
     def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
-        a = self.spec.assessment
+        a = self.view.assessment
         t0 = time.perf_counter()
         if self._model_version != self.belief.version:
             self.model.set_map(self.belief.hazards)
             self._model_version = self.belief.version
         steps = max(1, min(a.horizon, self._steps_left(obs.step)))
-        budget = self.spec.episode.delivery_budget - obs.step
+        budget = self.view.episode.delivery_budget - obs.step
         cell = self.model.grid.cell(obs.x, obs.y)
-        goals = np.arange(len(self.spec.goals))
+        goals = np.arange(len(self.view.goals))
         ro = simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
         results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
-        chosen = choose_goal(results, self.goal_xy, obs.x, obs.y)
+        chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
         # experience buffer: the chosen goal's predicted FOV counts, step by step
         cols = ro.columns(chosen)
         P = ro.path[:, cols]
@@ -159,3 +157,8 @@ class EtGoaCore:
         self.t_assess = obs.step
         self.history.append(rec)
         return rec
+
+
+def new_core(view: AgentView, policies, strategy: str | None, seed: int) -> EtGoaCore:
+    """The core for episode `seed`, with its rollouts on the episode's model stream."""
+    return EtGoaCore(view, policies, episode_streams(view.seed, seed)[2], strategy)

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl_sim.spec import Outcome
-from sitl_sim.world import Grid, MapTables, noise_offsets, step_cells
+from etgoa.model.kernel import Grid, MapTables, noise_offsets, step_cells
+from etgoa.model.spec import Outcome
 
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))
 
@@ -130,9 +130,7 @@ class Model:
     def for_spec(cls, spec, policies) -> "Model":
         grid = Grid(spec.world.width, spec.world.height)
         xy = grid.cell_xy()
-        goals = np.array([(g.x, g.y) for g in spec.goals], float)
-        reach = np.hypot(xy[None, :, 0] - goals[:, None, 0], xy[None, :, 1] - goals[:, None, 1]) \
-            <= spec.world.reach_radius
+        reach = spec.goal_table.reach_table(xy)
         v = spec.vehicle
         return cls(grid, grid.next_cell_table(), np.asarray(policies), reach, v.action_noise, v.dust_slip,
                    v.breaking_hits, v.fov_radius)

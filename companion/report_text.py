@@ -6,7 +6,7 @@ chunks.
 """
 from __future__ import annotations
 
-from .core import AssessmentRecord
+from companion.core import AssessmentRecord
 
 STATUSTEXT_LEN = 50
 

@@ -17,9 +17,9 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
-from sitl_sim.mavlink import etgoa as mav
-from sitl_sim.mavlink.links import UdpLink, parse_url
-from sitl_sim.mavlink import signing
+from etgoa.mavlink import etgoa as mav
+from etgoa.mavlink import signing
+from etgoa.mavlink.links import UdpLink, parse_url
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1

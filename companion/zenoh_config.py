@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import time
 from dataclasses import dataclass
 from typing import Iterable
 
 import zenoh
 
+from etgoa.ports import free_tcp_endpoint
 
 MODES = ("peer", "client", "router")
 LOOPBACK = "127.0.0.1"
@@ -163,13 +163,6 @@ def settings_from_args(args: argparse.Namespace, role: str | None = None) -> Set
 def config_from_args(args: argparse.Namespace, role: str | None = None) -> zenoh.Config:
     """A zenoh Config from the flags of `add_zenoh_arguments` (ValueError on a bad value)."""
     return settings_from_args(args, role).config()
-
-
-def free_tcp_endpoint(host: str = LOOPBACK) -> str:
-    """`tcp/<host>:<port>` with a port that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind((host, 0))
-        return f"tcp/{host}:{sock.getsockname()[1]}"
 
 
 def open_session(config: zenoh.Config) -> zenoh.Session:

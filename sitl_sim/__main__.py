@@ -1,6 +1,12 @@
-"""`python -m sitl_sim` runs the SITL rover (`etgoa sitl`)."""
+"""`python -m sitl_sim` is `etgoa sitl`."""
+import argparse
 import sys
 
-from companion.cli import main
+from sitl_sim import cli
 
-sys.exit(main(["sitl", *sys.argv[1:]]))
+parser = argparse.ArgumentParser(prog="python -m sitl_sim", description=cli.__doc__.splitlines()[0])
+cli.configure(parser)
+try:
+    sys.exit(cli.main(parser.parse_args()))
+except KeyboardInterrupt:
+    sys.exit(130)

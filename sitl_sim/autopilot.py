@@ -14,10 +14,10 @@ returning a MAV_RESULT, so the MAVLink services only translate messages into cal
 """
 from __future__ import annotations
 
-from .mavlink import etgoa as dialect
-from .mavlink.modes import RoverMode, heartbeat
-from .mission_run import MissionRun
-from .navigation import Navigator
+from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink.modes import RoverMode, heartbeat
+from sitl_sim.mission_run import MissionRun
+from sitl_sim.navigation import Navigator
 
 S = dialect  # severities and results: S.MAV_SEVERITY_INFO
 

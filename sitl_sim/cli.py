@@ -5,7 +5,7 @@ import argparse
 import signal
 import sys
 
-from .clock import BASE_RATE_HZ
+from sitl_sim.clock import BASE_RATE_HZ
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"  # PX4 SITL's GCS port: QGroundControl/MAVProxy listen here
 DEFAULT_COMPANION = "udpout:127.0.0.1:14540"  # PX4 SITL's onboard/API port: MAVSDK, the companion
@@ -29,12 +29,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
-    from .mavlink import signing
-    from .mavlink.links import UdpLink, parse_url
-    from .mavlink.tlog import TlogWriter
-    from .policies import spec_policies
-    from .spec import load_spec_or_report
-    from .vehicle import Vehicle
+    from etgoa.mavlink import signing
+    from etgoa.mavlink.links import UdpLink, parse_url
+    from etgoa.mavlink.tlog import TlogWriter
+    from etgoa.model.policies import spec_policies
+    from etgoa.model.spec import load_spec_or_report
+    from sitl_sim.vehicle import Vehicle
 
     spec = load_spec_or_report(args.spec)
     if spec is None:

@@ -7,9 +7,9 @@ skipped (docs/mavlink.md). Reaching the last item completes the mission and hold
 """
 from __future__ import annotations
 
-from .mavlink import etgoa as dialect
-from .mavlink.mission import MissionItem, MissionStore
-from .mavlink.modes import RoverMode
+from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink.modes import RoverMode
+from sitl_sim.mavlink.mission import MissionItem, MissionStore
 
 S = dialect
 

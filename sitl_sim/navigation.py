@@ -8,10 +8,9 @@ because WP_RADIUS changes it while the vehicle runs.
 """
 from __future__ import annotations
 
-import math
-
-from .mavlink import etgoa as dialect
-from .mavlink.mission import MissionItem
+from etgoa.mavlink import etgoa as dialect
+from etgoa.model.goals import GoalTable
+from sitl_sim.mavlink.mission import MissionItem
 
 
 class Navigator:
@@ -22,21 +21,11 @@ class Navigator:
 
     def resolve(self, cell: tuple[int, int]):
         """World target for a cell: the nearest spec goal within reach_radius, else the cell itself."""
-        reach = self.world.spec.world.reach_radius
-        best, best_d = None, math.inf
-        for i, g in enumerate(self.goals):
-            d = math.hypot(g.x - cell[0], g.y - cell[1])
-            if d <= reach and d < best_d:
-                best, best_d = i, d
-        return best if best is not None else cell
+        g = GoalTable.of(self.goals, self.world.spec.world.reach_radius).resolve(*cell)
+        return cell if g is None else g
 
     def within_reach(self, target, x: int, y: int) -> bool:
-        if isinstance(target, int):
-            g = self.goals[target]
-            tx, ty = g.x, g.y
-        else:
-            tx, ty = target
-        return math.hypot(x - tx, y - ty) <= self.world.spec.world.reach_radius
+        return self.world.within_reach(target, x, y)
 
     def item_cell(self, item: MissionItem, home: tuple[int, int]) -> tuple[int, int]:
         if item.command == dialect.MAV_CMD_NAV_RETURN_TO_LAUNCH:

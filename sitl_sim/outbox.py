@@ -7,8 +7,8 @@ of one vehicle.
 """
 from __future__ import annotations
 
-from .mavlink.mission import Peer
-from .mavlink.statustext import statustext
+from etgoa.mavlink.statustext import statustext
+from sitl_sim.mavlink.mission import Peer
 
 
 class Outbox:

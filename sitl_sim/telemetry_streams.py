@@ -6,9 +6,9 @@ snapshot, and where each link's StreamTable says which messages are due.
 """
 from __future__ import annotations
 
-from .mavlink import etgoa as dialect
-from .mavlink import telemetry as tm
-from .mavlink.streams import StreamTable
+from etgoa.mavlink import etgoa as dialect
+from sitl_sim.mavlink import telemetry as tm
+from sitl_sim.mavlink.streams import StreamTable
 
 
 class Telemetry:

@@ -21,24 +21,25 @@ from __future__ import annotations
 import select
 import time
 
-from . import vehicle_params
-from .autopilot import Autopilot
-from .clock import StepClock
-from .dispatch import Dispatcher
-from .geo import GridFrame
-from .mavlink import etgoa as dialect
-from .mavlink import signing, timesync
-from .mavlink.commands import CommandService
-from .mavlink.links import UdpLink
-from .mavlink.mission import MissionProtocol, MissionStore
-from .mavlink.params import ParamService, ParamTable
-from .mavlink.routing import Routes
-from .mavlink.setpoints import Setpoints
-from .outbox import Outbox
-from .rover import Rover
-from .sensing import Sensing
-from .telemetry_streams import Telemetry
-from .world import DeliveryWorld
+from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink import signing
+from etgoa.mavlink.links import UdpLink
+from etgoa.model.geo import GridFrame
+from sitl_sim import vehicle_params
+from sitl_sim.autopilot import Autopilot
+from sitl_sim.clock import StepClock
+from sitl_sim.dispatch import Dispatcher
+from sitl_sim.mavlink import timesync
+from sitl_sim.mavlink.commands import CommandService
+from sitl_sim.mavlink.mission import MissionProtocol, MissionStore
+from sitl_sim.mavlink.params import ParamService, ParamTable
+from sitl_sim.mavlink.routing import Routes
+from sitl_sim.mavlink.setpoints import Setpoints
+from sitl_sim.outbox import Outbox
+from sitl_sim.rover import Rover
+from sitl_sim.sensing import Sensing
+from sitl_sim.telemetry_streams import Telemetry
+from sitl_sim.world import DeliveryWorld
 
 COMPID = 1  # the autopilot component (MAVSDK discovers autopilots on component 1 only)
 

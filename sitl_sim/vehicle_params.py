@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from .clock import BASE_RATE_HZ
-from .mavlink.params import INT, REAL, ParamDef, ParamTable
+from sitl_sim.clock import BASE_RATE_HZ
+from sitl_sim.mavlink.params import INT, REAL, ParamDef, ParamTable
 
 
 def definitions(spec, sysid: int, speedup: float, lockstep: bool, seed: int) -> list[ParamDef]:

@@ -1,12 +1,7 @@
-"""The delivery world: one batch-first transition function for the truth and the model.
+"""The truth world for one episode: the spec's hazards, its events, one vehicle.
 
-Cells are flat indices c = x * height + y. For a hazard map, `MapTables` precomputes per
-cell what a step needs (inside a crater, inside dust, hazards in view), so stepping N
-rollouts is a handful of array lookups. The truth world (`DeliveryWorld`) is the case
-N = 1 of the same kernel; the companion's model calls the kernel with its belief map.
-
-Randomness is explicit: the kernel takes two uniforms per rollout and step, drawn by the
-caller from its own seeded generator, which is what makes batch == scalar testable.
+It steps the shared kernel (`etgoa.model.kernel`) with N = 1 on the truth map; only this
+module applies the spec's events, which the agent never sees.
 """
 from __future__ import annotations
 
@@ -14,154 +9,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hazards import CRATER, DUST, apply_event, as_hazards, materialise
-from .spec import Hazard, MissionSpec
-
-# Actions: 0 +x, 1 -x, 2 +y, 3 -y (the paper's 4-connected grid)
-ACTIONS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
-N_ACTIONS = 4
-
-
-@dataclass(frozen=True)
-class Grid:
-    width: int
-    height: int
-
-    @property
-    def n_cells(self) -> int:
-        return self.width * self.height
-
-    def cell(self, x: int, y: int) -> int:
-        return int(x) * self.height + int(y)
-
-    def xy(self, c):
-        return np.divmod(c, self.height)
-
-    def cell_xy(self) -> np.ndarray:
-        """(C, 2) coordinates of every cell."""
-        xs, ys = np.divmod(np.arange(self.n_cells), self.height)
-        return np.column_stack([xs, ys]).astype(float)
-
-    def next_cell_table(self) -> np.ndarray:
-        """(C, 4) successor of each cell under each action; moves off the grid stay put."""
-        xy = self.cell_xy().astype(np.int64)
-        nxt = xy[:, None, :] + ACTIONS[None, :, :]
-        nxt[..., 0] = np.clip(nxt[..., 0], 0, self.width - 1)
-        nxt[..., 1] = np.clip(nxt[..., 1], 0, self.height - 1)
-        return (nxt[..., 0] * self.height + nxt[..., 1]).astype(np.int32)
-
-
-@dataclass
-class MapTables:
-    """Per-cell lookups for one hazard map.
-
-    in_crater[c]  any crater with |c - centre| < r           (a hit when entering c)
-    in_dust[c]    any dust zone with |c - centre| < r        (actions may slip from c)
-    fov_count[m][c]  hazards of kind m with |c - centre| <= r + fov   (the sensor's counts)
-    """
-
-    hazards: np.ndarray
-    in_crater: np.ndarray
-    in_dust: np.ndarray
-    craters_fov: np.ndarray
-    dust_fov: np.ndarray
-
-    @classmethod
-    def build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> "MapTables":
-        xy = grid.cell_xy()
-        C = grid.n_cells
-        in_crater = np.zeros(C, bool)
-        in_dust = np.zeros(C, bool)
-        cfov = np.zeros(C, np.int32)
-        dfov = np.zeros(C, np.int32)
-        if len(hazards):
-            d = np.sqrt(((xy[:, None, :] - hazards[None, :, :2]) ** 2).sum(axis=2))  # (C, K)
-            r = hazards[:, 2]
-            kind = hazards[:, 3].astype(int)
-            inside = d < r
-            view = d <= r + fov_radius
-            in_crater = inside[:, kind == CRATER].any(axis=1)
-            in_dust = inside[:, kind == DUST].any(axis=1)
-            cfov = view[:, kind == CRATER].sum(axis=1).astype(np.int32)
-            dfov = view[:, kind == DUST].sum(axis=1).astype(np.int32)
-        return cls(hazards, in_crater, in_dust, cfov, dfov)
-
-
-def noise_offsets(u, p):
-    """Action offsets from uniforms: with probability p one of the other three actions.
-
-    On the ring of 4 actions "one of the other three" is an offset 1, 2 or 3; one uniform
-    serves both draws: u < p selects, and u / p (uniform on [0, 1) given the selection)
-    picks the offset. Vectorized over any shape, so rollouts draw all steps at once.
-    """
-    u = np.asarray(u)
-    if p <= 0.0:
-        return np.zeros(u.shape, np.int32)
-    off = np.minimum((u * (3.0 / p)).astype(np.int32), 2) + 1
-    return np.where(u < p, off, 0).astype(np.int32)
-
-
-def step_cells(cells, actions, act_offset, dust_offset, in_dust, next_cell):
-    """The move: actuation noise everywhere, then inside dust a second slip of the result."""
-    a = (actions + act_offset + np.take(in_dust, cells) * dust_offset) & (N_ACTIONS - 1)
-    return np.take(next_cell.reshape(-1), cells * N_ACTIONS + a)
-
-
-def transition(cells, actions, u_act, u_dust, in_dust, next_cell, action_noise, dust_slip):
-    """One step of N vehicles: cells (N,), commanded actions (N,), two uniforms each -> new cells.
-
-    Actuation noise (action_noise) applies everywhere; inside dust the (possibly already
-    perturbed) action slips again with probability dust_slip. Hits, counts and reaching
-    are read off the new cells by the caller from MapTables, so the kernel does only what
-    must be sequential.
-    """
-    return step_cells(cells, actions, noise_offsets(u_act, action_noise), noise_offsets(u_dust, dust_slip),
-                      in_dust, next_cell)
-
-
-def greedy_action_towards(x: int, y: int, tx: int, ty: int) -> int:
-    """The rule for a target that is no spec goal: step along the axis with the larger gap."""
-    dx, dy = tx - x, ty - y
-    if dx == 0 and dy == 0:
-        return 0
-    if abs(dx) >= abs(dy):
-        return 0 if dx > 0 else 1
-    return 2 if dy > 0 else 3
-
-
-def detections(hazards: np.ndarray, x: float, y: float, fov_radius: float) -> tuple[Hazard, ...]:
-    """Hazards the sensor reports from (x, y): every hazard with distance <= r + fov."""
-    if not len(hazards):
-        return ()
-    d = np.hypot(hazards[:, 0] - x, hazards[:, 1] - y)
-    return as_hazards(hazards[d <= hazards[:, 2] + fov_radius])
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What the vehicle's sensors report after a step (the paper's s = (x, y, s_c, s_z) + more)."""
-
-    step: int
-    x: int
-    y: int
-    craters: int  # craters in FOV
-    dust: int  # dust zones in FOV
-    hits: int  # crater hits so far
-    in_dust: bool
-    crater_hit: bool  # this step entered a crater
-    detections: tuple[Hazard, ...] = ()
-    reached: bool = False  # within reach of the current target goal
-    broken: bool = False
-
-
-def episode_streams(spec_seed: int, episode_seed: int):
-    """Independent generators for one episode: (map, motion, model, sensor noise).
-
-    The map stream depends only on the seeds, so every strategy meets the same world
-    instance (the paired design); the model stream feeds the companion's rollouts.
-    """
-    ss = np.random.SeedSequence([int(spec_seed), int(episode_seed)])
-    return [np.random.default_rng(s) for s in ss.spawn(4)]
+from etgoa.model.goals import in_reach
+from etgoa.model.hazards import apply_event, materialise
+from etgoa.model.kernel import (
+    Grid,
+    MapTables,
+    detections,
+    greedy_action_towards,
+    transition,
+)
+from etgoa.model.observation import Observation
+from etgoa.model.seeds import episode_streams
+from etgoa.model.spec import MissionSpec
 
 
 @dataclass
@@ -181,15 +40,14 @@ class DeliveryWorld:
         w = self.spec.world
         self.grid = Grid(w.width, w.height)
         self.next_cell = self.grid.next_cell_table()
-        self.goal_xy = np.array([(g.x, g.y) for g in self.spec.goals], float)
 
     # -- episode
     def reset(self, seed: int = 0) -> Observation:
         self.seed = seed
         map_rng, self.motion_rng, _, self.sensor_rng = episode_streams(self.spec.seed, seed)
-        self.initial_hazards = materialise(self.spec.hazards, self.spec, map_rng)
+        self.initial_hazards = materialise(self.spec.hazards, self.spec.world, self.spec.goals, map_rng)
         # Events are drawn now, from the map stream, so they do not depend on the path taken.
-        self.event_maps = [(e, materialise(e.hazards, self.spec, map_rng)) for e in self.spec.events]
+        self.event_maps = [(e, materialise(e.hazards, self.spec.world, self.spec.goals, map_rng)) for e in self.spec.events]
         self._set_map(self.initial_hazards)
         sx, sy = self.spec.world.start
         self.t = 0
@@ -264,12 +122,17 @@ class DeliveryWorld:
         self.broken = self.hits >= self.spec.vehicle.breaking_hits
         return self._observe(crater_hit, target)
 
+    def within_reach(self, target, x: int, y: int) -> bool:
+        """The reach rule for a target: a goal index or an (x, y) cell."""
+        if isinstance(target, (int, np.integer)):
+            return self.spec.goal_table.within_reach(int(target), x, y)
+        return bool(in_reach(float(np.hypot(x - target[0], y - target[1])), self.spec.world.reach_radius))
+
     def _observe(self, crater_hit: bool, target) -> Observation:
         x, y = self.xy
         reached = False
         if target is not None and not self.broken:
-            tx, ty = (self.goal_xy[int(target)] if isinstance(target, (int, np.integer)) else target)
-            reached = bool(np.hypot(x - tx, y - ty) <= self.spec.world.reach_radius)
+            reached = self.within_reach(target, x, y)
         self.reached = reached
         return Observation(
             step=self.t, x=x, y=y,
@@ -278,9 +141,3 @@ class DeliveryWorld:
             detections=detections(self.hazards, x, y, self.spec.vehicle.fov_radius),
             reached=reached, broken=self.broken,
         )
-
-
-def known_map(spec: MissionSpec, seed: int) -> np.ndarray:
-    """The agent's a-priori map: the initial truth hazards (events are never known in advance)."""
-    map_rng = episode_streams(spec.seed, seed)[0]
-    return materialise(spec.hazards, spec, map_rng)

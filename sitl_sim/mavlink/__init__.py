@@ -1,5 +1,5 @@
-"""The vehicle's MAVLink side, one service per module (contract: docs/mavlink.md).
+"""The vehicle's MAVLink services, one per module (contract: docs/mavlink.md).
 
-etgoa.py is generated from etgoa.xml (ArduPilot's dialect plus the ETGOA_* sensing and
-lockstep messages) by generate.py; clients import it as `sitl_sim.mavlink.etgoa`.
+The dialect and the link layer they speak through are shared with the companion and live
+in `etgoa.mavlink`.
 """

@@ -16,9 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import etgoa as dialect
-from .mission import Peer
-from .modes import parse_mode
+from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink.modes import parse_mode
+from sitl_sim.mavlink.mission import Peer
 
 R = dialect  # MAV_RESULT_* names read better as R.MAV_RESULT_ACCEPTED
 

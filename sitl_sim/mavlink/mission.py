@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from . import etgoa as dialect
+from etgoa.mavlink import etgoa as dialect
 
 ITEM_TIMEOUT = 0.25  # s, the spec's timeout when waiting for a mission item
 MAX_RETRIES = 5  # re-requests before giving up: 6 x 0.25 s = the spec's 1.5 s default timeout

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from . import etgoa as dialect
+from etgoa.mavlink import etgoa as dialect
 
 INT, REAL = dialect.MAV_PARAM_TYPE_INT32, dialect.MAV_PARAM_TYPE_REAL32
 

@@ -6,8 +6,8 @@ ArduPilot ignores them silently, so do we: the spec gives these messages no ACK.
 """
 from __future__ import annotations
 
-from . import etgoa as dialect
-from .modes import RoverMode
+from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink.modes import RoverMode
 
 POSITION_IGNORED = 0b111  # type_mask bits x, y, z all set: no position in this setpoint
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from . import etgoa as dialect
+from etgoa.mavlink import etgoa as dialect
 
 # message id -> default interval in seconds (docs/mavlink.md lists them)
 DEFAULT_INTERVALS = {

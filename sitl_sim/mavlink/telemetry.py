@@ -10,7 +10,7 @@ import math
 import time
 from dataclasses import dataclass
 
-from . import etgoa as dialect
+from etgoa.mavlink import etgoa as dialect
 
 DETECTIONS_PER_MSG = 16
 KIND_CODE = {"crater": dialect.ETGOA_HAZARD_KIND_CRATER, "dust": dialect.ETGOA_HAZARD_KIND_DUST}

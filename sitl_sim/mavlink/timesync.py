@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from . import etgoa as dialect
+from etgoa.mavlink import etgoa as dialect
 
 MESSAGES = ("TIMESYNC",)
 

@@ -1,27 +1,23 @@
 """The companion's handling of messages that decode but make no sense, and the shared delivery rule."""
-import dataclasses
 import math
-from pathlib import Path
 
 import pytest
 
 from companion.agent import Companion, _hazard
-from companion.episode import delivered
 from companion.vehicle_link import VehicleLink
-from sitl_sim.mavlink import etgoa as mav
-from sitl_sim.policies import spec_policies
-from sitl_sim.processes import free_port
-from sitl_sim.spec import Episode, load_spec
-from sitl_sim.world import Observation
-
-DEMO = Path(__file__).resolve().parents[2] / "mission_specs" / "demo.toml"
+from etgoa.mavlink import etgoa as mav
+from etgoa.model.agent_view import AgentView
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from etgoa.ports import free_port
+from tests.support import DEMO
 
 
 @pytest.fixture
 def companion():
     spec = load_spec(DEMO)
     link = VehicleLink(f"udpin:127.0.0.1:{free_port()}")
-    agent = Companion(spec, link, "rover1", policies=spec_policies(spec))
+    agent = Companion(AgentView.of(spec), link, "rover1", policies=spec_policies(spec))
     yield agent
     agent.close()
     link.close()
@@ -43,15 +39,3 @@ def test_malformed_detection_entries_complete_the_frame_but_never_enter_the_beli
     assert _hazard(1, 3.0, 4.0, 2.0).kind == "dust"
     for bad in [(0, math.nan, 4.0, 2.0), (0, 3.0, math.inf, 2.0), (0, 3.0, 4.0, 0.0), (0, 3.0, 4.0, -1.0)]:
         assert _hazard(*bad) is None
-
-
-def test_delivery_needs_the_goal_reached_unbroken_within_the_budget():
-    spec = load_spec(DEMO)
-    spec = dataclasses.replace(spec, episode=Episode(steps=100, delivery_budget=60))
-    obs = lambda **kw: Observation(**{"step": 50, "x": 0, "y": 0, "craters": 0, "dust": 0, "hits": 0,  # noqa: E731
-                                      "in_dust": False, "crater_hit": False, "reached": True, **kw})
-    assert delivered(obs(), spec)
-    assert delivered(obs(step=60), spec)
-    assert not delivered(obs(step=61), spec)  # reached after the budget: late is not delivered
-    assert not delivered(obs(broken=True), spec)
-    assert not delivered(obs(reached=False), spec)

@@ -9,12 +9,20 @@ import json
 import pytest
 
 from companion.agent import severity_for
-from companion.episode import run_episode
 from companion.feed_schema import EVENT_KINDS, TRIGGERS
-from e2ekit import COMPANION_COMPID, DEMO, free_tcp_endpoint, free_udp_port, peer_connect, wait_for, watch_listening
-from sitl_sim.mavlink import etgoa as mav
-from sitl_sim.policies import spec_policies
-from sitl_sim.spec import load_spec
+from etgoa.experiments.episode import run_episode
+from etgoa.mavlink import etgoa as mav
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from tests.support.e2e import (
+    COMPANION_COMPID,
+    DEMO,
+    free_port,
+    free_tcp_endpoint,
+    peer_connect,
+    wait_for,
+    watch_listening,
+)
 
 pytestmark = pytest.mark.integration
 SEED = 8
@@ -33,7 +41,7 @@ def reference():
 
 
 def test_reports_reach_the_gcs_link_and_the_zenoh_feed(procs, mavgcs, tmp_path, reference):
-    onboard, gcs_port, zenoh_ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, zenoh_ep = free_port(), free_port(), free_tcp_endpoint()
     log = tmp_path / "assessments.jsonl"
     gcs = mavgcs(gcs_port)
     watch = watch_listening(zenoh_ep)  # first: the companion dials it, so it hears the very first message

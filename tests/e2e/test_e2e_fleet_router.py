@@ -5,10 +5,18 @@ import json
 
 import pytest
 
-from companion.episode import run_episode
-from e2ekit import DEMO, client_of, free_tcp_endpoint, free_udp_port, tcp_open, wait_for, watch_client
-from sitl_sim.policies import spec_policies
-from sitl_sim.spec import load_spec
+from etgoa.experiments.episode import run_episode
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from tests.support.e2e import (
+    DEMO,
+    client_of,
+    free_port,
+    free_tcp_endpoint,
+    tcp_open,
+    wait_for,
+    watch_client,
+)
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)
@@ -35,7 +43,7 @@ def test_two_vehicles_through_a_router_side_by_side_in_one_gcs(procs):
     try:
         companions = {}
         for vid, (sysid, seed) in VEHICLES.items():
-            onboard, gcs_port = free_udp_port(), free_udp_port()
+            onboard, gcs_port = free_port(), free_port()
             companions[vid] = procs.companion(DEMO, onboard, vid, seed=seed, zenoh=client_of(ep), name=f"companion-{vid}")
             procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 10, sysid=sysid, seed=seed,
                        name=f"sitl-{vid}")

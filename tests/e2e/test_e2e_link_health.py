@@ -13,11 +13,20 @@ import time
 
 import pytest
 
-from companion.episode import run_episode
-from e2ekit import (AUTO, COMPANION_COMPID, DEMO, SilentOnUpload, free_tcp_endpoint, free_udp_port, peer_connect,
-                    wait_for, watch_listening)
-from sitl_sim.policies import spec_policies
-from sitl_sim.spec import load_spec
+from etgoa.experiments.episode import run_episode
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from tests.support.e2e import (
+    AUTO,
+    COMPANION_COMPID,
+    DEMO,
+    SilentOnUpload,
+    free_port,
+    free_tcp_endpoint,
+    peer_connect,
+    wait_for,
+    watch_listening,
+)
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)
@@ -40,7 +49,7 @@ def _arrival(watch, vehicle, kind, since=0.0):
 
 
 def test_sitl_killed_and_restarted_gives_link_lost_then_a_new_episode(procs, mavgcs, tmp_path, reference):
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     try:
@@ -84,7 +93,7 @@ def test_sitl_killed_and_restarted_gives_link_lost_then_a_new_episode(procs, mav
 
 
 def test_sitl_frozen_then_resumed_is_the_same_episode_after_a_resync(procs, tmp_path, reference):
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     try:
         companion = procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
@@ -110,7 +119,7 @@ def test_sitl_frozen_then_resumed_is_the_same_episode_after_a_resync(procs, tmp_
 
 
 def test_companion_killed_vehicle_keeps_its_mission_and_a_new_companion_resumes(procs, mavgcs, tmp_path):
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     log = tmp_path / "assessments.jsonl"
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
@@ -161,7 +170,7 @@ def test_companion_killed_vehicle_keeps_its_mission_and_a_new_companion_resumes(
 
 
 def test_vehicle_dying_mid_upload_is_a_lost_link_within_3s(procs, tmp_path):
-    onboard, ep = free_udp_port(), free_tcp_endpoint()
+    onboard, ep = free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     companion = procs.companion(DEMO, onboard, "rover1", zenoh=peer_connect(ep))
     vehicle = SilentOnUpload(onboard)

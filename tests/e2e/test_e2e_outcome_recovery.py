@@ -21,10 +21,18 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from e2ekit import (AUTO, COMPANION_COMPID, DEMO, free_tcp_endpoint, free_udp_port, peer_connect, wait_for,
-                    watch_listening)
-from sitl_sim.mavlink import etgoa as mav
-from sitl_sim.spec import load_spec
+from etgoa.mavlink import etgoa as mav
+from etgoa.model.spec import load_spec
+from tests.support.e2e import (
+    AUTO,
+    COMPANION_COMPID,
+    DEMO,
+    free_port,
+    free_tcp_endpoint,
+    peer_connect,
+    wait_for,
+    watch_listening,
+)
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)
@@ -72,7 +80,7 @@ def _delivered_once(watch, gcs, since: float) -> dict:
 # ---------------------------------------------------------------------------- a (re)started companion
 
 def test_companion_restarted_after_the_delivery_reports_it_delivered(procs, mavgcs):
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     try:
@@ -109,7 +117,7 @@ def test_companion_restarted_after_the_delivery_reports_it_delivered(procs, mavg
 
 
 def test_companion_started_after_the_episode_ended_reports_it_delivered(procs, mavgcs):
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     try:
@@ -246,7 +254,7 @@ STEERING = {"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_CLEAR_
 def test_an_outage_over_the_reach_still_ends_delivered(procs, mavgcs, mode):
     """link: no datagram for 4 s or more (link lost, restored, then the mission state);
     frames: heartbeats go through, the frames around the reach do not (a gap in the steps)."""
-    onboard, gcs_port, ep = free_udp_port(), free_udp_port(), free_tcp_endpoint()
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     relay = OutageRelay(onboard, mode, min_s=4.0 if mode == "link" else 0.0)

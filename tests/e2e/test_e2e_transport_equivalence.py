@@ -6,11 +6,11 @@ import time
 
 import pytest
 
-from companion.episode import run_episode
-from companion.mavlink_episode import EpisodeError, run_episode_mavlink
-from e2ekit import DEMO, DYNAMIC, with_spec_changes
-from sitl_sim.policies import spec_policies
-from sitl_sim.spec import load_spec
+from etgoa.experiments.episode import run_episode
+from etgoa.experiments.mavlink_episode import EpisodeError, run_episode_mavlink
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from tests.support.e2e import DEMO, DYNAMIC, with_spec_changes
 
 pytestmark = pytest.mark.integration
 SAME = ("delivered", "broken", "steps", "hits", "goal", "trigger_steps")

@@ -1,0 +1,256 @@
+"""Companion speed over MAVLink (scripts/bench calls `run`), each figure beside a same-run baseline.
+
+  per_step        companion processing per step without a trigger, from the frame complete to the
+                  lockstep ack handed to the socket (position filter, Observation, core.update,
+                  telemetry on zenoh, ack), over lockstep episodes of demo.toml with a real SITL
+                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time, and the
+                  wall time including the ack's sendto (on loopback that call wakes the waiting
+                  SITL, which on a busy 2-core machine often runs first: a context switch that is
+                  the scheduler's, not the companion's work). Baseline: `core.update` alone,
+                  in-process, same episodes.
+  mission         telemetry-to-new-mission latency on a trigger that changes the goal: from the
+                  arrival of the frame's last datagram to MISSION_ACK + COMMAND_ACK + MISSION_CURRENT
+                  confirmed, at the spec's 1000 rollouts. Baseline: the assessment alone (compute_ms).
+  cpu             the companion process's CPU share at 10 steps per second: a real-time SITL at
+                  speedup 10 and `etgoa companion` as its own process (with its zenoh feed and a gcs),
+                  user + system time from /proc over the episode. Baselines: the SITL process over
+                  the same interval, and the in-process core's time for the same episode.
+
+    python -m bench.agent_bench [--episodes N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import select
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from etgoa.ports import free_port as _free_port
+from etgoa.processes import stop as _stop
+
+os.environ.setdefault("MAVLINK20", "1")
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = ROOT / "mission_specs" / "demo.toml"
+TARGET_STEP_P99_MS = 2.0
+TARGET_MISSION_P95_MS = 100.0
+
+
+def _pct(values, q) -> float | None:
+    return float(np.percentile(values, q)) if len(values) else None
+
+
+def _ms(values) -> dict:
+    v = np.asarray(values, float) * 1e3
+    return {"n": int(v.size), "p50_ms": _pct(v, 50), "p95_ms": _pct(v, 95), "p99_ms": _pct(v, 99),
+            "max_ms": float(v.max()) if v.size else None}
+
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _gcs_process(endpoint: str) -> subprocess.Popen:
+    """A real ground station on the feed (its output is not needed, only its subscription)."""
+    return subprocess.Popen([sys.executable, "-m", "etgoa.cli", "gcs", "--zenoh-connect", endpoint, "--json"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, MAVLINK20="1"))
+
+
+
+
+def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:
+    """The in-process episode with each core.update timed: [(seconds, assessed)], total core seconds."""
+    from companion.core import new_core
+    from sitl_sim.world import DeliveryWorld
+
+    world = DeliveryWorld(spec, policies)
+    obs = world.reset(seed)
+    core = new_core(spec, policies, strategy, seed)
+    t0 = time.perf_counter()
+    dec = core.reset(obs, world.initial_hazards)
+    total = time.perf_counter() - t0
+    out = []
+    for _ in range(spec.episode.steps):
+        obs = world.step(dec.goal)
+        if obs.reached or obs.broken:
+            break
+        t0 = time.perf_counter()
+        dec = core.update(obs)
+        dt = time.perf_counter() - t0
+        total += dt
+        out.append((dt, dec.assessment is not None))
+    return out, total
+
+
+def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> None:
+    """per_step and mission sections, from `episodes` lockstep episodes (seeds 0..episodes-1)."""
+    import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
+
+    from companion.feed import Feed
+    from companion.zenoh_config import make_config
+    from etgoa.experiments.mavlink_episode import run_episode_mavlink
+    from etgoa.model.policies import spec_policies
+    from etgoa.model.spec import load_spec
+    from etgoa.ports import free_tcp_endpoint
+
+    spec = load_spec(spec_path)
+    policies = spec_policies(spec)
+    endpoint = free_tcp_endpoint()
+    feed = Feed(make_config("peer", listen=[endpoint]), "bench")
+    gcs = _gcs_process(endpoint)
+    plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
+    base_plain, base_triggered = [], []
+    retarget, initial = [], []
+    outcomes = []
+    try:
+        time.sleep(1.0)  # let the gcs connect and subscribe
+        for seed in range(episodes):
+            agents: list = []
+            summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents)
+            agent = agents[0]
+            outcomes.append(summary["delivered"])
+            for step, dt, before_ack, cpu, assessed, goal_changed in agent.step_log:
+                if goal_changed:
+                    changed.append(dt)
+                elif assessed:
+                    triggered.append(dt)
+                else:
+                    plain.append(before_ack)
+                    plain_with_send.append(dt)
+                    plain_cpu.append(cpu)
+            for step, dt in agent.mission_latency:
+                (initial if step == 0 else retarget).append(dt)
+            compute += [rec.compute_ms / 1e3 for rec in agent.core.history]
+            steps, _ = in_process_updates(spec, policies, "etgoa", seed)
+            for dt, assessed in steps:
+                (base_triggered if assessed else base_plain).append(dt)
+    finally:
+        _stop(gcs)
+        feed.close()
+    step = _ms(plain)
+    base = _ms(base_plain)
+    report["companion"] = {
+        "spec": spec_path.name, "episodes": episodes, "rollouts": spec.assessment.rollouts,
+        "delivered": sum(outcomes),
+        "per_step_no_trigger": step,
+        "per_step_no_trigger_cpu": _ms(plain_cpu),
+        "per_step_no_trigger_with_ack_sendto": _ms(plain_with_send),
+        "per_step_no_trigger_baseline_core_update": base,
+        "per_step_mavlink_and_feed_overhead_p50_ms": (step["p50_ms"] or 0) - (base["p50_ms"] or 0),
+        "per_step_with_assessment": _ms(triggered),
+        "per_step_with_goal_change": _ms(changed),
+        "per_step_target": f"p99 < {TARGET_STEP_P99_MS} ms without a trigger",
+        "per_step_ok": step["p99_ms"] is not None and step["p99_ms"] < TARGET_STEP_P99_MS,
+        "mission_latency_retarget": _ms(retarget),
+        "mission_latency_initial": _ms(initial),
+        "mission_latency_baseline_assessment_only": _ms(compute),
+        "mission_target": f"p95 < {TARGET_MISSION_P95_MS} ms (frame arrival -> new mission confirmed)",
+        "mission_ok": bool(retarget) and _pct(np.asarray(retarget) * 1e3, 95) < TARGET_MISSION_P95_MS,
+    }
+
+
+def _frames(sock, mav, until: float, on_frame) -> None:
+    parser = mav.MAVLink(None, 255, 190)
+    parser.robust_parsing = True
+    while time.monotonic() < until:
+        r, _, _ = select.select([sock], [], [], 0.1)
+        if not r:
+            continue
+        data = sock.recv(65535)
+        for m in parser.parse_buffer(data) or []:
+            if m.get_type() == "ETGOA_SENSOR" and on_frame(m):
+                return
+
+
+def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Path = DEMO) -> None:
+    """The companion's CPU share at `speedup` steps per second (a real-time SITL)."""
+    from etgoa.mavlink import etgoa as mav
+    from etgoa.model.policies import spec_policies
+    from etgoa.model.spec import load_spec
+    from etgoa.ports import free_tcp_endpoint
+
+    spec = load_spec(spec_path)
+    policies = spec_policies(spec)
+    onboard = _free_port()
+    gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs_sock.bind(("127.0.0.1", 0))
+    endpoint = free_tcp_endpoint()
+    py = [sys.executable, "-m", "etgoa.cli"]
+    env = dict(os.environ, MAVLINK20="1")
+    procs = {}
+    marks = {}
+    try:
+        procs["companion"] = subprocess.Popen(
+            py + ["companion", str(spec_path), "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(seed),
+                  "--vehicle-id", "bench", "--zenoh-mode", "peer", "--zenoh-listen", endpoint, "--quiet"],
+            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs["gcs"] = _gcs_process(endpoint)
+        procs["sitl"] = subprocess.Popen(
+            py + ["sitl", str(spec_path), "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs",
+                  f"udpout:127.0.0.1:{gcs_sock.getsockname()[1]}", "--seed", str(seed), "--speedup", str(speedup),
+                  "--quiet"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+        def mark(name, m):
+            marks[name] = (time.monotonic(), m.step, _cpu_seconds(procs["companion"].pid),
+                           _cpu_seconds(procs["sitl"].pid))
+
+        def on_frame(m):
+            armed = m.flags & mav.ETGOA_SENSOR_FLAGS_ARMED
+            if armed and "start" not in marks:
+                mark("start", m)
+            if "start" in marks and m.flags & (mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER):
+                mark("end", m)
+                return True
+            return False
+        _frames(gcs_sock, mav, time.monotonic() + 60 + spec.episode.steps / speedup, on_frame)
+    finally:
+        for name in ("sitl", "companion", "gcs"):
+            _stop(procs.get(name))
+        gcs_sock.close()
+    if "end" not in marks:
+        report["companion_cpu"] = {"error": "the real-time episode did not end", "marks": list(marks)}
+        return
+    (t0, s0, c0, v0), (t1, s1, c1, v1) = marks["start"], marks["end"]
+    wall = t1 - t0
+    _, core_s = in_process_updates(spec, policies, "etgoa", seed)
+    report["companion_cpu"] = {
+        "spec": spec_path.name, "seed": seed, "steps_per_s_set": speedup * 1.0,
+        "steps": s1 - s0, "wall_s": wall, "steps_per_s_seen": (s1 - s0) / wall if wall > 0 else None,
+        "companion_cpu_share": (c1 - c0) / wall, "companion_cpu_ms_per_step": 1e3 * (c1 - c0) / max(1, s1 - s0),
+        "baseline_sitl_cpu_share": (v1 - v0) / wall,
+        "baseline_in_process_core_share": core_s / wall,
+        "note": "share of one CPU (1.0 = one core busy); /proc ticks are 10 ms, so short runs are coarse",
+    }
+
+
+def run(report: dict, episodes: int = 20) -> None:
+    """scripts/bench's hook: adds report["companion"] and report["companion_cpu"]."""
+    bench_lockstep(report, episodes)
+    bench_cpu(report)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.agent_bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--skip-cpu", action="store_true")
+    args = ap.parse_args(argv)
+    report: dict = {}
+    bench_lockstep(report, args.episodes)
+    if not args.skip_cpu:
+        bench_cpu(report)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

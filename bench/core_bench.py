@@ -1,0 +1,212 @@
+"""`scripts/bench`: speed figures, each beside a baseline measured in the same run.
+
+Sections (each can be skipped with --skip NAME):
+  assessment  3-goal GOA at 1000 rollouts x 250 steps; 25 rollouts vs a per-rollout,
+              per-step Python loop over the same transition function (the baseline) and vs
+              the authors' reported ~10 s
+  si          one Surprise Index check per step
+  experiment  all of Experiment 1 (2 environments x 4 strategies x 100 episodes) with --jobs 2
+  sitl        SITL steps/s in lockstep with one and two links        (bench.sitl_bench)
+  feed        zenoh publish-to-subscriber latency                      (bench.feed_bench)
+  companion   companion per-step processing and trigger-to-mission latency (bench.agent_bench)
+Writes JSON (default out/bench.json) and prints a table.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from companion.core import EtGoaCore
+from companion.goa import simulate
+from companion.surprise import si_exact
+from etgoa.model.kernel import transition
+from etgoa.model.observation import Observation
+from etgoa.model.policies import spec_policies
+from etgoa.model.seeds import episode_streams
+from etgoa.model.spec import Episode, load_spec
+from sitl_sim.world import DeliveryWorld
+
+AUTHORS_ASSESSMENT_S = 10.0  # one 3-goal GOA at 25 rollouts took 10-12 s in the authors' code (BRIEF §3)
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _timeit(fn, repeat: int, warmup: int = 1) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _bench_spec():
+    spec = load_spec(ROOT / "mission_specs" / "experiment1_static.toml")
+    # a 250-step budget so every assessment really rolls out the full horizon
+    return dataclasses.replace(spec, episode=Episode(steps=250, delivery_budget=250))
+
+
+def baseline_rollouts(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, rng) -> np.ndarray:
+    """The baseline: one rollout at a time, one step at a time, through the same kernel (N = 1)."""
+    pol = model.policies
+    t = model.tables
+    delivered = []
+    for g in goals:
+        for _ in range(n):
+            c, h, ok = cell, hits, False
+            for k in range(1, steps + 1):
+                u = rng.random(2)
+                c = int(transition(np.array([c]), np.array([pol[g, c]]), u[:1], u[1:], t.in_dust, model.next_cell,
+                                   model.action_noise, model.dust_slip)[0])
+                h += int(t.in_crater[c])
+                if h >= model.breaking_hits:
+                    break
+                if model.reach[g, c]:
+                    ok = k <= budget
+                    break
+            delivered.append(ok)
+    return np.array(delivered)
+
+
+def _assessed_core():
+    """A core that has made its initial assessment on the benchmark spec, and its observation."""
+    spec = _bench_spec()
+    policies = spec_policies(spec)
+    world = DeliveryWorld(spec, policies)
+    obs = world.reset(0)
+    core = EtGoaCore(spec, policies, episode_streams(spec.seed, 0)[2], "etgoa")
+    core.reset(obs, world.initial_hazards)
+    return spec, obs, core
+
+
+def bench_assessment(report: dict) -> None:
+    spec, obs, core = _assessed_core()
+    full = _timeit(lambda: core._assess(obs, "bench", core._no_si()), repeat=15)
+    model = core.model
+    cell = model.grid.cell(obs.x, obs.y)
+    goals = np.arange(len(spec.goals))
+    rng = np.random.default_rng(0)
+    vec25 = _timeit(lambda: simulate(model, cell, 0, goals, 25, 250, 250, rng), repeat=30)
+    loop25 = _timeit(lambda: baseline_rollouts(model, cell, 0, goals, 25, 250, 250, rng), repeat=2, warmup=0)
+    vec25_m, loop25_m = statistics.median(vec25), statistics.median(loop25)
+    report["assessment"] = {
+        "goals": len(goals), "horizon": 250,
+        "rollouts_1000_ms_median": 1e3 * statistics.median(full), "rollouts_1000_ms_max": 1e3 * max(full),
+        "rollouts_25_vectorized_ms": 1e3 * vec25_m,
+        "rollouts_25_python_loop_ms": 1e3 * loop25_m,
+        "speedup_vs_python_loop": loop25_m / vec25_m,
+        "speedup_vs_authors_10s": AUTHORS_ASSESSMENT_S / vec25_m,
+        "target": "1000 rollouts well under 100 ms; 25 rollouts >= 1000x faster than ~10 s",
+    }
+
+
+def bench_si(report: dict) -> None:
+    _, obs, core = _assessed_core()
+    p = core.predictions
+    n = 20000
+    observations = [Observation(step=1 + i % 200, x=obs.x, y=obs.y, craters=i % 7, dust=i % 5, hits=0,
+                                in_dust=False, crater_hit=False) for i in range(n)]
+    t0 = time.perf_counter()
+    for o in observations:
+        core.surprise(o)
+    per_obs = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for i in range(n):
+        p.surprise(1 + i % 200, "craters", i % 7)
+    per_lookup = (time.perf_counter() - t0) / n
+    t0 = time.perf_counter()
+    for i in range(n // 10):  # baseline: the definition evaluated from the pmf at every step
+        c = p.counts["craters"][i % 200]
+        si_exact(c / max(c.sum(), 1), i % 7)
+    per_naive = (time.perf_counter() - t0) / (n // 10)
+    report["si"] = {"per_step_us": per_obs * 1e6, "per_marginal_lookup_us": per_lookup * 1e6,
+                    "naive_from_pmf_us": per_naive * 1e6, "speedup_vs_naive": per_naive / per_lookup,
+                    "target": "under 5 us per step (both marginals)"}
+
+
+def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100) -> None:
+    out = ROOT / "out" / "bench-experiment"
+    cmd = [sys.executable, "-m", "etgoa.cli", "experiment", "performance", "--episodes", str(episodes),
+           "--jobs", str(jobs), "--seed", "101", "--out", str(out), "--calibration-episodes", "0"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    entry = {"command": " ".join(cmd[1:]), "wall_s": wall, "exit": proc.returncode,
+             "target": "under 120 s with --jobs 2",
+             "authors_equivalent_min": 97.0 * (2 * 4) / 6}  # 29 min per 180 episodes, scaled to 800
+    if proc.returncode == 0 and (out / "results.json").exists():
+        res = json.loads((out / "results.json").read_text())
+        entry["deliveries"] = {env: {s: v.get("deliveries") for s, v in strat.items()}
+                               for env, strat in res.get("environments", {}).items()}
+    else:
+        entry["stderr_tail"] = proc.stderr[-500:]
+    report["experiment1"] = entry
+
+
+def _plugin(report: dict, module: str, name: str) -> None:
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as e:
+        report[name] = {"skipped": f"{module} not available ({e})"}
+        return
+    mod.run(report)
+
+
+SECTIONS = {
+    "assessment": bench_assessment,
+    "si": bench_si,
+    "experiment": bench_experiment,
+    "sitl": lambda r: _plugin(r, "bench.sitl_bench", "sitl"),
+    "feed": lambda r: _plugin(r, "bench.feed_bench", "feed"),
+    "companion": lambda r: _plugin(r, "bench.agent_bench", "companion"),
+}
+
+
+def _print(report: dict) -> None:
+    for section, vals in report.items():
+        if not isinstance(vals, dict):
+            continue
+        print(f"[{section}]")
+        for k, v in vals.items():
+            if isinstance(v, float):
+                v = f"{v:,.3f}"
+            print(f"  {k:34s} {v}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench.json"))
+    ap.add_argument("--skip", action="append", default=[], choices=list(SECTIONS))
+    ap.add_argument("--only", action="append", default=[], choices=list(SECTIONS))
+    args = ap.parse_args(argv)
+    report = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
+                          "numpy": np.__version__}, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    for name, fn in SECTIONS.items():
+        if name in args.skip or (args.only and name not in args.only):
+            continue
+        print(f"[bench] {name} ...", file=sys.stderr, flush=True)
+        try:
+            fn(report)
+        except Exception as e:  # one broken section must not hide the others' figures
+            report[name] = {"error": f"{type(e).__name__}: {e}"}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(report, indent=2))
+    _print(report)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""`etgoa companion SPEC`: the onboard ET-GOA companion next to a MAVLink vehicle."""
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+
+from etgoa.model.spec import load_spec_or_report
+
+STRATEGIES = ["etgoa", "goa", "random", "periodic"]
+
+
+def configure(p):
+    from companion.zenoh_config import add_zenoh_arguments
+
+    p.add_argument("spec", help="mission-spec file: goals, a-priori map, assessment settings (never the truth)")
+    p.add_argument("--connect", default="udpin:127.0.0.1:14540",
+                   help="vehicle link, pymavlink URL form (default: %(default)s, the SITL's onboard stream)")
+    p.add_argument("--vehicle-id", default=None, help="name on the zenoh feed (default: sysid<N>)")
+    p.add_argument("--strategy", choices=STRATEGIES, help="override the spec's assessment strategy")
+    p.add_argument("--seed", type=int, default=0, help="episode seed: fixes the a-priori map and the rollouts")
+    p.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+    p.add_argument("--log", help="assessment log (JSONL, one record per assessment, flushed per record)")
+    p.add_argument("--no-feed", action="store_true", help="do not open a zenoh session")
+    p.add_argument("--prefix", default="etgoa", help="zenoh key prefix (keys are PREFIX/<vehicle-id>/...)")
+    p.add_argument("--wait", type=float, default=30.0, help="seconds to wait for the autopilot's heartbeat")
+    p.add_argument("--quiet", action="store_true")
+    add_zenoh_arguments(p)
+
+
+def main(args) -> int:
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="%(asctime)s companion %(levelname)s %(message)s", stream=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
+        return 2
+    from companion.agent import Companion
+    from companion.vehicle_link import LinkError, VehicleLink
+    from etgoa.mavlink.signing import parse_key
+    from etgoa.model.agent_view import AgentView
+
+    key = None
+    if args.signing_key:
+        try:
+            key = parse_key(args.signing_key)
+        except ValueError as e:
+            print(f"etgoa companion: --signing-key: {e}", file=sys.stderr)
+            return 2
+    feed_config = None
+    try:  # bad flags fail now, not after the vehicle appeared
+        from companion.feed_schema import check_chunk, check_prefix
+
+        if args.vehicle_id is not None:
+            check_chunk(args.vehicle_id)
+        check_prefix(args.prefix)
+        if not args.no_feed:
+            from companion.zenoh_config import config_from_args
+
+            feed_config = config_from_args(args, "companion")
+    except ValueError as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 2
+    try:
+        link = VehicleLink(args.connect, signing_key=key)
+    except (ValueError, OSError) as e:
+        print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
+        return 2
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    feed = None
+    agent = None
+    try:
+        if link.wait_autopilot(args.wait, stop=lambda: bool(stopping)) is None:
+            print("outcome: stopped before the vehicle appeared")
+            return 0
+        vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
+        if feed_config is not None:
+            from companion.feed import Feed
+
+            feed = Feed(feed_config, vehicle_id, prefix=args.prefix)
+        agent = Companion(AgentView.of(spec), link, vehicle_id, seed=args.seed, strategy=args.strategy, feed=feed,
+                          log_path=args.log)
+        outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
+        print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
+              + f" after step {agent.last_step}, {len(agent.decisions)} assessments")
+        return 0
+    except LinkError as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if agent:
+            agent.close()
+        if feed:
+            feed.close()
+        link.close()

@@ -1,0 +1,49 @@
+"""`etgoa` command line: one subcommand per module, imported only when used.
+
+Each subcommand module provides `configure(parser)` and `main(args) -> int`.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+os.environ.setdefault("MAVLINK20", "1")  # before any pymavlink import: we speak MAVLink 2
+
+COMMANDS = {
+    "validate": ("etgoa.commands.validate", "check mission-spec files"),
+    "experiment": ("etgoa.experiments.cli", "run the paper's experiments in-process (or over MAVLink)"),
+    "sitl": ("sitl_sim.cli", "run the SITL grid rover (a MAVLink 2 autopilot)"),
+    "companion": ("companion.command", "run the onboard ET-GOA companion against a vehicle"),
+    "gcs": ("etgoa.commands.gcs", "watch vehicles' confidence over zenoh"),
+    "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
+    "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="etgoa", description="Event-Triggered Generalized Outcome Assessment")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, helptext) in COMMANDS.items():
+        sub.add_parser(name, help=helptext, add_help=False)
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            parser.print_usage(sys.stderr)
+            print(f"etgoa: error: unknown command {argv[0]!r}", file=sys.stderr)
+            return 2
+        parser.print_help()
+        return 0
+    module = importlib.import_module(COMMANDS[argv[0]][0])
+    cmd_parser = argparse.ArgumentParser(prog=f"etgoa {argv[0]}", description=COMMANDS[argv[0]][1])
+    module.configure(cmd_parser)
+    args = cmd_parser.parse_args(argv[1:])
+    try:
+        return int(module.main(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""`etgoa run SPEC`: the main job — SITL rover, ET-GOA companion and a ground-station view, on loopback.
+
+Three real processes, wired as they would be on a vehicle: the SITL's onboard stream goes to
+the companion over UDP, the companion publishes on an embedded zenoh peer session (no router),
+and `etgoa gcs` connects to it and shows the live view. The SITL also sends its GCS stream to
+`--gcs` (default: a free local port), so MAVProxy or QGroundControl can watch too.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from etgoa.model.spec import load_spec_or_report
+from etgoa.ports import free_port
+from etgoa.processes import stop
+
+
+def configure(p):
+    p.add_argument("spec", help="mission-spec file (TOML)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (the world instance and the rollouts)")
+    p.add_argument("--speedup", type=float, default=10.0, help="SITL speedup (steps per second at 1x: 1)")
+    p.add_argument("--realtime", action="store_true",
+                   help="free-running clock instead of lockstep (decisions may then differ from in-process runs)")
+    p.add_argument("--strategy", choices=["etgoa", "goa", "random", "periodic"])
+    p.add_argument("--gcs", help="also send the SITL's GCS stream here, e.g. udpout:127.0.0.1:14550 for QGC")
+    p.add_argument("--vehicle-id", default="rover1")
+    p.add_argument("--out", default="out/run", help="folder for the assessment log and the feed record")
+    p.add_argument("--no-view", action="store_true", help="no gcs view process")
+    p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
+
+
+
+def main(args) -> int:
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
+        return 2
+    from etgoa.model.policies import spec_policies
+
+    spec_policies(spec)  # train (or load) the goal policies once, before three processes want them
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    onboard = free_port()
+    gcs_url = args.gcs or f"udpout:127.0.0.1:{free_port()}"
+    zenoh_ep = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    py = [sys.executable, "-m", "etgoa.cli"]
+    env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
+    strategy = ["--strategy", args.strategy] if args.strategy else []
+    companion_cmd = py + ["companion", args.spec, "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(args.seed),
+                          "--vehicle-id", args.vehicle_id, "--zenoh-mode", "peer", "--zenoh-listen", zenoh_ep,
+                          "--log", str(out / "assessments.jsonl"), "--quiet"] + strategy
+    sitl_cmd = py + ["sitl", args.spec, "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs", gcs_url,
+                     "--seed", str(args.seed), "--speedup", str(args.speedup)] + ([] if args.realtime else ["--lockstep"])
+    gcs_cmd = py + ["gcs", "--zenoh-connect", zenoh_ep, "--vehicle", args.vehicle_id,
+                    "--record", str(out / "feed.jsonl")]
+    print(f"[etgoa run] {spec.name}: seed {args.seed}, speedup {args.speedup:g}, "
+          f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
+    procs: dict[str, subprocess.Popen] = {}
+    t0 = time.monotonic()
+    sitl_log = open(out / "sitl.log", "w")
+    try:
+        procs["companion"] = subprocess.Popen(companion_cmd, env=env, stdout=subprocess.PIPE, text=True)
+        if not args.no_view:
+            procs["gcs"] = subprocess.Popen(gcs_cmd, env=env)
+        procs["sitl"] = subprocess.Popen(sitl_cmd, env=env, stdout=subprocess.DEVNULL,
+                                         stderr=sitl_log)
+        try:
+            comp_out, _ = procs["companion"].communicate(timeout=args.timeout)
+        except subprocess.TimeoutExpired:
+            print(f"[etgoa run] no outcome after {args.timeout:.0f} s; stopping", file=sys.stderr)
+            return 1
+        time.sleep(0.5)  # let the view show the last messages
+    finally:
+        for name in ("sitl", "gcs", "companion"):
+            stop(procs.get(name), grace_s=3.0)
+        sitl_log.close()
+    outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
+    print(f"[etgoa run] {outcome} ({time.monotonic() - t0:.1f} s); log {out / 'assessments.jsonl'}")
+    return procs["companion"].returncode

@@ -1,0 +1,127 @@
+"""`etgoa experiment performance|difficulty`: run an experiment, write results, figures and report.
+
+    DIR/results.json   everything measured, including the statistics and verdicts
+    DIR/episodes.csv   one row per episode
+    DIR/*.png          the figures
+    DIR/report.md      tables, statistics, hypothesis verdicts, calibration, compute
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from etgoa.experiments import difficulty, performance, report
+from etgoa.experiments.common import CSV_COLUMNS, load_specs
+from etgoa.experiments.files import write_csv, write_json
+from etgoa.experiments.runner import TRANSPORTS
+from etgoa.experiments.stats import ALPHA
+from etgoa.model.spec import SpecError
+
+
+def _positive(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _non_negative(text: str) -> int:
+    v = int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--episodes", type=_positive, default=None,
+                        help="episodes per strategy and environment/arm (default: the specs' [experiment] episodes)")
+    common.add_argument("--seed", type=int, default=0, help="run seed S; episode i uses seed S * 1000003 + i")
+    common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
+    common.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
+    common.add_argument("--rollouts", type=_positive, default=None, help="override the specs' rollouts per goal")
+    common.add_argument("--si-method", choices=["exact", "gaussian"], default=None,
+                        help="override the specs' Surprise Index (gaussian: the authors' code)")
+    common.add_argument("--mapping", choices=["margin", "expit", "tanh"], default=None,
+                        help="override the specs' GOA mapping")
+    common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
+    common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
+                        help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
+    common.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    perf = sub.add_parser("performance", parents=[common],
+                          help="Experiment 1: deliveries of random / GOA / ET-GOA / periodic, static and dynamic")
+    perf.add_argument("--calibration-episodes", type=_non_negative, default=1000,
+                      help="GOA static episodes for the calibration of the t = 0 success probability (0: skip)")
+    sub.add_parser("difficulty", parents=[common],
+                   help="Experiment 2: confidence of easy->hard->easy vs hard->easy->hard")
+
+
+def main(args: argparse.Namespace) -> int:
+    module = performance if args.experiment == "performance" else difficulty
+    try:
+        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"etgoa experiment: {e}", file=sys.stderr)
+        return 2
+    episodes = args.episodes or specs[0].experiment.episodes
+    out = args.out or Path("out") / args.experiment
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    common = dict(episodes=episodes, seed=args.seed, jobs=args.jobs, transport=args.transport,
+                  progress=not args.no_progress)
+    try:
+        if module is performance:
+            results, rows = performance.run(specs, performance.Settings(
+                calibration_episodes=args.calibration_episodes, **common))
+            columns = CSV_COLUMNS
+        else:
+            results, rows = difficulty.run(specs, difficulty.Settings(**common))
+            columns = difficulty.csv_columns(results)
+    except ValueError as e:
+        print(f"etgoa experiment {args.experiment}: {e}", file=sys.stderr)
+        return 2
+    results["figures"] = module.write_figures(results, specs, out)
+    results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
+    write_json(out / "results.json", results)
+    write_csv(out / "episodes.csv", rows, columns)
+    (out / "report.md").write_text((report.performance if module is performance else report.difficulty)(results))
+    print(summary(results, out))
+    return 0
+
+
+def _p(p) -> str:
+    return report.pv(p).replace(" ", "")
+
+
+def summary(res: dict, out: Path) -> str:
+    lines = []
+    if res["experiment"] == "performance":
+        lines.append(f"Experiment 1: {res['episodes']} episodes per strategy and environment, seed {res['seed']}")
+        for env, by_s in res["environments"].items():
+            lines.append(f"  {env:8s} " + "  ".join(f"{report._label(s)} {v['deliveries']}/{v['episodes']}"
+                                                    f" ({v['assessments_mean']:.1f} assessments)"
+                                                    for s, v in by_s.items()))
+        for h, v in res["stats"]["hypotheses"].items():
+            checks = ", ".join(f"{k} {_p(c['p'])}" for k, c in v["checks"].items())
+            lines.append(f"  {h} {'holds' if v['holds'] else 'FAILS'}: {checks}")
+        cal = res.get("calibration")
+        if cal:
+            lines.append(f"  calibration (GOA, static, t=0): ECE {cal['ece']:.4f} over {cal['episodes']} episodes")
+    else:
+        lines.append(f"Experiment 2: {res['episodes']} episodes per arm, seed {res['seed']}")
+        a, b = res["stats"]["arms"]
+        for name, t in res["stats"]["points"].items():
+            lines.append(f"  {name:13s} {a} {report.fx(t['mean_a'])} (n {t['n_a']})  {b} {report.fx(t['mean_b'])} "
+                         f"(n {t['n_b']})  {_p(t['p'])}  {'ok' if t['holds'] else 'NOT ok'}")
+        h3 = res["stats"]["hypotheses"]["H3"]
+        lines.append(f"  H3 {'holds' if h3['holds'] else 'FAILS'} (alpha {ALPHA})")
+    lines.append(f"  wall {res['timing']['total_s']:.1f} s; wrote {out}/results.json, episodes.csv, report.md, "
+                 + ", ".join(res["figures"]))
+    return "\n".join(lines)

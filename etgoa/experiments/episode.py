@@ -1,0 +1,68 @@
+"""One in-process episode: the truth world and the ET-GOA core, wired by direct calls.
+
+This is the reference the MAVLink transport must reproduce decision for decision: the
+same seeds give the same map, the same motion noise and the same rollouts.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from companion.core import AssessmentRecord, Decision, new_core
+from etgoa.model.agent_view import AgentView
+from etgoa.model.goals import delivered
+from etgoa.model.observation import Observation
+from etgoa.model.spec import MissionSpec
+from sitl_sim.world import DeliveryWorld
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    strategy: str
+    delivered: bool
+    broken: bool
+    steps: int
+    hits: int
+    goal: str  # the goal being driven to at the end
+    assessments: list[AssessmentRecord] = field(default_factory=list)
+    goals_per_step: list[int] = field(default_factory=list)
+
+    @property
+    def trigger_steps(self) -> list[int]:
+        return [a.step for a in self.assessments]
+
+    @property
+    def compute_ms(self) -> float:
+        return sum(a.compute_ms for a in self.assessments)
+
+    def summary(self) -> dict:
+        return {"seed": self.seed, "strategy": self.strategy, "delivered": self.delivered, "broken": self.broken,
+                "steps": self.steps, "hits": self.hits, "goal": self.goal, "assessments": len(self.assessments),
+                "trigger_steps": self.trigger_steps, "compute_ms": round(self.compute_ms, 3),
+                "initial_success_probability": (self.assessments[0].chosen_assessment.success_probability
+                                                if self.assessments and self.assessments[0].step == 0 else None)}
+
+
+def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
+                on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
+    world = DeliveryWorld(spec, policies)
+    obs = world.reset(seed)
+    view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
+    core = new_core(view, policies, strategy, seed)
+    dec = core.reset(obs, view.known_map(seed))
+    goals = [dec.goal]
+    if on_step:
+        on_step(obs, dec)
+    for _ in range(spec.episode.steps):
+        obs = world.step(dec.goal)
+        if obs.reached or obs.broken:
+            if on_step:
+                on_step(obs, None)
+            break
+        dec = core.update(obs)
+        goals.append(dec.goal)
+        if on_step:
+            on_step(obs, dec)
+    return EpisodeResult(seed, core.strategy, delivered(obs.reached, obs.broken, obs.step, spec.episode.delivery_budget), obs.broken, obs.step, obs.hits,
+                         spec.goals[dec.goal].name, list(core.history), goals)

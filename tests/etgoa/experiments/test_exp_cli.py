@@ -1,0 +1,119 @@
+"""`etgoa experiment ...` end to end at low rollouts: exit codes, files, documented keys, counts."""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from etgoa.cli import main as etgoa
+from tests.support import ROOT
+
+STRATEGIES = {"random", "goa", "etgoa", "periodic"}
+
+
+def strict_json(path):
+    def no_nan(name):
+        raise AssertionError(f"{path} holds {name}")
+    return json.loads(Path(path).read_text(), parse_constant=no_nan)
+
+
+@pytest.fixture(scope="module")
+def performance(tmp_path_factory):
+    out = tmp_path_factory.mktemp("perf")
+    rc = etgoa(["experiment", "performance", "--episodes", "4", "--seed", "3", "--rollouts", "40",
+                "--calibration-episodes", "7", "--out", str(out), "--no-progress"])
+    return rc, out
+
+
+def test_performance_writes_documented_results(performance):
+    rc, out = performance
+    assert rc == 0
+    for f in ("results.json", "episodes.csv", "report.md", "deliveries.png", "map.png", "reliability.png"):
+        assert (out / f).stat().st_size > 0, f
+    res = strict_json(out / "results.json")
+    assert (res["experiment"], res["episodes"], res["seed"]) == ("performance", 4, 3)
+    assert set(res["environments"]) == {"static", "dynamic"}
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    assert len(rows) == 2 * 4 * 4
+    for env, by_s in res["environments"].items():
+        assert set(by_s) == STRATEGIES
+        for s, v in by_s.items():
+            mine = [r for r in rows if r["group"] == env and r["strategy"] == s]
+            assert v["episodes"] == len(mine) == 4
+            assert v["deliveries"] == sum(int(r["delivered"]) for r in mine) == sum(v["delivered"])
+            assert [int(r["seed"]) for r in mine] == res["episode_seeds"]  # paired: same seeds everywhere
+            assert v["assessments_mean"] == pytest.approx(sum(int(r["assessments"]) for r in mine) / 4)
+        assert by_s["random"]["assessments_mean"] == 0 and by_s["goa"]["assessments_mean"] == 1
+    st = res["stats"]
+    assert {"H1", "H2"} == set(st["hypotheses"])
+    assert isinstance(st["hypotheses"]["H1"]["holds"], bool)
+    assert st["per_environment"]["static"]["anova"]["df_within"] == 3 * 4 - 3
+    cal = res["calibration"]
+    assert cal["episodes"] == 7 and sum(r["n"] for r in cal["table"]) == 7 and len(cal["table"]) == 10
+    assert res["timing"]["calibration_extra_episodes"] == 3  # the first 4 are the main run's GOA episodes
+    report = (out / "report.md").read_text()
+    assert "ECE" in report and "H1" in report and "Tukey" in report
+
+
+@pytest.fixture(scope="module")
+def difficulty(tmp_path_factory):
+    out = tmp_path_factory.mktemp("diff")
+    # the real entry point, in a subprocess, with two spawned workers
+    proc = subprocess.run([sys.executable, "-m", "etgoa.cli", "experiment", "difficulty", "--episodes", "4",
+                           "--seed", "2", "--rollouts", "40", "--jobs", "2", "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    return proc, out
+
+
+def test_difficulty_writes_documented_results(difficulty):
+    proc, out = difficulty
+    assert proc.returncode == 0, proc.stderr
+    assert "H3" in proc.stdout and "experiment 2" in proc.stderr  # summary on stdout, progress on stderr
+    for f in ("results.json", "episodes.csv", "report.md", "confidence.png", "map.png"):
+        assert (out / f).stat().st_size > 0, f
+    res = strict_json(out / "results.json")
+    assert (res["experiment"], res["episodes"], res["seed"]) == ("difficulty", 4, 2)
+    assert res["events"] == [10, 30]
+    assert set(res["arms"]) == {"easy_hard_easy", "hard_easy_hard"}
+    rows = list(csv.DictReader(open(out / "episodes.csv")))
+    for arm, v in res["arms"].items():
+        conf = v["confidence"]
+        assert set(conf) == {"initial", "after_first", "after_second"}
+        assert all(len(x) == 4 for x in conf.values())
+        assert all(c is not None for c in conf["initial"])
+        for p, xs in conf.items():
+            assert v["n"][p] == sum(x is not None for x in xs) == res["stats"]["points"][p][
+                "n_a" if arm == "easy_hard_easy" else "n_b"]
+            steps = v["assessment_steps"][p]
+            assert all((s is None) == (x is None) for s, x in zip(steps, xs))
+            m = v["missing"][p]
+            assert m["ended_before_event"] + m["no_assessment_in_window"] == 4 - v["n"][p]
+            settled = v["confidence_settled"][p]
+            assert all(s == x for s, x in zip(settled, xs) if x is not None)  # only gaps are filled
+            assert sum(s is not None for s in settled) == v["n"][p] + m["ended_before_event"]
+        assert all(s is None or 10 <= s < 30 for s in v["assessment_steps"]["after_first"])
+        assert len(v["trace"]["mean"]) == 36 and v["trace"]["n"][0] == 4
+        assert v["trace"]["mean"][0] == pytest.approx(sum(conf["initial"]) / 4)
+        mine = [r for r in rows if r["group"] == arm]
+        assert [float(r["confidence_initial"]) for r in mine] == pytest.approx(conf["initial"], abs=1e-6)
+    assert isinstance(res["stats"]["hypotheses"]["H3"]["holds"], bool)
+
+
+def test_bad_spec_exits_2_without_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "mission_specs" / "experiment1_static.toml").read_text().replace("rollouts = 1000",
+                                                                                            "rollouts = -5"))
+    rc = etgoa(["experiment", "performance", "--specs", str(bad), "--episodes", "2", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "bad.toml" in err and "Traceback" not in err
+    assert etgoa(["experiment", "difficulty", "--specs", str(tmp_path / "missing.toml"), "--out",
+                  str(tmp_path / "o")]) == 2
+
+
+def test_difficulty_needs_two_arms(tmp_path, capsys):
+    spec = ROOT / "mission_specs" / "experiment2_easy_hard_easy.toml"
+    rc = etgoa(["experiment", "difficulty", "--specs", str(spec), "--episodes", "2", "--rollouts", "20",
+                "--out", str(tmp_path), "--no-progress"])
+    assert rc == 2 and "two" in capsys.readouterr().err
