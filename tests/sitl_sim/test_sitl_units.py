@@ -10,7 +10,8 @@ from etgoa.model.spec import load_spec
 from sitl_sim.clock import IDLE_RESEND_S, RESEND_S, StepClock
 from sitl_sim.mavlink.params import INT, REAL, ParamDef, ParamTable
 from sitl_sim.mavlink.routing import Routes
-from tests.support.sitl import STATIC, mav
+from tests.support import STATIC
+from tests.support.sitl import mav
 
 
 def test_geo_roundtrip_and_orientation():
@@ -128,7 +129,7 @@ def test_param_table_types_ranges_readonly():
 
 
 def test_param_changes_reach_the_world_without_sockets():
-    from sitl_harness import DEMO
+    from tests.support import DEMO
 
     from etgoa.model.policies import spec_policies
     from sitl_sim.vehicle import Vehicle
