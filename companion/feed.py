@@ -70,7 +70,7 @@ class Feed:
         self.vehicle_id = fs.check_chunk(vehicle_id)
         self.prefix = fs.check_prefix(prefix or fs.DEFAULT_PREFIX)
         self.keys = {leaf: fs.key(self.prefix, vehicle_id, leaf)
-                     for leaf in (*fs.CHANNELS, fs.STATUS, fs.ALIVE)}
+                     for leaf in (*fs.CHANNELS, *fs.MAP_CHANNELS, fs.STATUS, fs.ALIVE)}
         self._config = None if isinstance(config, zenoh.Session) else config
         self._shared = config if isinstance(config, zenoh.Session) else None
         self._retry_s = retry_s
@@ -85,6 +85,11 @@ class Feed:
         self.failures = {channel: 0 for channel in fs.CHANNELS}  # puts that raised or had no session
         self.status_queries = 0
         self._seq = {channel: 0 for channel in fs.CHANNELS}  # per-channel message number, from 1
+        # the map channels (mission, belief): latest text kept for `status`, counted apart so the
+        # status reply's "counts" keeps its documented keys
+        self._map_last: dict[str, str | None] = {channel: None for channel in fs.MAP_CHANNELS}
+        self.map_counts = {channel: 0 for channel in fs.MAP_CHANNELS}
+        self._seq.update({channel: 0 for channel in fs.MAP_CHANNELS})
         self._failing: set[str] = set()
         self._closed = threading.Event()
         self._session: zenoh.Session | None = None
@@ -114,6 +119,29 @@ class Feed:
     def publish_event(self, kind: str, payload: Mapping[str, Any] | None = None) -> bool:
         """Publish an event of `kind`; payload keys other than step/time go into `detail`."""
         return self._publish("event", fs.event_message(self.vehicle_id, kind, payload))
+
+    def publish_mission(self, payload: Mapping[str, Any]) -> bool:
+        """Publish the mission's geometry (`fs.mission_payload(view)`): once at start, again if it changes."""
+        return self._publish_map("mission", fs.envelope(self.vehicle_id, payload))
+
+    def publish_belief(self, payload: Mapping[str, Any]) -> bool:
+        """Publish the believed hazard map (`fs.belief_payload(step, hazards)`) when it changed."""
+        return self._publish_map("belief", fs.envelope(self.vehicle_id, payload))
+
+    def _publish_map(self, channel: str, msg: dict) -> bool:
+        with self._lock:
+            msg["seq"] = self._seq[channel] = self._seq[channel] + 1
+            text = self._map_last[channel] = fs.encode(msg)
+            publisher = self._publishers.get(channel)
+            if publisher is None:
+                return False
+            try:
+                publisher.put(text)
+            except Exception as exc:  # as _publish: never into the caller
+                log.debug("zenoh feed: publishing %s failed: %s", self.keys[channel], exc)
+                return False
+            self.map_counts[channel] += 1
+            return True
 
     def set_info(self, **fields: Any) -> None:
         """Static facts answered by `status` under "info" (spec, strategy, goals, ...)."""
@@ -165,8 +193,9 @@ class Feed:
                     "info": dict(self._info)}
             assessment, telemetry = self._last["assessment"], self._last["telemetry"]
             events = list(self._events)
+            maps = "".join(f',"{channel}":{text or "null"}' for channel, text in self._map_last.items())
         return (fs.encode(head)[:-1] + ',"assessment":' + (assessment or "null")
-                + ',"telemetry":' + (telemetry or "null") + ',"events":[' + ",".join(events) + "]}")
+                + ',"telemetry":' + (telemetry or "null") + ',"events":[' + ",".join(events) + "]" + maps + "}")
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:
@@ -188,7 +217,7 @@ class Feed:
         declared: list = []
         try:
             publishers = {}
-            for channel in fs.CHANNELS:
+            for channel in (*fs.CHANNELS, *fs.MAP_CHANNELS):
                 publishers[channel] = session.declare_publisher(
                     self.keys[channel], encoding=zenoh.Encoding.APPLICATION_JSON,
                     congestion_control=zenoh.CongestionControl.DROP, priority=_PRIORITY, express=False)

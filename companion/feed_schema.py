@@ -167,3 +167,50 @@ def _number(value: Any) -> float | None:
     except (TypeError, ValueError):
         return None
     return number if math.isfinite(number) else None
+
+
+# ---- map channels: what a map view needs (docs/feed.md, "mission" and "belief") -------------
+# Additive to schema 1: readers that do not know these keys never see them (they subscribe to
+# what they know) or skip them (the tolerance rule), so the number stays 1.
+
+MAP_CHANNELS = ("mission", "belief")  # puts, like the others; the latest of each is in `status`
+HAZARD_KINDS = ("crater", "dust")
+
+
+def hazard_list(hazards: Any) -> list[dict]:
+    """`[{"kind", "x", "y", "r"}, ...]` from Hazard-like objects, dicts or (K, 4) rows
+    (x, y, r, kind code 0 crater / 1 dust); rows it cannot read are left out."""
+    out: list[dict] = []
+    for item in (hazards if hazards is not None else ()):
+        try:
+            if isinstance(item, Mapping):
+                kind, x, y, r = item.get("kind"), item.get("x"), item.get("y"), item.get("r")
+            elif hasattr(item, "kind") and hasattr(item, "x"):
+                kind, x, y, r = item.kind, item.x, item.y, item.r
+            else:
+                x, y, r, code = (float(v) for v in item)
+                kind = HAZARD_KINDS[int(code)] if int(code) in (0, 1) else str(int(code))
+            entry = {"kind": str(kind), "x": float(x), "y": float(y), "r": float(r)}
+        except (TypeError, ValueError, IndexError):
+            continue
+        if all(math.isfinite(entry[k]) for k in ("x", "y", "r")):
+            out.append(entry)
+    return out
+
+
+def mission_payload(view: Any) -> dict:
+    """The `mission` message's body from an AgentView or MissionSpec (world, goals, FOV, SI threshold):
+    what a map needs and the feed did not say before. `feed.publish_mission(mission_payload(view))`."""
+    world, vehicle, assessment = view.world, view.vehicle, view.assessment
+    return {"name": getattr(view, "name", None),
+            "size": [int(world.width), int(world.height)], "start": [int(v) for v in world.start],
+            "reach_radius": float(world.reach_radius), "cell_size_m": float(world.cell_size_m),
+            "goals": [{"name": g.name, "x": int(g.x), "y": int(g.y)} for g in view.goals],
+            "fov_radius": float(vehicle.fov_radius), "breaking_hits": int(vehicle.breaking_hits),
+            "si_threshold": {str(k): float(v) for k, v in dict(assessment.delta).items()},
+            "strategy": getattr(assessment, "strategy", None), "steps": int(view.episode.steps)}
+
+
+def belief_payload(step: Any, hazards: Any, version: Any = None) -> dict:
+    """The `belief` message's body: the believed hazard map after the step that changed it."""
+    return {"step": step, "version": version, "hazards": hazard_list(hazards)}
