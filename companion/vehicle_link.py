@@ -5,8 +5,10 @@ The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's s
 One thread: `poll()` drains the socket, sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
-A transaction gives up as soon as the link is lost (no heartbeat for LINK_TIMEOUT_S), so a
-vehicle that dies mid-transaction is noticed as a lost link within 3 s, not after all retries.
+Liveness is any valid message from the vehicle (its sysid, component 1), not only heartbeats,
+so a lossy link with lockstep frames at 5+ Hz does not cry wolf; the link is lost after
+`link_timeout` seconds without one. A transaction gives up as soon as the link is lost, so a
+vehicle that dies mid-transaction is noticed within 3 s (default), not after all retries.
 Each received message carries `_etgoa_rx`, the perf_counter when its datagram was read.
 """
 from __future__ import annotations
@@ -24,7 +26,7 @@ from etgoa.mavlink.links import UdpLink, parse_url
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
 HEARTBEAT_PERIOD_S = 1.0
-LINK_TIMEOUT_S = 2.0  # two missed 1 Hz heartbeats: lost is declared within 3 s of the last one
+LINK_TIMEOUT_S = 2.0  # silence (no message at all) this long is a lost link: declared within 3 s
 
 
 class LinkError(Exception):
@@ -37,15 +39,18 @@ class VehicleState:
     armed: bool = False
     custom_mode: int | None = None
     last_heartbeat: float = 0.0
+    last_seen: float = 0.0  # clock() of the latest valid message from the vehicle (its sysid, component 1)
 
 
 class VehicleLink:
     def __init__(self, url: str, signing_key: bytes | None = None, sysid: int | None = None,
-                 on_frame: Callable[[str, bytes], None] | None = None, clock=time.monotonic):
+                 on_frame: Callable[[str, bytes], None] | None = None, clock=time.monotonic,
+                 link_timeout: float = LINK_TIMEOUT_S):
         self.clock = clock
+        self.link_timeout = link_timeout
         self.link = UdpLink("vehicle", parse_url(url), sysid or 1, COMPANION_COMPID, on_frame=on_frame)
         if signing_key:
-            signing.enable(self.link, signing_key, link_id=COMPANION_COMPID)
+            signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)
         self.vehicle = VehicleState(sysid=sysid)
         self.backlog: deque = deque()
         self._next_heartbeat = 0.0
@@ -93,22 +98,28 @@ class VehicleLink:
                 self.vehicle.custom_mode = m.custom_mode
             if self.vehicle.sysid is not None and src != self.vehicle.sysid:
                 continue  # another vehicle's traffic on a shared port
+            if self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
+                self.vehicle.last_seen = self.clock()  # any frame of the autopilot shows it alive
             out.append(m)
         return out
 
+    def silent_for(self) -> float:
+        """Seconds since the vehicle's latest message (0 before its first heartbeat)."""
+        return self.clock() - self.vehicle.last_seen if self.vehicle.last_seen else 0.0
+
     def healthy(self) -> bool:
-        """Heartbeats arriving (not lost for LINK_TIMEOUT_S)."""
-        return self.vehicle.last_heartbeat > 0 and self.clock() - self.vehicle.last_heartbeat <= LINK_TIMEOUT_S
+        """The vehicle is heard from (no silence longer than `link_timeout`)."""
+        return self.vehicle.last_seen > 0 and self.silent_for() <= self.link_timeout
 
     def lost(self) -> bool:
-        """Heartbeats stopped: none for more than LINK_TIMEOUT_S (False before the first one)."""
-        return self.vehicle.last_heartbeat > 0 and self.clock() - self.vehicle.last_heartbeat > LINK_TIMEOUT_S
+        """The vehicle fell silent for more than `link_timeout` (False before its first heartbeat)."""
+        return self.vehicle.last_seen > 0 and self.silent_for() > self.link_timeout
 
     def check_alive(self, what: str) -> None:
         """Raise LinkError when the link is lost: a transaction must not outlive its vehicle."""
         if self.lost():
             raise LinkError(f"{what}: link to system {self.vehicle.sysid} lost "
-                            f"(no heartbeat for {self.clock() - self.vehicle.last_heartbeat:.1f} s)")
+                            f"(nothing heard for {self.silent_for():.1f} s)")
 
     def next_message(self, timeout: float = 0.05):
         """The next message: first from the backlog, then from the socket (None on timeout)."""

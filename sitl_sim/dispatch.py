@@ -20,7 +20,8 @@ class Dispatcher:
         self.fault = fault
 
     def handle(self, msg, link) -> None:
-        self.routes.learn(msg, link)
+        if getattr(msg, "_etgoa_authentic", True):  # an unsigned frame on a signed link teaches no route
+            self.routes.learn(msg, link)
         local, forward = self.routes.decide(msg, link, self.links)
         if forward:
             raw = msg.get_msgbuf()  # forwarded unchanged, signature included

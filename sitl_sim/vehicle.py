@@ -57,9 +57,11 @@ class Vehicle:
         frame = GridFrame.from_spec(spec)
         self.world = DeliveryWorld(spec, policies)
         self.clock = StepClock(speedup, lockstep)
+        # one signing state for all links: a frame captured on one cannot be replayed on another
+        self.signing = None if signing_key is None else signing.SigningState(signing_key)
         for i, link in enumerate(links):
-            if signing_key is not None:
-                signing.enable(link, signing_key, link_id=i)
+            if self.signing is not None:
+                signing.enable(link, self.signing, link_id=i)
             if tlog is not None:
                 link.on_frame = tlog.record
         self.errors = 0  # handler exceptions survived (should stay 0; counted so tests can tell)

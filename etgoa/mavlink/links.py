@@ -4,7 +4,8 @@ A link knows its socket, its peer and its own MAVLink encoder/decoder pair, noth
 what the messages mean. URLs follow pymavlink: `udpout:HOST:PORT` sends to a client that
 listens there (PX4 SITL's arrangement), `udpin:HOST:PORT` listens for a client. Either way
 the link answers the address the last valid MAVLink datagram came from, as PX4 does, so a
-client may also talk from another port; garbage never moves the peer.
+client may also talk from another port; garbage never moves the peer, and on a signed link
+only a frame whose signature verified does (etgoa.mavlink.signing).
 
 Each datagram is framed on its own (a MAVLink frame never spans UDP datagrams): a
 truncated or garbled frame is dropped with its datagram and cannot swallow the start of
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from etgoa.mavlink import etgoa as dialect
+from etgoa.mavlink.signing import REJECTED, SIGNED
 
 V1_MAGIC, V2_MAGIC = 0xFE, 0xFD
 V1_OVERHEAD = 8  # header 6 + crc 2
@@ -87,7 +89,7 @@ class LinkStats:
 
 @dataclass(eq=False)  # links are compared and hashed by identity (routing tables, peers)
 class UdpLink:
-    """One UDP endpoint of the vehicle with its own sequence numbers and signing stream."""
+    """One UDP endpoint with its own sequence numbers and signing link id (the signing state is shared)."""
 
     name: str
     endpoint: Endpoint
@@ -111,7 +113,7 @@ class UdpLink:
             self.sock.bind((self.endpoint.host if self.endpoint.host.startswith("127.") else "0.0.0.0", 0))
             self.peer = (self.endpoint.host, self.endpoint.port)
         self.sock.setblocking(False)
-        self.signing_clock: Callable[[], int] | None = None  # set by signing.enable
+        self.signing = None  # a signing.SigningState, set by signing.enable
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -134,9 +136,9 @@ class UdpLink:
                 break
             self.stats.rx_datagrams += 1
             msgs = self.decode_datagram(data)
-            if msgs:
+            if any(m._etgoa_authentic for m in msgs):  # an unsigned RADIO_STATUS steers nothing
                 self.peer = addr
-                out.extend(msgs)
+            out.extend(msgs)
         return out
 
     def decode_datagram(self, data: bytes) -> list:
@@ -148,18 +150,11 @@ class UdpLink:
                 break
             start, size = found
             frame = bytearray(data[start:start + size])
-            rejected_before = self.decoder.signing.reject_count
             try:
-                m = self.decoder.decode(frame)
+                m = self.decoder.decode(frame)  # framing and CRC only: the decoder holds no key
             except Exception:  # MAVError, and anything pymavlink raises on hostile input
-                if self.decoder.signing.reject_count != rejected_before:
-                    self.stats.rx_rejected += 1
-                    if self.on_frame:
-                        self.on_frame("in", bytes(frame))
-                    pos = start + size
-                else:
-                    self.stats.rx_bad += 1
-                    pos = start + 1  # a false magic byte: resync on the next one
+                self.stats.rx_bad += 1
+                pos = start + 1  # a false magic byte: resync on the next one
                 continue
             if isinstance(m, dialect.MAVLink_unknown):
                 # An id we have no CRC_EXTRA for cannot be checked, so it may well be junk that
@@ -171,6 +166,16 @@ class UdpLink:
             pos = start + size
             if self.on_frame:
                 self.on_frame("in", bytes(frame))
+            m._etgoa_authentic = True
+            if self.signing is not None:
+                verdict = self.signing.admit(frame)
+                if verdict == REJECTED:
+                    self.stats.rx_rejected += 1
+                    continue
+                m._etgoa_authentic = verdict == SIGNED
+                m._signed = verdict == SIGNED
+                if m._signed:
+                    m._link_id = frame[-13]
             self.stats.rx_messages += 1
             msgs.append(m)
         return msgs
@@ -180,10 +185,9 @@ class UdpLink:
         """Pack `msg` with this link's sequence (and signature) and send it to the peer."""
         if self.peer is None:
             return
-        if self.signing_clock is not None:
-            # keep the signing timestamp near real time, never backwards (MAVLink signing spec)
-            s = self.encoder.signing
-            s.timestamp = max(s.timestamp, self.signing_clock())
+        if self.signing is not None:
+            # wall-clock time, never backwards, shared by all links (MAVLink signing spec)
+            self.encoder.signing.timestamp = self.signing.next_timestamp()
         buf = msg.pack(self.encoder)
         self.encoder.seq = (self.encoder.seq + 1) % 256
         self.send_frame(buf)

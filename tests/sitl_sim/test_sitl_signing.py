@@ -2,7 +2,8 @@
 import pytest
 
 from etgoa.model.spec import load_spec
-from tests.support.sitl import DEMO, KEY_HEX, Client, goal_e7, mav, waypoint
+from tests.support import DEMO
+from tests.support.sitl import KEY_HEX, Client, goal_e7, mav, waypoint
 
 pytestmark = pytest.mark.integration
 KEY = bytes.fromhex(KEY_HEX)
@@ -14,18 +15,18 @@ def test_unsigned_and_badly_signed_writes_are_rejected(sitl):
     gcs, comp = s.gcs, s.companion
     gcs.wait("HEARTBEAT")  # telemetry reaches the unsigned client (it parses signed frames unverified)...
     gcs.wait("GLOBAL_POSITION_INT")
-    # ...and reads are allowed unsigned
-    assert gcs.param_get("SIM_BREAK_HITS").param_value == 5
-    gcs.send(mav.MAVLink_mission_request_list_message(1, 1, 0))
-    assert gcs.wait("MISSION_COUNT").count == 1
-    # writes are not: command, param set, mission upload, lockstep ack -> no answer at all
+    # ...but nothing unsigned is taken, as in ArduPilot (only RADIO_STATUS): not even reads
     gcs.flush()
+    gcs.send(mav.MAVLink_param_request_read_message(1, 1, b"SIM_BREAK_HITS", -1))
+    gcs.send(mav.MAVLink_mission_request_list_message(1, 1, 0))
+    # nor writes: command, param set, mission upload, lockstep ack -> no answer at all
     gcs.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
     gcs.send(mav.MAVLink_param_set_message(1, 1, b"SIM_BREAK_HITS", 9, mav.MAV_PARAM_TYPE_INT32))
     gcs.send(mav.MAVLink_mission_count_message(1, 1, 2, 0))
     gcs.send(mav.MAVLink_set_mode_message(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15))
     quiet = gcs.collect(0.8)
-    assert not [m for m in quiet if m.get_type() in ("COMMAND_ACK", "MISSION_REQUEST_INT", "MISSION_ACK")]
+    assert not [m for m in quiet if m.get_type() in ("COMMAND_ACK", "MISSION_REQUEST_INT", "MISSION_ACK",
+                                                     "MISSION_COUNT")]
     assert not [m for m in quiet if m.get_type() == "PARAM_VALUE" and m.param_id == "SIM_BREAK_HITS"]
     assert all(not m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED for m in quiet if m.get_type() == "HEARTBEAT")
     # a client with a wrong key is rejected the same way (its own system id: signing streams are per sender)
@@ -39,7 +40,7 @@ def test_unsigned_and_badly_signed_writes_are_rejected(sitl):
     assert comp.param_get("SIM_FOV_RADIUS").param_value == 10
     comp.wait("STATUSTEXT", lambda m: m.text.startswith("Signing: rejected"))
     rejected = comp.param_get("SIM_SIG_REJECT").param_value
-    assert rejected >= 6
+    assert rejected >= 8
     # every frame the vehicle sends is signed (the companion's parser verified it)
     sensor = comp.wait("ETGOA_SENSOR")
     assert sensor.get_signed()
