@@ -4,16 +4,17 @@ from __future__ import annotations
 import sys
 import time
 
+import mission_specs
 from companion.report_text import detail_report, short_report
 from etgoa.experiments.episode import run_episode
 from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec_or_report
+from etgoa.model.spec import STRATEGIES, load_spec_or_report
 
 
 def configure(p):
-    p.add_argument("spec", help="mission-spec file (TOML)")
+    p.add_argument("spec", help="mission-spec file (TOML), or the name of a shipped spec")
     p.add_argument("--seed", type=int, default=0, help="episode seed (the world instance)")
-    p.add_argument("--strategy", choices=["random", "goa", "etgoa", "periodic"], help="override the spec's strategy")
+    p.add_argument("--strategy", choices=STRATEGIES, help="override the spec's strategy")
     p.add_argument("--delay", type=float, default=0.0, help="seconds to pause per step, to watch it")
 
 
@@ -22,7 +23,7 @@ def _fmt_si(si: dict) -> str:
 
 
 def main(args) -> int:
-    spec = load_spec_or_report(args.spec)
+    spec = load_spec_or_report(mission_specs.resolve(args.spec))
     if spec is None:
         return 2
     policies = spec_policies(spec)

@@ -2,7 +2,7 @@
 
 Three real processes, wired as they would be on a vehicle: the SITL's onboard stream goes to
 the companion over UDP, the companion publishes on an embedded zenoh peer session (no router),
-and `etgoa gcs` connects to it and shows the live view. The SITL also sends its GCS stream to
+and an `etgoa gcs` process connects to it, once it listens, and shows the live view. The SITL also sends its GCS stream to
 `--gcs` (default: a free local port), so MAVProxy or QGroundControl can watch too.
 """
 from __future__ import annotations
@@ -14,18 +14,19 @@ import sys
 import time
 from pathlib import Path
 
-from etgoa.model.spec import load_spec_or_report
+import mission_specs
+from etgoa.model.spec import STRATEGIES, load_spec_or_report
 from etgoa.ports import free_port
 from etgoa.processes import stop
 
 
 def configure(p):
-    p.add_argument("spec", help="mission-spec file (TOML)")
+    p.add_argument("spec", help="mission-spec file (TOML), or the name of a shipped spec (demo, experiment1_static, ...)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (the world instance and the rollouts)")
     p.add_argument("--speedup", type=float, default=10.0, help="SITL speedup (steps per second at 1x: 1)")
     p.add_argument("--realtime", action="store_true",
                    help="free-running clock instead of lockstep (decisions may then differ from in-process runs)")
-    p.add_argument("--strategy", choices=["etgoa", "goa", "random", "periodic"])
+    p.add_argument("--strategy", choices=STRATEGIES)
     p.add_argument("--gcs", help="also send the SITL's GCS stream here, e.g. udpout:127.0.0.1:14550 for QGC")
     p.add_argument("--vehicle-id", default="rover1")
     p.add_argument("--out", default="out/run", help="folder for the assessment log and the feed record")
@@ -35,6 +36,7 @@ def configure(p):
 
 
 def main(args) -> int:
+    args.spec = str(mission_specs.resolve(args.spec))
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
@@ -63,10 +65,12 @@ def main(args) -> int:
     sitl_log = open(out / "sitl.log", "w")
     try:
         procs["companion"] = subprocess.Popen(companion_cmd, env=env, stdout=subprocess.PIPE, text=True)
-        if not args.no_view:
-            procs["gcs"] = subprocess.Popen(gcs_cmd, env=env)
         procs["sitl"] = subprocess.Popen(sitl_cmd, env=env, stdout=subprocess.DEVNULL,
                                          stderr=sitl_log)
+        # the companion opens its zenoh session once it hears the vehicle: start the view after that,
+        # so it connects at once instead of reporting a refused connection
+        if not args.no_view and _listening(zenoh_ep, procs["companion"], timeout_s=30.0):
+            procs["gcs"] = subprocess.Popen(gcs_cmd, env=env)
         try:
             comp_out, _ = procs["companion"].communicate(timeout=args.timeout)
         except subprocess.TimeoutExpired:
@@ -80,3 +84,17 @@ def main(args) -> int:
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
     print(f"[etgoa run] {outcome} ({time.monotonic() - t0:.1f} s); log {out / 'assessments.jsonl'}")
     return procs["companion"].returncode
+
+
+def _listening(endpoint: str, proc: subprocess.Popen, timeout_s: float) -> bool:
+    """Wait until `tcp/HOST:PORT` accepts connections (False if `proc` ended or time ran out)."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.2):
+                return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+

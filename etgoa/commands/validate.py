@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import sys
 
+import mission_specs
 from etgoa.model.spec import SpecError, load_spec
 
 
 def configure(parser) -> None:
-    parser.add_argument("specs", nargs="+", metavar="SPEC", help="mission-spec files (TOML) to check")
+    parser.add_argument("specs", nargs="+", metavar="SPEC", help="mission-spec files (TOML), or names of shipped specs, to check")
     parser.add_argument("-q", "--quiet", action="store_true", help="print nothing for valid files")
 
 
@@ -30,7 +31,7 @@ def check(path: str) -> list[str]:
 
 def main(args) -> int:
     status = 0
-    for path in args.specs:
+    for path in map(str, map(mission_specs.resolve, args.specs)):
         problems = check(path)
         if problems:
             status = 2

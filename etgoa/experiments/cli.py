@@ -17,7 +17,7 @@ from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
-from etgoa.model.spec import SpecError
+from etgoa.model.spec import MAPPINGS, SI_METHODS, SpecError
 
 
 def _positive(text: str) -> int:
@@ -42,9 +42,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
     common.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
     common.add_argument("--rollouts", type=_positive, default=None, help="override the specs' rollouts per goal")
-    common.add_argument("--si-method", choices=["exact", "gaussian"], default=None,
+    common.add_argument("--si-method", choices=SI_METHODS, default=None,
                         help="override the specs' Surprise Index (gaussian: the authors' code)")
-    common.add_argument("--mapping", choices=["margin", "expit", "tanh"], default=None,
+    common.add_argument("--mapping", choices=MAPPINGS, default=None,
                         help="override the specs' GOA mapping")
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",

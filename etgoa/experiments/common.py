@@ -8,10 +8,10 @@ from typing import Sequence
 
 import numpy as np
 
+import mission_specs
 from etgoa.model.spec import MissionSpec, load_spec
 
-ROOT = Path(__file__).resolve().parents[2]
-SPEC_DIR = ROOT / "mission_specs"
+SHIPPED = mission_specs.shipped()  # name -> path of the specs installed with the package
 
 CSV_COLUMNS = ["group", "strategy", "episode", "seed", "delivered", "broken", "steps", "hits", "goal",
                "assessments", "trigger_steps", "triggers", "compute_ms", "wall_ms", "initial_success_probability"]
@@ -31,7 +31,7 @@ class RunSettings:
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,
                mapping: str | None = None) -> list[MissionSpec]:
     """The specs, with the command line's assessment overrides (e.g. the authors' 25 rollouts + Gaussian SI)."""
-    specs = [load_spec(p) for p in paths]
+    specs = [load_spec(mission_specs.resolve(p)) for p in paths]
     changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("mapping", mapping)) if v}
     if changes:
         specs = [replace(s, assessment=replace(s.assessment, **changes)) for s in specs]

@@ -16,7 +16,7 @@ import numpy as np
 from etgoa.experiments import figures
 from etgoa.experiments.common import (
     CSV_COLUMNS,
-    SPEC_DIR,
+    SHIPPED,
     RunSettings,
     assessment_settings,
     csv_row,
@@ -34,7 +34,7 @@ from etgoa.experiments.traces import (
 )
 from etgoa.model.spec import MissionSpec
 
-DEFAULT_SPECS = [SPEC_DIR / "experiment2_easy_hard_easy.toml", SPEC_DIR / "experiment2_hard_easy_hard.toml"]
+DEFAULT_SPECS = [SHIPPED["experiment2_easy_hard_easy"], SHIPPED["experiment2_hard_easy_hard"]]
 STRATEGY = "etgoa"
 
 

@@ -15,7 +15,7 @@ from typing import Sequence
 from etgoa.experiments import figures
 from etgoa.experiments.calibration import calibration
 from etgoa.experiments.common import (
-    SPEC_DIR,
+    SHIPPED,
     RunSettings,
     assessment_settings,
     csv_row,
@@ -27,7 +27,7 @@ from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from etgoa.experiments.stats import performance_stats
 from etgoa.model.spec import MissionSpec
 
-DEFAULT_SPECS = [SPEC_DIR / "experiment1_static.toml", SPEC_DIR / "experiment1_dynamic.toml"]
+DEFAULT_SPECS = [SHIPPED["experiment1_static"], SHIPPED["experiment1_dynamic"]]
 CALIBRATION_STRATEGY, CALIBRATION_ENV = "goa", "static"
 
 

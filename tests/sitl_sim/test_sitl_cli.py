@@ -5,7 +5,9 @@ import sys
 
 import pytest
 
-from tests.support.sitl import DEMO, REPO, Client
+from tests.support import DEMO
+from tests.support import ROOT as REPO
+from tests.support.sitl import Client
 
 pytestmark = pytest.mark.integration
 

@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from tests.support.sitl import DEMO, mav
+from tests.support import DEMO
+from tests.support.sitl import mav
 
 pytestmark = pytest.mark.integration
 

@@ -4,7 +4,8 @@ import pytest
 from etgoa.model.policies import spec_policies
 from etgoa.model.spec import load_spec
 from sitl_sim.world import DeliveryWorld
-from tests.support.sitl import DEMO, goal_e7, mav, run_lockstep, waypoint
+from tests.support import DEMO
+from tests.support.sitl import goal_e7, mav, run_lockstep, waypoint
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)

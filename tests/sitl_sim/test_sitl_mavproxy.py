@@ -10,7 +10,9 @@ import pytest
 
 from etgoa.model.geo import GridFrame
 from etgoa.model.spec import load_spec
-from tests.support.sitl import DEMO, free_port, goal_e7
+from etgoa.ports import free_port
+from tests.support import DEMO
+from tests.support.sitl import goal_e7
 
 pytest.importorskip("MAVProxy")
 pytestmark = pytest.mark.integration

@@ -6,7 +6,9 @@ import pytest
 
 from etgoa.model.geo import GridFrame
 from etgoa.model.spec import load_spec
-from tests.support.sitl import DEMO, free_port, goal_e7, mav
+from etgoa.ports import free_port
+from tests.support import DEMO
+from tests.support.sitl import goal_e7, mav
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw  # noqa: E402

@@ -5,7 +5,8 @@ import time
 
 import pytest
 
-from tests.support.sitl import DEMO, STATIC, mav
+from tests.support import DEMO, STATIC
+from tests.support.sitl import mav
 
 pytestmark = pytest.mark.integration
 
