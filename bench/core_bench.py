@@ -107,7 +107,7 @@ def bench_assessment(report: dict) -> None:
         "rollouts_25_vectorized_ms": 1e3 * vec25_m,
         "rollouts_25_python_loop_ms": 1e3 * loop25_m,
         "speedup_vs_python_loop": loop25_m / vec25_m,
-        "speedup_vs_authors_10s": AUTHORS_ASSESSMENT_S / vec25_m,
+        "speedup_vs_quoted_authors_10s": AUTHORS_ASSESSMENT_S / vec25_m,
         "target": "1000 rollouts well under 100 ms; 25 rollouts >= 1000x faster than ~10 s",
     }
 
@@ -145,7 +145,7 @@ def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100) -> None:
     wall = time.perf_counter() - t0
     entry = {"command": " ".join(cmd[1:]), "wall_s": wall, "exit": proc.returncode,
              "target": "under 120 s with --jobs 2",
-             "authors_equivalent_min": 97.0 * (2 * 4) / 6}  # 29 min per 180 episodes, scaled to 800
+             "quoted_authors_equivalent_min": 97.0 * (2 * 4) / 6}  # 29 min per 180 episodes, scaled to 800
     if proc.returncode == 0 and (out / "results.json").exists():
         res = json.loads((out / "results.json").read_text())
         entry["deliveries"] = {env: {s: v.get("deliveries") for s, v in strat.items()}
@@ -182,6 +182,8 @@ def _print(report: dict) -> None:
         for k, v in vals.items():
             if isinstance(v, float):
                 v = f"{v:,.3f}"
+            if "quoted" in k:  # a figure from elsewhere (the authors' code, BRIEF §3), never measured here
+                v = f"{v}  [quoted: the authors' reported time, not measured in this run]"
             print(f"  {k:34s} {v}")
 
 

@@ -48,7 +48,13 @@ def test_performance_writes_documented_results(performance):
         assert by_s["random"]["assessments_mean"] == 0 and by_s["goa"]["assessments_mean"] == 1
     st = res["stats"]
     assert {"H1", "H2"} == set(st["hypotheses"])
-    assert isinstance(st["hypotheses"]["H1"]["holds"], bool)
+    # each verdict follows from its own checks, and each check from its p-value and direction
+    for h in st["hypotheses"].values():
+        checks = h["checks"].values()
+        assert h["holds"] is all(c["holds"] for c in checks)
+        for name, c in h["checks"].items():
+            significant = c["p"] < st["alpha"]
+            assert c["holds"] is ((not significant) if "~" in name else (significant and c["diff"] > 0))
     assert st["per_environment"]["static"]["anova"]["df_within"] == 3 * 4 - 3
     cal = res["calibration"]
     assert cal["episodes"] == 7 and sum(r["n"] for r in cal["table"]) == 7 and len(cal["table"]) == 10
@@ -98,7 +104,15 @@ def test_difficulty_writes_documented_results(difficulty):
         assert v["trace"]["mean"][0] == pytest.approx(sum(conf["initial"]) / 4)
         mine = [r for r in rows if r["group"] == arm]
         assert [float(r["confidence_initial"]) for r in mine] == pytest.approx(conf["initial"], abs=1e-6)
-    assert isinstance(res["stats"]["hypotheses"]["H3"]["holds"], bool)
+    st = res["stats"]
+    points = st["points"]
+    assert st["hypotheses"]["H3"]["checks"] == {p: points[p]["holds"] for p in points}
+    assert st["hypotheses"]["H3"]["holds"] is all(points[p]["holds"] for p in points)
+    for p, v in points.items():
+        if v["p"] is not None:
+            higher_a = v["mean_a"] > v["mean_b"]
+            assert v["right_direction"] is (higher_a == (v["expected_higher"] == st["arms"][0]))
+            assert v["holds"] is bool(v["right_direction"] and v["p"] < st["alpha"])
 
 
 def test_bad_spec_exits_2_without_traceback(tmp_path, capsys):
