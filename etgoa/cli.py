@@ -17,6 +17,7 @@ COMMANDS = {
     "sitl": ("sitl_sim.cli", "run the SITL grid rover (a MAVLink 2 autopilot)"),
     "companion": ("companion.command", "run the onboard ET-GOA companion against a vehicle"),
     "gcs": ("etgoa.commands.gcs", "watch vehicles' confidence over zenoh"),
+    "dashboard": ("etgoa.dashboard.command", "a live web page of the vehicles on the zenoh feed"),
     "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
 }

@@ -1,0 +1,226 @@
+"""The dashboard's fleet state: feed messages folded into per-vehicle JSON the page draws.
+
+Pure (no zenoh, no HTTP): `Fleet.fold(message)` takes the `etgoa.feed_view.Message`s that
+`GroundStation` queues and returns the changed vehicle's state as a dict (or None when the
+message changed nothing), which the server sends to every page as one server-sent event. The
+page only renders these dicts: this module is the one place the feed is interpreted, so a
+late-joining browser (which gets `snapshot()`) and a live one see the same thing.
+
+Every fold tolerates missing keys and wrong types (a field it cannot read stays as it was),
+so a malformed payload never raises.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import threading
+import time
+from typing import Any, Mapping
+
+from companion import feed_schema as fs
+from etgoa.feed_view import Message
+
+PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
+HISTORY_KEPT = 500  # assessments kept for the confidence chart
+EVENTS_KEPT = 50
+
+
+def _num(value: Any) -> float | None:
+    if isinstance(value, bool):
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _int(value: Any) -> int | None:
+    number = _num(value)
+    return int(number) if number is not None and number == int(number) else None
+
+
+def _si(value: Any) -> dict:
+    return {str(k): _num(v) for k, v in value.items()} if isinstance(value, Mapping) else {}
+
+
+def _text(value: Any) -> str | None:
+    return None if value is None else str(value)[:200]
+
+
+class Vehicle:
+    """One vehicle as the page sees it; `to_json()` is the SSE event's data."""
+
+    def __init__(self, name: str, mission: dict | None = None, mission_source: str | None = None):
+        self.name = name
+        self.alive: bool | None = None
+        self.link = "unknown"  # ok | lost | unknown, from link_lost / link_restored events
+        self.mission, self.mission_source = mission, mission_source
+        self.telemetry: dict = {}
+        self.telemetry_time: float | None = None
+        self.path: collections.deque = collections.deque(maxlen=PATH_KEPT)  # [step, x, y]
+        self.goals: list[dict] = []  # the latest assessment's goals
+        self.assessment: dict = {}  # step, trigger, chosen, rollouts, compute_ms, time
+        self.history: collections.deque = collections.deque(maxlen=HISTORY_KEPT)
+        self.events: collections.deque = collections.deque(maxlen=EVENTS_KEPT)
+        self.belief: dict | None = None
+        self.summary = {"goal": None, "confidence": None, "label": None}
+        self.feed_time: float | None = None  # `time` of the newest message folded (latency)
+        self.received: float | None = None
+
+    # ---- folds: each returns True when something the page shows changed -------------------
+
+    def telemetry_fold(self, msg: Mapping) -> bool:
+        t = _num(msg.get("time"))
+        if t is not None and self.telemetry_time is not None and t < self.telemetry_time:
+            return False  # a status reply racing the live feed
+        step, x, y = _int(msg.get("step")), _num(msg.get("x")), _num(msg.get("y"))
+        last = self.path[-1] if self.path else None
+        if step is not None and last is not None and last[0] is not None and step < last[0]:
+            self.path.clear()  # a new episode (or a restarted vehicle) counts from 0 again
+            self.history.clear()
+        if x is not None and y is not None and (last is None or last[0] != step or last[1:] != [x, y]):
+            self.path.append([step, x, y])
+        keep = ("step", "x", "y", "lat", "lon", "craters", "dust", "hits", "mode", "mission_item", "goal")
+        self.telemetry = {k: (msg.get(k) if isinstance(msg.get(k), (int, float, str, type(None))) else None)
+                          for k in keep}
+        self.telemetry["si"] = _si(msg.get("si"))
+        self.telemetry["confidence"] = _num(msg.get("confidence"))
+        seen = msg.get("seen")  # the detections in view this step, when the companion sends them
+        self.telemetry["seen"] = fs.hazard_list(seen) if isinstance(seen, list) else None
+        self.telemetry_time = t if t is not None else self.telemetry_time
+        self._summarize()
+        return True
+
+    def assessment_fold(self, msg: Mapping) -> bool:
+        step, when = _int(msg.get("step")), _num(msg.get("time"))
+        if when is not None and any(h["time"] == when for h in self.history):
+            return False  # the status reply repeats the assessment we already have
+        if when is not None and self.assessment.get("time") is not None and when < self.assessment["time"]:
+            return False
+        goals = []
+        for entry in msg.get("goals") if isinstance(msg.get("goals"), list) else ():
+            if isinstance(entry, Mapping) and entry.get("name") is not None:
+                goals.append({"name": str(entry["name"]), "confidence": _num(entry.get("confidence")),
+                              "label": _text(entry.get("label")),
+                              "success_probability": _num(entry.get("success_probability"))})
+        self.goals = goals
+        self.assessment = {"step": step, "trigger": _text(msg.get("trigger")), "chosen": _text(msg.get("chosen")),
+                           "rollouts": _int(msg.get("rollouts")), "compute_ms": _num(msg.get("compute_ms")),
+                           "time": when, "si": _si(msg.get("si"))}
+        self.history.append({"step": step, "time": when, "trigger": self.assessment["trigger"],
+                             "chosen": self.assessment["chosen"],
+                             "confidence": {g["name"]: g["confidence"] for g in goals}})
+        self._summarize()
+        return True
+
+    def event_fold(self, msg: Mapping) -> bool:
+        ident = (_num(msg.get("time")), _text(msg.get("kind")), _int(msg.get("step")))
+        if any((e["time"], e["kind"], e["step"]) == ident for e in self.events):
+            return False
+        detail = msg.get("detail") if isinstance(msg.get("detail"), Mapping) else {}
+        self.events.append({"time": ident[0], "kind": ident[1], "step": ident[2],
+                            "detail": {str(k): v for k, v in detail.items()
+                                       if isinstance(v, (int, float, str, bool, type(None)))}})
+        if len(self.events) > 1 and (self.events[-2]["time"] or 0) > (ident[0] or 0):
+            ordered = sorted(self.events, key=lambda e: e["time"] or 0.0)  # status replies come late
+            self.events.clear()
+            self.events.extend(ordered)
+        if ident[1] == "link_lost":
+            self.link = "lost"
+        elif ident[1] in ("link_restored", "started"):
+            self.link = "ok"
+        return True
+
+    def mission_fold(self, msg: Mapping) -> bool:
+        size = msg.get("size")
+        goals = [{"name": str(g.get("name")), "x": _num(g.get("x")), "y": _num(g.get("y"))}
+                 for g in (msg.get("goals") if isinstance(msg.get("goals"), list) else ()) if isinstance(g, Mapping)]
+        mission = {"name": _text(msg.get("name")),
+                   "size": [_num(v) for v in size][:2] if isinstance(size, list) else None,
+                   "start": [_num(v) for v in msg.get("start")][:2] if isinstance(msg.get("start"), list) else None,
+                   "goals": [g for g in goals if g["x"] is not None and g["y"] is not None],
+                   "fov_radius": _num(msg.get("fov_radius")), "reach_radius": _num(msg.get("reach_radius")),
+                   "breaking_hits": _int(msg.get("breaking_hits")), "si_threshold": _si(msg.get("si_threshold"))}
+        if mission == self.mission and self.mission_source == "feed":
+            return False
+        self.mission, self.mission_source = mission, "feed"
+        return True
+
+    def belief_fold(self, msg: Mapping) -> bool:
+        hazards = msg.get("hazards")
+        if not isinstance(hazards, list):
+            return False
+        self.belief = {"step": _int(msg.get("step")), "time": _num(msg.get("time")),
+                       "hazards": fs.hazard_list(hazards)}
+        return True
+
+    def status_fold(self, msg: Mapping) -> bool:
+        changed = False
+        for channel, fold in (("mission", self.mission_fold), ("belief", self.belief_fold),
+                              ("assessment", self.assessment_fold), ("telemetry", self.telemetry_fold)):
+            if isinstance(msg.get(channel), Mapping):
+                changed |= fold(msg[channel])
+        for event in msg.get("events") if isinstance(msg.get("events"), list) else ():
+            if isinstance(event, Mapping):
+                changed |= self.event_fold(event)
+        if self.summary["goal"] is None and msg.get("goal") is not None:
+            self.summary = {"goal": _text(msg.get("goal")), "confidence": _num(msg.get("confidence")),
+                            "label": _text(msg.get("label"))}
+            changed = True
+        return changed
+
+    def _summarize(self) -> None:
+        assessment = {"chosen": self.assessment.get("chosen"), "goals": self.goals}
+        self.summary = fs.summary(assessment, self.telemetry)
+
+    def to_json(self) -> dict:
+        mission = self.mission or {}
+        return {"vehicle": self.name, "alive": self.alive, "link": self.link,
+                "mission": self.mission, "mission_source": self.mission_source,
+                "threshold": mission.get("si_threshold") or None,
+                "telemetry": self.telemetry, "path": list(self.path), "goals": self.goals,
+                "assessment": self.assessment, "history": list(self.history), "events": list(self.events),
+                "belief": self.belief, **self.summary,
+                "feed_time": self.feed_time, "received": self.received, "sent": time.time()}
+
+
+class Fleet:
+    """Every vehicle seen, thread-safe; `default_mission` (from `--spec`) fills vehicles whose
+    feed carries no `mission` message."""
+
+    FOLDS = {"telemetry": "telemetry_fold", "assessment": "assessment_fold", "event": "event_fold",
+             "mission": "mission_fold", "belief": "belief_fold", fs.STATUS: "status_fold"}
+
+    def __init__(self, default_mission: dict | None = None):
+        self.default_mission = default_mission
+        self.vehicles: dict[str, Vehicle] = {}
+        self._lock = threading.Lock()
+
+    def fold(self, message: Message) -> dict | None:
+        """Fold one message; the vehicle's new state when the page should redraw it, else None."""
+        with self._lock:
+            vehicle = self.vehicles.get(message.vehicle)
+            new = vehicle is None
+            if new:
+                vehicle = self.vehicles[message.vehicle] = Vehicle(
+                    message.vehicle, self.default_mission, "spec" if self.default_mission else None)
+            if message.channel == fs.ALIVE:
+                changed = vehicle.alive != bool(message.alive)
+                vehicle.alive = bool(message.alive)
+            elif message.channel in self.FOLDS and isinstance(message.payload, Mapping):
+                try:
+                    changed = getattr(vehicle, self.FOLDS[message.channel])(message.payload)
+                except Exception:  # a payload shaped like nothing we know: keep what we had
+                    changed = False
+                feed_time = _num(message.payload.get("time"))
+                if changed and message.channel != fs.STATUS and feed_time is not None:
+                    vehicle.feed_time = feed_time
+            else:
+                changed = False
+            vehicle.received = message.received
+            return vehicle.to_json() if changed or new else None
+
+    def snapshot(self) -> list[dict]:
+        with self._lock:
+            return [self.vehicles[name].to_json() for name in sorted(self.vehicles)]

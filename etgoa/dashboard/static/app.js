@@ -1,0 +1,269 @@
+// etgoa dashboard page: renders the server's per-vehicle state (etgoa/dashboard/fleet.py) as it
+// arrives over server-sent events. No folding here: each "vehicle" event is that vehicle's
+// whole state, so the page is a pure function of the last event per vehicle.
+"use strict";
+
+const vehicles = new Map();  // name -> state
+const TRIGGER_COLOURS = {initial: "#6b7686", surprise: "#b03a2e", exhausted: "#d4880f",
+                         periodic: "#2f6fb0", resume: "#7b4bb0"};
+const SERIES = ["#2f6fb0", "#d4880f", "#7b4bb0", "#1b8a7a", "#c2417a", "#5d6b1f", "#8c564b"];
+const SI_MIN = 0.001;  // the SI bar is log-scaled from here to 1
+// feed put -> drawn, seconds, per event (clocks of one host): read by the benchmark and tests
+const latency = window.etgoaLatency = [];
+
+function esc(v) {
+  return String(v === null || v === undefined ? "-" : v).replace(/[&<>"']/g,
+    c => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;"}[c]));
+}
+function num(v) { return typeof v === "number" && isFinite(v) ? v : null; }
+function fmt(v, d = 2) { const n = num(v); return n === null ? "-" : n.toFixed(d); }
+function confColour(c) {
+  const n = num(c);
+  if (n === null) return "#9aa3b0";
+  const x = Math.max(0, Math.min(1, n));
+  return `hsl(${Math.round(120 * x)},70%,${x > 0.75 ? 38 : 45}%)`;
+}
+function clock(t) { return num(t) === null ? "--:--:--" : new Date(t * 1000).toTimeString().slice(0, 8); }
+function seriesColour(st, name) {
+  const names = goalNames(st);
+  const i = names.indexOf(name);
+  return SERIES[(i < 0 ? names.length : i) % SERIES.length];
+}
+function goalNames(st) {
+  const names = [];
+  for (const g of (st.mission && st.mission.goals) || []) names.push(g.name);
+  for (const g of st.goals || []) if (!names.includes(g.name)) names.push(g.name);
+  return names;
+}
+function goalConf(st, name) {
+  const g = (st.goals || []).find(e => e.name === name);
+  return g ? g.confidence : null;
+}
+
+// ---- the map --------------------------------------------------------------------------------
+function mapSvg(st) {
+  const m = st.mission || {};
+  const path = st.path || [];
+  let w = m.size && num(m.size[0]), h = m.size && num(m.size[1]);
+  if (!w || !h) {  // no mission yet: a grid that holds the path so far
+    let hi = 20;
+    for (const [, x, y] of path) hi = Math.max(hi, x + 2, y + 2);
+    w = h = Math.ceil(hi / 10) * 10;
+  }
+  const Y = y => h - y;  // grid y grows north, SVG y grows down
+  const out = [`<svg class="map" viewBox="-1.5 -1.5 ${w + 3} ${h + 3}" data-size="${w}x${h}">`];
+  const lines = [];
+  for (let i = 0; i <= w; i += 1) lines.push(`<line x1="${i}" y1="0" x2="${i}" y2="${h}" class="${i % 10 ? "g1" : "g10"}"/>`);
+  for (let j = 0; j <= h; j += 1) lines.push(`<line x1="0" y1="${Y(j)}" x2="${w}" y2="${Y(j)}" class="${j % 10 ? "g1" : "g10"}"/>`);
+  out.push(`<g stroke-width="0.04" stroke="#e6e3da">${lines.filter(l => l.includes("g1")).join("")}</g>`);
+  out.push(`<g stroke-width="0.1" stroke="#c9c4b5">${lines.filter(l => l.includes("g10")).join("")}</g>`);
+  for (let i = 0; i <= w; i += 10) out.push(`<text x="${i}" y="${h + 1.3}" class="axis">${i}</text>`);
+  for (let j = 10; j <= h; j += 10) out.push(`<text x="-1.3" y="${Y(j) + 0.4}" class="axis">${j}</text>`);
+  const hazards = (st.belief && st.belief.hazards) || [];
+  for (const z of hazards) {
+    const crater = z.kind === "crater";
+    out.push(`<circle cx="${z.x}" cy="${Y(z.y)}" r="${z.r}" fill="${crater ? "#6b4a2b" : "#d9b56a"}" ` +
+             `fill-opacity="${crater ? 0.55 : 0.35}" class="belief ${esc(z.kind)}"/>`);
+  }
+  const seen = (st.telemetry && st.telemetry.seen) || [];
+  for (const z of seen) {
+    out.push(`<circle cx="${z.x}" cy="${Y(z.y)}" r="${z.r}" fill="none" stroke="${z.kind === "crater" ? "#b03a2e" : "#b8860b"}" ` +
+             `stroke-width="0.25" class="seen"/>`);
+  }
+  if (m.start) out.push(`<rect x="${m.start[0] - 0.7}" y="${Y(m.start[1]) - 0.7}" width="1.4" height="1.4" fill="#1d2430"/>` +
+                        `<text x="${m.start[0] + 1}" y="${Y(m.start[1]) + 1.6}" class="lbl">home</text>`);
+  for (const g of m.goals || []) {
+    const c = goalConf(st, g.name), chosen = st.goal === g.name;
+    const r = num(m.reach_radius) || 1.5;
+    out.push(`<g class="goal" data-goal="${esc(g.name)}"><circle cx="${g.x}" cy="${Y(g.y)}" r="${r}" fill="${confColour(c)}" ` +
+             `fill-opacity="0.85" stroke="${chosen ? "#1d2430" : "#fff"}" stroke-width="${chosen ? 0.45 : 0.2}"/>` +
+             `<text x="${g.x}" y="${Y(g.y) - r - 0.6}" class="glbl">${esc(g.name)} ${fmt(c)}</text></g>`);
+  }
+  if (path.length > 1) {
+    out.push(`<polyline points="${path.map(([, x, y]) => `${x},${Y(y)}`).join(" ")}" fill="none" ` +
+             `stroke="#2f6fb0" stroke-width="0.3" stroke-linejoin="round" class="path"/>`);
+  }
+  if (path.length) {
+    const [, x, y] = path[path.length - 1];
+    const fov = num(m.fov_radius);
+    if (fov) out.push(`<circle cx="${x}" cy="${Y(y)}" r="${fov}" fill="#2f6fb0" fill-opacity="0.08" ` +
+                      `stroke="#2f6fb0" stroke-width="0.12" stroke-dasharray="0.6 0.4" class="fov"/>`);
+    out.push(`<circle cx="${x}" cy="${Y(y)}" r="0.9" fill="#2f6fb0" stroke="#fff" stroke-width="0.25" class="rover"/>`);
+  }
+  out.push(`<style>.axis{font-size:1.1px;fill:#8a93a0;text-anchor:middle}.lbl{font-size:1.2px;fill:#1d2430}` +
+           `.glbl{font-size:1.5px;font-weight:700;fill:#1d2430;text-anchor:middle;paint-order:stroke;stroke:#fff;stroke-width:0.35px}</style>`);
+  out.push("</svg>");
+  const legend = [`<i style="background:#2f6fb0"></i>rover, path, field of view`];
+  if (hazards.length) legend.push(`<i style="background:#6b4a2b"></i>believed crater <i style="background:#d9b56a"></i>believed dust`);
+  if (seen.length) legend.push(`<i style="border:2px solid #b03a2e;background:none"></i>seen this step`);
+  let note = "";
+  if (!st.mission) note = `<div class="note">No mission geometry on the feed: goals are not placed (give --spec, or a companion that publishes its mission).</div>`;
+  else if (!st.belief) note = `<div class="note">The feed carries no belief map: hazards are not drawn.</div>`;
+  return out.join("") + `<div class="legend">${legend.join(" ")}</div>${note}`;
+}
+
+// ---- confidence over time ---------------------------------------------------------------------
+function chartSvg(st) {
+  const W = 560, H = 190, L = 34, R = 10, T = 10, B = 24;
+  const hist = st.history || [];
+  const step = num(st.telemetry && st.telemetry.step);
+  let maxStep = Math.max(10, step || 0, ...hist.map(a => num(a.step) || 0));
+  maxStep = Math.ceil(maxStep / 10) * 10;
+  const X = s => L + (W - L - R) * s / maxStep, Yc = c => T + (H - T - B) * (1 - c);
+  const out = [`<svg viewBox="0 0 ${W} ${H}" class="chart">`];
+  for (const c of [0, 0.25, 0.5, 0.75, 1]) {
+    out.push(`<line x1="${L}" x2="${W - R}" y1="${Yc(c)}" y2="${Yc(c)}" stroke="#e3e7ee"/>` +
+             `<text x="${L - 4}" y="${Yc(c) + 4}" font-size="10" text-anchor="end" fill="#8a93a0">${c}</text>`);
+  }
+  for (let s = 0; s <= maxStep; s += maxStep / 5) {
+    out.push(`<text x="${X(s)}" y="${H - 8}" font-size="10" text-anchor="middle" fill="#8a93a0">${s}</text>`);
+  }
+  out.push(`<text x="${W - R}" y="${H - 8}" font-size="10" text-anchor="end" fill="#8a93a0" dx="-2" dy="-12">step</text>`);
+  for (const a of hist) {  // each assessment, coloured by its trigger
+    const s = num(a.step);
+    if (s === null) continue;
+    const colour = TRIGGER_COLOURS[a.trigger] || "#6b7686";
+    out.push(`<line x1="${X(s)}" x2="${X(s)}" y1="${T}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" class="assess" data-trigger="${esc(a.trigger)}"/>` +
+             `<text x="${X(s) + 2}" y="${T + 9}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
+  }
+  for (const name of goalNames(st)) {  // confidence holds until the next assessment
+    const pts = [];
+    for (const a of hist) {
+      const c = num(a.confidence && a.confidence[name]), s = num(a.step);
+      if (c === null || s === null) continue;
+      if (pts.length) pts.push([s, pts[pts.length - 1][1]]);
+      pts.push([s, c]);
+    }
+    if (!pts.length) continue;
+    if (step !== null && step > pts[pts.length - 1][0]) pts.push([step, pts[pts.length - 1][1]]);
+    const colour = seriesColour(st, name);
+    const width = st.goal === name ? 3 : 1.6;
+    out.push(`<polyline points="${pts.map(([s, c]) => `${X(s)},${Yc(c)}`).join(" ")}" fill="none" stroke="${colour}" stroke-width="${width}"/>`);
+    for (const a of hist) {
+      const c = num(a.confidence && a.confidence[name]);
+      if (c !== null && num(a.step) !== null) out.push(`<circle cx="${X(a.step)}" cy="${Yc(c)}" r="3" fill="${colour}"/>`);
+    }
+  }
+  out.push("</svg>");
+  return out.join("");
+}
+
+// ---- the Surprise Index beside its threshold ---------------------------------------------------
+function siRows(st) {
+  const si = (st.telemetry && st.telemetry.si) || (st.assessment && st.assessment.si) || {};
+  const thr = st.threshold || {};
+  const names = Array.from(new Set([...Object.keys(si), ...Object.keys(thr)]));
+  if (!names.length) return `<div class="hint">no SI yet</div>`;
+  const pos = v => 100 * (Math.log10(Math.max(SI_MIN, Math.min(1, v))) - Math.log10(SI_MIN)) / -Math.log10(SI_MIN);
+  return names.map(name => {
+    const v = num(si[name]), d = num(thr[name]);
+    const surprising = v !== null && d !== null && v <= d;
+    const bar = `<svg viewBox="0 0 100 12" preserveAspectRatio="none" height="14">` +
+      `<rect x="0" y="2" width="100" height="8" fill="#eef1f5"/>` +
+      (v !== null ? `<rect x="0" y="2" width="${pos(v)}" height="8" fill="${surprising ? "#b03a2e" : "#2f6fb0"}"/>` : "") +
+      (d !== null ? `<line x1="${pos(d)}" x2="${pos(d)}" y1="0" y2="12" stroke="#1d2430" stroke-width="0.8"/>` : "") + `</svg>`;
+    const verdict = v === null ? "not computed" : d === null ? `${fmt(v, 3)} (no threshold known)` :
+      `${fmt(v, 3)} ${surprising ? "≤" : ">"} δ ${fmt(d, 3)} ${surprising ? "surprising" : "as expected"}`;
+    return `<div class="si-row" data-si="${esc(name)}"><span>${esc(name)}</span>${bar}` +
+           `<span class="verdict ${surprising ? "surprising" : ""}">${verdict}</span></div>`;
+  }).join("");
+}
+
+// ---- one vehicle's card ------------------------------------------------------------------------
+function goalsTable(st) {
+  const rows = (st.goals || []).map(g => `<tr class="${st.goal === g.name ? "chosen" : ""}" data-goal="${esc(g.name)}">` +
+    `<td><span class="swatch" style="background:${seriesColour(st, g.name)}"></span>${esc(g.name)}${st.goal === g.name ? " ◀" : ""}</td>` +
+    `<td><span class="conf" data-conf="${num(g.confidence) === null ? "" : g.confidence}" style="background:${confColour(g.confidence)}">${fmt(g.confidence)}</span></td>` +
+    `<td>${esc(g.label)}</td><td>${fmt(g.success_probability)}</td></tr>`).join("");
+  const a = st.assessment || {};
+  const head = a.step === undefined ? "no assessment yet" :
+    `step ${esc(a.step)}, trigger ${esc(a.trigger)}, ${esc(a.rollouts)} rollouts, ${fmt(a.compute_ms, 0)} ms`;
+  return `<table class="goals"><tr><th>goal</th><th>confidence</th><th>label</th><th>P(success)</th></tr>${rows}</table>` +
+         `<div class="legend">last assessment: ${head}</div>`;
+}
+
+function eventsList(st) {
+  const items = (st.events || []).slice().reverse().map(e => {
+    const detail = Object.entries(e.detail || {}).map(([k, v]) => `${esc(k)}=${esc(v)}`).join(" ");
+    return `<li>${clock(e.time)} step ${esc(e.step)} <span class="k ${esc(e.kind)}">${esc(e.kind)}</span> ${detail}</li>`;
+  });
+  return items.length ? `<ol class="events">${items.join("")}</ol>` : `<div class="hint">no event yet</div>`;
+}
+
+function badges(st) {
+  const alive = st.alive === true ? `<span class="badge ok">online</span>` :
+    st.alive === false ? `<span class="badge off">gone</span>` : `<span class="badge">?</span>`;
+  const link = st.link === "lost" ? `<span class="badge off">MAVLink lost</span>` :
+    st.link === "ok" ? `<span class="badge ok">MAVLink ok</span>` : "";
+  return alive + link + `<span class="badge age" data-received="${num(st.received) || ""}"></span>`;
+}
+
+function render(st) {
+  let card = document.getElementById("v-" + st.vehicle);
+  if (!card) {
+    card = document.createElement("section");
+    card.className = "card";
+    card.id = "v-" + st.vehicle;
+    card.dataset.vehicle = st.vehicle;
+    const fleet = document.getElementById("fleet");
+    const after = Array.from(fleet.querySelectorAll(".card")).find(c => c.dataset.vehicle > st.vehicle);
+    fleet.insertBefore(card, after || null);
+  }
+  const t = st.telemetry || {};
+  card.classList.toggle("gone", st.alive === false);
+  card.dataset.step = num(t.step) === null ? "" : t.step;
+  card.innerHTML =
+    `<h2>${esc(st.vehicle)} ${badges(st)}</h2>` +
+    `<div class="facts"><span>step <b data-field="step">${esc(t.step)}</b></span>` +
+    `<span>position <b data-field="pos">${esc(t.x)},${esc(t.y)}</b></span>` +
+    `<span>goal <b data-field="goal">${esc(st.goal)}</b></span>` +
+    `<span>confidence <b data-field="confidence"><span class="conf" style="background:${confColour(st.confidence)}">${fmt(st.confidence)}</span></b> ${esc(st.label)}</span>` +
+    `<span>mode <b>${esc(t.mode)}</b> item <b>${esc(t.mission_item)}</b></span>` +
+    `<span>hits <b>${esc(t.hits)}</b>${st.mission && st.mission.breaking_hits ? ` / ${st.mission.breaking_hits}` : ""}</span>` +
+    `<span>in view: craters <b>${esc(t.craters)}</b> dust <b>${esc(t.dust)}</b></span></div>` +
+    `<div class="body"><div class="panel">${mapSvg(st)}</div><div>` +
+    `<div class="panel"><h3>Confidence per goal <small>(dashed: assessments, by trigger)</small></h3>${chartSvg(st)}</div>` +
+    `<div class="panel"><h3>Goals</h3>${goalsTable(st)}</div>` +
+    `<div class="panel"><h3>Surprise Index <small>(low = surprising; log scale, black line = threshold δ)</small></h3>${siRows(st)}</div>` +
+    `<div class="panel"><h3>Events</h3>${eventsList(st)}</div></div></div>`;
+  ages();
+}
+
+function ages() {  // "last message n s ago", so a silent vehicle is visible as such
+  const now = Date.now() / 1000;
+  for (const el of document.querySelectorAll(".badge.age")) {
+    const t = parseFloat(el.dataset.received);
+    if (!isFinite(t)) { el.textContent = ""; continue; }
+    const age = Math.max(0, now - t);
+    el.textContent = age < 2 ? "live" : `last message ${age.toFixed(0)} s ago`;
+    el.className = "badge age " + (age < 2 ? "ok" : age < 10 ? "warn" : "off");
+  }
+}
+
+function accept(st) {
+  if (!st || typeof st.vehicle !== "string") return;
+  vehicles.set(st.vehicle, st);
+  const lag = Date.now() / 1000 - num(st.feed_time);
+  if (num(st.feed_time) !== null && latency.length < 10000) latency.push(lag);
+  const empty = document.getElementById("empty");
+  if (empty) empty.remove();
+  render(st);
+}
+
+function connect() {
+  const conn = document.getElementById("conn");
+  const source = new EventSource("/events");
+  source.addEventListener("fleet", ev => {
+    const data = JSON.parse(ev.data);
+    const about = data.about || {};
+    document.getElementById("about").textContent = `zenoh ${about.zenoh || "?"} · keys ${about.keys || "?"}` +
+      (about.spec ? ` · map from ${about.spec}` : "");
+    for (const st of data.vehicles || []) accept(st);
+  });
+  source.addEventListener("vehicle", ev => accept(JSON.parse(ev.data)));
+  source.onopen = () => { conn.textContent = "live"; conn.className = "badge ok"; };
+  source.onerror = () => { conn.textContent = "reconnecting…"; conn.className = "badge off"; };
+}
+
+setInterval(ages, 1000);
+connect();
