@@ -14,6 +14,7 @@ Each received message carries `_etgoa_rx`, the perf_counter when its datagram wa
 from __future__ import annotations
 
 import select
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -51,6 +52,9 @@ class VehicleLink:
         self.link = UdpLink("vehicle", parse_url(url), sysid or 1, COMPANION_COMPID, on_frame=on_frame)
         if signing_key:
             signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)
+        # forged or unsigned frames are dropped by the link; say so on stderr, at most every 5 s
+        self.rejections = signing.Rejections([self.link], lambda total: None, lambda text: print(
+            f"etgoa companion: {text}", file=sys.stderr, flush=True)) if signing_key else None
         self.vehicle = VehicleState(sysid=sysid)
         self.backlog: deque = deque()
         self._next_heartbeat = 0.0
@@ -85,7 +89,10 @@ class VehicleLink:
             return []
         out = []
         rx = time.perf_counter()
-        for m in self.link.receive():
+        received = self.link.receive()
+        if self.rejections is not None:
+            self.rejections.poll(now)
+        for m in received:
             m._etgoa_rx = rx
             src = m.get_srcSystem()
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
