@@ -61,7 +61,7 @@ class Rover:
             out.append((dialect.MAV_SEVERITY_NOTICE,
                         f"Map event at step {obs.step}: {', '.join(e.action for e in self.world.fired)}"))
         if obs.crater_hit:
-            out.append((dialect.MAV_SEVERITY_WARNING, f"Crater hit {obs.hits}/{spec.vehicle.breaking_hits}"))
+            out.append((dialect.MAV_SEVERITY_WARNING, f"Crater hit {obs.hits}/{spec.truth_vehicle.breaking_hits}"))
         if obs.in_dust and not was_in_dust:
             out.append((dialect.MAV_SEVERITY_NOTICE, "Entered dust"))
         elif was_in_dust and not obs.in_dust:

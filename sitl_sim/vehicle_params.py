@@ -1,7 +1,8 @@
 """The vehicle's parameters (what PARAM_* reads and writes) and how a change reaches the simulation.
 
 ArduPilot names where ArduPilot has the thing (SYSID_THISMAV, WP_RADIUS), SIM_* for the
-simulator and the spec's vehicle model. docs/mavlink.md lists them.
+simulator and the truth's vehicle (`spec.truth_vehicle`: `[vehicle]` with `[truth]`'s overrides;
+the agent's model is never changed from here). docs/mavlink.md lists them.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from sitl_sim.mavlink.params import INT, REAL, ParamDef, ParamTable
 
 
 def definitions(spec, sysid: int, speedup: float, lockstep: bool, seed: int) -> list[ParamDef]:
-    v, w = spec.vehicle, spec.world
+    v, w = spec.truth_vehicle, spec.world
     return [
         ParamDef("SYSID_THISMAV", sysid, INT, 1, 255, readonly=True, doc="MAVLink system id (set with --sysid)"),
         ParamDef("WP_RADIUS", w.reach_radius * w.cell_size_m, REAL, 0, 1e4,
@@ -46,10 +47,10 @@ def apply(p: ParamTable, name: str, world, clock) -> None:
     if name == "SIM_SEED":
         return  # read at the next reboot
     spec = world.spec
-    vehicle = dataclasses.replace(
-        spec.vehicle, breaking_hits=p.get_int("SIM_BREAK_HITS"), dust_slip=p["SIM_DUST_SLIP"],
+    truth = dataclasses.replace(
+        spec.truth_vehicle, breaking_hits=p.get_int("SIM_BREAK_HITS"), dust_slip=p["SIM_DUST_SLIP"],
         action_noise=p["SIM_ACT_NOISE"], fov_radius=p["SIM_FOV_RADIUS"], dust_position_noise_m=p["SIM_DUST_POS_NS"])
     grid = dataclasses.replace(spec.world, reach_radius=p["WP_RADIUS"] / spec.world.cell_size_m)
     episode = dataclasses.replace(spec.episode, steps=p.get_int("SIM_EP_STEPS"))
     # DeliveryWorld reads its spec at every step; only the field-of-view tables are precomputed
-    world.respec(dataclasses.replace(spec, vehicle=vehicle, world=grid, episode=episode))
+    world.respec(dataclasses.replace(spec, truth=truth, world=grid, episode=episode))

@@ -1,7 +1,8 @@
 """The truth world for one episode: the spec's hazards, its events, one vehicle.
 
 It steps the shared kernel (`etgoa.model.kernel`) with N = 1 on the truth map; only this
-module applies the spec's events, which the agent never sees.
+module applies the spec's events, which the agent never sees, and it moves the truth's vehicle
+(`spec.truth_vehicle`: `[vehicle]` with the spec's `[truth]` overrides), not the agent's model.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ class DeliveryWorld:
 
     def _set_map(self, hazards: np.ndarray) -> None:
         self.hazards = hazards
-        self.tables = MapTables.build(self.grid, hazards, self.spec.vehicle.fov_radius)
+        self.tables = MapTables.build(self.grid, hazards, self.spec.truth_vehicle.fov_radius)
 
     @property
     def xy(self) -> tuple[int, int]:
@@ -77,7 +78,7 @@ class DeliveryWorld:
 
     def respec(self, spec: MissionSpec) -> None:
         """Step on with changed parameters (the SITL's PARAM_SET); the FOV tables follow the FOV radius."""
-        fov_changed = spec.vehicle.fov_radius != self.spec.vehicle.fov_radius
+        fov_changed = spec.truth_vehicle.fov_radius != self.spec.truth_vehicle.fov_radius
         self.spec = spec
         if fov_changed:
             self._set_map(self.hazards)
@@ -113,13 +114,14 @@ class DeliveryWorld:
         a = self.commanded_action(target)
         u = self.motion_rng.random(2)  # drawn every step, held or not, so the clock alone fixes the stream
         crater_hit = False
+        v = self.spec.truth_vehicle
         if a is not None:
             c = transition(np.array([self.cell]), np.array([a]), u[:1], u[1:], self.tables.in_dust,
-                           self.next_cell, self.spec.vehicle.action_noise, self.spec.vehicle.dust_slip)
+                           self.next_cell, v.action_noise, v.dust_slip)
             self.cell = int(c[0])
             crater_hit = bool(self.tables.in_crater[self.cell])
             self.hits += int(crater_hit)
-        self.broken = self.hits >= self.spec.vehicle.breaking_hits
+        self.broken = self.hits >= v.breaking_hits
         return self._observe(crater_hit, target)
 
     def within_reach(self, target, x: int, y: int) -> bool:
@@ -138,6 +140,6 @@ class DeliveryWorld:
             step=self.t, x=x, y=y,
             craters=int(self.tables.craters_fov[self.cell]), dust=int(self.tables.dust_fov[self.cell]),
             hits=self.hits, in_dust=bool(self.tables.in_dust[self.cell]), crater_hit=crater_hit,
-            detections=detections(self.hazards, x, y, self.spec.vehicle.fov_radius),
+            detections=detections(self.hazards, x, y, self.spec.truth_vehicle.fov_radius),
             reached=reached, broken=self.broken,
         )

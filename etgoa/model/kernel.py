@@ -66,6 +66,8 @@ class MapTables:
     craters_fov: np.ndarray
     dust_fov: np.ndarray
 
+    CHUNK_ELEMENTS = 1 << 21  # cells x hazards per block: bounds memory whatever the map (~50 MB of temporaries)
+
     @classmethod
     def build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> "MapTables":
         xy = grid.cell_xy()
@@ -75,15 +77,21 @@ class MapTables:
         cfov = np.zeros(C, np.int32)
         dfov = np.zeros(C, np.int32)
         if len(hazards):
-            d = np.sqrt(((xy[:, None, :] - hazards[None, :, :2]) ** 2).sum(axis=2))  # (C, K)
             r = hazards[:, 2]
             kind = hazards[:, 3].astype(int)
-            inside = d < r
-            view = d <= r + fov_radius
-            in_crater = inside[:, kind == CRATER].any(axis=1)
-            in_dust = inside[:, kind == DUST].any(axis=1)
-            cfov = view[:, kind == CRATER].sum(axis=1).astype(np.int32)
-            dfov = view[:, kind == DUST].sum(axis=1).astype(np.int32)
+            crater, dust = kind == CRATER, kind == DUST
+            # Blocks of cells: each cell's row is computed exactly as in one (C, K) matrix, so the
+            # tables are bit-identical to the unchunked build.
+            step = max(1, cls.CHUNK_ELEMENTS // len(hazards))
+            for lo in range(0, C, step):
+                sl = slice(lo, min(C, lo + step))
+                d = np.sqrt(((xy[sl, None, :] - hazards[None, :, :2]) ** 2).sum(axis=2))  # (block, K)
+                inside = d < r
+                view = d <= r + fov_radius
+                in_crater[sl] = inside[:, crater].any(axis=1)
+                in_dust[sl] = inside[:, dust].any(axis=1)
+                cfov[sl] = view[:, crater].sum(axis=1)
+                dfov[sl] = view[:, dust].sum(axis=1)
         return cls(hazards, in_crater, in_dust, cfov, dfov)
 
 
