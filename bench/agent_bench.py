@@ -68,6 +68,34 @@ def _gcs_process(endpoint: str) -> subprocess.Popen:
 
 
 
+class StepTimer:
+    """Companion hooks (companion.live.loop) that time each step: the product keeps no figures.
+
+    step_log: per step (step, wall s, wall s until the ack's sendto, CPU s of this thread,
+    assessed, goal changed); mission_latency: (step, seconds from the frame's arrival to the
+    mission confirmed).
+    """
+
+    def __init__(self):
+        self.step_log: list[tuple] = []
+        self.mission_latency: list[tuple] = []
+        self._t0 = self._c0 = self._ack_at = 0.0
+
+    def frame_started(self, step: int) -> None:
+        self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
+
+    def ack(self, step: int) -> None:
+        self._ack_at = time.perf_counter()
+
+    def mission_confirmed(self, step: int, arrived: float) -> None:
+        self.mission_latency.append((step, time.perf_counter() - (arrived or self._t0)))
+
+    def frame_done(self, step: int, assessed: bool, goal_changed: bool) -> None:
+        t1 = time.perf_counter()
+        before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
+        self.step_log.append((step, t1 - self._t0, before_ack, time.thread_time() - self._c0, assessed, goal_changed))
+
+
 def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:
     """The in-process episode with each core.update timed: [(seconds, assessed)], total core seconds."""
     from companion.core import new_core
@@ -116,10 +144,11 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
         time.sleep(1.0)  # let the gcs connect and subscribe
         for seed in range(episodes):
             agents: list = []
-            summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents)
+            timer = StepTimer()
+            summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for step, dt, before_ack, cpu, assessed, goal_changed in agent.step_log:
+            for step, dt, before_ack, cpu, assessed, goal_changed in timer.step_log:
                 if goal_changed:
                     changed.append(dt)
                 elif assessed:
@@ -128,7 +157,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
                     plain.append(before_ack)
                     plain_with_send.append(dt)
                     plain_cpu.append(cpu)
-            for step, dt in agent.mission_latency:
+            for step, dt in timer.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
             compute += [rec.compute_ms / 1e3 for rec in agent.core.history]
             steps, _ = in_process_updates(spec, policies, "etgoa", seed)

@@ -24,6 +24,9 @@ def configure(p):
     p.add_argument("--no-feed", action="store_true", help="do not open a zenoh session")
     p.add_argument("--prefix", default="etgoa", help="zenoh key prefix (keys are PREFIX/<vehicle-id>/...)")
     p.add_argument("--wait", type=float, default=30.0, help="seconds to wait for the autopilot's heartbeat")
+    p.add_argument("--link-timeout", type=float, default=None, metavar="S",
+                   help="the link is lost after S seconds without any message from the vehicle (default 2.0: "
+                        "frames at 5+ Hz and 1 Hz heartbeats survive 30 %% loss; lost within 3 s)")
     p.add_argument("--quiet", action="store_true")
     add_zenoh_arguments(p)
 
@@ -34,8 +37,8 @@ def main(args) -> int:
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
-    from companion.agent import Companion
-    from companion.vehicle_link import LinkError, VehicleLink
+    from companion.live import Companion
+    from companion.vehicle_link import LINK_TIMEOUT_S, LinkError, VehicleLink
     from etgoa.mavlink.signing import parse_key
     from etgoa.model.agent_view import AgentView
 
@@ -60,8 +63,12 @@ def main(args) -> int:
     except ValueError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2
+    timeout = LINK_TIMEOUT_S if args.link_timeout is None else args.link_timeout
+    if not 0.1 <= timeout <= 3600:  # NaN fails too
+        print(f"etgoa companion: --link-timeout must be 0.1..3600 s, got {args.link_timeout}", file=sys.stderr)
+        return 2
     try:
-        link = VehicleLink(args.connect, signing_key=key)
+        link = VehicleLink(args.connect, signing_key=key, link_timeout=timeout)
     except (ValueError, OSError) as e:
         print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
         return 2

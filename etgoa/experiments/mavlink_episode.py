@@ -16,7 +16,7 @@ import sys
 import tempfile
 import time
 
-from companion.agent import Companion
+from companion.live import Companion
 from companion.vehicle_link import VehicleLink
 from etgoa.model.agent_view import AgentView
 from etgoa.model.spec import MissionSpec
@@ -45,16 +45,18 @@ def _tail(f, n: int = 800) -> str:
 
 def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, sysid: int = 1,
                         timeout_s: float = 120.0, feed=None, keep_agent: list | None = None,
-                        on_start=None) -> dict:
+                        on_start=None, hooks=None) -> dict:
     """Run one lockstep episode through a real SITL process; returns the companion's summary.
 
     `timeout_s` bounds the whole episode. `keep_agent`, a list, receives the Companion (for
-    its step timings); `on_start(proc)` is called with the SITL process once it is started.
+    its core's history); `on_start(proc)` is called with the SITL process once it is started;
+    `hooks` go to the Companion (bench/agent_bench.py times it through them).
     """
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     try:
-        agent = Companion(AgentView.of(spec), link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed)
+        agent = Companion(AgentView.of(spec), link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed,
+                          hooks=hooks)
     except BaseException:
         link.close()
         raise

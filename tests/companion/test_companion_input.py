@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from companion.agent import Companion, _hazard
+from companion.live import Companion, hazard as _hazard
 from companion.vehicle_link import VehicleLink
 from etgoa.mavlink import etgoa as mav
 from etgoa.model.agent_view import AgentView
@@ -31,7 +31,7 @@ def sensor(step, x, y, n_detections=0, flags=0):
 def test_a_sensor_frame_with_a_non_finite_position_is_dropped_not_fatal(companion, x, y):
     companion._on_message(sensor(0, x, y))
     assert companion.malformed == 1
-    assert companion.core is None and companion.frames == {}  # nothing was decided on it
+    assert companion.core is None and companion.ep.frames.by_step == {}  # nothing was decided on it
 
 
 def test_malformed_detection_entries_complete_the_frame_but_never_enter_the_belief():

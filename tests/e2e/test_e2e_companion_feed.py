@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from companion.agent import severity_for
+from companion.live import severity_for
 from companion.feed_schema import EVENT_KINDS, TRIGGERS
 from etgoa.experiments.episode import run_episode
 from etgoa.mavlink import etgoa as mav

@@ -1,0 +1,98 @@
+"""What a frame may claim: documented ranges, and consistency with the episode so far.
+
+No single frame decides (docs/architecture.md, "What an unsigned link trusts"). Every check is a
+pure function of the view, the frame and the history the companion holds, and returns the
+reason a frame is not believed (None when it is). Ranges are the dialect's documented ones:
+positions on the grid (in dust the measured position is noisy, hence the margin), a step
+within the episode, hits below the breaking number plus one; history: a vehicle moves at most
+one cell per step (kernel.step_cells), hits grow by at most one per step and never shrink,
+and a lockstep vehicle waits for our ack, so its steps advance by exactly one.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from etgoa.mavlink import etgoa as mav
+from etgoa.model.agent_view import AgentView
+
+F = mav
+NOISE_SIGMAS = 5.0  # a measured position in dust lies within this many sigmas of the true cell
+MAX_DETECTIONS = 1024  # per step; a real field of view sees 30-60 hazards near a cluster
+MAX_MOVE_CELLS = 1.0  # one action moves one cell (kernel.step_cells)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The documented ranges of one mission, from the agent's view."""
+
+    width: int
+    height: int
+    margin: float  # cells: the dust noise allowance around the grid and the goals
+    max_step: int
+    breaking_hits: int
+    max_radius: float  # a hazard's radius: never beyond the grid's diagonal
+
+    @classmethod
+    def of(cls, view: AgentView) -> "Limits":
+        w = view.world
+        sigma = view.vehicle.dust_position_noise_m / w.cell_size_m
+        return cls(w.width, w.height, NOISE_SIGMAS * sigma + 1e-6, view.episode.steps, view.vehicle.breaking_hits,
+                   math.hypot(w.width, w.height))
+
+
+@dataclass(frozen=True)
+class History:
+    """What the companion believes of the episode so far (from frames it accepted)."""
+
+    last_step: int = -1
+    x: float | None = None
+    y: float | None = None
+    hits: int = 0
+    lockstep: bool = False
+
+
+def out_of_range(s, lim: Limits) -> str | None:
+    """An ETGOA_SENSOR whose numbers no vehicle on this mission can report."""
+    if not (math.isfinite(s.x) and math.isfinite(s.y)):
+        return "non-finite position"
+    m = lim.margin + 0.5
+    if not (-m <= s.x <= lim.width - 1 + m and -m <= s.y <= lim.height - 1 + m):
+        return f"position ({s.x:.4g}, {s.y:.4g}) off the grid"
+    if not 0 <= s.step <= lim.max_step:
+        return f"step {s.step} outside 0..{lim.max_step}"
+    if not 0 <= s.hits <= lim.breaking_hits:
+        return f"hits {s.hits} outside 0..{lim.breaking_hits}"
+    if not 0 <= s.n_detections <= MAX_DETECTIONS:
+        return f"{s.n_detections} detections"
+    return None
+
+
+def inconsistent(s, h: History, lim: Limits) -> str | None:
+    """A next-step frame that contradicts the episode so far (None for an episode's first frame)."""
+    if h.last_step < 0:
+        return None
+    gap = s.step - h.last_step
+    if h.lockstep and s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP and gap != 1:
+        return f"step {s.step} after {h.last_step}: a lockstep vehicle advances by one"
+    if not h.hits <= s.hits <= h.hits + gap:
+        return f"hits {s.hits} after {h.hits} in {gap} step(s)"
+    if h.x is not None and math.hypot(s.x - h.x, s.y - h.y) > gap * MAX_MOVE_CELLS + 2 * lim.margin + 1e-6:
+        return f"moved {math.hypot(s.x - h.x, s.y - h.y):.3g} cells in {gap} step(s)"
+    return None
+
+
+def reach_plausible(s, goal: int | None, view: AgentView, lim: Limits) -> bool:
+    """REACHED is believable from the frame and history: its position is within reach of the
+    goal the vehicle drives to (the one reach rule, GoalTable), noise margin included."""
+    if goal is None:
+        return False
+    gx, gy = view.goal_table.xy[goal]
+    return bool(math.hypot(s.x - gx, s.y - gy) <= view.goal_table.reach_radius + lim.margin)
+
+
+def break_plausible(s, h: History, lim: Limits) -> bool:
+    """BROKEN is believable when the hits reach the breaking number, grown consistently from the
+    hits seen before (checked by `inconsistent`) and by a crater hit in this step."""
+    hit_now = bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT) or h.last_step < 0
+    return s.hits >= lim.breaking_hits and hit_now

@@ -1,0 +1,73 @@
+"""What the companion tells others: STATUSTEXT to the vehicle's ground stations, the zenoh feed, the JSONL log.
+
+One STATUSTEXT id counter (chunks of one text share an id); every feed message is built by
+`feed_schema` (the envelope) and the log gets exactly what the feed publishes.
+"""
+from __future__ import annotations
+
+import logging
+
+from companion import feed_schema as fs
+from companion.core import AssessmentRecord
+from companion.report_text import detail_report, short_report
+from etgoa.mavlink import etgoa as mav
+from etgoa.mavlink.statustext import statustext
+
+log = logging.getLogger("etgoa.companion")
+
+
+def severity_for(confidence: float) -> int:
+    """INFO when delivery is likely, NOTICE about even, WARNING when unlikely."""
+    if confidence >= 0.6:
+        return mav.MAV_SEVERITY_INFO
+    if confidence >= 0.4:
+        return mav.MAV_SEVERITY_NOTICE
+    return mav.MAV_SEVERITY_WARNING
+
+
+def assessment_payload(rec: AssessmentRecord, names, changed: bool) -> dict:
+    """An assessment's feed content (the envelope is feed_schema's)."""
+    return {"step": rec.step, "trigger": rec.trigger, "si": rec.si, "goals": [g.as_dict() for g in rec.goals],
+            "chosen": names[rec.chosen], "previous": None if rec.previous is None else names[rec.previous],
+            "goal_changed": changed, "rollouts": rec.rollouts, "rollout_steps": rec.steps,
+            "compute_ms": rec.compute_ms}
+
+
+class Reports:
+    def __init__(self, send, vehicle_id: str, names, feed=None, log_path: str | None = None):
+        self.send = send  # VehicleLink.send: STATUSTEXT goes to the vehicle, which relays it
+        self.vehicle_id = vehicle_id
+        self.names = names
+        self.feed = feed
+        self.log_file = open(log_path, "a", buffering=1) if log_path else None  # line-buffered: flushed per record
+        self.text_id = 0
+
+    def text(self, severity: int, text: str) -> None:
+        self.text_id = self.text_id % 65535 + 1
+        for m in statustext(severity, text, self.text_id):
+            self.send(m)
+
+    def event(self, kind: str, step=None, **detail) -> None:
+        log.info("event %s %s", kind, detail)
+        if self.feed:
+            self.feed.publish_event(kind, {"step": step, "detail": detail})
+
+    def assessment(self, rec: AssessmentRecord, changed: bool) -> None:
+        """The 50-character line (severity by confidence), the detail in chunks, the feed and the log."""
+        g = rec.chosen_assessment
+        self.text(severity_for(g.confidence), short_report(rec, self.names))
+        self.text(mav.MAV_SEVERITY_INFO, detail_report(rec))
+        msg = fs.envelope(self.vehicle_id, assessment_payload(rec, self.names, changed))
+        if self.feed:
+            self.feed.publish_assessment(msg)
+        if self.log_file:
+            self.log_file.write(fs.encode(msg) + "\n")  # strict JSON, numpy-safe, as published
+
+    def telemetry(self, payload: dict) -> None:
+        if self.feed:
+            self.feed.publish_telemetry(payload)
+
+    def close(self) -> None:
+        if self.log_file:
+            self.log_file.close()
+            self.log_file = None
