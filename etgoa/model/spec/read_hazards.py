@@ -70,7 +70,7 @@ def _read_explicit(r: Reader, d: dict, fpath: str, ctx: Ctx) -> list[Hazard]:
                 continue
             x, y = float(h[0]), float(h[1])
             if len(h) == 3 and not h[2] <= HAZARD_R_CHECK.hi:
-                r.problem(hp, f"radius must be <= {HAZARD_R_CHECK.hi}, got {float(min(h[2], 1e300)):g}")
+                r.problem(hp, f"radius must be <= {HAZARD_R_CHECK.hi}, got {show(h[2])}")
                 continue
             rad = float(h[2]) if len(h) == 3 else HAZARD_R
             if rad <= HAZARD_R_CHECK.lo:
