@@ -51,14 +51,15 @@ function mapSvg(st) {
     w = h = Math.ceil(hi / 10) * 10;
   }
   const Y = y => h - y;  // grid y grows north, SVG y grows down
-  const out = [`<svg class="map" viewBox="-1.5 -1.5 ${w + 3} ${h + 3}" data-size="${w}x${h}">`];
+  const out = [`<svg class="map" viewBox="-3 -1.5 ${w + 4.5} ${h + 4}" data-size="${w}x${h}">`,
+               `<defs><clipPath id="clip-${esc(st.vehicle)}"><rect x="0" y="0" width="${w}" height="${h}"/></clipPath></defs>`];
   const lines = [];
   for (let i = 0; i <= w; i += 1) lines.push(`<line x1="${i}" y1="0" x2="${i}" y2="${h}" class="${i % 10 ? "g1" : "g10"}"/>`);
   for (let j = 0; j <= h; j += 1) lines.push(`<line x1="0" y1="${Y(j)}" x2="${w}" y2="${Y(j)}" class="${j % 10 ? "g1" : "g10"}"/>`);
   out.push(`<g stroke-width="0.04" stroke="#e6e3da">${lines.filter(l => l.includes("g1")).join("")}</g>`);
   out.push(`<g stroke-width="0.1" stroke="#c9c4b5">${lines.filter(l => l.includes("g10")).join("")}</g>`);
-  for (let i = 0; i <= w; i += 10) out.push(`<text x="${i}" y="${h + 1.3}" class="axis">${i}</text>`);
-  for (let j = 10; j <= h; j += 10) out.push(`<text x="-1.3" y="${Y(j) + 0.4}" class="axis">${j}</text>`);
+  for (let i = 0; i <= w; i += 10) out.push(`<text x="${i}" y="${h + 1.6}" class="axis">${i}</text>`);
+  for (let j = 10; j <= h; j += 10) out.push(`<text x="-1.6" y="${Y(j) + 0.4}" class="axis">${j}</text>`);
   const hazards = (st.belief && st.belief.hazards) || [];
   for (const z of hazards) {
     const crater = z.kind === "crater";
@@ -86,11 +87,11 @@ function mapSvg(st) {
   if (path.length) {
     const [, x, y] = path[path.length - 1];
     const fov = num(m.fov_radius);
-    if (fov) out.push(`<circle cx="${x}" cy="${Y(y)}" r="${fov}" fill="#2f6fb0" fill-opacity="0.08" ` +
+    if (fov) out.push(`<circle clip-path="url(#clip-${esc(st.vehicle)})" cx="${x}" cy="${Y(y)}" r="${fov}" fill="#2f6fb0" fill-opacity="0.08" ` +
                       `stroke="#2f6fb0" stroke-width="0.12" stroke-dasharray="0.6 0.4" class="fov"/>`);
     out.push(`<circle cx="${x}" cy="${Y(y)}" r="0.9" fill="#2f6fb0" stroke="#fff" stroke-width="0.25" class="rover"/>`);
   }
-  out.push(`<style>.axis{font-size:1.1px;fill:#8a93a0;text-anchor:middle}.lbl{font-size:1.2px;fill:#1d2430}` +
+  out.push(`<style>.axis{font-size:1.4px;fill:#8a93a0;text-anchor:middle}.lbl{font-size:1.2px;fill:#1d2430}` +
            `.glbl{font-size:1.5px;font-weight:700;fill:#1d2430;text-anchor:middle;paint-order:stroke;stroke:#fff;stroke-width:0.35px}</style>`);
   out.push("</svg>");
   const legend = [`<i style="background:#2f6fb0"></i>rover, path, field of view`];
