@@ -139,7 +139,8 @@ def test_param_changes_reach_the_world_without_sockets():
     wide = v.world.tables.craters_fov.copy()
     assert v.params.set("SIM_FOV_RADIUS", 1.0)[0]
     assert (v.world.tables.craters_fov <= wide).all() and (v.world.tables.craters_fov < wide).any()
-    assert v.params.set("SIM_BREAK_HITS", 9)[0] and v.world.spec.vehicle.breaking_hits == 9
+    assert v.params.set("SIM_BREAK_HITS", 9)[0] and v.world.spec.truth_vehicle.breaking_hits == 9
+    assert v.world.spec.vehicle.breaking_hits == 5  # SIM_* change the truth, never the agent's model
     assert v.params.set("WP_RADIUS", 6.0)[0] and v.world.spec.world.reach_radius == pytest.approx(3.0)
     assert v.params.set("SIM_SPEEDUP", 4.0)[0] and v.clock.period == pytest.approx(0.25)
     assert v.params.set("SIM_LOCKSTEP", 1)[0] and v.clock.lockstep

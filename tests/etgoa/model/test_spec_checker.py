@@ -10,8 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etgoa.model.hazards import CRATER, DUST, KIND_CODE
+from etgoa.model.hazards import CRATER, DUST, KIND_CODE, materialise
 from etgoa.model.kernel import Grid, greedy_action_towards
+from etgoa.model.seeds import episode_streams
 from etgoa.model.spec import load_spec
 from sitl_sim.world import DeliveryWorld
 from tests.support import ROOT
@@ -62,6 +63,7 @@ def test_reset_is_deterministic_for_a_seed(spec, policies):
     for seed in SEEDS:
         w1, w2 = DeliveryWorld(spec, policies), DeliveryWorld(spec, policies)
         o1, m1 = run(w1, seed)
+        first_draws = [(e, d.copy()) for e, d in w1.event_maps]
         again, m_again = run(w1, seed)  # the same instance, reset a second time
         o2, m2 = run(w2, seed)
         assert o1 == again == o2
@@ -70,9 +72,21 @@ def test_reset_is_deterministic_for_a_seed(spec, policies):
             np.testing.assert_array_equal(a, b)
             np.testing.assert_array_equal(a, c)
         np.testing.assert_array_equal(w1.initial_hazards, w2.initial_hazards)
-        for (e1, d1), (e2, d2) in zip(w1.event_maps, w2.event_maps):
-            assert e1 == e2
-            np.testing.assert_array_equal(d1, d2)
+        # The events' draws of this seed: one per event, in step order, each what an independent
+        # draw from the episode's map stream gives, and the same after a second reset.
+        reference = reference_event_draws(spec, seed)
+        assert [e for e, _ in first_draws] == list(spec.events) == [e for e, _ in w2.event_maps]
+        assert len(first_draws) == len(reference)
+        for (_, d1), (_, d2), want in zip(first_draws, w2.event_maps, reference):
+            np.testing.assert_array_equal(d1, want)
+            np.testing.assert_array_equal(d2, want)
+
+
+def reference_event_draws(spec, seed: int) -> list[np.ndarray]:
+    """The events' hazards drawn as docs/spec-format.md says: after the initial map, from the map stream."""
+    map_rng = episode_streams(spec.seed, seed)[0]
+    materialise(spec.hazards, spec.world, spec.goals, map_rng)
+    return [materialise(e.hazards, spec.world, spec.goals, map_rng) for e in spec.events]
 
 
 def test_generated_maps_depend_on_the_seed(spec, policies):

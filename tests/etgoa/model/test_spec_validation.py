@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from etgoa.model.spec import SpecError, key_lines, load_spec, parse_spec
+from etgoa.model.spec import Hazard, SpecError, key_lines, load_spec, parse_spec
 from tests.support import ROOT
 
 DYNAMIC = (ROOT / "mission_specs" / "experiment1_dynamic.toml").read_text()
@@ -86,10 +86,20 @@ def test_a_scalar_delta_sets_every_marginal_and_events_are_sorted_by_step():
     assert [e.step for e in s.events] == [3, 9]
 
 
+REMOVE_GENERATED = ('[world]\nstart = [1, 1]\n[[goals]]\nname = "G"\ncell = [30, 30]\n'
+                    '[[hazards.generate]]\nkind = "uniform"\ncraters = 5\nradius = 1.5\n'
+                    '[[events]]\nstep = 4\naction = "remove"\ncraters = [[12, 7, {r}]]\n')
+
+
 def test_a_remove_of_a_hazard_a_generator_may_have_placed_is_accepted():
-    parse_spec('[world]\nstart = [1, 1]\n[[goals]]\nname = "G"\ncell = [30, 30]\n'
-               '[[hazards.generate]]\nkind = "uniform"\ncraters = 5\nradius = 1.5\n'
-               '[[events]]\nstep = 4\naction = "remove"\ncraters = [[12, 7, 1.5]]\n', "x.toml")
+    s = parse_spec(REMOVE_GENERATED.format(r=1.5), "x.toml")
+    (ev,) = s.events
+    assert (ev.step, ev.action, ev.hazards.explicit) == (4, "remove", (Hazard("crater", 12.0, 7.0, 1.5),))
+    # the same remove with a radius no generator draws removes nothing, and says so
+    with pytest.raises(SpecError) as e:
+        parse_spec(REMOVE_GENERATED.format(r=2.5), "x.toml")
+    assert e.value.problems == ["x.toml:13: events[0].craters[0]: removes nothing: no crater at (12, 7) with "
+                                "radius 2.5 is placed before step 4"]
 
 
 def test_load_spec_reports_unreadable_files(tmp_path):
