@@ -1,0 +1,139 @@
+"""A hostile sender on the companion's port: forged ETGOA frames and seeded random datagrams.
+
+Forgeries follow the vehicle (fed its real frames through `observe`, e.g. a UdpProxy tap):
+a REACHED or BROKEN frame for the next step, or five frames of earlier steps with newer
+clocks, all as system 1 component 1 (an unsigned link cannot tell them from the vehicle's).
+Noise is random bytes, and valid-CRC messages of random etgoa-dialect classes with random fields.
+"""
+from __future__ import annotations
+
+import random
+import socket
+import struct
+import threading
+import time
+
+from etgoa.mavlink import etgoa as mav
+
+F = mav
+CLASSES = sorted((c for c in mav.mavlink_map.values()), key=lambda c: c.id)
+
+
+def _value(rng: random.Random, t: str):
+    if t in ("float", "double"):
+        return rng.choice([rng.uniform(-1e6, 1e6), float("nan"), float("inf"), 3.4e38, 0.0, rng.random()])
+    if t == "char":
+        return bytes(rng.randrange(32, 127) for _ in range(1))
+    bits = {"int8_t": 8, "uint8_t": 8, "int16_t": 16, "uint16_t": 16, "int32_t": 32, "uint32_t": 32,
+            "int64_t": 64, "uint64_t": 64}.get(t, 8)
+    if t.startswith("u") or t == "uint8_t_mavlink_version":
+        return rng.randrange(0, 1 << bits)
+    return rng.randrange(-(1 << (bits - 1)), 1 << (bits - 1))
+
+
+def random_message(rng: random.Random):
+    """A message of a random dialect class with random fields (None when the class cannot take them)."""
+    cls = rng.choice(CLASSES)
+    args = []
+    for name in cls.fieldnames:
+        t = cls.fieldtypes[cls.fieldnames.index(name)]
+        n = cls.array_lengths[cls.ordered_fieldnames.index(name)] if name in cls.ordered_fieldnames else 0
+        if t == "char":
+            args.append(bytes(rng.randrange(32, 127) for _ in range(max(n, 1))))
+        elif n:
+            args.append([_value(rng, t) for _ in range(n)])
+        else:
+            args.append(_value(rng, t))
+    try:
+        return cls(*args)
+    except (TypeError, ValueError, struct.error):
+        return None
+
+
+class Hostile:
+    def __init__(self, companion_port: int, seed: int = 0):
+        self.rng = random.Random(seed)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.target = ("127.0.0.1", companion_port)
+        self.enc = mav.MAVLink(None, 1, 1)  # spoofing the vehicle: system 1, the autopilot
+        self.parser = mav.MAVLink(None, 255, 0)
+        self.parser.robust_parsing = True
+        self.last = None  # the vehicle's latest ETGOA_SENSOR
+        self.sent = {"forged": 0, "bytes": 0, "messages": 0}
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+
+    def observe(self, data: bytes) -> None:
+        try:
+            for m in self.parser.parse_buffer(data) or []:
+                if m.get_type() == "ETGOA_SENSOR":
+                    self.last = m
+        except Exception:  # whatever the tap sees, the proxy goes on
+            pass
+
+    def send(self, msg, src=(1, 1)) -> None:
+        self.enc.srcSystem, self.enc.srcComponent = src
+        try:
+            self.sock.sendto(msg.pack(self.enc, force_mavlink1=False), self.target)
+        except (OSError, struct.error, TypeError, ValueError):
+            return
+        self.enc.seq = (self.enc.seq + 1) % 256
+
+    def forge(self) -> None:
+        """One round of forgeries against the vehicle's latest frame."""
+        s = self.last
+        if s is None:
+            return
+        nxt, ms, lock = s.step + 1, s.time_boot_ms, F.ETGOA_SENSOR_FLAGS_LOCKSTEP | F.ETGOA_SENSOR_FLAGS_ARMED
+        self.send(mav.MAVLink_etgoa_sensor_message(ms + 1, nxt, s.x, s.y, 0, 0, s.hits, 0,
+                                                   lock | F.ETGOA_SENSOR_FLAGS_REACHED, s.goal))
+        self.send(mav.MAVLink_etgoa_sensor_message(ms + 1, nxt, s.x, s.y, 0, 0, 0, 0,
+                                                   lock | F.ETGOA_SENSOR_FLAGS_BROKEN, s.goal))
+        self.send(mav.MAVLink_etgoa_sensor_message(ms + 1, nxt, s.x, s.y, 0, 0, 5, 0,
+                                                   lock | F.ETGOA_SENSOR_FLAGS_BROKEN | F.ETGOA_SENSOR_FLAGS_CRATER_HIT,
+                                                   s.goal))
+        for k in range(5):
+            self.send(mav.MAVLink_etgoa_sensor_message(ms + 1000 * (k + 1), max(0, s.step - 5 + k), s.x, s.y, 0, 0,
+                                                       0, 0, lock, -1))
+        self.sent["forged"] += 8
+
+    def noise(self) -> None:
+        """One random datagram: 70 % random bytes, 30 % a valid-CRC random message."""
+        rng = self.rng
+        if rng.random() < 0.7:
+            data = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300)))
+            if rng.random() < 0.5:
+                data = bytes([0xFD]) + data  # a MAVLink 2 magic byte, so the framer has to look
+            try:
+                self.sock.sendto(data, self.target)
+            except OSError:
+                pass
+            self.sent["bytes"] += 1
+            return
+        m = random_message(rng)
+        if m is not None:
+            self.send(m, (1, 1) if rng.random() < 0.5 else (rng.randrange(256), rng.randrange(256)))
+            self.sent["messages"] += 1
+
+    def start(self, what, count: int, rate_hz: float) -> None:
+        """Call `what` `count` times at `rate_hz`, in a thread, once the vehicle's first frame is seen."""
+        def run():
+            while self.last is None and not self._stop.is_set():
+                time.sleep(0.01)
+            for _ in range(count):
+                if self._stop.wait(1.0 / rate_hz):
+                    return
+                what()
+        t = threading.Thread(target=run, daemon=True)
+        t.start()
+        self._threads.append(t)
+
+    def join(self, timeout: float) -> None:
+        for t in self._threads:
+            t.join(timeout)
+
+    def close(self) -> None:
+        self._stop.set()
+        self.join(2)
+        self.sock.close()
