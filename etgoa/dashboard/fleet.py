@@ -30,7 +30,7 @@ def _num(value: Any) -> float | None:
         return None
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     return number if math.isfinite(number) else None
 
@@ -42,6 +42,17 @@ def _int(value: Any) -> int | None:
 
 def _si(value: Any) -> dict:
     return {str(k): _num(v) for k, v in value.items()} if isinstance(value, Mapping) else {}
+
+
+def _plain(value: Any) -> Any:
+    """A scalar the page can show as is (finite numbers, short strings, bools, None), else None."""
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        return value[:200]
+    if isinstance(value, int):
+        return value if abs(value) < 2 ** 53 else None
+    return _num(value)
 
 
 def _text(value: Any) -> str | None:
@@ -82,8 +93,7 @@ class Vehicle:
         if x is not None and y is not None and (last is None or last[0] != step or last[1:] != [x, y]):
             self.path.append([step, x, y])
         keep = ("step", "x", "y", "lat", "lon", "craters", "dust", "hits", "mode", "mission_item", "goal")
-        self.telemetry = {k: (msg.get(k) if isinstance(msg.get(k), (int, float, str, type(None))) else None)
-                          for k in keep}
+        self.telemetry = {k: _plain(msg.get(k)) for k in keep}
         self.telemetry["si"] = _si(msg.get("si"))
         self.telemetry["confidence"] = _num(msg.get("confidence"))
         seen = msg.get("seen")  # the detections in view this step, when the companion sends them
@@ -120,8 +130,7 @@ class Vehicle:
             return False
         detail = msg.get("detail") if isinstance(msg.get("detail"), Mapping) else {}
         self.events.append({"time": ident[0], "kind": ident[1], "step": ident[2],
-                            "detail": {str(k): v for k, v in detail.items()
-                                       if isinstance(v, (int, float, str, bool, type(None)))}})
+                            "detail": {str(k)[:50]: _plain(v) for k, v in detail.items()}})
         if len(self.events) > 1 and (self.events[-2]["time"] or 0) > (ident[0] or 0):
             ordered = sorted(self.events, key=lambda e: e["time"] or 0.0)  # status replies come late
             self.events.clear()

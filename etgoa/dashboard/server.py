@@ -13,7 +13,6 @@ fresh snapshot).
 """
 from __future__ import annotations
 
-import json
 import mimetypes
 import queue
 import threading
@@ -22,6 +21,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Callable
 
+from companion import feed_schema as fs
+
 STATIC = Path(__file__).with_name("static")
 QUEUE = 256  # SSE events buffered per browser before it is dropped
 PING_S = 15.0
@@ -29,7 +30,7 @@ PING_S = 15.0
 
 def sse(event: str, data: object) -> bytes:
     """One server-sent event; the JSON is one line, so one `data:` field carries it."""
-    text = json.dumps(data, separators=(",", ":"), allow_nan=False, default=str)
+    text = fs.encode(data)  # strict JSON that never raises (NaN and infinities as null)
     return f"event: {event}\ndata: {text}\n\n".encode()
 
 
@@ -105,7 +106,7 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
                 else:
                     self._file(target)
             elif path == "/api/fleet":
-                body = json.dumps({"about": describe(), "vehicles": snapshot()}, allow_nan=False, default=str)
+                body = fs.encode({"about": describe(), "vehicles": snapshot()})
                 self._send(HTTPStatus.OK, body.encode(), "application/json")
             elif path == "/events":
                 self._events()

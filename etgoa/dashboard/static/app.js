@@ -127,7 +127,9 @@ function chartSvg(st) {
     out.push(`<line x1="${X(s)}" x2="${X(s)}" y1="${T}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" class="assess" data-trigger="${esc(a.trigger)}"/>` +
              `<text x="${X(s) + 2}" y="${T + 9}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
   }
-  for (const name of goalNames(st)) {  // confidence holds until the next assessment
+  // the chosen goal last, so its line stays on top where goals' confidences coincide
+  const order = goalNames(st).sort((a, b) => (a === st.goal) - (b === st.goal));
+  for (const name of order) {  // confidence holds until the next assessment
     const pts = [];
     for (const a of hist) {
       const c = num(a.confidence && a.confidence[name]), s = num(a.step);
