@@ -8,6 +8,7 @@ from __future__ import annotations
 import bisect
 import re
 
+
 def join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 

@@ -34,6 +34,11 @@ def show(v: Any) -> str:
     return s if len(s) <= 60 else s[:57] + "..."
 
 
+def finite(v: Any) -> bool:
+    """A finite number; an int always is (math.isfinite would overflow converting a huge one)."""
+    return isinstance(v, int) or math.isfinite(v)
+
+
 def is_num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -148,7 +153,7 @@ class Reader:
             return default
         v = d[key]
         ok = isinstance(v, list) and len(v) == 2 and all(
-            is_num(e) and (not integer or isinstance(e, int)) and math.isfinite(e) for e in v)
+            is_num(e) and (not integer or isinstance(e, int)) and finite(e) for e in v)
         if not ok:
             self.problem(fpath, f"must be a pair of {'integers' if integer else 'numbers'} [a, b], got {show(v)}")
             return default

@@ -6,13 +6,12 @@ that match something placed before).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from etgoa.model.spec.read import Reader, is_num, show
+from etgoa.model.spec.read import Reader, finite, is_num, show
 from etgoa.model.spec.schema import (
     EVENT_KEYS,
     HAZARD_KINDS,
@@ -61,7 +60,7 @@ def _read_explicit(r: Reader, d: dict, fpath: str, ctx: Ctx) -> list[Hazard]:
             continue
         for i, h in enumerate(lst):
             hp = f"{kp}[{i}]"
-            if not (isinstance(h, list) and len(h) in (2, 3) and all(is_num(e) and math.isfinite(e) for e in h)):
+            if not (isinstance(h, list) and len(h) in (2, 3) and all(is_num(e) and finite(e) for e in h)):
                 r.problem(hp, f"must be [x, y] or [x, y, r], got {show(h)}")
                 continue
             if not inside(h, ctx.size):  # before float(): a huge integer would overflow it
@@ -118,7 +117,7 @@ def _read_generator(r: Reader, g: Any, gp: str, ctx: Ctx) -> Generator | None:
         raw = []
     for j, c in enumerate(raw):
         cp = f"{gp}.around[{j}]"
-        if not (isinstance(c, list) and len(c) == 2 and all(is_num(e) and math.isfinite(e) for e in c)):
+        if not (isinstance(c, list) and len(c) == 2 and all(is_num(e) and finite(e) for e in c)):
             r.problem(cp, f"must be an [x, y] cell, got {show(c)}")
         elif not inside(c, ctx.size):
             r.problem(cp, f"cell {show(c)} lies outside the {grid_text(ctx.size)} grid")

@@ -11,7 +11,7 @@ import re
 from dataclasses import replace
 
 from etgoa.model.goals import in_reach
-from etgoa.model.spec.read import Reader, is_num, show
+from etgoa.model.spec.read import Reader, finite, is_num, show
 from etgoa.model.spec.read_hazards import grid_text as _grid
 from etgoa.model.spec.read_hazards import inside as _inside
 from etgoa.model.spec.schema import (
@@ -166,7 +166,7 @@ def _read_outcomes(r: Reader, a: dict, breaking_hits: int) -> list[Outcome]:
             if "threshold" not in o:
                 r.problem(f"{op}.threshold", "missing required field")
             rb = o.get("bins", [])
-            if not isinstance(rb, list) or not all(is_num(b) and math.isfinite(b) for b in rb) \
+            if not isinstance(rb, list) or not all(is_num(b) and finite(b) for b in rb) \
                     or any(b2 <= b1 for b1, b2 in zip(rb, rb[1:])) or any(b < 1 for b in rb if is_num(b)):
                 r.problem(f"{op}.bins", f"must be an increasing list of step counts >= 1, got {show(rb)}")
                 rb = None
