@@ -118,11 +118,33 @@ def encode(msg: Mapping[str, Any]) -> str:
         return json.dumps(_finite(plain), separators=(",", ":"), allow_nan=False)
 
 
+MAX_PAYLOAD = 64 * 1024  # bytes; a feed message is a few hundred, a status reply a few KiB
+MAX_INT_DIGITS = 18  # integers beyond this are not counters or steps: read as null
+
+
+def _bounded_int(text: str) -> int | None:
+    # a 401-digit integer is valid JSON, but float() of it overflows wherever it is used
+    return int(text) if len(text.lstrip("-")) <= MAX_INT_DIGITS else None
+
+
+def _finite_float(text: str) -> float | None:
+    number = float(text)  # 1e999 parses as inf
+    return number if math.isfinite(number) else None
+
+
 def decode(data: bytes | str) -> dict | None:
-    """The JSON object in `data`, or None when it is not one (other publishers, garbage)."""
+    """The JSON object in `data`, or None when it is not one (other publishers, garbage).
+
+    Hostile input is bounded here, once for every reader: more than MAX_PAYLOAD bytes is
+    refused, NaN/Infinity/overflowing floats and integers of more than MAX_INT_DIGITS digits
+    become None, and nesting too deep for the parser is refused rather than raised.
+    """
+    if len(data) > MAX_PAYLOAD:
+        return None
     try:
-        value = json.loads(data)
-    except (ValueError, UnicodeDecodeError, TypeError):
+        value = json.loads(data, parse_int=_bounded_int, parse_float=_finite_float,
+                           parse_constant=lambda _name: None)
+    except (ValueError, TypeError, RecursionError):  # UnicodeDecodeError is a ValueError
         return None
     return value if isinstance(value, dict) else None
 
@@ -164,7 +186,7 @@ def summary(assessment: Mapping[str, Any] | None, telemetry: Mapping[str, Any] |
 def _number(value: Any) -> float | None:
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     return number if math.isfinite(number) else None
 

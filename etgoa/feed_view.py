@@ -2,6 +2,10 @@
 
 Pure (no zenoh, no I/O): `etgoa gcs` feeds it from its subscribers, `etgoa run` in-process.
 Every fold tolerates missing keys and wrong types: a field it cannot read stays as it was.
+The feed is unauthenticated unless deployed as docs/feed.md "Security" says, so every value
+is hostile until checked: numbers are read with bounds (confidence in [0, 1], times within
+EPOCH_RANGE), text is cut to MAX_TEXT, the table holds at most MAX_VEHICLES (the gone and
+the longest silent go first), and no exception leaves `fold` or the renderers.
 
     view = FleetView()
     view.fold(Message("etgoa/rover1/telemetry", "rover1", "telemetry", {...}))
@@ -18,6 +22,13 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from companion import feed_schema as fs
+
+MAX_VEHICLES = 64  # vehicles the view keeps; a newcomer evicts a gone one, else the longest silent
+MAX_ID_LEN = 64  # a vehicle id longer than this is not shown at all
+MAX_TEXT = 48  # characters of any one value rendered
+MAX_GOALS_SHOWN = 12
+EPOCH_RANGE = (0.0, 4102444800.0)  # event times outside 1970..2100 are unknown ("--:--:--")
+KNOWN_CHANNELS = frozenset(fs.CHANNELS + fs.MAP_CHANNELS + (fs.STATUS, fs.ALIVE))
 
 
 @dataclass
@@ -68,17 +79,30 @@ class VehicleState:
 class FleetView:
     """Per-vehicle state folded from feed messages; `version` grows with every change."""
 
-    def __init__(self, *, events_shown: int = 3):
+    def __init__(self, *, events_shown: int = 3, max_vehicles: int = MAX_VEHICLES):
         self.events_shown = events_shown
+        self.max_vehicles = max_vehicles
         self.vehicles: dict[str, VehicleState] = {}
         self.version = 0
+        self.errors = 0  # messages a fold could not take (a bug, or input nobody foresaw)
+        self.evicted = 0
 
     # ---- folding -----------------------------------------------------------------------------
 
     def fold(self, message: Message) -> bool:
-        """Fold one message in; False when it carried nothing the view shows."""
-        state = self._vehicle(message.vehicle, message.received)
-        state.received[message.channel] += 1
+        """Fold one message in; False when it carried nothing the view shows. Never raises."""
+        try:
+            return self._fold(message)
+        except Exception:  # a hostile payload costs that message, never the ground station
+            self.errors += 1
+            return False
+
+    def _fold(self, message: Message) -> bool:
+        if not isinstance(message.vehicle, str) or not 0 < len(message.vehicle) <= MAX_ID_LEN:
+            return False
+        received = _num(message.received)
+        state = self._vehicle(message.vehicle, received if received is not None else time.time())
+        state.received[message.channel if message.channel in KNOWN_CHANNELS else "other"] += 1
         if message.channel == fs.ALIVE:
             changed = state.alive != message.alive
             state.alive = bool(message.alive)
@@ -101,10 +125,18 @@ class FleetView:
     def _vehicle(self, vehicle: str, now: float) -> VehicleState:
         state = self.vehicles.get(vehicle)
         if state is None:
+            while len(self.vehicles) >= self.max_vehicles:
+                self._evict()
             state = self.vehicles[vehicle] = VehicleState(vehicle, first_seen=now)
             self.version += 1
         state.last_seen = max(state.last_seen, now)
         return state
+
+    def _evict(self) -> None:
+        """Drop the vehicle whose token is gone (else the one silent longest)."""
+        victim = min(self.vehicles.values(), key=lambda v: (v.alive is not False, v.last_seen))
+        del self.vehicles[victim.vehicle]
+        self.evicted += 1
 
     def _assessment(self, state: VehicleState, msg: Mapping) -> bool:
         if _older(msg, state.assessment):
@@ -135,10 +167,12 @@ class FleetView:
         return True
 
     def _event(self, state: VehicleState, msg: Mapping) -> bool:
-        ident = (msg.get("time"), msg.get("kind"), msg.get("step"))
+        ident = (_epoch(msg.get("time")), msg.get("kind"), msg.get("step"))
         if any((e.get("time"), e.get("kind"), e.get("step")) == ident for e in state.events):
             return False  # the status reply repeats events the subscriber already had
-        state.events.append(dict(msg))
+        event = dict(msg)
+        event["time"] = _epoch(msg.get("time"))  # validated once: sorting and rendering trust it
+        state.events.append(event)
         return True
 
     def _status(self, state: VehicleState, msg: Mapping) -> bool:
@@ -152,18 +186,18 @@ class FleetView:
             for event in events:
                 if isinstance(event, Mapping):
                     changed |= self._event(state, event)
-            ordered = sorted(state.events, key=lambda e: _num(e.get("time")) or 0.0)
+            ordered = sorted(state.events, key=lambda e: e.get("time") or 0.0)
             state.events.clear()
             state.events.extend(ordered)
         if state.goal is None and msg.get("goal") is not None:
             state.goal, state.label = msg.get("goal"), msg.get("label")
-            state.confidence = _num(msg.get("confidence"))
+            state.confidence = _unit(msg.get("confidence"))
             changed = True
         return changed
 
     def _summarize(self, state: VehicleState) -> None:
         current = fs.summary(state.assessment, state.telemetry)
-        state.goal, state.confidence, state.label = current["goal"], current["confidence"], current["label"]
+        state.goal, state.confidence, state.label = current["goal"], _unit(current["confidence"]), current["label"]
 
     # ---- rendering ---------------------------------------------------------------------------
 
@@ -171,15 +205,24 @@ class FleetView:
         """Plain text: per vehicle a status line, its goals line, and its last events."""
         out: list[str] = []
         for state in self._sorted():
-            out.append(f"{state.vehicle}: {_live(state)} step {_text(state.step)} goal {_text(state.goal)} "
-                       f"conf {_fmt(state.confidence)} {_text(state.label)} si {_si(state.si)} "
-                       f"pos {_pos(state.position)} hits {_text(state.counts.get('hits'))} "
-                       f"mode {_text(state.mode)} item {_text(state.mission_item)}")
-            goals = _goals(state.assessment)
-            if goals:
-                out.append(f"  goals {goals}{_goa(state.assessment)}")
-            for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
-                out.append(f"  event {event_text(event)}")
+            try:
+                out.extend(self._vehicle_lines(state))
+            except Exception:  # one unreadable vehicle must not blank the others
+                self.errors += 1
+                out.append(f"{state.vehicle}: (unreadable)")
+        return out
+
+    def _vehicle_lines(self, state: VehicleState) -> list[str]:
+        out: list[str] = []
+        out.append(f"{state.vehicle}: {_live(state)} step {_text(state.step)} goal {_text(state.goal)} "
+                   f"conf {_fmt(state.confidence)} {_text(state.label)} si {_si(state.si)} "
+                   f"pos {_pos(state.position)} hits {_text(state.counts.get('hits'))} "
+                   f"mode {_text(state.mode)} item {_text(state.mission_item)}")
+        goals = _goals(state.assessment)
+        if goals:
+            out.append(f"  goals {goals}{_goa(state.assessment)}")
+        for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
+            out.append(f"  event {event_text(event)}")
         return out
 
     def table(self, width: int = 120) -> str:
@@ -188,19 +231,28 @@ class FleetView:
                   f"{'SI craters/dust':<16} {'POS':<9} {'HITS':>4} {'MODE':<6} {'ITEM':>4}")
         rows = [header[:width], "-" * min(width, len(header))]
         for state in self._sorted():
-            rows.append((f"{state.vehicle[:12]:<12} {_live(state):<5} {_text(state.step):>5} "
-                         f"{_text(state.goal)[:6]:<6} {_fmt(state.confidence):>5} {_text(state.label)[:10]:<10} "
-                         f"{_si(state.si)[:16]:<16} {_pos(state.position)[:9]:<9} "
-                         f"{_text(state.counts.get('hits')):>4} {_text(state.mode)[:6]:<6} "
-                         f"{_text(state.mission_item):>4}")[:width])
-            goals = _goals(state.assessment)
-            if goals:
-                rows.append(f"    {goals}{_goa(state.assessment)}"[:width])
-            for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
-                rows.append(f"    {event_text(event)}"[:width])
+            try:
+                rows.extend(self._vehicle_rows(state, width))
+            except Exception:  # one unreadable vehicle must not blank the others
+                self.errors += 1
+                rows.append(f"{state.vehicle[:12]:<12} (unreadable)")
         if not self.vehicles:
             rows.append("(no vehicle yet)")
         return "\n".join(rows)
+
+    def _vehicle_rows(self, state: VehicleState, width: int) -> list[str]:
+        rows: list[str] = []
+        rows.append((f"{state.vehicle[:12]:<12} {_live(state):<5} {_text(state.step):>5} "
+                     f"{_text(state.goal)[:6]:<6} {_fmt(state.confidence):>5} {_text(state.label)[:10]:<10} "
+                     f"{_si(state.si)[:16]:<16} {_pos(state.position)[:9]:<9} "
+                     f"{_text(state.counts.get('hits')):>4} {_text(state.mode)[:6]:<6} "
+                     f"{_text(state.mission_item):>4}")[:width])
+        goals = _goals(state.assessment)
+        if goals:
+            rows.append(f"    {goals}{_goa(state.assessment)}"[:width])
+        for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
+            rows.append(f"    {event_text(event)}"[:width])
+        return rows
 
     def _sorted(self) -> list[VehicleState]:
         return [self.vehicles[name] for name in sorted(self.vehicles)]
@@ -231,11 +283,11 @@ def _goals(assessment: Mapping | None) -> str:
     if not isinstance(goals, list):
         return ""
     parts = []
-    for entry in goals:
+    for entry in goals[:MAX_GOALS_SHOWN]:
         if isinstance(entry, Mapping):
             parts.append(f"{_text(entry.get('name'))} {_fmt(entry.get('confidence'))} {_text(entry.get('label'))}")
     chosen = assessment.get("chosen")
-    return " | ".join(parts) + (f"  -> {chosen}" if chosen is not None else "")
+    return " | ".join(parts) + (f"  -> {_text(chosen)}" if chosen is not None else "")
 
 
 def _goa(assessment: Mapping | None) -> str:
@@ -245,7 +297,7 @@ def _goa(assessment: Mapping | None) -> str:
     if assessment.get("rollouts") is not None:
         bits.append(f"{_text(assessment.get('rollouts'))} rollouts")
     if _num(assessment.get("compute_ms")) is not None:
-        bits.append(f"{_num(assessment.get('compute_ms')):.0f} ms")
+        bits.append(f"{_fmt(assessment.get('compute_ms'), 0)} ms")
     return "  (" + ", ".join(bits) + ")"
 
 
@@ -264,20 +316,42 @@ def _num(value: Any) -> float | None:
         return None
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: float() of a huge integer
         return None
     return number if math.isfinite(number) else None
 
 
+def _unit(value: Any) -> float | None:
+    """A confidence: a number in [0, 1], else None."""
+    number = _num(value)
+    return number if number is not None and 0.0 <= number <= 1.0 else None
+
+
+def _epoch(value: Any) -> float | None:
+    """A unix time within EPOCH_RANGE, else None (time.localtime dies on 1e300 and -1e18)."""
+    number = _num(value)
+    return number if number is not None and EPOCH_RANGE[0] <= number <= EPOCH_RANGE[1] else None
+
+
 def _fmt(value: Any, digits: int = 2) -> str:
     number = _num(value)
-    return "-" if number is None else f"{number:.{digits}f}"
+    if number is None:
+        return "-"
+    return f"{number:.{digits}f}" if abs(number) < 1e9 else f"{number:.3g}"
 
 
 def _text(value: Any) -> str:
-    return "-" if value is None else str(value)
+    if value is None:
+        return "-"
+    text = value if isinstance(value, str) else str(value)
+    return text if len(text) <= MAX_TEXT else text[:MAX_TEXT - 1] + "~"
 
 
 def _clock(value: Any) -> str:
-    number = _num(value)
-    return time.strftime("%H:%M:%S", time.localtime(number)) if number is not None else "--:--:--"
+    number = _epoch(value)
+    if number is None:
+        return "--:--:--"
+    try:
+        return time.strftime("%H:%M:%S", time.localtime(number))
+    except (OverflowError, OSError, ValueError):
+        return "--:--:--"

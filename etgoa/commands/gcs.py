@@ -12,7 +12,6 @@ so `etgoa run` can feed a `FleetView` from its own session.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import queue
 import signal
@@ -25,7 +24,15 @@ import zenoh
 
 from companion import feed_schema as fs
 from companion.zenoh_config import add_zenoh_arguments, open_session, settings_from_args
-from etgoa.feed_view import FleetView, Message, event_text
+from etgoa.feed_view import MAX_ID_LEN, MAX_VEHICLES, FleetView, Message, event_text
+
+
+def _remember(table: dict, key, value, limit: int) -> None:
+    """table[key] = value, forgetting the oldest entries beyond `limit` (hostile keys are endless)."""
+    table.pop(key, None)
+    table[key] = value
+    while len(table) > limit:
+        del table[next(iter(table))]
 
 
 class GroundStation:
@@ -37,13 +44,16 @@ class GroundStation:
     already been sent a `status` query, whose answer comes later as a `status` message (asked
     again, up to 3 times, if no queryable answered yet). A gap in a vehicle's event or
     assessment `seq` (messages dropped on congestion) also asks for status, whose last events
-    fill the gap. Payloads that are not JSON objects are skipped; `warn` is called once per
-    key that carried one (`skipped` counts them all).
+    fill the gap. Payloads that are not JSON objects (or that fail fs.decode's bounds), vehicle
+    ids longer than MAX_ID_LEN, and payloads naming another vehicle than their key are
+    skipped; `warn` is called once per key that carried one (`skipped` counts them, for at
+    most TRACKED keys; the per-vehicle tables are bounded the same way).
 
     Call `close()` (or use it as a context manager) before the interpreter exits: zenoh runs
     the callbacks on non-daemon threads that live until the subscribers are undeclared.
     """
 
+    TRACKED = 4 * MAX_VEHICLES  # vehicles / keys remembered for seq, liveliness and warnings
     STATUS_ATTEMPTS = 3
     STATUS_RETRY_S = 0.5
     GAP_QUERY_EVERY_S = 1.0
@@ -147,13 +157,13 @@ class GroundStation:
             return
         key = (message.vehicle, message.channel)
         last = self._seq.get(key)
-        self._seq[key] = seq
+        _remember(self._seq, key, seq, self.TRACKED)
         if last is None or seq <= last or seq == last + 1:
             return  # first seen, in order, or a restarted feed counting from 1 again
         self.gaps += seq - last - 1
         now = time.monotonic()
         if now - self._last_gap_query.get(message.vehicle, -1e9) >= self.GAP_QUERY_EVERY_S:
-            self._last_gap_query[message.vehicle] = now
+            _remember(self._last_gap_query, message.vehicle, now, self.TRACKED)
             self.query_status(message.vehicle)
 
     # ---- zenoh callbacks (zenoh's threads): decode, then queue ------------------------------
@@ -185,21 +195,27 @@ class GroundStation:
 
     def _alive_change(self, key: str, alive: bool) -> None:
         parts = self._split(key)
-        if parts is None or parts[1] != fs.ALIVE:
+        if parts is None or parts[1] != fs.ALIVE or len(parts[0]) > MAX_ID_LEN:
             return
         with self._lock:  # one message per transition (history and the query overlap)
             if self._alive.get(parts[0]) == alive:
                 return
-            self._alive[parts[0]] = alive
+            _remember(self._alive, parts[0], alive, self.TRACKED)
             self._queue.put(Message(key, parts[0], fs.ALIVE, alive=alive))
 
     def _accept(self, key: str, vehicle: str, channel: str, data: bytes) -> bool:
-        payload = fs.decode(data)
+        try:
+            payload = fs.decode(data) if len(vehicle) <= MAX_ID_LEN else None
+            why = "not a JSON object within bounds"
+            if payload is not None and payload.get("vehicle", vehicle) != vehicle:
+                payload, why = None, "naming another vehicle than its key"
+        except Exception:  # zenoh's thread: nothing may escape, whatever arrived
+            payload, why = None, "unreadable"
         if payload is None:
             count = self.skipped.get(key, 0)
-            self.skipped[key] = count + 1
+            _remember(self.skipped, key, count + 1, self.TRACKED)
             if count == 0:
-                self.warn(f"etgoa gcs: skipping a payload that is not a JSON object on {key} "
+                self.warn(f"etgoa gcs: skipping a payload {why} on {key[:120]} "
                           f"({len(data)} bytes; further ones on this key are skipped silently)")
             return False
         self._queue.put(Message(key, vehicle, channel, payload))
@@ -223,7 +239,7 @@ class Output:
     def message(self, message: Message) -> None:
         line = None
         if self.as_json or self.record:
-            line = json.dumps(message.to_json(), separators=(",", ":"), default=str)
+            line = fs.encode(message.to_json())  # strict JSON: non-finite numbers become null
         if self.record:
             self.record.write(line + "\n")
             self.record.flush()
