@@ -55,6 +55,8 @@ class Episode:
     checked_step: int = -1  # the frame whose step a resync has already checked
     delivered_goal: int | None = None  # the goal the vehicle completed its mission to, unseen by us
     resync_due: bool = False  # the link came back: resync with the next frame
+    first: object = None  # an episode's first frame, waiting for a second one to bear it out
+    witnessed: bool = False  # the vehicle's frames have borne out where the episode starts
     last_decision: Decision | None = None
     last_confidence: float | None = None
     outcome: str | None = None

@@ -282,7 +282,7 @@ class Companion:
                     kind.value, self.ep.last_step, m.step, self.ep.vehicle_ms, m.time_boot_ms)
         self.witness = None
         self.vehicle_restarts += 1
-        self.ep = Episode()  # nothing to resync: the new episode starts from scratch
+        self.ep = Episode(witnessed=True)  # proven above; nothing to resync: it starts from scratch
         self.reports.text(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
         return True
 
@@ -296,6 +296,11 @@ class Companion:
             self._reject("implausible", m, f"component {m.get_srcComponent()} is not the autopilot")
             return False
         ep = self.ep
+        if not ep.witnessed:  # one frame never starts (or ends) an episode: a second must bear it out
+            if ep.first is None or not pl.bears_out(m, ep.first, self.limits):
+                ep.first = m
+                return False
+            ep.witnessed = True
         kind = classify(m.step, m.time_boot_ms, ep.last_step, ep.vehicle_ms)
         if kind == FrameKind.LATE_DUPLICATE:
             return False

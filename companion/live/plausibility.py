@@ -96,3 +96,14 @@ def break_plausible(s, h: History, lim: Limits) -> bool:
     hits seen before (checked by `inconsistent`) and by a crater hit in this step."""
     hit_now = bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT) or h.last_step < 0
     return s.hits >= lim.breaking_hits and hit_now
+
+
+
+def bears_out(s, first, lim: Limits) -> bool:
+    """Does frame `s` bear out `first`, the frame an episode would start from? The vehicle
+    republishes it unchanged (lockstep, or idle), or moves on consistently from it (real time)."""
+    if s.step == first.step:
+        return (s.x, s.y, s.hits, s.flags) == (first.x, first.y, first.hits, first.flags)
+    if s.step < first.step or s.time_boot_ms <= first.time_boot_ms:
+        return False
+    return inconsistent(s, History(first.step, first.x, first.y, first.hits, lockstep=False), lim) is None

@@ -1,0 +1,81 @@
+"""No single frame decides, and link health does not cry wolf: real SITL and companion processes
+with a seeded fault-injecting proxy between them and a hostile sender on the companion's port.
+
+Each lockstep episode must end as the in-process episode of its seed, with its decisions, in one
+episode: forged REACHED / BROKEN / restart frames (spoofing the vehicle's system and component)
+and thousands of random datagrams change nothing, and 30 % loss (with duplication, reordering
+and delay) gives no `link_lost`. `ETGOA_CAMPAIGN=1` sends 20k hostile datagrams instead of 3k.
+"""
+import os
+import re
+
+import pytest
+
+from etgoa.experiments.episode import run_episode
+from etgoa.model.policies import spec_policies
+from etgoa.model.spec import load_spec
+from tests.support.e2e import DEMO, free_port
+from tests.support.hostile import Hostile
+from tests.support.udp_proxy import Faults, UdpProxy
+
+pytestmark = pytest.mark.integration
+SPEC = load_spec(DEMO)
+SEED = 8  # demo.toml: A3, then A1 from step 36 on, delivered at step 75 (22 assessments)
+NOISE = 20_000 if os.environ.get("ETGOA_CAMPAIGN") == "1" else 3_000
+
+
+@pytest.fixture(scope="module")
+def reference():
+    r = run_episode(SPEC, spec_policies(SPEC), "etgoa", SEED)
+    s = r.summary()
+    return {"triples": [(a.step, a.trigger, SPEC.goals[a.chosen].name) for a in r.assessments],
+            "line": f"outcome: {'delivered' if s['delivered'] else 'not delivered'} at {s['goal']} after step {s['steps']}"}
+
+
+def _episode(procs, tmp_path, faults=Faults(), hostile=None, seed=0):
+    """One lockstep episode SITL -> proxy -> companion; returns (companion output, logged triples, proxy)."""
+    onboard = free_port()
+    attacker = Hostile(onboard, seed=seed) if hostile else None
+    proxy = UdpProxy(onboard, faults, seed=seed, tap=attacker.observe if attacker else None)
+    log = tmp_path / "assessments.jsonl"
+    try:
+        companion = procs.companion(DEMO, onboard, "rover1", "--no-feed", seed=SEED, log=log)
+        procs.start("sitl", "sitl", DEMO, "--companion", f"udpout:127.0.0.1:{proxy.port}", "--gcs",
+                    f"udpout:127.0.0.1:{free_port()}", "--seed", SEED, "--lockstep", "--speedup", 0)
+        if attacker:
+            hostile(attacker)
+        assert companion.wait(240) == 0, companion.output()[-3000:]
+        import json
+        triples = [(r["step"], r["trigger"], r["chosen"]) for r in map(json.loads, log.read_text().splitlines())]
+        return companion.output(), triples, proxy, attacker
+    finally:
+        proxy.close()
+        if attacker:
+            attacker.close()
+
+
+def _check_same_episode(out, triples, reference):
+    assert reference["line"] in out, out[-3000:]
+    assert triples == reference["triples"]
+    assert "vehicle restarted" not in out and len(re.findall(r"event started ", out)) == 1
+    assert "event link_lost" not in out
+
+
+def test_forged_reached_broken_and_restart_frames_do_not_change_the_episode(procs, tmp_path, reference):
+    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.forge, 400, 40.0))
+    assert attacker.sent["forged"] > 100  # the forgeries were sent while the episode ran
+    _check_same_episode(out, triples, reference)
+    assert "not believed" in out  # and were seen and refused, not merely missed
+
+
+def test_thousands_of_hostile_datagrams_change_neither_outcome_nor_episodes(procs, tmp_path, reference):
+    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, 1500.0), seed=3)
+    assert attacker.sent["messages"] > NOISE * 0.2 and attacker.sent["bytes"] > NOISE * 0.5
+    _check_same_episode(out, triples, reference)
+
+
+def test_thirty_percent_loss_gives_no_link_lost_and_the_in_process_decisions(procs, tmp_path, reference):
+    faults = Faults(loss=0.3, duplicate=0.05, reorder=0.05, delay_s=0.002)
+    out, triples, proxy, _ = _episode(procs, tmp_path, faults=faults, seed=5)
+    assert proxy.counts["lost"] > 0.2 * proxy.counts["in"]  # the proxy did drop about 30 %
+    _check_same_episode(out, triples, reference)
