@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import Counter
 
 from companion.core import Decision, new_core
 from companion.live import plausibility as pl
-from companion.live.episode import Episode, RestartWitness, StepWork
-from companion.live.frames import Frame, FrameKind, classify, hazard
+from companion.live.episode import Episode, StepWork
+from companion.live.frames import Frame, FrameKind, hazard
+from companion.live.intake import Intake
 from companion.live.mission import MissionSide
 from companion.live.reports import Reports
 from companion.position import PositionEstimator
@@ -68,10 +68,9 @@ class Companion:
         self.reports = Reports(link.send, vehicle_id, self.names, feed, log_path)
         self.hooks = hooks
         self.ep = Episode()
-        self.witness: RestartWitness | None = None
+        self.intake = Intake(self.limits, link)
         self.episodes = 0  # episodes started or resumed (a restarted vehicle starts a new one)
         self.vehicle_restarts = 0
-        self.rejected: Counter = Counter()  # frames and messages not believed: "malformed" | "implausible"
         self._was_healthy = False
 
     # the episode's figures, as callers read them
@@ -80,6 +79,7 @@ class Companion:
     last_step = property(lambda self: self.ep.last_step)
     core = property(lambda self: self.ep.core)
     decisions = property(lambda self: self.ep.decisions)
+    rejected = property(lambda self: self.intake.rejected)  # frames and messages not believed, by kind
     malformed = property(lambda self: self.rejected["malformed"])
     implausible = property(lambda self: self.rejected["implausible"])
 
@@ -89,8 +89,7 @@ class Companion:
             fn(*args)
 
     def _reject(self, what: str, m, why: str) -> None:
-        self.rejected[what] += 1
-        log.warning("%s from system %s not believed (%s): %s", m.get_type(), m.get_srcSystem(), what, why)
+        self.intake.reject(what, m, why)
 
     # ------------------------------------------------------------------ acting
     def _telemetry(self, obs: Observation) -> None:
@@ -267,55 +266,18 @@ class Companion:
         self._hook("frame_done", s.step, bool(w.dec and w.dec.assessment), w.previous != ep.goal)
 
     # ------------------------------------------------------------------ messages
-    def _restart_claim(self, m, kind: FrameKind) -> bool:
-        """A frame claiming a restart: True once the vehicle has proven it (then a new Episode)."""
-        wt = self.witness
-        if wt is not None and wt.same_claim(m.step, m.time_boot_ms):
-            wt.frames += 1
-        else:
-            if wt is not None:
-                self._reject("implausible", m, "a restart claim its own next frame did not bear out")
-            wt = self.witness = RestartWitness(m.step, m.time_boot_ms, self.link.clock())
-        if not wt.proven(self.link.vehicle.last_heartbeat, self.link.vehicle.armed):
-            return False
-        log.warning("vehicle restarted (%s: step %d -> %d, clock %s -> %d ms): starting a new episode",
-                    kind.value, self.ep.last_step, m.step, self.ep.vehicle_ms, m.time_boot_ms)
-        self.witness = None
-        self.vehicle_restarts += 1
-        self.ep = Episode(witnessed=True)  # proven above; nothing to resync: it starts from scratch
-        self.reports.text(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
-        return True
-
     def _on_sensor(self, m) -> bool:
         """An ETGOA_SENSOR; True when it may have completed a frame."""
-        why = pl.out_of_range(m, self.limits)
-        if why:
-            self._reject("malformed", m, why)  # never the process: drop the frame
+        kind, restarted = self.intake.admit(self.ep, m)
+        if kind is None:
             return False
-        if m.get_srcComponent() != AUTOPILOT_COMPID:
-            self._reject("implausible", m, f"component {m.get_srcComponent()} is not the autopilot")
-            return False
+        if restarted:
+            log.warning("vehicle restarted (%s: step %d -> %d, clock %s -> %d ms): starting a new episode",
+                        kind.value, self.ep.last_step, m.step, self.ep.vehicle_ms, m.time_boot_ms)
+            self.vehicle_restarts += 1
+            self.ep = Episode(witnessed=True)  # proven by its frames; nothing to resync: it starts from scratch
+            self.reports.text(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
         ep = self.ep
-        if not ep.witnessed:  # one frame never starts (or ends) an episode: a second must bear it out
-            if ep.first is None or not pl.bears_out(m, ep.first, self.limits):
-                ep.first = m
-                return False
-            ep.witnessed = True
-        kind = classify(m.step, m.time_boot_ms, ep.last_step, ep.vehicle_ms)
-        if kind == FrameKind.LATE_DUPLICATE:
-            return False
-        if kind.restart:
-            if not self._restart_claim(m, kind):
-                return False
-            ep = self.ep
-        elif self.witness is not None:
-            self._reject("implausible", m, "a restart claim the vehicle's current episode contradicts")
-            self.witness = None
-        if kind == FrameKind.NEXT and ep.core is not None:
-            why = pl.inconsistent(m, ep.history, self.limits)
-            if why:
-                self._reject("implausible", m, why)
-                return False
         ep.vehicle_ms = m.time_boot_ms if ep.vehicle_ms is None else max(ep.vehicle_ms, m.time_boot_ms)
         if ep.resync_due:
             self._resync(m)

@@ -34,7 +34,7 @@ class Limits:
     max_radius: float  # a hazard's radius: never beyond the grid's diagonal
 
     @classmethod
-    def of(cls, view: AgentView) -> "Limits":
+    def of(cls, view: AgentView) -> Limits:
         w = view.world
         sigma = view.vehicle.dust_position_noise_m / w.cell_size_m
         return cls(w.width, w.height, NOISE_SIGMAS * sigma + 1e-6, view.episode.steps, view.vehicle.breaking_hits,

@@ -39,7 +39,8 @@ class Reports:
         self.vehicle_id = vehicle_id
         self.names = names
         self.feed = feed
-        self.log_file = open(log_path, "a", buffering=1) if log_path else None  # line-buffered: flushed per record
+        # line-buffered: flushed per record; closed by close(), it outlives any with-block
+        self.log_file = open(log_path, "a", buffering=1) if log_path else None  # noqa: SIM115
         self.text_id = 0
 
     def text(self, severity: int, text: str) -> None:
