@@ -5,9 +5,7 @@ import logging
 import signal
 import sys
 
-from etgoa.model.spec import load_spec_or_report
-
-STRATEGIES = ["etgoa", "goa", "random", "periodic"]
+from etgoa.model.spec import STRATEGIES, load_spec_or_report
 
 
 def configure(p):
