@@ -105,7 +105,7 @@ function mapSvg(st) {
 
 // ---- confidence over time ---------------------------------------------------------------------
 function chartSvg(st) {
-  const W = 560, H = 190, L = 34, R = 10, T = 10, B = 24;
+  const W = 560, H = 200, L = 34, R = 10, T = 20, B = 24;  // T: room for the trigger names
   const hist = st.history || [];
   const step = num(st.telemetry && st.telemetry.step);
   let maxStep = Math.max(10, step || 0, ...hist.map(a => num(a.step) || 0));
@@ -119,13 +119,16 @@ function chartSvg(st) {
   for (let s = 0; s <= maxStep; s += maxStep / 5) {
     out.push(`<text x="${X(s)}" y="${H - 8}" font-size="10" text-anchor="middle" fill="#8a93a0">${s}</text>`);
   }
-  out.push(`<text x="${W - R}" y="${H - 8}" font-size="10" text-anchor="end" fill="#8a93a0" dx="-2" dy="-12">step</text>`);
+  let labelled = -Infinity;  // x of the last trigger named: close assessments share one label
   for (const a of hist) {  // each assessment, coloured by its trigger
     const s = num(a.step);
     if (s === null) continue;
     const colour = TRIGGER_COLOURS[a.trigger] || "#6b7686";
-    out.push(`<line x1="${X(s)}" x2="${X(s)}" y1="${T}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" class="assess" data-trigger="${esc(a.trigger)}"/>` +
-             `<text x="${X(s) + 2}" y="${T + 9}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
+    out.push(`<line x1="${X(s)}" x2="${X(s)}" y1="${T - 4}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" class="assess" data-trigger="${esc(a.trigger)}"/>`);
+    if (X(s) - labelled >= 56 && X(s) + 50 <= W) {
+      out.push(`<text x="${X(s) + 2}" y="${T - 7}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
+      labelled = X(s);
+    }
   }
   // the chosen goal last, so its line stays on top where goals' confidences coincide
   const order = goalNames(st).sort((a, b) => (a === st.goal) - (b === st.goal));
@@ -225,7 +228,8 @@ function render(st) {
     `<span>hits <b>${esc(t.hits)}</b>${st.mission && st.mission.breaking_hits ? ` / ${st.mission.breaking_hits}` : ""}</span>` +
     `<span>in view: craters <b>${esc(t.craters)}</b> dust <b>${esc(t.dust)}</b></span></div>` +
     `<div class="body"><div class="panel">${mapSvg(st)}</div><div>` +
-    `<div class="panel"><h3>Confidence per goal <small>(dashed: assessments, by trigger)</small></h3>${chartSvg(st)}</div>` +
+    `<div class="panel"><h3>Confidence per goal over steps <small>(dashed: assessments, by trigger)</small></h3>${chartSvg(st)}` +
+    `<div class="legend">${Object.entries(TRIGGER_COLOURS).map(([k, c]) => `<i style="background:${c}"></i>${k}`).join(" ")}</div></div>` +
     `<div class="panel"><h3>Goals</h3>${goalsTable(st)}</div>` +
     `<div class="panel"><h3>Surprise Index <small>(low = surprising; log scale, black line = threshold δ)</small></h3>${siRows(st)}</div>` +
     `<div class="panel"><h3>Events</h3>${eventsList(st)}</div></div></div>`;
