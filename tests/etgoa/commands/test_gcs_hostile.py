@@ -94,6 +94,11 @@ def raw(value) -> bytes:
     return json.dumps(value, allow_nan=True).encode()  # NaN, Infinity and 401-digit integers on the wire
 
 
+KILLERS = [("telemetry", raw({"goal": "A1", "confidence": HUGE})), ("assessment", raw({"time": HUGE})),
+           ("event", raw({"time": 1e300, "kind": "x"})), ("event", raw({"time": -1e18, "kind": "y"})),
+           ("telemetry", raw({"x": float("nan"), "y": float("inf")}))]
+
+
 def test_gcs_survives_a_hostile_feed_and_prints_strict_json(endpoint):
     gcs = Gcs("--json", "--zenoh-listen", endpoint, "--duration", "600")
     session = zenoh.open(make_config("peer", connect=[endpoint]))  # a peer re-dials until gcs listens
@@ -111,7 +116,7 @@ def test_gcs_survives_a_hostile_feed_and_prints_strict_json(endpoint):
         assert wait_until(lambda: session.put("etgoa/ready/telemetry", raw({"step": 0}), **put) or any(
             '"ready"' in line for line in gcs.out), 20, step=0.2), gcs.err
 
-        @settings(max_examples=EXAMPLES, deadline=None, database=None,
+        @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=EXAMPLES < 1000,
                   suppress_health_check=list(HealthCheck))
         @given(vehicle=VEHICLES, channel=CHANNELS, body=st.one_of(payloads.map(raw), st.binary(max_size=40)),
                reply=statuses.map(raw), token=st.booleans())
@@ -121,9 +126,11 @@ def test_gcs_survives_a_hostile_feed_and_prints_strict_json(endpoint):
             session.put(f"etgoa/{vehicle}/{channel}", body, **put)
             if token and len(tokens) < 50:  # a peer claiming a vehicle's liveliness (and answering its status)
                 tokens.append(session.liveliness().declare_token(f"etgoa/{vehicle}/alive"))
+        for channel, body in KILLERS:  # what the adversarial trial found, then what hypothesis draws
+            session.put(f"etgoa/rover1/{channel}", body, **put)
         hostile()
         session.put("etgoa/sentinel/telemetry", raw({"step": 1}), **put)
-        assert wait_until(lambda: any('"sentinel"' in line for line in gcs.out), 60), (gcs.out[-3:], gcs.err[-5:])
+        assert wait_until(lambda: any('"sentinel"' in line for line in gcs.out), 30), (gcs.out[-3:], gcs.err[-5:])
         assert gcs.proc.poll() is None, gcs.err[-10:]
         lines = list(gcs.out)
         for line in lines:
