@@ -27,7 +27,8 @@ from tests.support.feed import (
 def test_assessment_telemetry_event_arrive_with_documented_fields(endpoint, sessions):
     with Feed(peer_listening(endpoint), "rover1") as feed:
         assert feed.keys == {"assessment": "etgoa/rover1/assessment", "telemetry": "etgoa/rover1/telemetry",
-                             "event": "etgoa/rover1/event", "status": "etgoa/rover1/status",
+                             "event": "etgoa/rover1/event", "mission": "etgoa/rover1/mission",
+                             "belief": "etgoa/rover1/belief", "status": "etgoa/rover1/status",
                              "alive": "etgoa/rover1/alive"}
         sub = sessions(peer_connecting(endpoint))
         got = Collector(sub, "etgoa/rover1/**")
