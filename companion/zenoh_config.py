@@ -127,7 +127,9 @@ class Settings:
         return make_config(self.mode, self.listen, self.connect, multicast=self.multicast)
 
     def describe(self) -> str:
-        parts = [self.mode]
+        parts = [self.mode or "mode from file"]  # --zenoh-config alone: the file sets the mode
+        if self.base_file:
+            parts.append(f"config {self.base_file}")
         if self.listen:
             parts.append("listen " + ",".join(self.listen))
         if self.connect:
