@@ -18,6 +18,7 @@ import resource
 import time
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -139,7 +140,7 @@ def pick(draw, usual, rare):
 @st.composite
 def generated_spec(draw) -> str:
     w, h = draw(pick(list(range(3, 81)), [2, 1000])), draw(st.integers(3, 80))
-    cell = lambda: f"[{draw(pick(list(range(w)), [-1, w]))}, {draw(st.integers(0, h - 1))}]"  # noqa: E731
+    cell = lambda: f"[{draw(pick(list(range(w)), [-1, w]))}, {draw(st.integers(0, h - 1))}]"
     out = ["[mission]", f"seed = {draw(st.integers(0, 2**33))}",
            "[world]", f"size = [{w}, {h}]", f"cell_size_m = {draw(num(0.1, 100))!r}", f"start = {cell() if draw(RARE) else '[0, 0]'}",
            f"reach_radius = {draw(num(0, 4))!r}",
@@ -188,4 +189,7 @@ def test_fuzz_summary(capsys):
     if CAMPAIGN:
         with capsys.disabled():
             print("\n" + line)
-    assert STATS["errors"] + STATS["runs"] >= 2 * EXAMPLES or STATS["errors"] + STATS["runs"] == 0, line
+    if not STATS["errors"] + STATS["runs"]:
+        pytest.skip("the fuzz tests did not run")
+    # a fuzzer whose specs all fail validation (or all pass) explores only half of the property
+    assert STATS["errors"] > 0 and STATS["runs"] > 0, line
