@@ -10,7 +10,10 @@ one core, and the host's busy share (/proc/stat, all cores) with minus without. 
 SSE client's arrival time minus the `time` the publisher put in the message (one host, one
 clock), so it covers zenoh, the fold, the encode and the HTTP stream.
 
-    python -m bench.dashboard_bench [--seconds 15] [--rounds 2] [--out out/dashboard_bench.json]
+    python -m bench.dashboard_bench [--seconds 15] [--rounds 2] [--browser] [--out out/dashboard_bench.json]
+
+`--browser` adds a last window, after the CPU ones (a browser's CPU is not the server's), with
+headless Chromium on the page: its `window.etgoaLatency` (feed put -> event handled in the page).
 
 Targets: dashboard CPU <= 5 % of one core, latency p95 <= 100 ms.
 """
@@ -159,7 +162,30 @@ def percentile(values: list[float], q: float) -> float | None:
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
-def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None) -> dict:
+def browser_lags(url: str, seconds: float) -> list[float]:
+    """Feed put -> handled in headless Chromium, seconds, over `seconds` (needs selenium + chromium)."""
+    import shutil
+
+    from selenium import webdriver
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    options = Options()
+    options.binary_location = shutil.which("chromium")
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,1000"):
+        options.add_argument(arg)
+    driver = webdriver.Chrome(options=options, service=Service(shutil.which("chromedriver")))
+    try:
+        driver.get(url)
+        time.sleep(3.0)  # first load and snapshot: not the steady state
+        skip = driver.execute_script("return window.etgoaLatency.length")
+        time.sleep(seconds)
+        return list(driver.execute_script("return window.etgoaLatency")[skip:])
+    finally:
+        driver.quit()
+
+
+def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser: bool = False) -> dict:
     from etgoa.ports import free_tcp_endpoint
 
     tmp = tmp or ROOT / "out" / "dashboard_bench"
@@ -168,10 +194,10 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None) -> dict
     router = start(["-c", ROUTER, endpoint], tmp / "router.out")
     time.sleep(1.0)
     publisher = start(["-c", PUBLISHER, endpoint, str(RATE_HZ)], tmp / "publisher.out")
-    baselines, withs, lags, events = [], [], [], 0
+    baselines, withs, lags, events, in_browser = [], [], [], 0, []
     try:
         time.sleep(3.0)  # the publisher's imports and session
-        for _ in range(rounds):
+        for round_ in range(rounds):
             baselines.append(window(seconds))
             dash = start(["-m", "etgoa.cli", "dashboard", "--zenoh-connect", endpoint, "--http", "127.0.0.1:0"],
                          tmp / "dashboard.out")
@@ -192,6 +218,8 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None) -> dict
                 lags.extend(client.lags[skip:])
                 events += client.events
                 client.close()
+                if browser and round_ == rounds - 1:
+                    in_browser = browser_lags(f"http://127.0.0.1:{url}/", seconds)
             finally:
                 stop(dash)
     finally:
@@ -210,6 +238,9 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None) -> dict
             "latency_s": {"n": len(lags), "p50": percentile(lags, 0.5), "p95": p95, "p99": percentile(lags, 0.99),
                           "max": max(lags) if lags else None},
             "target_p95_s": TARGET_P95_S, "p95_ratio_to_target": None if p95 is None else p95 / TARGET_P95_S,
+            "browser_latency_s": None if not browser else {
+                "n": len(in_browser), "p50": percentile(in_browser, 0.5), "p95": percentile(in_browser, 0.95),
+                "p99": percentile(in_browser, 0.99), "max": max(in_browser) if in_browser else None},
             "sse_events": events, "load_average": os.getloadavg(),
             "windows": {"baseline": baselines, "with": withs}}
 
@@ -218,9 +249,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--seconds", type=float, default=15.0, help="length of each measuring window")
     parser.add_argument("--rounds", type=int, default=2, help="baseline/with pairs")
+    parser.add_argument("--browser", action="store_true", help="also measure in headless Chromium")
     parser.add_argument("--out", default=str(ROOT / "out" / "dashboard_bench.json"))
     args = parser.parse_args(argv)
-    result = run(args.seconds, args.rounds)
+    result = run(args.seconds, args.rounds, browser=args.browser)
     lat = result["latency_s"]
     ms = lambda v: "-" if v is None else f"{v * 1000:.1f} ms"  # noqa: E731
     print(f"dashboard at {result['rate_hz']:.0f} steps/s ({result['rounds']} x {result['seconds_per_window']:.0f} s "
@@ -232,6 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     ratio = result["p95_ratio_to_target"]
     print(f"  feed put -> SSE client: n {lat['n']}, p50 {ms(lat['p50'])}, p95 {ms(lat['p95'])}, p99 {ms(lat['p99'])}, "
           f"max {ms(lat['max'])} (target p95 {TARGET_P95_S * 1000:.0f} ms, ratio {'-' if ratio is None else f'{ratio:.2f}'})")
+    if result["browser_latency_s"]:
+        b = result["browser_latency_s"]
+        print(f"  feed put -> handled in Chromium: n {b['n']}, p50 {ms(b['p50'])}, p95 {ms(b['p95'])}, "
+              f"p99 {ms(b['p99'])}, max {ms(b['max'])}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
     print(f"  written {args.out}")
