@@ -74,11 +74,11 @@ def test_more_events_than_the_limit_is_one_problem():
 
 
 def test_map_work_counts_cells_hazards_and_events():
-    spec = MIN.replace("[20, 20]", "[300, 300]") + '[[hazards.generate]]\nkind = "uniform"\ncraters = 2000\n'
-    assert parse_spec(spec, "x.toml").hazards.count == 2000  # 90000 x 2000 x 1 = 1.8e8: allowed
+    spec = MIN.replace("[20, 20]", "[300, 300]") + '[[hazards.generate]]\nkind = "uniform"\ncraters = 500\n'
+    assert parse_spec(spec, "x.toml").hazards.count == 500  # 90000 x 500 x 1 = 4.5e7: allowed
     more = spec + '[[events]]\nstep = 5\naction = "remove"\nkinds = ["crater"]\n'
-    assert problems(more) == ["x.toml:7: hazards: cells x hazards x (events + 1) = 90000 x 2000 x 2 = 360000000, "
-                              "more than the limit of 200000000 (the per-cell map tables)"]
+    assert problems(more) == ["x.toml:7: hazards: cells x hazards x (events + 1) = 90000 x 500 x 2 = 90000000, "
+                              "more than the limit of 50000000 (the per-cell map tables)"]
 
 
 def test_a_huge_integer_is_a_range_problem_not_an_overflow():
