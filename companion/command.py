@@ -87,7 +87,8 @@ def main(args) -> int:
                           log_path=args.log)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
-              + f" after step {agent.last_step}, {len(agent.decisions)} assessments")
+              + f" after step {agent.last_step}, {len(agent.decisions)} assessments"
+              + f"; not believed: {agent.malformed} malformed, {agent.implausible} implausible")
         return 0
     except LinkError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
