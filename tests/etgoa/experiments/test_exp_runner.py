@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from etgoa.experiments import runner
-from etgoa.experiments.common import SPEC_DIR, load_specs
+from etgoa.experiments.common import load_specs
 from etgoa.experiments.maps import example_map
 
 STRATEGIES = ("random", "goa", "etgoa", "periodic")
@@ -11,7 +11,7 @@ STRATEGIES = ("random", "goa", "etgoa", "periodic")
 
 @pytest.fixture(scope="module")
 def specs():
-    return load_specs([SPEC_DIR / "experiment1_static.toml", SPEC_DIR / "experiment1_dynamic.toml"], rollouts=30)
+    return load_specs(["experiment1_static", "experiment1_dynamic"], rollouts=30)
 
 
 def test_episode_seeds_are_stable_and_distinct_across_runs():
