@@ -22,7 +22,7 @@ def beats_after(link, since: float, n: int = 2) -> int:
     return seen
 
 
-def test_forged_and_unsigned_autopilot_frames_change_nothing(sitl):
+def test_forged_and_unsigned_autopilot_frames_change_nothing(sitl, capsys):
     s = sitl(DEMO, "--signing-key", KEY_HEX, key=KEY, ready=False)
     port = s.companion.port
     s.companion.close()  # the companion's own link takes the port the SITL sends its onboard stream to
@@ -46,6 +46,8 @@ def test_forged_and_unsigned_autopilot_frames_change_nothing(sitl):
         assert link.vehicle.last_heartbeat == last and not link.vehicle.armed
         assert link.link.peer == vehicle_addr  # and they do not take the companion's replies
         assert link.link.stats.rx_rejected == 256 + 30
+        told = [l for l in capsys.readouterr().err.splitlines() if "Signing: rejected" in l]
+        assert 1 <= len(told) <= 3  # reported, but at most every 5 s, not once per frame
     finally:
         link.close()
         attacker.close()

@@ -105,4 +105,5 @@ def test_unsigned_heartbeats_do_not_move_the_reply_address(sitl):
     attacker.send([unsigned(mav.MAVLink_radio_status_message(200, 200, 50, 10, 10, 0, 0), 1, 68)], s.companion.peer)
     s.companion.collect(0.5)
     assert attacker.received() == 0
+    assert s.companion.param_get("SIM_SIG_REJECT").param_value == 80  # taken, not rejected
     attacker.close()
