@@ -19,7 +19,8 @@ from etgoa.ports import free_tcp_endpoint
 from tests.support.feed import Gcs, telemetry, wait_until
 from tests.support.zenoh_secure import client, write_deployment
 
-pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+pytestmark = [pytest.mark.integration,
+              pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
 PASSWORDS = {"rover1": "rover1-secret", "rover2": "rover2-secret", "gcs": "gcs-secret"}
 
 

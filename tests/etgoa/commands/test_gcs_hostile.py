@@ -99,6 +99,7 @@ KILLERS = [("telemetry", raw({"goal": "A1", "confidence": HUGE})), ("assessment"
            ("telemetry", raw({"x": float("nan"), "y": float("inf")}))]
 
 
+@pytest.mark.integration
 def test_gcs_survives_a_hostile_feed_and_prints_strict_json(endpoint):
     gcs = Gcs("--json", "--zenoh-listen", endpoint, "--duration", "600")
     session = zenoh.open(make_config("peer", connect=[endpoint]))  # a peer re-dials until gcs listens
