@@ -36,3 +36,4 @@ def _same_rows(a: np.ndarray, b: np.ndarray) -> bool:
     order_a = np.lexsort(a.T[::-1])
     order_b = np.lexsort(b.T[::-1])
     return bool(np.array_equal(a[order_a], b[order_b]))
+

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.belief import BeliefMap
+from companion.map_belief import MapBelief, MapPrior
+from companion.motion_belief import MotionBelief
 from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
 from companion.surprise import PredictionTables
 from etgoa.model.agent_view import AgentView
@@ -71,12 +73,22 @@ class EtGoaCore:
         self.model = Model.for_spec(self.view, self.policies)
         self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
+        self.settings = self.view.belief
 
     # -- life cycle
     def reset(self, obs: Observation, known_hazards: np.ndarray, trigger: str = "initial",
               goal: int | None = None) -> Decision:
         """Start (or resume, mid-episode) from an observation and the a-priori map."""
-        self.belief = BeliefMap(known_hazards, self.view.vehicle.fov_radius)
+        v, b = self.view.vehicle, self.settings
+        if b.kind == "certain":  # the paper's belief: the a-priori map, corrected only in view
+            self.belief = BeliefMap(known_hazards, v.fov_radius)
+            self.motion = None
+        else:
+            prior = MapPrior(b.prior_trust, b.prior_trust_strength, b.unmapped_per_map, b.unmapped_strength,
+                             b.unmapped_radius)
+            self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height), prior)
+            self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength) if b.motion == "learnt" else None
+        self.last_obs = obs
         self._model_version = -1
         self.goal = goal
         self.predictions: PredictionTables | None = None
@@ -92,6 +104,7 @@ class EtGoaCore:
 
     def update(self, obs: Observation) -> Decision:
         """One observation in, one decision out."""
+        self._learn_motion(obs)
         self.belief.update(obs.x, obs.y, obs.detections)
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
@@ -111,6 +124,16 @@ class EtGoaCore:
         return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
 
     # -- pieces
+    def _learn_motion(self, obs: Observation) -> None:
+        """Count the last step's slip: the cell the goal's policy commanded against the cell reached."""
+        prev, self.last_obs = self.last_obs, obs
+        if self.motion is None or self.goal is None or obs.step != prev.step + 1:
+            return
+        grid = self.model.grid
+        start = grid.cell(prev.x, prev.y)
+        commanded = int(self.model.next_cell[start, self.model.policies[self.goal, start]])
+        self.motion.observe(commanded, start, grid.cell(obs.x, obs.y), prev.in_dust)
+
     def _no_si(self) -> dict:
         return {m: None for m in self.delta}
 
@@ -129,9 +152,18 @@ class EtGoaCore:
     def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
         a = self.view.assessment
         t0 = time.perf_counter()
-        if self._model_version != self.belief.version:
-            self.model.set_map(self.belief.hazards)
-            self._model_version = self.belief.version
+        if self.settings.kind == "certain":
+            if self._model_version != self.belief.version:
+                self.model.set_map(self.belief.hazards)
+                self._model_version = self.belief.version
+        else:  # a fresh sample of maps and motion models at every assessment
+            M = self.settings.map_samples
+            samples = self.belief.sample(M, self.rng)
+            if self.motion is not None:
+                p_a, p_d = self.motion.sample(M, self.rng)
+            else:
+                p_a, p_d = np.full(M, self.model.action_noise), np.full(M, self.model.dust_slip)
+            self.model.set_samples(samples, p_a, p_d)
         steps = max(1, min(a.horizon, self._steps_left(obs.step)))
         budget = self.view.episode.delivery_budget - obs.step
         cell = self.model.grid.cell(obs.x, obs.y)
@@ -147,7 +179,9 @@ class EtGoaCore:
         ended = (ro.reach_step[cols] <= steps) | (ro.final_hits[cols] >= self.model.breaking_hits)
         last_seen = ro.done_step[cols] - ended
         alive = np.arange(1, steps + 1)[:, None] <= last_seen[None, :]
-        tables = self.model.tables
+        tables = self.model.tables if self.model.sampled is None else self.model.sampled
+        if ro.map_offset is not None:
+            P = P + ro.map_offset[cols]
         self.predictions = PredictionTables.from_samples(
             {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}, alive,
             a.si_method, a.gaussian_sigma_floor)

@@ -25,6 +25,9 @@ import numpy as np
 from etgoa.model.kernel import Grid, MapTables, noise_offsets, step_cells
 from etgoa.model.spec import Outcome
 
+from companion.map_belief import MapSamples
+from companion.sampled_tables import SampledTables
+
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))
 
 
@@ -125,6 +128,10 @@ class Model:
     breaking_hits: int
     fov_radius: float
     tables: MapTables = field(default=None)
+    # With a probabilistic belief each rollout drives through one of M sampled maps with its own
+    # sampled motion noise: sampled tables (M * C,) and (p_a, p_d) per map; None with a certain map.
+    sampled: SampledTables | None = field(default=None)
+    noise: tuple[np.ndarray, np.ndarray] | None = field(default=None)
 
     @classmethod
     def for_spec(cls, spec, policies) -> "Model":
@@ -137,6 +144,12 @@ class Model:
 
     def set_map(self, hazards: np.ndarray) -> None:
         self.tables = MapTables.build(self.grid, hazards, self.fov_radius)
+        self.sampled, self.noise = None, None
+
+    def set_samples(self, samples: MapSamples, action_noise: np.ndarray, dust_slip: np.ndarray) -> None:
+        """Drive the next rollouts through sampled maps, each with its own (p_a, p_d)."""
+        self.sampled = SampledTables.build(self.grid, samples, self.fov_radius)
+        self.noise = (np.asarray(action_noise, float), np.asarray(dust_slip, float))
 
 
 @dataclass
@@ -150,6 +163,7 @@ class Rollouts:
     final_hits: np.ndarray  # (G*n,)
     reach_step: np.ndarray  # (G*n,) steps to reach (T+1 if never)
     done_step: np.ndarray  # (G*n,) step at which the rollout ended (T if it ran out)
+    map_offset: np.ndarray | None = None  # (G*n,) m * C of each rollout's sampled map (None: one map)
 
     def columns(self, j: int) -> slice:
         return slice(j * self.n, (j + 1) * self.n)
@@ -173,17 +187,26 @@ def simulate(model: Model, cell: int, hits: int, goals, n: int, steps: int, budg
     N = G * n
     offs = np.repeat(goals * C, n).astype(np.int32)
     pol = model.policies.reshape(-1)
-    t = model.tables
+    if model.sampled is None:
+        t, map_off = model.tables, None
+        p_a, p_d = model.action_noise, model.dust_slip
+    else:  # rollout i of every goal drives sampled map i mod M: the goals meet the same maps
+        t = model.sampled
+        map_of = np.tile(np.arange(n) % t.n_maps, G)
+        map_off = (map_of * C).astype(np.int32)
+        p_a, p_d = model.noise[0][map_of], model.noise[1][map_of]
     u = rng.random((2, steps, N), dtype=np.float32)
-    act_off = noise_offsets(u[0], model.action_noise)  # all steps' noise at once, outside the loop
-    dust_off = noise_offsets(u[1], model.dust_slip)
+    act_off = noise_offsets(u[0], p_a)  # all steps' noise at once, outside the loop
+    dust_off = noise_offsets(u[1], p_d)
     path = np.empty((steps + 1, N), np.int32)
     path[0] = cell
     for k in range(steps):
         c = path[k]
-        path[k + 1] = step_cells(c, np.take(pol, offs + c), act_off[k], dust_off[k], t.in_dust, model.next_cell)
+        path[k + 1] = step_cells(c, np.take(pol, offs + c), act_off[k], dust_off[k], t.in_dust, model.next_cell,
+                                 map_off)
     P = path[1:]
-    hits_t = hits + np.cumsum(np.take(t.in_crater, P), axis=0, dtype=np.int32)  # (T, N)
+    hits_t = hits + np.cumsum(np.take(t.in_crater, P if map_off is None else P + map_off), axis=0,
+                              dtype=np.int32)  # (T, N)
     never = steps + 1
     break_step = _first_true(hits_t >= model.breaking_hits, never)
     reach_step = _first_true(np.take(model.reach.reshape(-1), offs + P), never)
@@ -191,7 +214,7 @@ def simulate(model: Model, cell: int, hits: int, goals, n: int, steps: int, budg
     done_step = np.minimum(np.minimum(reach_step, break_step), steps)
     final_hits = np.minimum(hits_t[done_step - 1, np.arange(N)], model.breaking_hits) if steps else \
         np.full(N, hits)
-    return Rollouts(goals, n, P, delivered, final_hits, reach_step, done_step)
+    return Rollouts(goals, n, P, delivered, final_hits, reach_step, done_step, map_off)
 
 
 def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:

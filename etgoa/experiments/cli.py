@@ -17,7 +17,7 @@ from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
-from etgoa.model.spec import MAPPINGS, SI_METHODS, SpecError
+from etgoa.model.spec import BELIEFS, MAPPINGS, SI_METHODS, SpecError
 
 
 def _positive(text: str) -> int:
@@ -46,6 +46,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the specs' Surprise Index (gaussian: the authors' code)")
     common.add_argument("--mapping", choices=MAPPINGS, default=None,
                         help="override the specs' GOA mapping")
+    common.add_argument("--belief", choices=BELIEFS, default=None,
+                        help="override the specs' belief (certain: the paper's a-priori map corrected in view only)")
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
                         help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
@@ -62,7 +64,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     module = performance if args.experiment == "performance" else difficulty
     try:
-        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping)
+        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping, args.belief)
     except SpecError as e:
         for line in e.problems:
             print(line, file=sys.stderr)

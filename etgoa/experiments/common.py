@@ -29,18 +29,22 @@ class RunSettings:
 
 
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,
-               mapping: str | None = None) -> list[MissionSpec]:
-    """The specs, with the command line's assessment overrides (e.g. the authors' 25 rollouts + Gaussian SI)."""
+               mapping: str | None = None, belief: str | None = None) -> list[MissionSpec]:
+    """The specs, with the command line's overrides (e.g. the paper's reproduction: `belief="certain"`,
+    or the authors' 25 rollouts + Gaussian SI)."""
     specs = [load_spec(mission_specs.resolve(p)) for p in paths]
     changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("mapping", mapping)) if v}
     if changes:
         specs = [replace(s, assessment=replace(s.assessment, **changes)) for s in specs]
+    if belief:
+        specs = [replace(s, belief=replace(s.belief, kind=belief)) for s in specs]
     return specs
 
 
 def assessment_settings(specs: Sequence[MissionSpec]) -> str:
     """One line for reports: how the specs assess (SI method, delta, mapping)."""
-    kinds = sorted({f"SI {s.assessment.si_method}, delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
+    kinds = sorted({f"belief {s.belief.kind}, SI {s.assessment.si_method}, "
+                    f"delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
                     f", mapping {s.assessment.mapping}" for s in specs})
     return "; ".join(kinds)
 

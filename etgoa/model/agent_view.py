@@ -38,11 +38,12 @@ class AgentView:
     episode: Episode  # step budget and delivery budget
     assessment: Assessment
     policy: Policy  # how the goal policies are trained
+    belief: Belief  # which map and motion belief the agent keeps, and its priors
 
     @classmethod
     def of(cls, spec: MissionSpec) -> "AgentView":
         return cls(spec.name, spec.seed, spec.world, spec.goals, spec.vehicle, spec.hazards, spec.episode,
-                   spec.assessment, spec.policy)
+                   spec.assessment, spec.policy, spec.belief)
 
     @cached_property
     def goal_table(self) -> GoalTable:

@@ -103,15 +103,25 @@ def noise_offsets(u, p):
     picks the offset. Vectorized over any shape, so rollouts draw all steps at once.
     """
     u = np.asarray(u)
-    if p <= 0.0:
-        return np.zeros(u.shape, np.int32)
-    off = np.minimum((u * (3.0 / p)).astype(np.int32), 2) + 1
+    if np.ndim(p) == 0:
+        if p <= 1e-300:  # 3 / p would overflow; a slip this rare is never drawn anyway
+            return np.zeros(u.shape, np.int32)
+        off = np.minimum((u * (3.0 / p)).astype(np.int32), 2) + 1
+        return np.where(u < p, off, 0).astype(np.int32)
+    # one probability per rollout (the last axis): rollouts that sampled their own motion model
+    p = np.asarray(p, u.dtype if u.dtype.kind == "f" else float)  # stay in the uniforms' precision
+    off = np.minimum((u * (3.0 / np.where(p > 0, p, 1.0)).astype(p.dtype)).astype(np.int32), 2) + 1
     return np.where(u < p, off, 0).astype(np.int32)
 
 
-def step_cells(cells, actions, act_offset, dust_offset, in_dust, next_cell):
-    """The move: actuation noise everywhere, then inside dust a second slip of the result."""
-    a = (actions + act_offset + np.take(in_dust, cells) * dust_offset) & (N_ACTIONS - 1)
+def step_cells(cells, actions, act_offset, dust_offset, in_dust, next_cell, map_offset=None):
+    """The move: actuation noise everywhere, then inside dust a second slip of the result.
+
+    With `map_offset` each rollout reads its own map: in_dust is then M maps' tables flattened,
+    and rollout i looks up cell c at map_offset[i] + c.
+    """
+    dust = np.take(in_dust, cells if map_offset is None else cells + map_offset)
+    a = (actions + act_offset + dust * dust_offset) & (N_ACTIONS - 1)
     return np.take(next_cell.reshape(-1), cells * N_ACTIONS + a)
 
 

@@ -20,7 +20,10 @@ from etgoa.model.spec.schema import (
     OUTCOMES,
     SI_METHODS,
     STRATEGIES,
+    BELIEFS,
+    MOTION_MODELS,
     Assessment,
+    Belief,
     Episode,
     Event,
     Experiment,
@@ -37,7 +40,7 @@ from etgoa.model.spec.schema import (
 )
 
 __all__ = [
-    "EVENT_ACTIONS", "EXPERIMENTS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
+    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
     "SI_METHODS", "STRATEGIES", "Assessment", "Episode", "Event", "Experiment", "Generator", "Goal", "Hazard",
     "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Vehicle", "World", "key_lines", "load_spec",
     "load_spec_or_report", "parse_spec",

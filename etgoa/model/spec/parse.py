@@ -78,6 +78,7 @@ def _read(doc: dict, text: str, path: str) -> MissionSpec:
     events = read_events(r, doc, ctx, episode.steps, hazards)
     assessment = sec.read_assessment(r, doc, vehicle.breaking_hits)
     policy = sec.read_policy(r, doc)
+    belief = sec.read_belief(r, doc)
     experiment = sec.read_experiment(r, doc)
     if r.problems:
         raise SpecError(r.sorted_problems())
@@ -86,7 +87,7 @@ def _read(doc: dict, text: str, path: str) -> MissionSpec:
     spec = MissionSpec(
         path=path, name=mission["name"], description=mission["description"], world=world, goals=tuple(goals),
         vehicle=vehicle, hazards=hazards, events=tuple(events), episode=episode, assessment=assessment,
-        policy=policy, experiment=experiment, seed=mission["seed"], truth=truth if truth != vehicle else None,
+        policy=policy, experiment=experiment, seed=mission["seed"], truth=truth if truth != vehicle else None, belief=belief,
     )
     check_limits(r, spec, doc)
     if r.problems:

@@ -22,6 +22,8 @@ MAPPINGS = ("margin", "expit", "tanh")
 OUTCOMES = ("delivered", "crater_hits", "time")
 MARGINALS = ("craters", "dust")
 EXPERIMENTS = ("performance", "difficulty", "")
+BELIEFS = ("probabilistic", "certain")
+MOTION_MODELS = ("learnt", "fixed")
 
 # Resource limits: every spec the validator accepts must run in bounded time and memory.
 MAX_FILE_BYTES = 1 << 20  # a spec file; the shipped ones are ~5 KiB
@@ -224,6 +226,21 @@ class Policy:
 
 
 @dataclass(frozen=True)
+class Belief:
+    """The agent's map and motion belief (companion.map_belief, companion.motion_belief)."""
+
+    kind: str = text("probabilistic", BELIEFS)  # certain: the paper's a-priori map, corrected in view only
+    map_samples: int = num(25, 1, 1000, integer=True)  # maps drawn per assessment
+    prior_trust: float = num(0.9, 0, 0.999, lo_open=True)  # prior mean P(an a-priori hazard is still there)
+    prior_trust_strength: float = num(10.0, 0, 1e6, lo_open=True)  # its weight in confirmations
+    unmapped_per_map: float = num(0.5, 0, 1e5, lo_open=True)  # prior mean of unmapped hazards on the grid
+    unmapped_strength: float = num(20.0, 0, 1e9, lo_open=True)  # its weight, in cells seen
+    unmapped_radius: float = num(7.0, 0, 1000)  # cells a sighting or an empty view informs
+    motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
+    motion_strength: float = num(20.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
+
+
+@dataclass(frozen=True)
 class Outcome:
     name: str = text(None, OUTCOMES, required=True)  # delivered | crater_hits | time
     # delivered: 1; crater_hits: max acceptable hits; time: max acceptable steps
@@ -291,6 +308,7 @@ class MissionSpec:
     experiment: Experiment
     seed: int = 0
     truth: Vehicle | None = None  # the truth's vehicle when [truth] overrides [vehicle]
+    belief: Belief = Belief()
 
     @property
     def truth_vehicle(self) -> Vehicle:
@@ -308,5 +326,5 @@ class MissionSpec:
             raise KeyError(name) from None
 
 
-TABLES = ("mission", "world", "goals", "vehicle", "truth", "hazards", "events", "episode", "assessment", "policy",
-          "experiment")
+TABLES = ("mission", "world", "goals", "vehicle", "truth", "hazards", "events", "episode", "assessment", "belief",
+          "policy", "experiment")

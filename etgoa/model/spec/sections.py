@@ -26,6 +26,7 @@ from etgoa.model.spec.schema import (
     Goal,
     Mission,
     Outcome,
+    Belief,
     Policy,
     Vehicle,
     World,
@@ -223,6 +224,10 @@ def read_episode(r: Reader, doc: dict) -> Episode:
 
 def read_policy(r: Reader, doc: dict) -> Policy:
     return Policy(**read_table(r, doc, "policy", Policy))
+
+
+def read_belief(r: Reader, doc: dict) -> Belief:
+    return Belief(**read_table(r, doc, "belief", Belief))
 
 
 def read_experiment(r: Reader, doc: dict) -> Experiment:

@@ -1,0 +1,209 @@
+"""The probabilistic map belief: how far the a-priori map is still trusted, how dense unmapped hazards are.
+
+The certain belief (`companion.belief.BeliefMap`) keeps the a-priori map with full confidence
+wherever the sensor has not looked, which is exactly wrong after the world has changed. This
+belief keeps, per hazard kind k (crater, dust):
+
+    seen        hazards the sensor has reported; certain until a later view contradicts them
+    prior       a-priori hazards not yet seen; each is still there with probability rho_k
+    rho_k    ~  Beta(a_k, b_k)          a_k += 1 per prior hazard confirmed in view,
+                                        b_k += 1 per prior (or seen) hazard refuted in view
+    lambda(c)   ~ Gamma(2 alpha0 + N(c), beta0 + V(c))   unmapped hazards (both kinds) per cell c,
+                where N(c) counts the hazards reported that no map had and V(c) the cells seen,
+                both within `radius` cells of c (a kernel-smoothed Poisson rate: hazards come in
+                clusters, so new ones are likelier where new ones were seen);
+                lambda_k(c) = pi_k lambda(c), pi_k = (1 + n_k) / (2 + n) the kind's share so far
+
+A refuted prior hazard in view so lowers the trust in the prior out of view, and new hazards
+in view raise the expected density where the sensor has not looked. A map sample (what the
+rollouts drive through) is the seen hazards, each prior hazard with probability rho_k, and
+Poisson(lambda_k x unseen cells) new hazards on uniformly drawn unseen cells, with rho_k and
+lambda_k themselves drawn from their posteriors per sample, so the predicted counts and the
+success probability carry the map's uncertainty. Conjugate counts keep each update O(hazards
++ cells). The priors and why: docs/architecture.md ("The map belief").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import fftconvolve
+
+from etgoa.model.hazards import CRATER, DUST, as_array
+
+KINDS = (CRATER, DUST)
+
+
+@dataclass(frozen=True)
+class MapPrior:
+    """Prior pseudo-counts: trust in the a-priori map, and the density of hazards it lacks."""
+
+    trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
+    trust_strength: float = 10.0  # a + b: how many confirmations the prior is worth
+    novel_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
+    novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
+    radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
+
+
+@dataclass(frozen=True)
+class MapSamples:
+    """M sampled maps, stored as the hazards they share plus each sample's own ones."""
+
+    n_maps: int
+    base: np.ndarray  # (B, 4) hazards in every sample (the seen ones)
+    prior: np.ndarray  # (P, 4) a-priori hazards not yet seen
+    prior_in: np.ndarray  # (M, P) bool: sample m keeps prior hazard p
+    novel: dict  # kind -> (M, W, H) int: unmapped hazards drawn per sample and cell
+    novel_r: float  # their radius
+
+    def hazards(self, m: int) -> np.ndarray:
+        """Sample m's map as one (K, 4) array (for tests and pictures; rollouts use the tables)."""
+        rows = [self.base, self.prior[self.prior_in[m]]]
+        for k, counts in self.novel.items():
+            xs, ys = np.nonzero(counts[m])
+            n = counts[m][xs, ys]
+            rows.append(np.column_stack([np.repeat(xs, n), np.repeat(ys, n), np.full(n.sum(), self.novel_r),
+                                         np.full(n.sum(), k)]).astype(float))
+        return np.vstack(rows)
+
+
+class MapBelief:
+    def __init__(self, hazards: np.ndarray, fov_radius: float, size: tuple[int, int], prior: MapPrior = MapPrior()):
+        h = np.asarray(hazards, float).reshape(-1, 4).copy()
+        self.fov_radius = fov_radius
+        self.size = size
+        W, H = size
+        self.cell_xy = np.stack(np.meshgrid(np.arange(W), np.arange(H), indexing="ij"), -1).reshape(-1, 2)
+        self.prior_hazards = h  # (P, 4) not yet seen
+        self.seen = np.zeros((0, 4))
+        # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
+        # know stands for the radius of those we do not
+        self.typical_r = float(np.median(h[:, 2])) if len(h) else 2.0
+        self.viewed = np.zeros(size, bool)
+        self.novel_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
+        self.a = {k: prior.trust * prior.trust_strength for k in KINDS}
+        self.b = {k: (1.0 - prior.trust) * prior.trust_strength for k in KINDS}
+        self.beta0 = prior.novel_strength
+        self.alpha0 = prior.novel_per_map / (W * H) * self.beta0
+        r = int(np.floor(prior.radius))
+        dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+        self.kernel = (np.hypot(dx, dy) <= prior.radius).astype(float)
+        self.version = 0
+        self._rate, self._rate_key = {}, {}
+
+    # -- what the rest of the core reads
+    @property
+    def hazards(self) -> np.ndarray:
+        """The most likely map: seen hazards and every prior hazard still unseen."""
+        return np.vstack([self.seen, self.prior_hazards])
+
+    def trust(self, kind: int) -> float:
+        """E[rho_k]: probability that an unseen a-priori hazard of this kind is still there."""
+        return self.a[kind] / (self.a[kind] + self.b[kind])
+
+    def rate(self, kind: int) -> tuple[np.ndarray, np.ndarray]:
+        """The Gamma posterior (shape, rate) of lambda_k per cell, each (W, H); cached per version."""
+        key = (kind, self.version)
+        if self._rate_key.get(kind) != key:
+            # sightings of either kind count toward both: craters and dust zones come together
+            # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
+            # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
+            seen = self.novel_seen[CRATER] + self.novel_seen[DUST]
+            total = {k: self.novel_seen[k].sum() for k in KINDS}
+            share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
+            n = np.maximum(np.rint(fftconvolve(seen, self.kernel, mode="same")), 0)
+            v = np.maximum(np.rint(fftconvolve(self.viewed.astype(float), self.kernel, mode="same")), 0)
+            # lambda_k(c) = pi_k lambda(c): a Gamma scaled by pi_k is a Gamma with rate / pi_k
+            self._rate[kind] = (2.0 * self.alpha0 + n, (self.beta0 + v) / (2.0 * share))
+            self._rate_key[kind] = key
+        return self._rate[kind]
+
+    def expected_unmapped(self, kind: int) -> float:
+        """E[number of unmapped hazards of this kind in the cells not yet seen]."""
+        shape, rate = self.rate(kind)
+        return float((shape / rate)[~self.viewed].sum())
+
+    # -- in-situ update
+    def update(self, x: float, y: float, detections) -> bool:
+        """Fold one step's detections in; True if anything the samples depend on changed."""
+        if len(detections) and hasattr(detections[0], "kind"):  # Hazard objects, as an Observation has them
+            detections = as_array(detections)
+        det = np.asarray(detections, float).reshape(-1, 4)
+        fov = self.fov_radius
+        changed = False
+        # cells whose centre would be in view: their emptiness is evidence about the density
+        d_cells = np.hypot(self.cell_xy[:, 0] - x, self.cell_xy[:, 1] - y).reshape(self.size)
+        newly = (d_cells <= self.typical_r + fov) & ~self.viewed
+        if newly.any():
+            self.viewed |= newly
+            changed = True
+        used = np.zeros(len(det), bool)
+        # a-priori hazards in view: confirmed if reported, refuted if not
+        p = self.prior_hazards
+        confirmed = []
+        if len(p):
+            in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
+            for row in p[in_view]:
+                j = _take(row, det, used)
+                self.a[int(row[3])] += j >= 0
+                self.b[int(row[3])] += j < 0
+                if j >= 0:
+                    confirmed.append(det[j])
+            if in_view.any():
+                self.prior_hazards = p[~in_view]
+                changed = True
+        # seen hazards in view must be reported again; one that is not has gone
+        s = self.seen
+        keep = np.ones(len(s), bool)
+        if len(s):
+            in_view = np.flatnonzero(np.hypot(s[:, 0] - x, s[:, 1] - y) <= s[:, 2] + fov)
+            for i in in_view:
+                if _take(s[i], det, used) < 0:
+                    keep[i] = False
+                    self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
+        novel = det[~used]
+        W, H = self.size
+        for row in novel:
+            cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
+            self.novel_seen[int(row[3])][cx, cy] += 1.0
+        if len(novel) or not keep.all():
+            changed = True
+        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), novel])
+        if changed:
+            self.version += 1
+        return changed
+
+    # -- sampling maps for the rollouts
+    def sample(self, n_maps: int, rng: np.random.Generator) -> MapSamples:
+        P = len(self.prior_hazards)
+        kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
+        prior_in = np.zeros((n_maps, P), bool)
+        for k in KINDS:
+            cols = kinds == k
+            if cols.any():
+                rho = rng.beta(self.a[k], self.b[k], n_maps)
+                prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
+        unseen = ~self.viewed
+        novel = {}
+        for k in KINDS:
+            shape, rate = self.rate(k)
+            lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
+            counts = np.zeros((n_maps, *self.size), np.int32)
+            counts[:, unseen] = rng.poisson(lam)
+            novel[k] = counts
+        return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, novel, self.typical_r)
+
+
+def _take(row: np.ndarray, det: np.ndarray, used: np.ndarray) -> int:
+    """Index of an unused detection equal to `row` (same centre, radius and kind), marked used; or -1.
+
+    Equal hazards can stand on one cell (generated centres are rounded), so detections are
+    matched one to one, not by lookup.
+    """
+    if not len(det):
+        return -1
+    eq = np.flatnonzero(~used & np.all(np.abs(det - row) < 1e-3, axis=1))
+    if not len(eq):
+        return -1
+    used[eq[0]] = True
+    return int(eq[0])

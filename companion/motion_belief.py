@@ -1,0 +1,66 @@
+"""The motion model learnt online: how often the vehicle's commanded action slips, in and out of dust.
+
+The transition function replaces the commanded action by one of the other three with
+probability p_a everywhere, and inside dust the result slips again with probability p_d. What
+the companion can see is whether the cell the vehicle reached is the one the commanded action
+leads to. Outside dust that mismatch happens with probability p_a; inside dust with
+
+    s_d = 1 - [(1 - p_a)(1 - p_d) + p_a p_d / 3]     (two slips cancel when their offsets sum to 4)
+
+so each is a Bernoulli rate with a conjugate Beta posterior,
+
+    p_a ~ Beta(n0 p_a0 + slips_out, n0 (1 - p_a0) + kept_out)
+    s_d ~ Beta(n0 s_d0 + slips_dust, n0 (1 - s_d0) + kept_dust)
+
+with the prior means (p_a0, s_d0) from the spec's [vehicle] table and n0 pseudo-observations.
+A rollout's model draws (p_a, s_d) and inverts the second line: p_d = (s_d - p_a) / (1 - 4 p_a / 3).
+Moves the grid edge blocks tell nothing (a slip into the edge and a kept move can look alike
+only when the commanded move is itself blocked), so those steps are not counted.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def dust_total_slip(p_a, p_d):
+    """P(the reached cell differs from the commanded one | in dust)."""
+    return 1.0 - ((1.0 - p_a) * (1.0 - p_d) + p_a * p_d / 3.0)
+
+
+def dust_slip_from_total(s_d, p_a):
+    """Invert `dust_total_slip` for p_d (clipped to [0, 1])."""
+    denom = np.maximum(1.0 - 4.0 * np.asarray(p_a) / 3.0, 1e-9)
+    return np.clip((np.asarray(s_d) - p_a) / denom, 0.0, 1.0)
+
+
+class MotionBelief:
+    def __init__(self, action_noise: float, dust_slip: float, strength: float = 20.0):
+        s0 = float(dust_total_slip(action_noise, dust_slip))
+        # a spec may say "never slips" (0) or "always" (1): a Beta needs both counts above zero,
+        # so half a pseudo-observation keeps the other outcome possible
+        floor = 0.5
+        self.out = [max(strength * action_noise, floor), max(strength * (1.0 - action_noise), floor)]  # p_a
+        self.dust = [max(strength * s0, floor), max(strength * (1.0 - s0), floor)]  # s_d
+
+    def observe(self, commanded_cell: int, start_cell: int, reached_cell: int, in_dust: bool) -> None:
+        """One step: the cell the commanded action leads to from start_cell, and the one reached."""
+        if commanded_cell == start_cell:  # commanded into the edge: a slip may look the same
+            return
+        counts = self.dust if in_dust else self.out
+        counts[0 if reached_cell != commanded_cell else 1] += 1.0
+
+    @property
+    def action_noise(self) -> float:
+        a, b = self.out
+        return a / (a + b)
+
+    @property
+    def dust_slip(self) -> float:
+        a, b = self.dust
+        return float(dust_slip_from_total(a / (a + b), self.action_noise))
+
+    def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """n draws of (p_a, p_d) from the posterior."""
+        p_a = rng.beta(*self.out, n)
+        s_d = rng.beta(*self.dust, n)
+        return p_a, dust_slip_from_total(s_d, p_a)

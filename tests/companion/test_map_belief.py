@@ -1,0 +1,90 @@
+"""The probabilistic map belief: its conjugate updates, its samples, and the sampled tables the rollouts read."""
+import numpy as np
+import pytest
+
+from etgoa.model.hazards import CRATER, DUST
+from etgoa.model.kernel import Grid, MapTables
+
+from companion.map_belief import MapBelief, MapPrior
+from companion.sampled_tables import SampledTables
+
+FOV = 3.0
+
+
+def hz(x, y, kind=CRATER, r=2.0):
+    return [x, y, r, kind]
+
+
+def belief(hazards, size=(30, 30), **prior):
+    return MapBelief(np.array(hazards, float).reshape(-1, 4), FOV, size, MapPrior(**prior))
+
+
+def test_a_prior_hazard_in_view_is_confirmed_or_refuted_and_moves_the_trust():
+    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], trust=0.5, trust_strength=2)
+    assert b.trust(CRATER) == pytest.approx(0.5)
+    b.update(5, 7, [_h(5, 5)])  # (5,5) reported, (6,5) in view but not reported
+    assert b.a[CRATER] == pytest.approx(2.0) and b.b[CRATER] == pytest.approx(2.0)
+    assert len(b.prior_hazards) == 1 and len(b.seen) == 1  # the far one stays a prior hazard
+    b.update(5, 7, [_h(5, 5)])  # the same view again: nothing new is learnt
+    assert b.a[CRATER] == pytest.approx(2.0) and b.b[CRATER] == pytest.approx(2.0)
+
+
+def test_equal_hazards_on_one_cell_are_matched_one_to_one():
+    """Rounded generated centres put identical hazards on a cell; none may count as new twice."""
+    b = belief([hz(5, 5), hz(5, 5)])
+    b.update(5, 6, [_h(5, 5), _h(5, 5)])
+    assert len(b.seen) == 2 and not b.novel_seen[CRATER].any()
+    for _ in range(3):
+        b.update(5, 6, [_h(5, 5), _h(5, 5)])
+    assert len(b.seen) == 2 and not b.novel_seen[CRATER].any()
+
+
+def test_new_hazards_raise_the_rate_near_them_not_far_away():
+    b = belief([], radius=5.0)
+    before_near, before_far = (b.rate(DUST)[0] / b.rate(DUST)[1])[10, 14], (b.rate(DUST)[0] / b.rate(DUST)[1])[28, 28]
+    b.update(10, 10, [_h(10, 12, DUST), _h(11, 12, DUST)])
+    shape, rate = b.rate(DUST)
+    lam = shape / rate
+    assert lam[10, 14] > 10 * before_near  # just past the view, next to the sightings
+    assert lam[28, 28] < 2 * before_far  # far away: the prior rate, only the kinds' shares moved
+    assert b.expected_unmapped(CRATER) < b.expected_unmapped(DUST)
+
+
+def test_a_reported_hazard_that_is_gone_on_a_later_view_is_dropped():
+    b = belief([])
+    b.update(10, 10, [_h(10, 11)])
+    assert len(b.seen) == 1
+    b.update(10, 10, [])
+    assert len(b.seen) == 0 and b.b[CRATER] > MapPrior().trust_strength * (1 - MapPrior().trust)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sampled_tables_equal_each_sample_tabulated_alone(seed):
+    rng = np.random.default_rng(seed)
+    grid = Grid(20, 16)
+    prior = [hz(int(x), int(y), k) for x, y, k in zip(rng.integers(0, 20, 12), rng.integers(0, 16, 12),
+                                                      rng.integers(0, 2, 12))]
+    prior += [hz(7.5, 3.25, CRATER, 1.5), hz(3, 3, DUST, 3.0)]  # off-cell and odd radius: the direct path
+    b = MapBelief(np.array(prior, float), FOV, (20, 16), MapPrior(trust=0.6, novel_per_map=30.0))
+    b.update(4, 4, [_h(4, 5), _h(3, 3, DUST, 3.0)])
+    samples = b.sample(6, rng)
+    assert any(c.any() for c in samples.novel.values())  # the test covers drawn hazards too
+    t = SampledTables.build(grid, samples, FOV)
+    C = grid.n_cells
+    for m in range(6):
+        ref = MapTables.build(grid, samples.hazards(m), FOV)
+        sl = slice(m * C, (m + 1) * C)
+        assert np.array_equal(t.in_crater[sl], ref.in_crater)
+        assert np.array_equal(t.in_dust[sl], ref.in_dust)
+        assert np.array_equal(t.craters_fov[sl], ref.craters_fov)
+        assert np.array_equal(t.dust_fov[sl], ref.dust_fov)
+
+
+def test_samples_keep_prior_hazards_at_the_trusted_rate():
+    b = belief([hz(x, 20) for x in range(0, 30, 2)], trust=0.7, trust_strength=1e6)
+    s = b.sample(4000, np.random.default_rng(5))
+    assert s.prior_in.mean() == pytest.approx(0.7, abs=0.01)
+
+
+def _h(x, y, kind=CRATER, r=2.0):
+    return np.array([[x, y, r, kind]], float)[0]
