@@ -69,8 +69,10 @@ def test_forged_reached_broken_and_restart_frames_do_not_change_the_episode(proc
 
 
 def test_thousands_of_hostile_datagrams_change_neither_outcome_nor_episodes(procs, tmp_path, reference):
-    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, 1500.0), seed=3)
+    # all of them within the first ~6 s, well inside the episode (3k: 500/s; 20k: 3.3k/s)
+    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, NOISE / 6), seed=3)
     assert attacker.sent["messages"] > NOISE * 0.2 and attacker.sent["bytes"] > NOISE * 0.5
+    print(attacker.sent, [line for line in out.splitlines() if line.startswith("outcome:")])
     _check_same_episode(out, triples, reference)
 
 
