@@ -21,7 +21,7 @@ from companion.belief import BeliefMap
 from companion.map_belief import MapBelief, MapPrior
 from companion.motion_belief import MotionBelief
 from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
-from companion.surprise import PredictionTables
+from companion.surprise import ConditionedPredictions, PredictionTables
 from etgoa.model.agent_view import AgentView
 from etgoa.model.observation import Observation
 from etgoa.model.seeds import episode_streams
@@ -91,7 +91,7 @@ class EtGoaCore:
         self.last_obs = obs
         self._model_version = -1
         self.goal = goal
-        self.predictions: PredictionTables | None = None
+        self.predictions: PredictionTables | ConditionedPredictions | None = None
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
         self.belief.update(obs.x, obs.y, obs.detections)
@@ -119,6 +119,8 @@ class EtGoaCore:
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
         if trigger is None or self._steps_left(obs.step) <= 0:
+            if self.predictions is not None:  # the conditioned predictive takes this step in
+                self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
             return Decision(obs.step, self.goal, False, si)
         rec = self._assess(obs, trigger, si)
         return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
@@ -182,9 +184,12 @@ class EtGoaCore:
         tables = self.model.tables if self.model.sampled is None else self.model.sampled
         if ro.map_offset is not None:
             P = P + ro.map_offset[cols]
-        self.predictions = PredictionTables.from_samples(
-            {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}, alive,
-            a.si_method, a.gaussian_sigma_floor)
+        samples = {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}
+        if a.predictive == "conditioned":
+            self.predictions = ConditionedPredictions.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor,
+                                                                   a.bandwidth)
+        else:
+            self.predictions = PredictionTables.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor)
         ms = (time.perf_counter() - t0) * 1e3
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms)
         self.goal = chosen

@@ -92,9 +92,86 @@ class PredictionTables:
         """Whether there is a prediction for k steps after the assessment."""
         return 1 <= k <= self.horizon and self.alive[k - 1] > 0
 
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        """The paper's per-step marginals are not conditioned on the path: nothing to do."""
+
     def surprise(self, k: int, marginal: str, value: int) -> float:
         """SI of an observed value k steps after the assessment (caller checks covers(k))."""
         if self.method == "gaussian":
             return si_gaussian(self.mean[marginal][k - 1], self.std[marginal][k - 1], value, self.sigma_floor)
         row = self.si[marginal][k - 1]
         return float(row[value]) if 0 <= value < row.shape[0] else 0.0
+
+
+def si_weighted(values: np.ndarray, weights: np.ndarray, e: int) -> float:
+    """Exact SI of e under the pmf of particles (values, weights): sum of p(E) over p(E) <= p(e)."""
+    total = weights.sum()
+    if total <= 0.0 or e < 0 or not len(values):
+        return 0.0
+    pmf = np.bincount(values, weights=weights) / total
+    if e >= len(pmf) or pmf[e] <= 0.0:
+        return 0.0
+    return float(pmf[pmf <= pmf[e] * (1.0 + 1e-9)].sum())  # ties up to rounding of the weighted sums
+
+
+@dataclass
+class ConditionedPredictions:
+    """The experience buffer as weighted particles: the prediction at each step is conditioned on what
+    the vehicle has reported since the assessment.
+
+    Each of the chosen goal's rollouts is a particle with its predicted count per marginal and step.
+    After the observation e_k at step k, every particle is reweighted by how well it explained it,
+
+        w_i <- alive_i(k) prod_m exp(-|e_{k,m} - v_{i,m}(k)| / bandwidth)
+
+    so the prediction for step k+1 comes from the rollouts that agree with what was just seen. A
+    mismatch that the rollouts can explain is absorbed at once and does not fire again on the next
+    step; an observation that no particle explains (SI <= delta) still does. Only the last
+    observation weighs (w_i restarts from alive_i(k) each step): multiplying the weights over a whole
+    path leaves one or two rollouts standing within twenty steps, since rollouts drift apart in
+    position, and a predictive of two particles is surprised by everything. The per-step marginals
+    of `PredictionTables` are the special case of never reweighting (the paper's trigger).
+    """
+
+    values: dict[str, np.ndarray]  # marginal -> (T, N) predicted counts
+    alive: np.ndarray  # (T, N) bool: rollout i still running at step k
+    weights: np.ndarray  # (N,)
+    bandwidth: float = 1.0
+    method: str = "exact"
+    sigma_floor: float = 1.0
+
+    @classmethod
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, method="exact", sigma_floor=1.0,
+                     bandwidth=1.0):
+        n = alive.shape[1]
+        return cls({m: np.asarray(v, np.int64) for m, v in samples.items()}, alive, np.full(n, 1.0 / max(n, 1)),
+                   bandwidth, method, sigma_floor)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.alive.shape[0])
+
+    def _w(self, k: int) -> np.ndarray:
+        return self.weights * self.alive[k - 1]
+
+    def covers(self, k: int) -> bool:
+        return 1 <= k <= self.horizon and self._w(k).sum() > 1e-300
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        w, v = self._w(k), self.values[marginal][k - 1]
+        if self.method == "gaussian":
+            mu = float((w * v).sum() / w.sum())
+            sd = math.sqrt(max(float((w * (v - mu) ** 2).sum() / w.sum()), 0.0))
+            return si_gaussian(mu, sd, value, self.sigma_floor)
+        return si_weighted(v, w, int(value))
+
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        """Condition on the observation at step k (call after its surprise was checked)."""
+        if not self.covers(k):
+            return
+        w = self.alive[k - 1] / max(self.alive.shape[1], 1)  # the last step only: see the class doc
+        for m, e in observed.items():
+            w = w * np.exp(-np.abs(self.values[m][k - 1] - int(e)) / self.bandwidth)
+        total = w.sum()
+        # no particle explains it at all: keep the step's survivors rather than divide by zero
+        self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()

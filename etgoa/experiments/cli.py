@@ -17,7 +17,7 @@ from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
-from etgoa.model.spec import BELIEFS, MAPPINGS, SI_METHODS, SpecError
+from etgoa.model.spec import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, SpecError
 
 
 def _positive(text: str) -> int:
@@ -48,6 +48,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the specs' GOA mapping")
     common.add_argument("--belief", choices=BELIEFS, default=None,
                         help="override the specs' belief (certain: the paper's a-priori map corrected in view only)")
+    common.add_argument("--predictive", choices=PREDICTIVES, default=None,
+                        help="override the specs' trigger predictive (marginal: the paper's per-step SI)")
+    common.add_argument("--paper", action="store_true",
+                        help="the paper's agent: --belief certain --predictive marginal")
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
                         help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
@@ -64,7 +68,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     module = performance if args.experiment == "performance" else difficulty
     try:
-        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping, args.belief)
+        if args.paper:
+            args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
+        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping, args.belief,
+                           args.predictive)
     except SpecError as e:
         for line in e.problems:
             print(line, file=sys.stderr)

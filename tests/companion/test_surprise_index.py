@@ -193,3 +193,43 @@ def test_si_gaussian_in_unit_interval_and_decreasing_in_distance(mu, sigma, x, f
     b = si_gaussian(mu, sigma, x + math.copysign(1.0, x - mu if x != mu else 1.0), floor)
     assert 0.0 <= a <= 1.0
     assert b <= a + 1e-15
+
+
+# -- the conditioned predictive (weighted particles)
+
+def test_weighted_si_equals_the_definition_on_equal_weights():
+    from companion.surprise import si_weighted
+    values = np.array([0, 0, 1, 1, 1, 2, 5])
+    pmf = np.bincount(values) / len(values)
+    for e in range(-1, 8):
+        assert si_weighted(values, np.ones(len(values)), e) == pytest.approx(si_exact(pmf, e))
+
+
+def test_the_conditioned_predictive_absorbs_a_mismatch_the_rollouts_explain():
+    """Half the rollouts see 0 hazards throughout, half see 3; the vehicle sees 3.
+
+    Against the per-step marginals 3 has SI 1 (a 50/50 tie) every step; what matters is that
+    after absorbing it, the conditioned predictive expects 3 again and a return to 0 is the surprise.
+    """
+    from companion.surprise import ConditionedPredictions
+    T, N = 5, 200
+    v = np.zeros((T, N), int)
+    v[:, N // 2:] = 3
+    alive = np.ones((T, N), bool)
+    cp = ConditionedPredictions.from_samples({"craters": v}, alive)
+    assert cp.surprise(1, "craters", 3) == pytest.approx(1.0)
+    cp.absorb(1, {"craters": 3})
+    assert cp.surprise(2, "craters", 3) > 0.9
+    assert cp.surprise(2, "craters", 0) < 0.05  # e^-3 of the mass: now surprising
+
+
+def test_the_conditioned_predictive_only_counts_rollouts_still_running():
+    from companion.surprise import ConditionedPredictions
+    v = np.array([[1, 2], [1, 2]])
+    alive = np.array([[True, True], [True, False]])
+    cp = ConditionedPredictions.from_samples({"craters": v}, alive)
+    cp.absorb(1, {"craters": 2})
+    assert cp.covers(2)
+    assert cp.surprise(2, "craters", 1) == pytest.approx(1.0)  # the one that still runs
+    assert cp.surprise(2, "craters", 2) == 0.0
+    assert not ConditionedPredictions.from_samples({"craters": v}, np.zeros((2, 2), bool)).covers(1)

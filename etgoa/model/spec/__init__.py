@@ -22,6 +22,7 @@ from etgoa.model.spec.schema import (
     STRATEGIES,
     BELIEFS,
     MOTION_MODELS,
+    PREDICTIVES,
     Assessment,
     Belief,
     Episode,
@@ -40,7 +41,7 @@ from etgoa.model.spec.schema import (
 )
 
 __all__ = [
-    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
+    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
     "SI_METHODS", "STRATEGIES", "Assessment", "Episode", "Event", "Experiment", "Generator", "Goal", "Hazard",
     "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Vehicle", "World", "key_lines", "load_spec",
     "load_spec_or_report", "parse_spec",

@@ -24,6 +24,7 @@ MARGINALS = ("craters", "dust")
 EXPERIMENTS = ("performance", "difficulty", "")
 BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
+PREDICTIVES = ("conditioned", "marginal")
 
 # Resource limits: every spec the validator accepts must run in bounded time and memory.
 MAX_FILE_BYTES = 1 << 20  # a spec file; the shipped ones are ~5 KiB
@@ -260,6 +261,10 @@ class Assessment:
     delta: dict[str, float] = custom(factory=lambda: {"craters": 0.05, "dust": 0.05})
     si_method: str = text("exact", SI_METHODS)
     gaussian_sigma_floor: float = num(1.0, 0, 1000, lo_open=True)
+    # the prediction an observation's SI is taken against: "marginal", the paper's per-step
+    # marginals of the rollouts; "conditioned", the rollouts reweighted by the path seen since
+    predictive: str = text("conditioned", PREDICTIVES)
+    bandwidth: float = num(1.0, 0, 1000, lo_open=True)  # counts: the conditioned predictive's tolerance
     mapping: str = text("margin", MAPPINGS)
     period: int = num(10, 1, 100_000, integer=True)
     outcomes: tuple[Outcome, ...] = custom((Outcome("delivered"),))
