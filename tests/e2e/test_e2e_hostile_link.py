@@ -20,7 +20,7 @@ from tests.support.udp_proxy import Faults, UdpProxy
 
 pytestmark = pytest.mark.integration
 SPEC = load_spec(DEMO)
-SEED = 8  # demo.toml: A3, then A1 from step 36 on, delivered at step 75 (22 assessments)
+SEED = 8  # demo.toml: goal changes, assessments after step 20 (the outcome is whatever in-process says)
 NOISE = 20_000 if os.environ.get("ETGOA_CAMPAIGN") == "1" else 3_000
 
 
@@ -28,11 +28,12 @@ NOISE = 20_000 if os.environ.get("ETGOA_CAMPAIGN") == "1" else 3_000
 def reference():
     r = run_episode(SPEC, spec_policies(SPEC), "etgoa", SEED)
     s = r.summary()
+    outcome = "delivered" if s["delivered"] else "broken" if s["broken"] else "not_delivered"  # as the companion says
     return {"triples": [(a.step, a.trigger, SPEC.goals[a.chosen].name) for a in r.assessments],
-            "line": f"outcome: {'delivered' if s['delivered'] else 'not delivered'} at {s['goal']} after step {s['steps']}"}
+            "line": f"outcome: {outcome} at {s['goal']} after step {s['steps']},"}
 
 
-def _episode(procs, tmp_path, faults=Faults(), hostile=None, seed=0):
+def _episode(procs, tmp_path, faults=Faults(), hostile=None, seed=0, speedup=0):
     """One lockstep episode SITL -> proxy -> companion; returns (companion output, logged triples, proxy)."""
     onboard = free_port()
     attacker = Hostile(onboard, seed=seed) if hostile else None
@@ -41,7 +42,7 @@ def _episode(procs, tmp_path, faults=Faults(), hostile=None, seed=0):
     try:
         companion = procs.companion(DEMO, onboard, "rover1", "--no-feed", seed=SEED, log=log)
         procs.start("sitl", "sitl", DEMO, "--companion", f"udpout:127.0.0.1:{proxy.port}", "--gcs",
-                    f"udpout:127.0.0.1:{free_port()}", "--seed", SEED, "--lockstep", "--speedup", 0)
+                    f"udpout:127.0.0.1:{free_port()}", "--seed", SEED, "--lockstep", "--speedup", speedup)
         if attacker:
             hostile(attacker)
         assert companion.wait(240) == 0, companion.output()[-3000:]
@@ -69,8 +70,10 @@ def test_forged_reached_broken_and_restart_frames_do_not_change_the_episode(proc
 
 
 def test_thousands_of_hostile_datagrams_change_neither_outcome_nor_episodes(procs, tmp_path, reference):
-    # all of them within the first ~6 s, well inside the episode (3k: 500/s; 20k: 3.3k/s)
-    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, NOISE / 6), seed=3)
+    # all of them within the first 5 s of an ~8 s episode (10 steps/s, still lockstep: 3k at 600/s, 20k at 4k/s)
+    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, NOISE / 5), seed=3,
+                                         speedup=10)
+    assert attacker.sent["messages"] + attacker.sent["bytes"] == NOISE  # every one went out during the episode
     assert attacker.sent["messages"] > NOISE * 0.2 and attacker.sent["bytes"] > NOISE * 0.5
     print(attacker.sent, [line for line in out.splitlines() if line.startswith("outcome:")])
     _check_same_episode(out, triples, reference)
