@@ -41,8 +41,8 @@ def sensor(step=1, x=10.0, y=10.0, hits=0, flags=F.ETGOA_SENSOR_FLAGS_LOCKSTEP, 
     return mav.MAVLink_etgoa_sensor_message(1000 + step, step, x, y, 0, 0, hits, n, flags, 0)
 
 
-@pytest.mark.parametrize("kw", [dict(x=math.nan), dict(y=math.inf), dict(x=-50.0), dict(y=1e9), dict(x=3.4e38),
-                                dict(step=10 ** 6), dict(hits=VIEW.vehicle.breaking_hits + 1), dict(n=60000)])
+@pytest.mark.parametrize("kw", [{"x": math.nan}, {"y": math.inf}, {"x": -50.0}, {"y": 1e9}, {"x": 3.4e38},
+                                {"step": 10 ** 6}, {"hits": VIEW.vehicle.breaking_hits + 1}, {"n": 60000}])
 def test_values_out_of_the_documented_ranges_are_refused(kw):
     assert pl.out_of_range(sensor(**kw), LIM)
     assert pl.out_of_range(sensor(), LIM) is None

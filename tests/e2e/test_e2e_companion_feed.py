@@ -8,17 +8,17 @@ import json
 
 import pytest
 
-from companion.live import severity_for
 from companion.feed_schema import EVENT_KINDS, TRIGGERS
+from companion.live import severity_for
 from etgoa.experiments.episode import run_episode
 from etgoa.mavlink import etgoa as mav
 from etgoa.model.policies import spec_policies
 from etgoa.model.spec import load_spec
 from tests.support.e2e import (
     COMPANION_COMPID,
-    DEMO,
     free_port,
     free_tcp_endpoint,
+    paper_demo,
     peer_connect,
     wait_for,
     watch_listening,
@@ -26,6 +26,7 @@ from tests.support.e2e import (
 
 pytestmark = pytest.mark.integration
 SEED = 8
+DEMO = paper_demo()  # the scenario below is the paper's belief and SI (tests/support/e2e.py)
 SPEC = load_spec(DEMO)
 
 ASSESSMENT_FIELDS = {"schema", "vehicle", "time", "step", "trigger", "si", "goals", "chosen", "previous",

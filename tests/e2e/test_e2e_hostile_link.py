@@ -33,7 +33,10 @@ def reference():
             "line": f"outcome: {outcome} at {s['goal']} after step {s['steps']},"}
 
 
-def _episode(procs, tmp_path, faults=Faults(), hostile=None, seed=0, speedup=0):
+NO_FAULTS = Faults()
+
+
+def _episode(procs, tmp_path, faults=NO_FAULTS, hostile=None, seed=0, speedup=0):
     """One lockstep episode SITL -> proxy -> companion; returns (companion output, logged triples, proxy)."""
     onboard = free_port()
     attacker = Hostile(onboard, seed=seed) if hostile else None

@@ -19,16 +19,17 @@ from etgoa.model.spec import load_spec
 from tests.support.e2e import (
     AUTO,
     COMPANION_COMPID,
-    DEMO,
     SilentOnUpload,
     free_port,
     free_tcp_endpoint,
+    paper_demo,
     peer_connect,
     wait_for,
     watch_listening,
 )
 
 pytestmark = pytest.mark.integration
+DEMO = paper_demo()  # the scenario below is the paper's belief and SI (tests/support/e2e.py)
 SPEC = load_spec(DEMO)
 SEED = 8  # demo.toml: A3, then A1 from step 36 on, delivered at step 75 (22 assessments)
 LOST_WITHIN_S = 3.0

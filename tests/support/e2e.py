@@ -8,11 +8,15 @@ not know the etgoa dialect, so it sees exactly what a real one sees.
 """
 from __future__ import annotations
 
+import atexit
+import functools
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -402,3 +406,23 @@ class SilentOnUpload:
         self._stop.set()
         self._thread.join(timeout=2)
         self.sock.close()
+
+
+# ---------------------------------------------------------------------------- the paper's demo
+
+@functools.cache
+def paper_demo() -> Path:
+    """demo.toml with the paper's belief (certain map) and per-step SI (marginal predictive).
+
+    The scenario tests (seed 8: A3, re-target A1 at step 36 with a WARNING, delivered at step 75)
+    were written against it; the defaults have moved on (a probabilistic belief), and these tests
+    are about the link, not the belief. Written once per session into a temporary directory that
+    is removed at exit (the SITL reads the file too).
+    """
+    folder = Path(tempfile.mkdtemp(prefix="etgoa-paper-demo-"))
+    atexit.register(shutil.rmtree, folder, True)
+    text = Path(DEMO).read_text().replace(
+        "[assessment]", '[belief]\nkind = "certain"\n\n[assessment]\npredictive = "marginal"', 1)
+    path = folder / "demo.toml"
+    path.write_text(text)
+    return path

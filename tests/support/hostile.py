@@ -60,6 +60,7 @@ class Hostile:
         self.parser = mav.MAVLink(None, 255, 0)
         self.parser.robust_parsing = True
         self.last = None  # the vehicle's latest ETGOA_SENSOR
+        self.tap_errors: list[str] = []
         self.sent = {"forged": 0, "bytes": 0, "messages": 0}
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -69,8 +70,8 @@ class Hostile:
             for m in self.parser.parse_buffer(data) or []:
                 if m.get_type() == "ETGOA_SENSOR":
                     self.last = m
-        except Exception:  # whatever the tap sees, the proxy goes on
-            pass
+        except Exception as e:  # noqa: BLE001  (whatever the tap sees, the proxy goes on)
+            self.tap_errors.append(repr(e))
 
     def send(self, msg, src=(1, 1)) -> None:
         self.enc.srcSystem, self.enc.srcComponent = src
