@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from etgoa.model.goals import in_reach
-from etgoa.model.hazards import apply_event, materialise
+from etgoa.model.hazards import KIND_CODE, apply_event, materialise
 from etgoa.model.kernel import (
     Grid,
     MapTables,
@@ -49,6 +49,7 @@ class DeliveryWorld:
         self.initial_hazards = materialise(self.spec.hazards, self.spec.world, self.spec.goals, map_rng)
         # Events are drawn now, from the map stream, so they do not depend on the path taken.
         self.event_maps = [(e, materialise(e.hazards, self.spec.world, self.spec.goals, map_rng)) for e in self.spec.events]
+        self.spawned = self._draw_spawns(map_rng)  # step -> (K, 4): random appearances, drawn now for the same reason
         self._set_map(self.initial_hazards)
         sx, sy = self.spec.world.start
         self.t = 0
@@ -95,7 +96,30 @@ class DeliveryWorld:
                 drawn = drawn[d >= drawn[:, 2]]
             self._set_map(apply_event(self.hazards, ev.action, drawn, ev.kinds))
             fired.append(ev)
+        new = self.spawned.get(step)
+        if new is not None:
+            x, y = self.xy
+            new = new[np.hypot(new[:, 0] - x, new[:, 1] - y) >= new[:, 2]]  # never onto the rover's cell
+            if len(new):  # only the new hazards are tabulated: a spawn costs cells x new, not a rebuild
+                t, add = self.tables, MapTables.build(self.grid, new, self.spec.vehicle.fov_radius)
+                self.hazards = np.vstack([self.hazards, new])
+                self.tables = MapTables(self.hazards, t.in_crater | add.in_crater, t.in_dust | add.in_dust,
+                                        t.craters_fov + add.craters_fov, t.dust_fov + add.dust_fov)
         return fired
+
+    def _draw_spawns(self, rng: np.random.Generator) -> dict[int, np.ndarray]:
+        """Poisson(rate) hazards per step of each [[spawns]] entry, on uniformly drawn cells."""
+        out: dict[int, list] = {}
+        w = self.spec.world
+        for sp in self.spec.spawns:
+            steps = np.arange(sp.first_step, min(sp.last_step, self.spec.episode.steps) + 1)
+            counts = rng.poisson(sp.rate, len(steps))
+            total = int(counts.sum())
+            xs, ys = rng.integers(0, w.width, total), rng.integers(0, w.height, total)
+            rows = np.column_stack([xs, ys, np.full(total, sp.radius), np.full(total, KIND_CODE[sp.kind])]).astype(float)
+            for step, chunk in zip(np.repeat(steps, counts), rows):
+                out.setdefault(int(step), []).append(chunk)
+        return {k: np.array(v) for k, v in out.items()}
 
     def commanded_action(self, target) -> int | None:
         if target is None:

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from etgoa.experiments import difficulty, performance, report
+from etgoa.experiments import calibration_experiment, difficulty, in_mission, performance, report
 from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
@@ -63,9 +63,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
                       help="GOA static episodes for the calibration of the t = 0 success probability (0: skip)")
     sub.add_parser("difficulty", parents=[common],
                    help="Experiment 2: confidence of easy->hard->easy vs hard->easy->hard")
+    cal = sub.add_parser("calibration", parents=[common],
+                         help="is the confidence asked mid-mission honest? forced assessments at steps --at, then commit")
+    cal.add_argument("--at", type=_steps, default=list(in_mission.DEFAULT_AT),
+                     help="steps at which the agent is asked, comma-separated (default: %(default)s)")
+
+
+def _steps(text: str) -> list[int]:
+    try:
+        steps = sorted({int(k) for k in text.split(",") if k.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"steps must be whole numbers separated by commas, got {text!r}") from None
+    if not steps or steps[0] < 0:
+        raise argparse.ArgumentTypeError(f"steps must be >= 0, got {text!r}")
+    return steps
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.experiment == "calibration":
+        return _calibration(args)
     module = performance if args.experiment == "performance" else difficulty
     try:
         if args.paper:
@@ -134,3 +150,35 @@ def summary(res: dict, out: Path) -> str:
     lines.append(f"  wall {res['timing']['total_s']:.1f} s; wrote {out}/results.json, episodes.csv, report.md, "
                  + ", ".join(res["figures"]))
     return "\n".join(lines)
+
+
+def _calibration(args: argparse.Namespace) -> int:
+    if args.transport != "inprocess":
+        print("etgoa experiment calibration: runs in-process only (--transport inprocess)", file=sys.stderr)
+        return 2
+    try:
+        if args.paper:
+            args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
+        specs = load_specs(args.specs or in_mission.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping,
+                           args.belief, args.predictive)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"etgoa experiment: {e}", file=sys.stderr)
+        return 2
+    out = args.out or Path("out") / "calibration"
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results, rows = calibration_experiment.run(specs, args.episodes or 1000, args.seed, args.at, args.jobs,
+                                               not args.no_progress)
+    results["figures"] = calibration_experiment.write_figures(results, out)
+    results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
+    write_json(out / "results.json", results)
+    write_csv(out / "calibration.csv", rows, calibration_experiment.CSV_COLUMNS)
+    (out / "report.md").write_text(calibration_experiment.report(results))
+    print("\n".join(calibration_experiment.summary_lines(results)))
+    print(f"  wrote {out / 'results.json'}, calibration.csv, report.md, " + ", ".join(results["figures"]))
+    return 0
+

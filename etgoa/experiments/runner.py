@@ -22,6 +22,7 @@ from etgoa.model.spec import MissionSpec
 TRANSPORTS = {
     "inprocess": "etgoa.experiments.inprocess:run",
     "mavlink": "etgoa.experiments.over_mavlink:run",  # a SITL process in lockstep + the companion
+    "in_mission": "etgoa.experiments.in_mission:run",  # the calibration experiment's episodes (strategy "at=...")
 }
 
 SEED_STRIDE = 1_000_003  # a prime larger than any episode count: seeds of different runs never meet

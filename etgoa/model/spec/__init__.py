@@ -36,6 +36,7 @@ from etgoa.model.spec.schema import (
     Outcome,
     Policy,
     SpecError,
+    Spawn,
     Vehicle,
     World,
 )
@@ -43,6 +44,6 @@ from etgoa.model.spec.schema import (
 __all__ = [
     "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
     "SI_METHODS", "STRATEGIES", "Assessment", "Episode", "Event", "Experiment", "Generator", "Goal", "Hazard",
-    "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Vehicle", "World", "key_lines", "load_spec",
+    "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Spawn", "Vehicle", "World", "key_lines", "load_spec",
     "load_spec_or_report", "parse_spec",
 ]

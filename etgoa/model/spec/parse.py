@@ -76,6 +76,7 @@ def _read(doc: dict, text: str, path: str) -> MissionSpec:
     hazards = read_prior(r, doc, ctx)
     episode = sec.read_episode(r, doc)
     events = read_events(r, doc, ctx, episode.steps, hazards)
+    spawns = sec.read_spawns(r, doc, episode.steps)
     assessment = sec.read_assessment(r, doc, vehicle.breaking_hits)
     policy = sec.read_policy(r, doc)
     belief = sec.read_belief(r, doc)
@@ -88,6 +89,7 @@ def _read(doc: dict, text: str, path: str) -> MissionSpec:
         path=path, name=mission["name"], description=mission["description"], world=world, goals=tuple(goals),
         vehicle=vehicle, hazards=hazards, events=tuple(events), episode=episode, assessment=assessment,
         policy=policy, experiment=experiment, seed=mission["seed"], truth=truth if truth != vehicle else None, belief=belief,
+        spawns=tuple(spawns),
     )
     check_limits(r, spec, doc)
     if r.problems:
@@ -117,13 +119,19 @@ def check_limits(r: Reader, spec: MissionSpec, doc: dict) -> None:
         r.problem("goals", f"{len(spec.goals)} goals, more than the limit of {MAX_GOALS}")
     if len(spec.events) > MAX_EVENTS:
         r.problem("events", f"{len(spec.events)} events, more than the limit of {MAX_EVENTS}")
-    placed = spec.hazards.count + sum(e.hazards.count for e in spec.events)
+    # spawns: a generous bound on what Poisson(rate) per step places (mean + 4 sd + 10); the world
+    # tabulates only the new hazards of a step, so they add cells x spawned to the map work
+    spans = [max(0, min(sp.last_step, spec.episode.steps) - sp.first_step + 1) for sp in spec.spawns]
+    mean = sum(sp.rate * n for sp, n in zip(spec.spawns, spans))
+    spawned = int(mean + 4 * mean ** 0.5 + 10) if spec.spawns else 0
+    rebuilds = len(spec.events)
+    placed = spec.hazards.count + sum(e.hazards.count for e in spec.events) + spawned
     if placed > MAX_HAZARDS:
         r.problem("hazards", f"the initial map and the events place {placed} hazards, more than the limit of "
                              f"{MAX_HAZARDS}")
-    elif cells * placed * (len(spec.events) + 1) > MAX_MAP_WORK:
-        work = cells * placed * (len(spec.events) + 1)
-        r.problem("hazards", f"cells x hazards x (events + 1) = {cells} x {placed} x {len(spec.events) + 1} = {work}, "
+    elif cells * placed * (rebuilds + 1) > MAX_MAP_WORK:
+        work = cells * placed * (rebuilds + 1)
+        r.problem("hazards", f"cells x hazards x (events + 1) = {cells} x {placed} x {rebuilds + 1} = {work}, "
                              f"more than the limit of {MAX_MAP_WORK} (the per-cell map tables)")
     a, e = spec.assessment, spec.episode
     steps = min(a.horizon, max(e.delivery_budget, e.steps))

@@ -184,6 +184,17 @@ EVENT_KEYS = keys_of(Event) - {"hazards"} | HAZARD_SET_KEYS
 
 
 @dataclass(frozen=True)
+class Spawn:
+    """Hazards that appear at random steps and places (truth only): Poisson(rate) new ones per step."""
+
+    kind: str = text(None, HAZARD_KINDS, required=True)
+    rate: float = num(None, 0, 10, lo_open=True, required=True)  # expected new hazards per step
+    radius: float = num(2.0, 0, 1000, lo_open=True)
+    first_step: int = num(1, 1, 100_000, integer=True)
+    last_step: int = num(100_000, 1, 100_000, integer=True)  # clipped to the episode
+
+
+@dataclass(frozen=True)
 class Goal:
     name: str = text(None, required=True)
     x: int = custom(None, key="cell")
@@ -314,6 +325,7 @@ class MissionSpec:
     seed: int = 0
     truth: Vehicle | None = None  # the truth's vehicle when [truth] overrides [vehicle]
     belief: Belief = Belief()
+    spawns: tuple[Spawn, ...] = ()  # [[spawns]]: random appearances, like the events known to the truth only
 
     @property
     def truth_vehicle(self) -> Vehicle:
@@ -331,5 +343,5 @@ class MissionSpec:
             raise KeyError(name) from None
 
 
-TABLES = ("mission", "world", "goals", "vehicle", "truth", "hazards", "events", "episode", "assessment", "belief",
-          "policy", "experiment")
+TABLES = ("mission", "world", "goals", "vehicle", "truth", "hazards", "events", "spawns", "episode", "assessment",
+          "belief", "policy", "experiment")

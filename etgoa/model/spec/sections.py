@@ -28,6 +28,7 @@ from etgoa.model.spec.schema import (
     Outcome,
     Belief,
     Policy,
+    Spawn,
     Vehicle,
     World,
     declared,
@@ -237,3 +238,29 @@ def read_experiment(r: Reader, doc: dict) -> Experiment:
     return Experiment(name=r.get(x, Experiment, "name", "experiment"),
                       condition=r.get(x, Experiment, "condition", "experiment"),
                       strategies=tuple(strategies or STRATEGIES), episodes=r.get(x, Experiment, "episodes", "experiment"))
+
+
+def read_spawns(r: Reader, doc: dict, steps: int) -> list[Spawn]:
+    raw = doc.get("spawns", [])
+    if not isinstance(raw, list):
+        r.problem("spawns", f"must be an array of [[spawns]] tables, got {show(raw)}")
+        return []
+    out = []
+    for i, t in enumerate(raw):
+        sp = f"spawns[{i}]"
+        if not isinstance(t, dict):
+            r.problem(sp, f"must be a table, got {show(t)}")
+            continue
+        r.unknown(t, keys_of(Spawn), sp)
+        got = {f.name: r.get(t, Spawn, f.name, sp) for f in declared(Spawn)}
+        if got["first_step"] is not None and got["first_step"] > steps:
+            r.problem(f"{sp}.first_step", f"step {got['first_step']} is after the episode's last step {steps} "
+                                          "(episode.steps)")
+            continue
+        if None not in (got["first_step"], got["last_step"]) and got["last_step"] < got["first_step"]:
+            r.problem(f"{sp}.last_step", f"{got['last_step']} is before first_step {got['first_step']}")
+            continue
+        if None not in got.values():
+            out.append(Spawn(**got))
+    return out
+

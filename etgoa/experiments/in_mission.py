@@ -1,0 +1,99 @@
+"""The calibration experiment: is the confidence the agent would report mid-mission honest?
+
+For each spec and episode, ET-GOA runs as usual; at each step k in `at` the agent is asked
+"how likely are you to deliver, now?": a copy of the agent makes a forced assessment at k
+(the running episode is not disturbed: the copy has its own random stream), records the
+chosen goal's predicted probability of delivery, and a copy of the world then drives that
+goal to the end with no further re-planning, recording whether it was delivered. k = 0 is
+the initial assessment itself. Episodes that ended before k are counted and skipped.
+
+Per spec and k, the predictions and outcomes give the reliability table, ECE (10 equal bins),
+Brier score and Spiegelhalter's z (`etgoa.experiments.calibration`). The episode function
+plugs into the runner as the transport "in_mission"; its `strategy` argument carries the
+steps as "at=0,15,25,35".
+"""
+from __future__ import annotations
+
+import copy
+from typing import Sequence
+
+from companion.core import EtGoaCore, new_core
+from etgoa.experiments.calibration import calibration
+from etgoa.experiments.inprocess import policies_for
+from etgoa.model.agent_view import AgentView
+from etgoa.model.goals import delivered
+from etgoa.model.spec import MissionSpec
+from sitl_sim.world import DeliveryWorld
+
+DEFAULT_AT = (0, 15, 25, 35)
+DEFAULT_SPECS = ["experiment1_static", "experiment1_dynamic", "mismatch_truth_noise", "mismatch_truth_slip",
+                 "mismatch_truth_both", "random_spawns"]
+
+
+def at_strategy(at: Sequence[int]) -> str:
+    return "at=" + ",".join(str(int(k)) for k in sorted(set(at)))
+
+
+def parse_at(strategy: str) -> list[int]:
+    if not strategy.startswith("at="):
+        raise ValueError(f"the in_mission transport takes 'at=K,K,...', got {strategy!r}")
+    return sorted({int(k) for k in strategy[3:].split(",") if k != ""})
+
+
+def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int) -> dict:
+    """What a copy of the agent answers at step k, and what happens when it commits to that answer."""
+    if k == obs.step == core.history[-1].step and core.history[-1].trigger == "initial":
+        rec = core.history[-1]  # at t = 0 the initial assessment is the answer
+    else:
+        asked = copy.copy(core)  # _assess rebinds these, so shallow copies leave `core` untouched
+        asked.rng = copy.deepcopy(core.rng)
+        asked.model = copy.copy(core.model)
+        asked.history = list(core.history)
+        rec = asked._assess(obs, "asked", asked._no_si())
+    goal = rec.chosen
+    w = copy.deepcopy(world)
+    o = obs
+    while not w.done and w.t < spec.episode.steps:
+        o = w.step(goal)
+    return {"at": k, "goal": spec.goals[goal].name, "predicted": float(rec.chosen_assessment.success_probability),
+            "confidence": float(rec.chosen_assessment.confidence),
+            "delivered": delivered(o.reached, o.broken, o.step, spec.episode.delivery_budget)}
+
+
+def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
+    """Transport contract: (spec, "at=...", episode seed) -> {"seed", "records", "ended_before"}."""
+    at = parse_at(strategy)
+    policies = policies_for(spec)
+    world = DeliveryWorld(spec, policies)
+    obs = world.reset(seed)
+    view = AgentView.of(spec)
+    core = new_core(view, policies, "etgoa", seed)
+    dec = core.reset(obs, view.known_map(seed))
+    records, pending = [], list(at)
+    while pending:
+        while pending and pending[0] == obs.step:
+            records.append(_asked_now(core, world, obs, spec, pending.pop(0)))
+        if not pending or world.t >= spec.episode.steps:
+            break
+        obs = world.step(dec.goal)
+        if obs.reached or obs.broken:
+            break
+        dec = core.update(obs)
+    return {"seed": seed, "records": records, "ended_before": pending}
+
+
+def summarize(spec_names: Sequence[str], at: Sequence[int], per_spec: dict[str, list[dict]], bins: int = 10) -> dict:
+    """spec -> k -> {n, ece, brier, mean_predicted, observed, spiegelhalter_z, ended_before, table}."""
+    out = {}
+    for name in spec_names:
+        episodes = per_spec[name]
+        out[name] = {}
+        for k in at:
+            recs = [r for e in episodes for r in e["records"] if r["at"] == k]
+            cal = calibration([r["predicted"] for r in recs], [r["delivered"] for r in recs], bins)
+            out[name][str(k)] = {"n": len(recs), "ece": cal["ece"], "brier": cal["brier"],
+                                 "mean_predicted": cal["mean_predicted"], "observed": cal["observed_rate"],
+                                 "spiegelhalter_z": cal["spiegelhalter_z"],
+                                 "ended_before": sum(k in e["ended_before"] for e in episodes),
+                                 "table": cal["table"]}
+    return out
