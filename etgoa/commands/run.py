@@ -29,7 +29,8 @@ def configure(p):
     p.add_argument("--strategy", choices=STRATEGIES)
     p.add_argument("--gcs", help="also send the SITL's GCS stream here, e.g. udpout:127.0.0.1:14550 for QGC")
     p.add_argument("--vehicle-id", default="rover1")
-    p.add_argument("--out", default="out/run", help="folder for the assessment log and the feed record")
+    p.add_argument("--out", default="out/run",
+                   help="folder for the record: assessments.jsonl, feed.jsonl, sitl.tlog (etgoa replay / plot read it)")
     p.add_argument("--no-view", action="store_true", help="no gcs view process")
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
 
@@ -55,7 +56,8 @@ def main(args) -> int:
                           "--vehicle-id", args.vehicle_id, "--zenoh-mode", "peer", "--zenoh-listen", zenoh_ep,
                           "--log", str(out / "assessments.jsonl"), "--quiet"] + strategy
     sitl_cmd = py + ["sitl", args.spec, "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs", gcs_url,
-                     "--seed", str(args.seed), "--speedup", str(args.speedup)] + ([] if args.realtime else ["--lockstep"])
+                     "--seed", str(args.seed), "--speedup", str(args.speedup),
+                     "--tlog", str(out / "sitl.tlog")] + ([] if args.realtime else ["--lockstep"])
     gcs_cmd = py + ["gcs", "--zenoh-connect", zenoh_ep, "--vehicle", args.vehicle_id,
                     "--record", str(out / "feed.jsonl")]
     print(f"[etgoa run] {spec.name}: seed {args.seed}, speedup {args.speedup:g}, "
