@@ -20,6 +20,9 @@ COMMANDS = {
     "dashboard": ("etgoa.dashboard.command", "a live web page of the vehicles on the zenoh feed"),
     "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
+    "tlog": ("etgoa.commands.tlog", "print a telemetry log (.tlog) decoded with the etgoa dialect"),
+    "replay": ("etgoa.commands.replay", "re-run the ET-GOA core over a recorded run; show where decisions differ"),
+    "plot": ("etgoa.commands.plot", "a recorded run's confidence timeline and map, to PNG and SVG"),
 }
 
 

@@ -1,0 +1,290 @@
+"""`etgoa replay RECORD`: re-run the ET-GOA core over a recorded run and show where its decisions differ.
+
+A record is what `etgoa run --out DIR` leaves: `sitl.tlog` (every frame the vehicle sent and
+received: the per-step ETGOA_SENSOR / ETGOA_DETECTIONS, the companion's STATUSTEXT and
+missions), `assessments.jsonl` (the companion's log, companion/live/reports.py) and `run.json`
+(spec, seed, strategy). RECORD may also be a lone .tlog (then `--spec`, `--seed` say what the
+run was). The frames become Observations with the companion's own code (frames.hazard, the
+PositionEstimator, Companion._observation), and `companion.core.new_core` decides on them with
+the spec's AgentView, so with unchanged settings every decision must come out as recorded.
+"""
+from __future__ import annotations
+
+import json
+import re
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import SimpleNamespace
+
+from etgoa.commands.tlog import TlogError, read_tlog
+
+RUN_JSON = "run.json"
+TLOG = "sitl.tlog"
+LOG = "assessments.jsonl"
+AUTOPILOT, COMPANION = 1, 191
+_DETAIL = re.compile(r"^t=(\d+) (\w+):")
+_SHORT = re.compile(r"^ETGOA (\S+) conf ")
+
+
+class RecordError(ValueError):
+    """A record that cannot be replayed (the message names the file and what is missing)."""
+
+
+@dataclass
+class Record:
+    """One recorded run: where it came from and what is in it."""
+
+    spec: str | None = None
+    seed: int = 0
+    strategy: str | None = None
+    tlog: Path | None = None
+    log: Path | None = None
+    frames: list = field(default_factory=list)  # (sensor message, [Hazard...]) per step, in step order
+    tlog_decisions: list = field(default_factory=list)  # {step, trigger, goal} from the companion's STATUSTEXT
+    log_records: list = field(default_factory=list)  # the assessment log's records, as written
+
+    def decisions(self) -> list[dict]:
+        """The recorded decisions: the assessment log's when there is one, else the STATUSTEXT's."""
+        if self.log_records:
+            return [{"step": r["step"], "trigger": r["trigger"], "goal": r["chosen"]} for r in self.log_records]
+        return list(self.tlog_decisions)
+
+
+def load_record(path: str | Path, spec: str | None = None, seed: int | None = None,
+                strategy: str | None = None, need_frames: bool = True) -> Record:
+    """Read a record (a run folder, a .tlog, or an assessment log .jsonl); raises RecordError."""
+    p = Path(path)
+    rec = Record()
+    if p.is_dir():
+        meta = p / RUN_JSON
+        if meta.exists():
+            try:
+                m = json.loads(meta.read_text())
+                rec.spec, rec.seed, rec.strategy = m["spec"], int(m["seed"]), m.get("strategy")
+            except (ValueError, KeyError, TypeError) as e:
+                raise RecordError(f"{meta}: not a run description ({type(e).__name__}: {e})") from None
+        rec.tlog = p / TLOG if (p / TLOG).exists() else None
+        rec.log = p / LOG if (p / LOG).exists() else None
+        if rec.tlog is None and rec.log is None:
+            raise RecordError(f"{p}: no {TLOG} and no {LOG} (etgoa run --out {p} writes both)")
+    elif p.suffix == ".jsonl":
+        rec.log = p
+    elif p.exists():
+        rec.tlog = p
+    else:
+        raise RecordError(f"{p}: no such file or folder")
+    rec.spec = spec or rec.spec
+    rec.seed = rec.seed if seed is None else seed
+    rec.strategy = strategy or rec.strategy
+    if rec.spec is None:
+        raise RecordError(f"{p}: which spec ran? no {RUN_JSON} beside it: pass --spec")
+    if rec.tlog is not None:
+        _read_tlog(rec)
+    if rec.log is not None:
+        rec.log_records = read_log(rec.log)
+    if need_frames and not rec.frames:
+        raise RecordError(f"{rec.tlog or p}: no ETGOA_SENSOR frames to replay (a SITL tlog is needed: "
+                          f"etgoa sitl --tlog FILE, or etgoa run --out DIR)")
+    return rec
+
+
+def read_log(path: Path) -> list[dict]:
+    """The companion's assessment log: one strict-JSON record per line."""
+    out = []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                r = json.loads(line)
+                int(r["step"]), str(r["trigger"]), str(r["chosen"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise RecordError(f"{path}: line {n}: not an assessment record ({type(e).__name__}: {e})") from None
+            out.append(r)
+    return out
+
+
+def _read_tlog(rec: Record) -> None:
+    """The vehicle's frames by step (the first complete copy of each) and the companion's reports."""
+    from companion.live.frames import hazard
+
+    sensors: dict[int, object] = {}
+    detections: dict[int, dict[int, list]] = {}
+    texts: dict[int, dict[int, str]] = {}  # STATUSTEXT id -> chunk_seq -> text
+    last_short = None
+    seen_texts = set()
+    try:
+        for r in read_tlog(rec.tlog):
+            m = r.msg
+            t, comp = m.get_type(), m.get_srcComponent()
+            if comp == AUTOPILOT and t == "ETGOA_SENSOR":
+                sensors.setdefault(m.step, m)  # a republished step is the same frame
+            elif comp == AUTOPILOT and t == "ETGOA_DETECTIONS":
+                detections.setdefault(m.step, {}).setdefault(
+                    m.first, [hazard(m.kind[i], m.x[i], m.y[i], m.radius[i]) for i in range(min(m.count, 16))])
+            elif comp == COMPANION and t == "STATUSTEXT":
+                text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
+                text = text.rstrip("\x00")
+                if m.id == 0:  # one-chunk texts: the short report precedes its detail
+                    short = _SHORT.match(text)
+                    if short:
+                        last_short = short.group(1)
+                    continue
+                key = (m.id, m.chunk_seq, text)
+                if key in seen_texts:  # each frame is in the log twice: from the companion, relayed to the GCS
+                    continue
+                seen_texts.add(key)
+                chunks = texts.setdefault(m.id, {})
+                chunks[m.chunk_seq] = text
+                if m.chunk_seq == 0:
+                    d = _DETAIL.match(text)
+                    if d:
+                        rec.tlog_decisions.append({"step": int(d.group(1)), "trigger": d.group(2),
+                                                   "goal": last_short})
+    except TlogError as e:
+        raise RecordError(str(e)) from None
+    for step in sorted(sensors):
+        s = sensors[step]
+        parts = detections.get(step, {})
+        hazards = [h for first in sorted(parts) for h in parts[first]]
+        if len(hazards) >= s.n_detections:
+            rec.frames.append((s, hazards))
+
+
+def observations(rec: Record, view):
+    """(Observation, sensor flags) per recorded step, built as the companion builds them."""
+    from companion.live.frames import Frame
+    from companion.live.loop import Companion
+    from companion.position import PositionEstimator
+
+    est = None
+    for s, hazards in rec.frames:
+        if est is None:
+            wd = view.world
+            est = PositionEstimator(s.x, s.y, view.vehicle.dust_position_noise_m / wd.cell_size_m, wd.width, wd.height)
+        fr = Frame(sensor=s, detections={0: hazards})
+        # the companion's own Observation builder, on an episode that holds only the position filter
+        obs = Companion._observation(SimpleNamespace(ep=SimpleNamespace(position=est)), fr)
+        yield obs, s.flags
+
+
+def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, predictive=None):
+    """The spec's AgentView with the command line's changes to its assessment and belief."""
+    from etgoa.model.agent_view import AgentView
+
+    a = spec.assessment
+    changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("predictive", predictive))
+               if v is not None}
+    if delta is not None:
+        changes["delta"] = {m: float(delta) for m in a.delta}
+    spec = replace(spec, assessment=replace(a, **changes))
+    if belief is not None:
+        spec = replace(spec, belief=replace(spec.belief, kind=belief))
+    return AgentView.of(spec)
+
+
+def replay(rec: Record, view, strategy: str | None = None) -> dict:
+    """Drive a fresh core over the record's observations; its decisions, per assessment."""
+    from companion.core import new_core
+    from etgoa.mavlink import etgoa as mav
+    from etgoa.model.policies import spec_policies
+
+    ended = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN
+    names = list(view.goal_table.names)
+    strategy = strategy or view.assessment.strategy
+    core = new_core(view, spec_policies(view), strategy, rec.seed)
+    out, per_step, final = [], [], None
+    for obs, flags in observations(rec, view):
+        final = obs
+        if not per_step:
+            dec = core.reset(obs, view.known_map(rec.seed), trigger="initial" if obs.step == 0 else "resume")
+        elif flags & ended:
+            break  # the companion decides nothing on the frame that carries the outcome
+        else:
+            dec = core.update(obs)
+        per_step.append({"step": obs.step, "goal": names[dec.goal], "si": dec.si})
+        if dec.assessment is not None:
+            c = dec.assessment.chosen_assessment
+            out.append({"step": dec.step, "trigger": dec.trigger, "goal": names[dec.goal],
+                        "confidence": c.confidence})
+        if flags & mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER:
+            break
+    return {"decisions": out, "steps": per_step, "final": final, "strategy": strategy}
+
+
+def compare(recorded: list[dict], replayed: list[dict]) -> list[dict]:
+    """Steps where the recorded and the replayed assessments differ (a missing one counts)."""
+    a = {d["step"]: d for d in recorded}
+    b = {d["step"]: d for d in replayed}
+    rows = []
+    for step in sorted(set(a) | set(b)):
+        ra, rb = a.get(step), b.get(step)
+        if ra and rb and ra["trigger"] == rb["trigger"] and ra["goal"] == rb["goal"]:
+            continue
+        rows.append({"step": step, "recorded": None if ra is None else {"trigger": ra["trigger"], "goal": ra["goal"]},
+                     "replayed": None if rb is None else {"trigger": rb["trigger"], "goal": rb["goal"]}})
+    return rows
+
+
+def configure(p):
+    p.add_argument("record", help="an etgoa run --out folder, or a SITL .tlog (then --spec)")
+    p.add_argument("--spec", help="the mission spec that ran (default: the record's run.json)")
+    p.add_argument("--seed", type=int, help="the episode seed (default: the record's, else 0)")
+    p.add_argument("--strategy", help="the companion's strategy (default: the record's, else the spec's)")
+    p.add_argument("--delta", type=float, help="SI threshold for every monitored marginal (the spec's otherwise)")
+    p.add_argument("--rollouts", type=int, help="rollouts per goal and assessment")
+    p.add_argument("--si-method", choices=("exact", "gaussian"))
+    p.add_argument("--belief", choices=("probabilistic", "certain"))
+    p.add_argument("--predictive", choices=("conditioned", "marginal"))
+    p.add_argument("--json", action="store_true", help="one JSON object: settings, recorded, replayed, differences")
+
+
+def _fmt(d) -> str:
+    return "-" if d is None else f"{d['trigger']} -> {d['goal']}"
+
+
+def main(args) -> int:
+    import mission_specs
+    from etgoa.model.spec import load_spec_or_report
+
+    if args.delta is not None and not 0 <= args.delta <= 1:
+        print(f"etgoa replay: --delta must be in [0, 1], got {args.delta}", file=sys.stderr)
+        return 2
+    if args.rollouts is not None and not 1 <= args.rollouts <= 100_000:
+        print(f"etgoa replay: --rollouts must be 1..100000, got {args.rollouts}", file=sys.stderr)
+        return 2
+    try:
+        rec = load_record(args.record, args.spec, args.seed, args.strategy)
+        spec_path = str(mission_specs.resolve(rec.spec))
+    except (RecordError, OSError) as e:
+        print(f"etgoa replay: {e}", file=sys.stderr)
+        return 2
+    spec = load_spec_or_report(spec_path)
+    if spec is None:
+        return 2
+    view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive)
+    result = replay(rec, view, rec.strategy)
+    recorded = rec.decisions()
+    diffs = compare(recorded, result["decisions"])
+    a = view.assessment
+    settings = {"spec": spec_path, "seed": rec.seed, "strategy": result["strategy"], "delta": a.delta,
+                "rollouts": a.rollouts, "si_method": a.si_method, "predictive": a.predictive,
+                "belief": view.belief.kind}
+    source = str(rec.log) if rec.log_records else f"{rec.tlog} (STATUSTEXT)"
+    if args.json:
+        print(json.dumps({"settings": settings, "recorded_from": source, "steps": len(result["steps"]),
+                          "recorded": recorded, "replayed": result["decisions"], "differences": diffs}))
+        return 0
+    print(f"replay of {args.record}: {Path(spec_path).stem}, seed {rec.seed}, {result['strategy']}, delta "
+          + ", ".join(f"{m} {d:g}" for m, d in a.delta.items())
+          + f", {a.rollouts} rollouts, SI {a.si_method} on the {a.predictive} predictive, belief {view.belief.kind}")
+    print(f"recorded decisions from {source}")
+    if diffs:
+        w = max(len(_fmt(d["recorded"])) for d in diffs)
+        print(f"{'step':>5}  {'recorded':<{w}}  replayed")
+        for d in diffs:
+            print(f"{d['step']:>5}  {_fmt(d['recorded']):<{w}}  {_fmt(d['replayed'])}")
+    print(f"{len(diffs)} differing decision{'s' if len(diffs) != 1 else ''} over {len(result['steps'])} steps "
+          f"({len(recorded)} recorded assessments, {len(result['decisions'])} replayed)")
+    return 0
