@@ -144,12 +144,17 @@ def _read_tlog(rec: Record) -> None:
                                                    "goal": last_short})
     except TlogError as e:
         raise RecordError(str(e)) from None
+    from etgoa.mavlink import etgoa as mav
+
+    over = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN | mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER
     for step in sorted(sensors):
         s = sensors[step]
         parts = detections.get(step, {})
         hazards = [h for first in sorted(parts) for h in parts[first]]
         if len(hazards) >= s.n_detections:
             rec.frames.append((s, hazards))
+        if s.flags & over:
+            break  # the episode's end: what the vehicle sends after it (holding) is not the run
 
 
 def observations(rec: Record, view):
@@ -207,7 +212,8 @@ def replay(rec: Record, view, strategy: str | None = None) -> dict:
         if dec.assessment is not None:
             c = dec.assessment.chosen_assessment
             out.append({"step": dec.step, "trigger": dec.trigger, "goal": names[dec.goal],
-                        "confidence": c.confidence})
+                        "confidence": c.confidence,
+                        "goals": {g.name: g.confidence for g in dec.assessment.goals}})
         if flags & mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER:
             break
     return {"decisions": out, "steps": per_step, "final": final, "strategy": strategy}

@@ -7,7 +7,9 @@ and an `etgoa gcs` process connects to it, once it listens, and shows the live v
 """
 from __future__ import annotations
 
+import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -62,6 +64,9 @@ def main(args) -> int:
                     "--record", str(out / "feed.jsonl")]
     print(f"[etgoa run] {spec.name}: seed {args.seed}, speedup {args.speedup:g}, "
           f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
+    # what etgoa replay / plot need to know of this run besides its frames
+    (out / "run.json").write_text(json.dumps({"spec": args.spec, "seed": args.seed, "strategy": args.strategy,
+                                              "vehicle_id": args.vehicle_id, "lockstep": not args.realtime}) + "\n")
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
     sitl_log = open(out / "sitl.log", "w")
@@ -84,8 +89,50 @@ def main(args) -> int:
             stop(procs.get(name), grace_s=3.0)
         sitl_log.close()
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
-    print(f"[etgoa run] {outcome} ({time.monotonic() - t0:.1f} s); log {out / 'assessments.jsonl'}")
+    print(f"[etgoa run] {outcome_line(outcome, out / 'sitl.tlog', spec)} ({time.monotonic() - t0:.1f} s); "
+          f"record {out} (etgoa replay {out}; etgoa plot {out})")
     return procs["companion"].returncode
+
+
+_OUTCOME = re.compile(r"^outcome: (\w+)(?: at (\S+))? after step (\d+), (\d+) assessments?(.*)$")
+
+
+def outcome_line(companion_line: str, tlog: Path, spec) -> str:
+    """The companion's outcome line told as it happened: where the rover ended and which goal it drove to.
+
+    The companion says `broken at A1`, meaning its goal was A1; the vehicle's last frame in the
+    tlog says where it broke. Falls back to the companion's words when either is missing.
+    """
+    m = _OUTCOME.match(companion_line)
+    final = _last_frame(tlog)
+    if m is None or final is None:
+        return companion_line
+    outcome, goal, step, n, rest = m.groups()
+    where = f"({final.x:g},{final.y:g})"
+    hits = f", {final.hits} crater hit{'s' if final.hits != 1 else ''}"
+    if outcome == "delivered":
+        text = f"delivered at {goal or '?'} {where} at step {step}{hits}"
+    elif outcome == "broken":
+        text = f"broke at {where} at step {step} on the way to {goal or '?'}{hits}"
+    elif outcome == "not_delivered":
+        text = f"not delivered: stopped at {where} at step {step} on the way to {goal or '?'}{hits}"
+    else:
+        return companion_line
+    return f"outcome: {text}; {n} assessments{rest}"
+
+
+def _last_frame(tlog: Path):
+    """The vehicle's last ETGOA_SENSOR in the tlog (None without one)."""
+    from etgoa.commands.tlog import TlogError, read_tlog
+
+    last = None
+    try:
+        for r in read_tlog(tlog):
+            if r.msg.get_type() == "ETGOA_SENSOR" and r.msg.get_srcComponent() == 1:
+                last = r.msg
+    except TlogError:
+        return None
+    return last
 
 
 def _listening(endpoint: str, proc: subprocess.Popen, timeout_s: float) -> bool:

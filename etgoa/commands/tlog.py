@@ -109,6 +109,7 @@ def main(args) -> int:
     try:
         for rec in read_tlog(args.file, stats):
             m = rec.msg
+            t0 = rec.t_us if t0 is None else t0  # times are from the log's first record, filtered or not
             name = m.get_type()
             if types is not None and name not in types:
                 continue
@@ -117,7 +118,6 @@ def main(args) -> int:
                 print(json.dumps({"t": rec.t_us / 1e6, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
                                   "type": name, "fields": fields}, separators=(",", ":")))
             else:
-                t0 = rec.t_us if t0 is None else t0
                 text = " ".join(f"{k}={v}" for k, v in fields.items())
                 print(f"{(rec.t_us - t0) / 1e6:9.3f} {m.get_srcSystem():3d}/{m.get_srcComponent():<3d} {name} {text}")
     except TlogError as e:

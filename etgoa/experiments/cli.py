@@ -27,6 +27,15 @@ def _positive(text: str) -> int:
     return v
 
 
+CALIBRATION_PER_EPISODE = 10  # a short experiment gets a calibration of proportional cost
+CALIBRATION_MAX = 1000  # enough for an ECE near 0.01 (docs/experiments.md)
+
+
+def calibration_default(episodes: int) -> int:
+    """The calibration episodes when --calibration-episodes is not given."""
+    return min(CALIBRATION_PER_EPISODE * episodes, CALIBRATION_MAX)
+
+
 def _non_negative(text: str) -> int:
     v = int(text)
     if v < 0:
@@ -59,8 +68,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     perf = sub.add_parser("performance", parents=[common],
                           help="Experiment 1: deliveries of random / GOA / ET-GOA / periodic, static and dynamic")
-    perf.add_argument("--calibration-episodes", type=_non_negative, default=1000,
-                      help="GOA static episodes for the calibration of the t = 0 success probability (0: skip)")
+    perf.add_argument("--calibration-episodes", type=_non_negative, default=None,
+                      help="GOA static episodes for the calibration of the t = 0 success probability "
+                           f"(default: {CALIBRATION_PER_EPISODE} x --episodes, at most {CALIBRATION_MAX}; 0: skip)")
     sub.add_parser("difficulty", parents=[common],
                    help="Experiment 2: confidence of easy->hard->easy vs hard->easy->hard")
     cal = sub.add_parser("calibration", parents=[common],
@@ -104,7 +114,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         if module is performance:
             results, rows = performance.run(specs, performance.Settings(
-                calibration_episodes=args.calibration_episodes, **common))
+                calibration_episodes=calibration_default(episodes) if args.calibration_episodes is None
+                else args.calibration_episodes, **common))
             columns = CSV_COLUMNS
         else:
             results, rows = difficulty.run(specs, difficulty.Settings(**common))

@@ -124,4 +124,4 @@ def write_figures(results: dict, specs: Sequence[MissionSpec], out: Path) -> lis
     made = [figures.confidence(traces, results["events"], out / "confidence.png"),
             figures.example_maps([example_map(s, results["episode_seeds"][0], STRATEGY) for s in specs],
                                  out / "map.png")]
-    return [p.name for p in made]
+    return [name for p in made for name in (p.name, p.with_suffix(".svg").name)]  # each PNG has its SVG

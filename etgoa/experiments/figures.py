@@ -1,5 +1,7 @@
-"""The PNG figures: deliveries (paper Fig. 2), confidence over time (Fig. 3), an example map
-(Fig. 1) and a reliability diagram. Matplotlib's object API on the Agg canvas: no pyplot state.
+"""The experiments' figures, PNG and SVG: deliveries (paper Fig. 2), confidence over time (Fig. 3),
+an example map (Fig. 1) and a reliability diagram. Matplotlib's object API on the Agg canvas: no
+pyplot state. Every interval is a 95 % one (Wilson for proportions, Student t for means) and
+every figure says how many episodes each point stands on.
 """
 from __future__ import annotations
 
@@ -7,9 +9,12 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
+from scipy import stats
 
 from etgoa.experiments.maps import ExampleMap
 from etgoa.model.hazards import CRATER, DUST
@@ -26,8 +31,26 @@ def _figure(w: float, h: float) -> Figure:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path)
+    """`path` (PNG) and the same figure as SVG beside it (vector, for papers); returns `path`."""
+    path = Path(path)
+    # "tight": legends placed outside the axes are kept inside the saved image
+    fig.savefig(path, bbox_inches="tight", pad_inches=0.05)
+    fig.savefig(path.with_suffix(".svg"), bbox_inches="tight", pad_inches=0.05)
     return path
+
+
+def outlined(color: str = "black", width: float = 2.5) -> list:
+    """A text outline, so labels stay readable over any hazard."""
+    return [patheffects.withStroke(linewidth=width, foreground=color)]
+
+
+def mean_ci(mean, sd_pop, n, level: float = 0.95):
+    """(lo, hi) of the Student t interval of a mean from its population sd (ddof 0) and n; NaN when n < 2."""
+    mean, sd_pop, n = (np.asarray(a, float) for a in (mean, sd_pop, n))
+    with np.errstate(all="ignore"):
+        t = np.where(n >= 2, stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1)), np.nan)
+        half = t * sd_pop / np.sqrt(np.maximum(n - 1, 1))  # sd (ddof 1) / sqrt(n) = sd_pop / sqrt(n - 1)
+    return mean - half, mean + half
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -66,37 +89,49 @@ def deliveries(envs: Mapping[str, Mapping[str, dict]], path: Path) -> Path:
     ax.set_xticks(range(len(env_names)), env_names)
     ax.set_ylim(0, n_max * 1.15)
     ax.set_ylabel(f"deliveries (of {n_max} episodes)")
-    ax.set_title("Experiment 1: deliveries per strategy and environment (95 % Wilson intervals)")
-    ax.legend(loc="lower left", fontsize=8, ncols=len(strategies))
+    ax.set_title("Experiment 1: deliveries per strategy and environment (95 % Wilson intervals)", fontsize=10)
+    ax.spines[["top", "right"]].set_visible(False)
+    # below the axes, clear of every bar and its interval
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncols=len(strategies), frameon=False)
     fig.tight_layout()
     return _save(fig, path)
 
 
 def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> Path:
-    """Mean +- sd of the reported confidence per step for each arm (a step function: it holds
-    between assessments); events as vertical lines.
+    """Mean reported confidence per step for each arm with its 95 % t interval (a step function:
+    it holds between assessments), events as vertical lines; below, the episodes each point is
+    the mean of (those still running: episodes end when delivered or broken).
 
-    arms[arm] = {"mean": [...], "std": [...], "n": [...]} per step (None where no episode ran).
+    arms[arm] = {"mean": [...], "std": [...] (ddof 0), "n": [...]} per step (None where no episode ran).
     """
-    fig = _figure(7.5, 4.0)
-    ax = fig.add_subplot()
+    fig = _figure(7.5, 5.2)
+    ax, axn = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    n_max = 0
     for j, (arm, tr) in enumerate(arms.items()):
         m = np.array([np.nan if v is None else v for v in tr["mean"]], float)
         s = np.array([np.nan if v is None else v for v in tr["std"]], float)
+        n = np.array(tr["n"], float)
         t = np.arange(len(m))
         c = ARM_COLORS[j % len(ARM_COLORS)]
-        label = f"{arm.replace('_', ' -> ')} (n = {tr['n'][0]} at t = 0, {tr['n'][-1]} at t = {len(m) - 1})"
-        ax.plot(t, m, color=c, lw=2, drawstyle="steps-post", label=label)
-        ax.fill_between(t, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1), color=c, alpha=0.2, lw=0,
-                        step="post")
+        lo, hi = mean_ci(m, s, n)
+        ax.plot(t, m, color=c, lw=2, drawstyle="steps-post", label=arm.replace("_", " -> "))
+        ax.fill_between(t, np.clip(lo, 0, 1), np.clip(hi, 0, 1), color=c, alpha=0.2, lw=0, step="post")
+        axn.plot(t, n, color=c, lw=1.5, drawstyle="steps-post")
+        n_max = max(n_max, int(np.nanmax(n)) if len(n) else 0)
     for e in events:
-        ax.axvline(e, color="k", ls="--", lw=1)
+        for a in (ax, axn):
+            a.axvline(e, color="k", ls="--", lw=1)
         ax.text(e, 1.02, f" event t = {e}", fontsize=8, va="bottom")
     ax.set_ylim(-0.02, 1.1)
-    ax.set_xlabel("step")
-    ax.set_ylabel("reported confidence (delivery GOA)")
-    ax.set_title("Experiment 2: ET-GOA confidence over time (mean +- sd)", pad=14)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.set_ylabel("reported confidence\n(delivery GOA)")
+    ax.set_title("Experiment 2: ET-GOA confidence over time (mean, 95 % t interval)", pad=14, fontsize=10)
+    ax.legend(loc="lower left", fontsize=8, title="arm", title_fontsize=8)
+    axn.set_ylim(0, n_max * 1.1 + 1)
+    axn.set_ylabel("episodes\nrunning (n)", fontsize=8)
+    axn.set_xlabel("step")
+    axn.tick_params(labelsize=8)
+    for a in (ax, axn):
+        a.spines[["top", "right"]].set_visible(False)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -110,20 +145,42 @@ def _draw_map(ax, m: ExampleMap, phase) -> None:
     for x, y, r, kind in phase.hazards:
         if int(kind) == CRATER:
             ax.add_patch(Circle((x, y), r, fc="white", ec="#d62728", lw=1.0, alpha=0.9))
-    for name, gx, gy in m.goals:
-        ax.add_patch(Circle((gx, gy), m.reach_radius, fc="#2ca02c", ec="#145214", alpha=0.9))
-        ax.annotate(name, (gx, gy), xytext=(4, 4), textcoords="offset points", color="#b6f2b6", fontsize=8)
     if len(phase.path) > 1:
-        ax.plot(phase.path[:, 0], phase.path[:, 1], color="#ffd54f", lw=1.2)
+        ax.plot(phase.path[:, 0], phase.path[:, 1], color="#ffd54f", lw=1.2, zorder=3)
     rx, ry = phase.rover
-    ax.add_patch(Circle((rx, ry), m.fov_radius, fc="none", ec="#ff9800", lw=1.5))
-    ax.plot([rx], [ry], "o", color="#ff9800", ms=5)
-    ax.plot([m.start[0]], [m.start[1]], "s", color="white", ms=4)
+    ax.add_patch(Circle((rx, ry), m.fov_radius, fc="none", ec="#ff9800", lw=1.5, zorder=3))
+    ax.plot([rx], [ry], "o", color="#ff9800", ms=5, zorder=4)
+    ax.plot([m.start[0]], [m.start[1]], "s", color="white", ms=4, zorder=4)
+    draw_goals(ax, m.goals, m.reach_radius, (W, H))
     ax.set_xlim(-0.5, W - 0.5)
     ax.set_ylim(-0.5, H - 0.5)
     ax.set_aspect("equal")
     ax.set_title(phase.title, fontsize=9)
+    ax.set_xlabel("x (cells, east)", fontsize=8)
     ax.tick_params(labelsize=7)
+
+
+def draw_goals(ax, goals, reach_radius: float, size) -> None:
+    """Goals as green discs with their names on top of everything, outlined, kept inside the axes."""
+    W, H = size
+    for name, gx, gy in goals:
+        ax.add_patch(Circle((gx, gy), reach_radius, fc="#2ca02c", ec="#145214", alpha=0.95, zorder=5))
+        dx = -8 if gx > W - 6 else 8  # labels near the right or top edge go inside
+        dy = -10 if gy > H - 5 else 8
+        ax.annotate(name, (gx, gy), xytext=(dx, dy), textcoords="offset points", color="white", fontsize=9,
+                    fontweight="bold", ha="right" if dx < 0 else "left", va="top" if dy < 0 else "bottom",
+                    zorder=9, path_effects=outlined())
+
+
+def map_legend_handles(path_label: str = "rover path") -> list:
+    """Proxy artists for the map's legend (circles drawn as patches have no legend entry of their own)."""
+    mk = dict(ls="none", markersize=9)
+    return [Line2D([], [], marker="o", mfc="white", mec="#d62728", label="crater", **mk),
+            Line2D([], [], marker="o", mfc="#4a90d9", mec="#1f4e8c", alpha=0.6, label="dust zone", **mk),
+            Line2D([], [], marker="o", mfc="#2ca02c", mec="#145214", label="goal (reach radius)", **mk),
+            Line2D([], [], color="#ffd54f", lw=1.5, label=path_label),
+            Line2D([], [], marker="o", mfc="none", mec="#ff9800", label="rover and field of view", **mk),
+            Line2D([], [], marker="s", color="white", mec="black", ls="none", markersize=5, label="start")]
 
 
 def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
@@ -135,18 +192,19 @@ def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
             ax = fig.add_subplot(len(maps), cols, i * cols + j + 1)
             _draw_map(ax, m, ph)
             if j == 0:
-                ax.set_ylabel(f"{m.name}\n{m.strategy}, seed {m.seed}\n"
-                              f"{'delivered' if m.delivered else 'not delivered'}", fontsize=8)
-    fig.suptitle("Example world instance: rover and FOV (orange), goals (green), dust (blue), craters (white)",
-                 fontsize=9)
-    fig.tight_layout()
+                ax.set_ylabel(f"{m.name}: {m.strategy}, seed {m.seed}, "
+                              f"{'delivered' if m.delivered else 'not delivered'}\ny (cells, north)", fontsize=8)
+    fig.suptitle("Example world instance (truth map per phase)", fontsize=10)
+    fig.legend(handles=map_legend_handles(), loc="lower center", ncols=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.09 / len(maps), 1, 1))
     return _save(fig, path)
 
 
 def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Path:
-    """Observed delivery frequency against the mean reported probability per bin, with counts."""
-    fig = _figure(4.8, 4.8)
-    ax = fig.add_subplot()
+    """Observed delivery frequency against the mean reported probability per bin (95 % Wilson),
+    and below it the episodes per bin (so no count sits on the tick labels)."""
+    fig = _figure(4.8, 6.0)
+    ax, axn = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3.2, 1]})
     ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1, label="perfect calibration")
     rows = [r for r in table if r["n"]]
     xs = [r["predicted"] for r in rows]
@@ -154,16 +212,21 @@ def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Pa
     ci = np.array([wilson(round(r["observed"] * r["n"]), r["n"]) for r in rows]).reshape(-1, 2)
     yerr = np.clip(np.vstack([np.array(ys) - ci[:, 0], ci[:, 1] - np.array(ys)]), 0, None)
     ax.errorbar(xs, ys, yerr=yerr, fmt="o-", color="#d62728", capsize=3,
-                label=f"GOA at t = 0 (ECE = {ece:.3f}); 95 % Wilson")
-    for r in rows:
-        ax.annotate(str(r["n"]), (r["predicted"], r["observed"]), xytext=(4, -10), textcoords="offset points",
-                    fontsize=7)
+                label=f"GOA at t = 0 (ECE = {ece:.3f}),\n95 % Wilson intervals")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1.02)
-    ax.set_aspect("equal")
-    ax.set_xlabel("reported success probability (bin mean)")
     ax.set_ylabel("delivered (fraction)")
     ax.set_title(title, fontsize=9)
     ax.legend(loc="upper left", fontsize=8)
+    width = min(0.08, 0.9 / max(len(table), 1))
+    bars = axn.bar(xs, [r["n"] for r in rows], width=width, color="#d62728", alpha=0.6)
+    axn.bar_label(bars, padding=1, fontsize=7)
+    axn.set_yscale("log")
+    axn.set_ylim(0.8, max([r["n"] for r in rows], default=1) * 6)
+    axn.set_ylabel("episodes\nper bin", fontsize=8)
+    axn.set_xlabel("reported success probability (bin mean)")
+    axn.tick_params(labelsize=8)
+    for a in (ax, axn):
+        a.spines[["top", "right"]].set_visible(False)
     fig.tight_layout()
     return _save(fig, path)

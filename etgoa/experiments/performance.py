@@ -117,4 +117,4 @@ def write_figures(results: dict, specs: Sequence[MissionSpec], out: Path) -> lis
         made.append(figures.reliability(cal["table"], cal["ece"],
                                         f"GOA, static, t = 0: {cal['episodes']} episodes, "
                                         f"{cal['rollouts']} rollouts", out / "reliability.png"))
-    return [p.name for p in made]
+    return [name for p in made for name in (p.name, p.with_suffix(".svg").name)]  # each PNG has its SVG
