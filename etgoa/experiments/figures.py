@@ -192,11 +192,13 @@ def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
             ax = fig.add_subplot(len(maps), cols, i * cols + j + 1)
             _draw_map(ax, m, ph)
             if j == 0:
-                ax.set_ylabel(f"{m.name}: {m.strategy}, seed {m.seed}, "
+                ax.set_ylabel(f"{m.name}\n{m.strategy}, seed {m.seed}, "
                               f"{'delivered' if m.delivered else 'not delivered'}\ny (cells, north)", fontsize=8)
     fig.suptitle("Example world instance (truth map per phase)", fontsize=10)
-    fig.legend(handles=map_legend_handles(), loc="lower center", ncols=3, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.09 / len(maps), 1, 1))
+    fig.tight_layout()
+    # below every panel (the saved image is cropped to include it), so it covers no axis label
+    fig.legend(handles=map_legend_handles(), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncols=3, fontsize=8,
+               frameon=False)
     return _save(fig, path)
 
 
