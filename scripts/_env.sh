@@ -6,7 +6,11 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${ETGOA_VENV:-$ROOT/.venv}"
 EXTRAS="${ETGOA_EXTRAS:-}"
 hash="$(sha256sum "$ROOT/pyproject.toml" | cut -c1-16)"
-read -r have_hash have_extras < "$VENV/.etgoa-installed" 2>/dev/null || { have_hash=""; have_extras=""; }
+have_hash="" have_extras=""
+# test first: bash reports a missing file of `read < file` before any 2>/dev/null applies
+if [ -f "$VENV/.etgoa-installed" ]; then
+  read -r have_hash have_extras < "$VENV/.etgoa-installed" || true
+fi
 if [ "$have_hash" != "$hash" ] || { [ -n "$EXTRAS" ] && [ "$have_extras" != "$EXTRAS" ]; }; then
   echo "[etgoa] preparing the virtual environment in $VENV (the first run takes a few minutes)..." >&2
   python3 -m venv "$VENV"
