@@ -17,6 +17,7 @@ from __future__ import annotations
 import collections
 import json
 import math
+import textwrap
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -27,6 +28,8 @@ MAX_VEHICLES = 64  # vehicles the view keeps; a newcomer evicts a gone one, else
 MAX_ID_LEN = 64  # a vehicle id longer than this is not shown at all
 MAX_TEXT = 48  # characters of any one value rendered
 MAX_GOALS_SHOWN = 12
+MAX_DETAIL = 240  # characters of an event's detail (JSON) rendered; wrapped, not cut, in the table
+OUTCOME_KINDS = ("delivered", "broken", "stopped")
 EPOCH_RANGE = (0.0, 4102444800.0)  # event times outside 1970..2100 are unknown ("--:--:--")
 KNOWN_CHANNELS = frozenset(fs.CHANNELS + fs.MAP_CHANNELS + (fs.STATUS, fs.ALIVE))
 
@@ -70,6 +73,7 @@ class VehicleState:
     counts: dict = field(default_factory=dict)  # craters / dust / hits from telemetry
     mode: Any = None
     mission_item: Any = None
+    si_threshold: dict = field(default_factory=dict)  # marginal -> delta, from the `mission` message
     assessment: dict | None = None
     telemetry: dict | None = None
     events: collections.deque = field(default_factory=lambda: collections.deque(maxlen=20))
@@ -79,8 +83,9 @@ class VehicleState:
 class FleetView:
     """Per-vehicle state folded from feed messages; `version` grows with every change."""
 
-    def __init__(self, *, events_shown: int = 3, max_vehicles: int = MAX_VEHICLES):
+    def __init__(self, *, events_shown: int = 3, max_vehicles: int = MAX_VEHICLES, si_threshold=None):
         self.events_shown = events_shown
+        self.si_threshold = dict(si_threshold or {})  # for vehicles that announce none (no `mission` message)
         self.max_vehicles = max_vehicles
         self.vehicles: dict[str, VehicleState] = {}
         self.version = 0
@@ -116,6 +121,8 @@ class FleetView:
             changed = self._event(state, message.payload)
         elif message.channel == fs.STATUS:
             changed = self._status(state, message.payload)
+        elif message.channel == "mission":
+            changed = self._mission(state, message.payload)
         else:
             return False
         if changed:
@@ -175,8 +182,22 @@ class FleetView:
         state.events.append(event)
         return True
 
+    def _mission(self, state: VehicleState, msg: Mapping) -> bool:
+        """The SI thresholds (delta per marginal, in [0, 1]) the vehicle re-assesses at."""
+        th = msg.get("si_threshold")
+        if not isinstance(th, Mapping):
+            return False
+        kept = {str(k)[:MAX_TEXT]: _unit(v) for k, v in list(th.items())[:MAX_GOALS_SHOWN]}
+        kept = {k: v for k, v in kept.items() if v is not None}
+        changed = kept != state.si_threshold
+        state.si_threshold = kept
+        return changed
+
     def _status(self, state: VehicleState, msg: Mapping) -> bool:
         changed = False
+        mission = msg.get("mission")
+        if isinstance(mission, Mapping):
+            changed |= self._mission(state, mission)
         for channel, fold in (("assessment", self._assessment), ("telemetry", self._telemetry)):
             part = msg.get(channel)
             if isinstance(part, Mapping):
@@ -202,7 +223,7 @@ class FleetView:
     # ---- rendering ---------------------------------------------------------------------------
 
     def lines(self) -> list[str]:
-        """Plain text: per vehicle a status line, its goals line, and its last events."""
+        """Plain text: per vehicle a status line, its SI, goals, last events and outcome."""
         out: list[str] = []
         for state in self._sorted():
             try:
@@ -213,56 +234,143 @@ class FleetView:
         return out
 
     def _vehicle_lines(self, state: VehicleState) -> list[str]:
-        out: list[str] = []
-        out.append(f"{state.vehicle}: {_live(state)} step {_text(state.step)} goal {_text(state.goal)} "
-                   f"conf {_fmt(state.confidence)} {_text(state.label)} si {_si(state.si)} "
-                   f"pos {_pos(state.position)} hits {_text(state.counts.get('hits'))} "
-                   f"mode {_text(state.mode)} item {_text(state.mission_item)}")
+        if not _reported(state):
+            return [f"{state.vehicle}: {_live(state)}, nothing reported yet"]
+        out = [f"{state.vehicle}: {_live(state)} step {_text(state.step)} goal {_text(state.goal)} "
+               f"conf {_fmt(state.confidence)} {_text(state.label)} pos {_pos(state.position)} "
+               f"hits {_text(state.counts.get('hits'))} mode {_text(state.mode)} item {_text(state.mission_item)}"]
+        out.extend(f"  {line}" for line in self._details(state))
+        return out
+
+    def _details(self, state: VehicleState, pairs: bool = False) -> list[str]:
+        """What goes beneath a vehicle's line: SI explained, goals, last events, the outcome."""
+        out = []
+        if state.si:
+            out.append(f"si {si_text(state.si, state.si_threshold or self.si_threshold)}")
         goals = _goals(state.assessment)
         if goals:
-            out.append(f"  goals {goals}{_goa(state.assessment)}")
+            out.append(f"goals {goals}{_goa(state.assessment)}")
         for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
-            out.append(f"  event {event_text(event)}")
+            out.append(f"event {event_text(event, pairs)}")
+        outcome = outcome_text(state)
+        if outcome:
+            out.append(f"outcome: {outcome}")
         return out
 
     def table(self, width: int = 120) -> str:
-        """A compact table, one row per vehicle with its goals and last event beneath."""
-        header = (f"{'VEHICLE':<12} {'LIVE':<5} {'STEP':>5} {'GOAL':<6} {'CONF':>5} {'LABEL':<10} "
-                  f"{'SI craters/dust':<16} {'POS':<9} {'HITS':>4} {'MODE':<6} {'ITEM':>4}")
-        rows = [header[:width], "-" * min(width, len(header))]
+        """One row per vehicle under a header, its details wrapped beneath; `width` columns at most."""
+        width = max(int(width), 20)
+        cols = _fitting_columns(width)
+        header = " ".join(f"{title:<{w}}" if left else f"{title:>{w}}" for title, w, left, _ in cols).rstrip()
+        rows = [header, "-" * len(header)]
         for state in self._sorted():
             try:
-                rows.extend(self._vehicle_rows(state, width))
+                rows.extend(self._vehicle_rows(state, cols, width))
             except Exception:  # one unreadable vehicle must not blank the others
                 self.errors += 1
-                rows.append(f"{state.vehicle[:12]:<12} (unreadable)")
+                rows.append(f"{_cut(state.vehicle, 12):<12} (unreadable)")
         if not self.vehicles:
             rows.append("(no vehicle yet)")
         return "\n".join(rows)
 
-    def _vehicle_rows(self, state: VehicleState, width: int) -> list[str]:
-        rows: list[str] = []
-        rows.append((f"{state.vehicle[:12]:<12} {_live(state):<5} {_text(state.step):>5} "
-                     f"{_text(state.goal)[:6]:<6} {_fmt(state.confidence):>5} {_text(state.label)[:10]:<10} "
-                     f"{_si(state.si)[:16]:<16} {_pos(state.position)[:9]:<9} "
-                     f"{_text(state.counts.get('hits')):>4} {_text(state.mode)[:6]:<6} "
-                     f"{_text(state.mission_item):>4}")[:width])
-        goals = _goals(state.assessment)
-        if goals:
-            rows.append(f"    {goals}{_goa(state.assessment)}"[:width])
-        for event in list(state.events)[-self.events_shown:] if self.events_shown else []:
-            rows.append(f"    {event_text(event)}"[:width])
+    def _vehicle_rows(self, state: VehicleState, cols, width: int) -> list[str]:
+        if not _reported(state):
+            return [f"{_cut(state.vehicle, 12):<12} {_live(state):<4} nothing reported yet"[:width]]
+        cells = [_cut(get(state), w) for _, w, _, get in cols]
+        rows = [" ".join(f"{c:<{w}}" if left else f"{c:>{w}}" for c, (_, w, left, _) in zip(cells, cols)).rstrip()]
+        for line in self._details(state, pairs=True):
+            rows.extend(textwrap.wrap(line, width, initial_indent="    ", subsequent_indent="      ",
+                                      break_on_hyphens=False) or [""])
         return rows
 
     def _sorted(self) -> list[VehicleState]:
         return [self.vehicles[name] for name in sorted(self.vehicles)]
 
 
-def event_text(event: Mapping) -> str:
+# the table's columns in the order they are dropped last to first when the terminal is narrow:
+# (title, width, left-aligned, cell)
+COLUMNS = (
+    ("VEHICLE", 12, True, lambda s: s.vehicle),
+    ("LIVE", 4, True, lambda s: _live(s)),
+    ("STEP", 5, False, lambda s: _text(s.step)),
+    ("GOAL", 6, True, lambda s: _text(s.goal)),
+    ("CONF", 5, False, lambda s: _fmt(s.confidence)),
+    ("LABEL", 15, True, lambda s: _text(s.label)),  # "highly unlikely" is 15
+    ("POS", 7, True, lambda s: _pos(s.position)),
+    ("HITS", 4, False, lambda s: _text(s.counts.get("hits"))),
+    ("MODE", 6, True, lambda s: _text(s.mode)),
+    ("ITEM", 4, False, lambda s: _text(s.mission_item)),
+)
+
+
+def _fitting_columns(width: int):
+    cols, used = [], -1
+    for col in COLUMNS:
+        if used + 1 + col[1] > width:
+            break
+        cols.append(col)
+        used += 1 + col[1]
+    return cols
+
+
+def _word(value: Any) -> str:
+    if isinstance(value, bool) or value is None:
+        return {True: "yes", False: "no", None: "-"}[value]
+    return _text(value if isinstance(value, (str, int, float)) else json.dumps(value, default=str))
+
+
+def _reported(state: VehicleState) -> bool:
+    """Has the vehicle said anything the status line shows? (else a placeholder row would be all dashes)"""
+    return bool(state.telemetry or state.assessment or state.goal is not None or state.step is not None)
+
+
+def _cut(text: str, width: int) -> str:
+    return text if len(text) <= width else text[:max(width - 1, 0)] + "~"
+
+
+def si_text(si: Mapping, threshold: Mapping | None = None) -> str:
+    """`craters 1.000, dust 0.020`, explained: the SI is how expected the counts in view were."""
+    values = ", ".join(f"{_text(k)} {_fmt(v, 3)}" for k, v in list(si.items())[:MAX_GOALS_SHOWN])
+    vals = [_num(v) for v in (threshold or {}).values()]
+    g = lambda v: "-" if v is None else f"{v:g}"
+    th = g(vals[0]) if vals and len(set(vals)) == 1 else ", ".join(
+        f"{_text(k)} {g(v)}" for k, v in zip(threshold, vals))
+    when = f"re-assesses at <= {th}" if th else "re-assesses at or below its threshold"
+    return f"{values}: how expected the hazards in view were (1 = as predicted, low = surprising); {when}"
+
+
+def outcome_text(state: VehicleState) -> str | None:
+    """The episode's end told as it happened, e.g. `broke at (45,15) at step 40 on the way to A1, 5 hits`."""
+    last = None
+    for event in state.events:
+        if event.get("kind") in OUTCOME_KINDS:
+            last = event
+        elif event.get("kind") == "started":
+            last = None  # a new episode began after it
+    if last is None:
+        return None
+    detail = last.get("detail") if isinstance(last.get("detail"), Mapping) else {}
+    goal, hits = detail.get("goal"), detail.get("hits")
+    where = f"({_pos(state.position)})" if state.position else "(position unknown)"
+    hits_text = f", {_text(hits)} crater hit{'' if hits == 1 else 's'}" if hits is not None else ""
+    at = f"at step {_text(last.get('step'))}"
+    if last.get("kind") == "delivered":
+        return f"delivered at {_text(goal)} {where} {at}{hits_text}"
+    if last.get("kind") == "broken":
+        return f"broke at {where} {at} on the way to {_text(goal)}{hits_text}"
+    return f"stopped at {where} {at}, not delivered (on the way to {_text(goal)}){hits_text}"
+
+
+def event_text(event: Mapping, pairs: bool = False) -> str:
+    """`HH:MM:SS step N kind {detail JSON}`; `pairs`: the detail as `key=value` words, which wrap."""
     detail = event.get("detail")
     detail_text = ""
     if isinstance(detail, Mapping) and detail:
-        detail_text = " " + json.dumps(detail, separators=(",", ":"), default=str)[:80]
+        if pairs:
+            words = [f"{_text(k)}={_word(v)}" for k, v in list(detail.items())[:MAX_GOALS_SHOWN]]
+            detail_text = " " + _cut(" ".join(words), MAX_DETAIL)
+        else:
+            detail_text = " " + _cut(json.dumps(detail, separators=(",", ":"), default=str), MAX_DETAIL)
     return f"{_clock(event.get('time'))} step {_text(event.get('step'))} {_text(event.get('kind'))}{detail_text}"
 
 
@@ -299,10 +407,6 @@ def _goa(assessment: Mapping | None) -> str:
     if _num(assessment.get("compute_ms")) is not None:
         bits.append(f"{_fmt(assessment.get('compute_ms'), 0)} ms")
     return "  (" + ", ".join(bits) + ")"
-
-
-def _si(si: Mapping) -> str:
-    return f"{_fmt(si.get('craters'), 3)}/{_fmt(si.get('dust'), 3)}" if si else "-"
 
 
 def _pos(position: tuple | None) -> str:

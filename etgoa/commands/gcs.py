@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import queue
+import shutil
 import signal
 import sys
 import threading
@@ -252,15 +253,17 @@ class Output:
                 self.stream.write(text + "\n")
                 self.stream.flush()
 
-    def tick(self, view: FleetView, now: float, force: bool = False) -> None:
-        if self.as_json or (view.version == self._shown_version and not force):
+    def tick(self, view: FleetView, now: float, final: bool = False) -> None:
+        """Draw the view if it changed, at most every `refresh` s; `final`: now, if anything is unshown
+        (so the last state is drawn once, never twice)."""
+        if self.as_json or view.version == self._shown_version:
             return
-        if now < self._next_draw and not force:
+        if now < self._next_draw and not final:
             return
         self._next_draw, self._shown_version = now + self.refresh, view.version
         stamp = time.strftime("%H:%M:%S", time.localtime(now))
         if self.tty:
-            width = max(60, _terminal_width())
+            width = _terminal_width()
             self.stream.write(f"\x1b[H\x1b[J etgoa gcs  {self.describe}  {stamp}\n{view.table(width)}\n")
         else:
             self.stream.write("".join(f"{stamp} | {line}\n" for line in view.lines()))
@@ -282,10 +285,8 @@ def _plain_line(message: Message) -> str | None:
 
 
 def _terminal_width() -> int:
-    try:
-        return os.get_terminal_size().columns
-    except OSError:
-        return 120
+    """The terminal's columns now (it may have been resized), at least 40."""
+    return max(40, shutil.get_terminal_size((120, 24)).columns)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -298,6 +299,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refresh", type=float, metavar="S",
                         help="redraw the view at most every S seconds (default 0.5 on a terminal, 2 otherwise)")
     parser.add_argument("--events", type=int, default=3, metavar="N", help="events shown per vehicle (default 3)")
+    parser.add_argument("--si-threshold", type=_thresholds, metavar="D|NAME=D,...",
+                        help="the SI threshold to show for vehicles whose feed does not announce one "
+                             "(e.g. 0.05, or craters=0.05,dust=0.05)")
+
+
+def _thresholds(text: str) -> dict:
+    """`0.05` or `craters=0.05,dust=0.05` -> {name: delta}, each in [0, 1]."""
+    out = {}
+    for part in text.split(","):
+        name, _, value = part.rpartition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+        if not 0.0 <= number <= 1.0:
+            raise argparse.ArgumentTypeError(f"must be in [0, 1], got {value}")
+        out[name.strip() or "all"] = number
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
@@ -320,7 +339,7 @@ def main(args: argparse.Namespace) -> int:
         output = Output(sys.stdout, as_json=args.json, record=args.record, refresh=args.refresh,
                         describe=f"zenoh {settings.describe()}  keys {prefix}/{vehicle}/")
         station = GroundStation(session, prefix, vehicle).start()
-        view = FleetView(events_shown=args.events)
+        view = FleetView(events_shown=args.events, si_threshold=args.si_threshold)
         while not stop.is_set():
             left = None if deadline is None else deadline - time.monotonic()
             if left is not None and left <= 0:
@@ -331,7 +350,7 @@ def main(args: argparse.Namespace) -> int:
                 output.message(message)
             output.tick(view, time.time())
         if not args.json:
-            output.tick(view, time.time(), force=True)
+            output.tick(view, time.time(), final=True)
         return 0
     except BrokenPipeError:  # `etgoa gcs --json | head`: the reader left
         _silence_stdout()

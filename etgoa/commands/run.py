@@ -60,8 +60,9 @@ def main(args) -> int:
     sitl_cmd = py + ["sitl", args.spec, "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs", gcs_url,
                      "--seed", str(args.seed), "--speedup", str(args.speedup),
                      "--tlog", str(out / "sitl.tlog")] + ([] if args.realtime else ["--lockstep"])
+    delta = ",".join(f"{m}={d:g}" for m, d in spec.assessment.delta.items())
     gcs_cmd = py + ["gcs", "--zenoh-connect", zenoh_ep, "--vehicle", args.vehicle_id,
-                    "--record", str(out / "feed.jsonl")]
+                    "--record", str(out / "feed.jsonl"), "--si-threshold", delta]
     print(f"[etgoa run] {spec.name}: seed {args.seed}, speedup {args.speedup:g}, "
           f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
     # what etgoa replay / plot need to know of this run besides its frames
