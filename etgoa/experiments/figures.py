@@ -66,6 +66,10 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def deliveries(envs: Mapping[str, Mapping[str, dict]], path: Path) -> Path:
     """Grouped bars: deliveries per strategy, one group per environment, 95 % Wilson intervals."""
+    return _save(deliveries_figure(envs), path)
+
+
+def deliveries_figure(envs: Mapping[str, Mapping[str, dict]]) -> Figure:
     fig = _figure(7.5, 4.0)
     ax = fig.add_subplot()
     env_names = list(envs)
@@ -94,7 +98,7 @@ def deliveries(envs: Mapping[str, Mapping[str, dict]], path: Path) -> Path:
     # below the axes, clear of every bar and its interval
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncols=len(strategies), frameon=False)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
 def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> Path:
@@ -205,6 +209,10 @@ def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
 def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Path:
     """Observed delivery frequency against the mean reported probability per bin (95 % Wilson),
     and below it the episodes per bin (so no count sits on the tick labels)."""
+    return _save(reliability_figure(table, ece, title), path)
+
+
+def reliability_figure(table: Sequence[dict], ece: float, title: str) -> Figure:
     fig = _figure(4.8, 6.0)
     ax, axn = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3.2, 1]})
     ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1, label="perfect calibration")
@@ -231,4 +239,4 @@ def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Pa
     for a in (ax, axn):
         a.spines[["top", "right"]].set_visible(False)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
