@@ -9,28 +9,42 @@ the longest silent go first), and no exception leaves `fold` or the renderers.
 
     view = FleetView()
     view.fold(Message("etgoa/rover1/telemetry", "rover1", "telemetry", {...}))
-    print("\\n".join(view.lines()))      # plain text, one line per vehicle (+ goals, events)
-    print(view.table())                 # the compact table a terminal redraws
+    print("\\n".join(view.lines()))      # plain text: per vehicle a line, its SI, goals, events, outcome
+    print(view.table(width))            # the table a terminal redraws, fitted to `width` columns
+
+Layout fits the width it is given: columns that do not fit are left out whole (never cut
+mid-word) and the detail lines beneath wrap. The Surprise Index is explained where it is shown
+(low = surprising; the threshold from the vehicle's `mission` message or `si_threshold`).
+Values are formatted by `etgoa.feed_text`.
 """
 from __future__ import annotations
 
 import collections
-import json
-import math
 import textwrap
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from companion import feed_schema as fs
+from etgoa.feed_text import (  # noqa: F401  (EPOCH_RANGE, MAX_TEXT, event_text: re-exported for callers)
+    EPOCH_RANGE,
+    MAX_GOALS_SHOWN,
+    MAX_TEXT,
+    _clock,
+    _cut,
+    _epoch,
+    _fmt,
+    _num,
+    _pos,
+    _text,
+    _unit,
+    event_text,
+    si_text,
+)
 
 MAX_VEHICLES = 64  # vehicles the view keeps; a newcomer evicts a gone one, else the longest silent
 MAX_ID_LEN = 64  # a vehicle id longer than this is not shown at all
-MAX_TEXT = 48  # characters of any one value rendered
-MAX_GOALS_SHOWN = 12
-MAX_DETAIL = 240  # characters of an event's detail (JSON) rendered; wrapped, not cut, in the table
 OUTCOME_KINDS = ("delivered", "broken", "stopped")
-EPOCH_RANGE = (0.0, 4102444800.0)  # event times outside 1970..2100 are unknown ("--:--:--")
 KNOWN_CHANNELS = frozenset(fs.CHANNELS + fs.MAP_CHANNELS + (fs.STATUS, fs.ALIVE))
 
 
@@ -313,30 +327,9 @@ def _fitting_columns(width: int):
     return cols
 
 
-def _word(value: Any) -> str:
-    if isinstance(value, bool) or value is None:
-        return {True: "yes", False: "no", None: "-"}[value]
-    return _text(value if isinstance(value, (str, int, float)) else json.dumps(value, default=str))
-
-
 def _reported(state: VehicleState) -> bool:
     """Has the vehicle said anything the status line shows? (else a placeholder row would be all dashes)"""
     return bool(state.telemetry or state.assessment or state.goal is not None or state.step is not None)
-
-
-def _cut(text: str, width: int) -> str:
-    return text if len(text) <= width else text[:max(width - 1, 0)] + "~"
-
-
-def si_text(si: Mapping, threshold: Mapping | None = None) -> str:
-    """`craters 1.000, dust 0.020`, explained: the SI is how expected the counts in view were."""
-    values = ", ".join(f"{_text(k)} {_fmt(v, 3)}" for k, v in list(si.items())[:MAX_GOALS_SHOWN])
-    vals = [_num(v) for v in (threshold or {}).values()]
-    g = lambda v: "-" if v is None else f"{v:g}"
-    th = g(vals[0]) if vals and len(set(vals)) == 1 else ", ".join(
-        f"{_text(k)} {g(v)}" for k, v in zip(threshold, vals))
-    when = f"re-assesses at <= {th}" if th else "re-assesses at or below its threshold"
-    return f"{values}: how expected the hazards in view were (1 = as predicted, low = surprising); {when}"
 
 
 def outcome_text(state: VehicleState) -> str | None:
@@ -359,19 +352,6 @@ def outcome_text(state: VehicleState) -> str | None:
     if last.get("kind") == "broken":
         return f"broke at {where} {at} on the way to {_text(goal)}{hits_text}"
     return f"stopped at {where} {at}, not delivered (on the way to {_text(goal)}){hits_text}"
-
-
-def event_text(event: Mapping, pairs: bool = False) -> str:
-    """`HH:MM:SS step N kind {detail JSON}`; `pairs`: the detail as `key=value` words, which wrap."""
-    detail = event.get("detail")
-    detail_text = ""
-    if isinstance(detail, Mapping) and detail:
-        if pairs:
-            words = [f"{_text(k)}={_word(v)}" for k, v in list(detail.items())[:MAX_GOALS_SHOWN]]
-            detail_text = " " + _cut(" ".join(words), MAX_DETAIL)
-        else:
-            detail_text = " " + _cut(json.dumps(detail, separators=(",", ":"), default=str), MAX_DETAIL)
-    return f"{_clock(event.get('time'))} step {_text(event.get('step'))} {_text(event.get('kind'))}{detail_text}"
 
 
 def _older(msg: Mapping, current: Mapping | None) -> bool:
@@ -409,53 +389,3 @@ def _goa(assessment: Mapping | None) -> str:
     return "  (" + ", ".join(bits) + ")"
 
 
-def _pos(position: tuple | None) -> str:
-    if not position:
-        return "-"
-    return ",".join(_fmt(v, 1) if isinstance(v, float) else _text(v) for v in position)
-
-
-def _num(value: Any) -> float | None:
-    if isinstance(value, bool):
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):  # OverflowError: float() of a huge integer
-        return None
-    return number if math.isfinite(number) else None
-
-
-def _unit(value: Any) -> float | None:
-    """A confidence: a number in [0, 1], else None."""
-    number = _num(value)
-    return number if number is not None and 0.0 <= number <= 1.0 else None
-
-
-def _epoch(value: Any) -> float | None:
-    """A unix time within EPOCH_RANGE, else None (time.localtime dies on 1e300 and -1e18)."""
-    number = _num(value)
-    return number if number is not None and EPOCH_RANGE[0] <= number <= EPOCH_RANGE[1] else None
-
-
-def _fmt(value: Any, digits: int = 2) -> str:
-    number = _num(value)
-    if number is None:
-        return "-"
-    return f"{number:.{digits}f}" if abs(number) < 1e9 else f"{number:.3g}"
-
-
-def _text(value: Any) -> str:
-    if value is None:
-        return "-"
-    text = value if isinstance(value, str) else str(value)
-    return text if len(text) <= MAX_TEXT else text[:MAX_TEXT - 1] + "~"
-
-
-def _clock(value: Any) -> str:
-    number = _epoch(value)
-    if number is None:
-        return "--:--:--"
-    try:
-        return time.strftime("%H:%M:%S", time.localtime(number))
-    except (OverflowError, OSError, ValueError):
-        return "--:--:--"

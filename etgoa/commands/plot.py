@@ -80,7 +80,13 @@ def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
     """The hazards detected at any step, the rover's path, goals, start and where the run ended."""
     from matplotlib.patches import Circle
 
-    from etgoa.experiments.figures import _figure, _save, draw_goals, map_legend_handles, outlined
+    from etgoa.experiments.figures import (
+        _figure,
+        _save,
+        draw_goals,
+        map_legend_handles,
+        outlined,
+    )
 
     W, H = view.world.width, view.world.height
     fig = _figure(6.4, 5.6)
