@@ -223,11 +223,11 @@ def reliability_figure(table: Sequence[dict], ece: float, title: str) -> Figure:
     yerr = np.clip(np.vstack([np.array(ys) - ci[:, 0], ci[:, 1] - np.array(ys)]), 0, None)
     ax.errorbar(xs, ys, yerr=yerr, fmt="o-", color="#d62728", capsize=3,
                 label=f"GOA at t = 0 (ECE = {ece:.3f}),\n95 % Wilson intervals")
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1.02)
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(-0.04, 1.04)  # points at 0 and 1 whole, not halved by the frame
     ax.set_ylabel("delivered (fraction)")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)  # the corner a calibrated model leaves empty
     width = min(0.08, 0.9 / max(len(table), 1))
     bars = axn.bar(xs, [r["n"] for r in rows], width=width, color="#d62728", alpha=0.6)
     axn.bar_label(bars, padding=1, fontsize=7)
