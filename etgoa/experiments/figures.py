@@ -129,7 +129,8 @@ def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> P
     ax.set_ylim(-0.02, 1.1)
     ax.set_ylabel("reported confidence\n(delivery GOA)")
     ax.set_title("Experiment 2: ET-GOA confidence over time (mean, 95 % t interval)", pad=14, fontsize=10)
-    ax.legend(loc="lower left", fontsize=8, title="arm", title_fontsize=8)
+    # beside the axes: confidence may sit anywhere in [0, 1], so no corner inside is safe
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=8, title="arm", title_fontsize=8, frameon=False)
     axn.set_ylim(0, n_max * 1.1 + 1)
     axn.set_ylabel("episodes\nrunning (n)", fontsize=8)
     axn.set_xlabel("step")
