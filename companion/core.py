@@ -85,7 +85,7 @@ class EtGoaCore:
             self.motion = None
         else:
             prior = MapPrior(b.prior_trust, b.prior_trust_strength, b.unmapped_per_map, b.unmapped_strength,
-                             b.unmapped_radius)
+                             b.unmapped_radius, b.unmapped_global_weight)
             self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height), prior)
             self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength) if b.motion == "learnt" else None
         self.last_obs = obs

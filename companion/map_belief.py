@@ -8,10 +8,11 @@ belief keeps, per hazard kind k (crater, dust):
     prior       a-priori hazards not yet seen; each is still there with probability rho_k
     rho_k    ~  Beta(a_k, b_k)          a_k += 1 per prior hazard confirmed in view,
                                         b_k += 1 per prior (or seen) hazard refuted in view
-    lambda(c)   ~ Gamma(2 alpha0 + N(c), beta0 + V(c))   unmapped hazards (both kinds) per cell c,
-                where N(c) counts the hazards reported that no map had and V(c) the cells seen,
-                both within `radius` cells of c (a kernel-smoothed Poisson rate: hazards come in
-                clusters, so new ones are likelier where new ones were seen);
+    lambda(c)   ~ Gamma(2 alpha0 + N(c) + kappa g, beta0 + V(c) + kappa)   unmapped hazards (both
+                kinds) per cell c, where N(c) counts the hazards reported that no map had and V(c)
+                the cells seen, both within `radius` cells of c (a kernel-smoothed Poisson rate:
+                hazards come in clusters, so new ones are likelier where new ones were seen), shrunk
+                toward g = N / V over the whole view with a weight of kappa cells;
                 lambda_k(c) = pi_k lambda(c), pi_k = (1 + n_k) / (2 + n) the kind's share so far
 
 A refuted prior hazard in view so lowers the trust in the prior out of view, and new hazards
@@ -43,6 +44,7 @@ class MapPrior:
     novel_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
     novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
     radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
+    global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,7 @@ class MapBelief:
         self.a = {k: prior.trust * prior.trust_strength for k in KINDS}
         self.b = {k: (1.0 - prior.trust) * prior.trust_strength for k in KINDS}
         self.beta0 = prior.novel_strength
+        self.global_weight = prior.global_weight
         self.alpha0 = prior.novel_per_map / (W * H) * self.beta0
         r = int(np.floor(prior.radius))
         dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
@@ -113,8 +116,12 @@ class MapBelief:
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n = np.maximum(np.rint(fftconvolve(seen, self.kernel, mode="same")), 0)
             v = np.maximum(np.rint(fftconvolve(self.viewed.astype(float), self.kernel, mode="same")), 0)
+            # shrink toward the rate seen over the whole view, worth `global_weight` cells: a world
+            # that has shown many hazards no map had probably holds more where nobody has looked
+            g = seen.sum() / max(float(self.viewed.sum()), 1.0)
+            kappa = self.global_weight
             # lambda_k(c) = pi_k lambda(c): a Gamma scaled by pi_k is a Gamma with rate / pi_k
-            self._rate[kind] = (2.0 * self.alpha0 + n, (self.beta0 + v) / (2.0 * share))
+            self._rate[kind] = (2.0 * self.alpha0 + n + kappa * g, (self.beta0 + v + kappa) / (2.0 * share))
             self._rate_key[kind] = key
         return self._rate[kind]
 

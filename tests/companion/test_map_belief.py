@@ -40,7 +40,7 @@ def test_equal_hazards_on_one_cell_are_matched_one_to_one():
 
 
 def test_new_hazards_raise_the_rate_near_them_not_far_away():
-    b = belief([], radius=5.0)
+    b = belief([], radius=5.0, global_weight=0.0)
     before_near, before_far = (b.rate(DUST)[0] / b.rate(DUST)[1])[10, 14], (b.rate(DUST)[0] / b.rate(DUST)[1])[28, 28]
     b.update(10, 10, [_h(10, 12, DUST), _h(11, 12, DUST)])
     shape, rate = b.rate(DUST)
@@ -48,6 +48,16 @@ def test_new_hazards_raise_the_rate_near_them_not_far_away():
     assert lam[10, 14] > 10 * before_near  # just past the view, next to the sightings
     assert lam[28, 28] < 2 * before_far  # far away: the prior rate, only the kinds' shares moved
     assert b.expected_unmapped(CRATER) < b.expected_unmapped(DUST)
+
+
+def test_many_sightings_raise_the_rate_everywhere_through_the_global_pull():
+    far = []
+    for weight in (0.0, 20.0):
+        b = belief([], radius=5.0, global_weight=weight)
+        b.update(10, 10, [_h(9 + i % 3, 9 + i // 3, DUST) for i in range(9)])
+        shape, rate = b.rate(DUST)
+        far.append((shape / rate)[28, 28])
+    assert far[1] > 10 * far[0]
 
 
 def test_a_reported_hazard_that_is_gone_on_a_later_view_is_dropped():

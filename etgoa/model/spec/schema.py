@@ -248,8 +248,9 @@ class Belief:
     unmapped_per_map: float = num(0.5, 0, 1e5, lo_open=True)  # prior mean of unmapped hazards on the grid
     unmapped_strength: float = num(20.0, 0, 1e9, lo_open=True)  # its weight, in cells seen
     unmapped_radius: float = num(7.0, 0, 1000)  # cells a sighting or an empty view informs
+    unmapped_global_weight: float = num(20.0, 0, 1e9)  # cells: pull toward the rate seen over the whole view
     motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
-    motion_strength: float = num(20.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
+    motion_strength: float = num(12.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
 
 
 @dataclass(frozen=True)

@@ -145,6 +145,11 @@ def test_events_fire_at_their_steps(spec, policies):
         x, y = spec.world.start
         for k in range(1, len(maps)):
             before, after = maps[k - 1], maps[k]
+            spawned = world.spawned.get(k)
+            if spawned is not None:  # random appearances are added after the step's events, off the rover's cell
+                spawned = spawned[np.hypot(spawned[:, 0] - x, spawned[:, 1] - y) >= spawned[:, 2]]
+                np.testing.assert_array_equal(after[len(after) - len(spawned):], spawned)
+                after = after[:len(after) - len(spawned)]
             if k not in steps_with_events:
                 np.testing.assert_array_equal(before, after)
                 continue
