@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import time
 
+from companion import feed_schema as fs
 from companion.core import Decision, new_core
 from companion.live import plausibility as pl
 from companion.live.episode import Episode, StepWork
@@ -100,7 +101,10 @@ class Companion:
             "hits": obs.hits, "si": ep.last_decision.si if ep.last_decision else {},
             "mode": _mode_name(self.link.vehicle.custom_mode), "mission_item": ep.mission_item,
             "goal": None if ep.goal is None else self.names[ep.goal], "confidence": ep.last_confidence,
-            "rejected": {"malformed": self.malformed, "implausible": self.implausible}})
+            "rejected": {"malformed": self.malformed, "implausible": self.implausible},
+            "seen": fs.hazard_list(obs.detections)})
+        if ep.core is not None:
+            self.reports.belief(obs.step, ep.core.belief.hazards)
 
     def _send_goal(self, goal: int, w: StepWork | None = None) -> None:
         self.mission.send_goal(self.ep, goal)
@@ -183,6 +187,7 @@ class Companion:
         ep.goal = mission_goal
         dec = ep.core.reset(obs, self.view.known_map(self.seed), trigger="resume" if resume else "initial",
                             goal=mission_goal)
+        self.reports.mission(self.view)
         detail = {"resumed": resume, "mission_goal": None if mission_goal is None else self.names[mission_goal],
                   "strategy": self.strategy, "episode": self.episodes, "vehicle_restarts": self.vehicle_restarts}
         return dec, detail

@@ -42,6 +42,7 @@ class Reports:
         # line-buffered: flushed per record; closed by close(), it outlives any with-block
         self.log_file = open(log_path, "a", buffering=1) if log_path else None  # noqa: SIM115
         self.text_id = 0
+        self._belief_key = None
 
     def text(self, severity: int, text: str) -> None:
         self.text_id = self.text_id % 65535 + 1
@@ -67,6 +68,18 @@ class Reports:
     def telemetry(self, payload: dict) -> None:
         if self.feed:
             self.feed.publish_telemetry(payload)
+
+    def mission(self, view) -> None:
+        """The grid, goals, FOV and SI thresholds a map needs (once per episode; kept for late joiners)."""
+        if self.feed:
+            self.feed.publish_mission(fs.mission_payload(view))
+
+    def belief(self, step: int, hazards) -> None:
+        """The believed hazard map, published only when it changed (most steps it does not)."""
+        key = (len(hazards), float(hazards.sum()) if len(hazards) else 0.0)
+        if self.feed and key != self._belief_key:
+            self._belief_key = key
+            self.feed.publish_belief(fs.belief_payload(step, hazards))
 
     def close(self) -> None:
         if self.log_file:
