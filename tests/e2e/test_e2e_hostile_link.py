@@ -78,8 +78,9 @@ def test_thousands_of_hostile_datagrams_change_neither_outcome_nor_episodes(proc
                                          speedup=10)
     assert attacker.sent["messages"] + attacker.sent["bytes"] == NOISE  # every one went out during the episode
     assert attacker.sent["messages"] > NOISE * 0.2 and attacker.sent["bytes"] > NOISE * 0.5
-    print(attacker.sent, [line for line in out.splitlines() if line.startswith("outcome:")])
     _check_same_episode(out, triples, reference)
+    print(f"\ncampaign: {NOISE} hostile datagrams ({attacker.sent['messages']} valid-CRC messages, "
+          f"{attacker.sent['bytes']} random byte strings): outcome and episode count unchanged")
 
 
 def test_thirty_percent_loss_gives_no_link_lost_and_the_in_process_decisions(procs, tmp_path, reference):
@@ -87,3 +88,5 @@ def test_thirty_percent_loss_gives_no_link_lost_and_the_in_process_decisions(pro
     out, triples, proxy, _ = _episode(procs, tmp_path, faults=faults, seed=5)
     assert proxy.counts["lost"] > 0.2 * proxy.counts["in"]  # the proxy did drop about 30 %
     _check_same_episode(out, triples, reference)
+    print(f"\ncampaign: 30 % loss proxy: {proxy.counts['lost']} of {proxy.counts['in']} datagrams dropped, "
+          "0 link_lost, the in-process decisions")

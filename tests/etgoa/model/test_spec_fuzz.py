@@ -184,7 +184,7 @@ def test_generated_specs_are_a_clean_error_or_run(text):
 
 def test_fuzz_summary(capsys):
     """Reports what the fuzzers saw (a campaign reads this line); runs after them, in file order."""
-    line = (f"spec fuzz: {STATS['errors']} clean errors, {STATS['runs']} runs, worst {STATS['worst_s']:.2f} s, "
+    line = (f"campaign: spec fuzz: {STATS['errors']} clean errors, {STATS['runs']} runs, worst {STATS['worst_s']:.2f} s, "
             f"worst RSS {STATS['worst_rss_mib']:.0f} MiB")
     if CAMPAIGN:
         with capsys.disabled():
