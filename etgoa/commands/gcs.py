@@ -319,12 +319,18 @@ def _thresholds(text: str) -> dict:
     return out
 
 
+def feed_target(args: argparse.Namespace):
+    """(zenoh settings, config, key prefix, vehicle id or "*") from a ground station's flags; ValueError if bad."""
+    settings = settings_from_args(args, role="gcs")
+    config = settings.config()
+    prefix = fs.check_prefix(args.prefix)
+    vehicle = args.vehicle if args.vehicle == "*" else fs.check_chunk(args.vehicle)
+    return settings, config, prefix, vehicle
+
+
 def main(args: argparse.Namespace) -> int:
     try:
-        settings = settings_from_args(args, role="gcs")
-        config = settings.config()
-        prefix = fs.check_prefix(args.prefix)
-        vehicle = args.vehicle if args.vehicle == "*" else fs.check_chunk(args.vehicle)
+        settings, config, prefix, vehicle = feed_target(args)
     except ValueError as exc:
         print(f"etgoa gcs: {exc}", file=sys.stderr)
         return 2

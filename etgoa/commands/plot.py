@@ -149,19 +149,12 @@ def configure(p):
 
 
 def main(args) -> int:
-    import mission_specs
-    from etgoa.commands.replay import RecordError, load_record, replay, settings_view
-    from etgoa.model.spec import load_spec_or_report
+    from etgoa.commands.replay import open_record, replay, settings_view
 
-    try:
-        rec = load_record(args.record, args.spec, args.seed, need_frames=False)
-        spec_path = str(mission_specs.resolve(rec.spec))
-    except (RecordError, OSError) as e:
-        print(f"etgoa plot: {e}", file=sys.stderr)
+    loaded = open_record("plot", args.record, args.spec, args.seed, need_frames=False)
+    if loaded is None:
         return 2
-    spec = load_spec_or_report(spec_path)
-    if spec is None:
-        return 2
+    rec, spec = loaded
     view = settings_view(spec)
     result = replay(rec, view, rec.strategy) if rec.frames else {"decisions": [], "steps": [], "strategy": None}
     if rec.log_records:  # what the companion reported; the replay gives the per-step SI
@@ -178,7 +171,7 @@ def main(args) -> int:
     if not rec.frames:
         end = {"outcome": "end", "step": assessments[-1]["step"]}
     names = list(view.goal_table.names)
-    what = f"{Path(spec_path).stem}, seed {rec.seed}, {result['strategy'] or view.assessment.strategy}"
+    what = f"{Path(spec.path).stem}, seed {rec.seed}, {result['strategy'] or view.assessment.strategy}"
     made = [timeline(assessments, result["steps"], view.assessment.delta, names, end,
                      f"{what}: confidence per goal ({end['outcome']} at t = {end['step']})", out / "timeline.png")]
     if rec.frames:

@@ -250,9 +250,22 @@ def _fmt(d) -> str:
     return "-" if d is None else f"{d['trigger']} -> {d['goal']}"
 
 
-def main(args) -> int:
+def open_record(command: str, path, spec=None, seed=None, strategy=None, need_frames: bool = True):
+    """(record, spec) for `etgoa <command>`, or None after printing one line saying why not."""
     import mission_specs
     from etgoa.model.spec import load_spec_or_report
+
+    try:
+        rec = load_record(path, spec, seed, strategy, need_frames=need_frames)
+        spec_path = str(mission_specs.resolve(rec.spec))
+    except (RecordError, OSError) as e:
+        print(f"etgoa {command}: {e}", file=sys.stderr)
+        return None
+    loaded = load_spec_or_report(spec_path)
+    return None if loaded is None else (rec, loaded)
+
+
+def main(args) -> int:
 
     if args.delta is not None and not 0 <= args.delta <= 1:
         print(f"etgoa replay: --delta must be in [0, 1], got {args.delta}", file=sys.stderr)
@@ -260,21 +273,16 @@ def main(args) -> int:
     if args.rollouts is not None and not 1 <= args.rollouts <= 100_000:
         print(f"etgoa replay: --rollouts must be 1..100000, got {args.rollouts}", file=sys.stderr)
         return 2
-    try:
-        rec = load_record(args.record, args.spec, args.seed, args.strategy)
-        spec_path = str(mission_specs.resolve(rec.spec))
-    except (RecordError, OSError) as e:
-        print(f"etgoa replay: {e}", file=sys.stderr)
+    loaded = open_record("replay", args.record, args.spec, args.seed, args.strategy)
+    if loaded is None:
         return 2
-    spec = load_spec_or_report(spec_path)
-    if spec is None:
-        return 2
+    rec, spec = loaded
     view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive)
     result = replay(rec, view, rec.strategy)
     recorded = rec.decisions()
     diffs = compare(recorded, result["decisions"])
     a = view.assessment
-    settings = {"spec": spec_path, "seed": rec.seed, "strategy": result["strategy"], "delta": a.delta,
+    settings = {"spec": spec.path, "seed": rec.seed, "strategy": result["strategy"], "delta": a.delta,
                 "rollouts": a.rollouts, "si_method": a.si_method, "predictive": a.predictive,
                 "belief": view.belief.kind}
     source = str(rec.log) if rec.log_records else f"{rec.tlog} (STATUSTEXT)"
@@ -282,7 +290,7 @@ def main(args) -> int:
         print(json.dumps({"settings": settings, "recorded_from": source, "steps": len(result["steps"]),
                           "recorded": recorded, "replayed": result["decisions"], "differences": diffs}))
         return 0
-    print(f"replay of {args.record}: {Path(spec_path).stem}, seed {rec.seed}, {result['strategy']}, delta "
+    print(f"replay of {args.record}: {Path(spec.path).stem}, seed {rec.seed}, {result['strategy']}, delta "
           + ", ".join(f"{m} {d:g}" for m, d in a.delta.items())
           + f", {a.rollouts} rollouts, SI {a.si_method} on the {a.predictive} predictive, belief {view.belief.kind}")
     print(f"recorded decisions from {source}")

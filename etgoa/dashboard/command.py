@@ -14,8 +14,8 @@ import threading
 import time
 
 from companion import feed_schema as fs
-from companion.zenoh_config import add_zenoh_arguments, settings_from_args
-from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open
+from companion.zenoh_config import add_zenoh_arguments
+from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open, feed_target
 from etgoa.dashboard.fleet import Fleet, Vehicle
 from etgoa.dashboard.server import Hub, serve
 
@@ -65,10 +65,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     try:
-        settings = settings_from_args(args, role="gcs")
-        config = settings.config()
-        prefix = fs.check_prefix(args.prefix)
-        vehicle = args.vehicle if args.vehicle == "*" else fs.check_chunk(args.vehicle)
+        settings, config, prefix, vehicle = feed_target(args)
         host, port = parse_http(args.http, args.allow_remote)
         default_mission = spec_mission(args.spec) if args.spec else None
     except Exception as exc:  # bad flags, an unreadable spec (SpecError, OSError)

@@ -89,21 +89,27 @@ def _steps(text: str) -> list[int]:
     return steps
 
 
+def _specs(args: argparse.Namespace, default: list) -> list | None:
+    """The run's specs with the command line's overrides, or None after printing why not."""
+    if args.paper:
+        args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
+    try:
+        return load_specs(args.specs or default, args.rollouts, args.si_method, args.mapping, args.belief,
+                          args.predictive)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+    except OSError as e:
+        print(f"etgoa experiment: {e}", file=sys.stderr)
+    return None
+
+
 def main(args: argparse.Namespace) -> int:
     if args.experiment == "calibration":
         return _calibration(args)
     module = performance if args.experiment == "performance" else difficulty
-    try:
-        if args.paper:
-            args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
-        specs = load_specs(args.specs or module.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping, args.belief,
-                           args.predictive)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"etgoa experiment: {e}", file=sys.stderr)
+    specs = _specs(args, module.DEFAULT_SPECS)
+    if specs is None:
         return 2
     episodes = args.episodes or specs[0].experiment.episodes
     out = args.out or Path("out") / args.experiment
@@ -167,17 +173,8 @@ def _calibration(args: argparse.Namespace) -> int:
     if args.transport != "inprocess":
         print("etgoa experiment calibration: runs in-process only (--transport inprocess)", file=sys.stderr)
         return 2
-    try:
-        if args.paper:
-            args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
-        specs = load_specs(args.specs or in_mission.DEFAULT_SPECS, args.rollouts, args.si_method, args.mapping,
-                           args.belief, args.predictive)
-    except SpecError as e:
-        for line in e.problems:
-            print(line, file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"etgoa experiment: {e}", file=sys.stderr)
+    specs = _specs(args, in_mission.DEFAULT_SPECS)
+    if specs is None:
         return 2
     out = args.out or Path("out") / "calibration"
     out.mkdir(parents=True, exist_ok=True)
