@@ -30,6 +30,7 @@ import numpy as np
 from companion.core import EtGoaCore
 from companion.goa import simulate
 from companion.surprise import si_exact
+from etgoa.model.agent_view import AgentView
 from etgoa.model.kernel import transition
 from etgoa.model.observation import Observation
 from etgoa.model.policies import spec_policies
@@ -80,19 +81,25 @@ def baseline_rollouts(model, cell: int, hits: int, goals, n: int, steps: int, bu
     return np.array(delivered)
 
 
-def _assessed_core():
+def _assessed_core(belief: str = "certain", predictive: str = "marginal"):
     """A core that has made its initial assessment on the benchmark spec, and its observation."""
     spec = _bench_spec()
+    spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief),
+                               assessment=dataclasses.replace(spec.assessment, predictive=predictive))
     policies = spec_policies(spec)
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
-    core = EtGoaCore(spec, policies, episode_streams(spec.seed, 0)[2], "etgoa")
-    core.reset(obs, world.initial_hazards)
+    view = AgentView.of(spec)
+    core = EtGoaCore(view, policies, episode_streams(spec.seed, 0)[2], "etgoa")
+    core.reset(obs, view.known_map(0))
     return spec, obs, core
 
 
 def bench_assessment(report: dict) -> None:
-    spec, obs, core = _assessed_core()
+    # the probabilistic belief (the default): M sampled maps and motion models per assessment
+    _, pobs, pcore = _assessed_core("probabilistic", "conditioned")
+    prob = _timeit(lambda: pcore._assess(pobs, "bench", pcore._no_si()), repeat=15)
+    spec, obs, core = _assessed_core("certain")
     full = _timeit(lambda: core._assess(obs, "bench", core._no_si()), repeat=15)
     model = core.model
     cell = model.grid.cell(obs.x, obs.y)
@@ -104,16 +111,20 @@ def bench_assessment(report: dict) -> None:
     report["assessment"] = {
         "goals": len(goals), "horizon": 250,
         "rollouts_1000_ms_median": 1e3 * statistics.median(full), "rollouts_1000_ms_max": 1e3 * max(full),
+        "probabilistic_belief_1000_ms_median": 1e3 * statistics.median(prob),
+        "probabilistic_belief_1000_ms_max": 1e3 * max(prob),
+        "probabilistic_vs_certain": statistics.median(prob) / statistics.median(full),
         "rollouts_25_vectorized_ms": 1e3 * vec25_m,
         "rollouts_25_python_loop_ms": 1e3 * loop25_m,
         "speedup_vs_python_loop": loop25_m / vec25_m,
         "speedup_vs_quoted_authors_10s": AUTHORS_ASSESSMENT_S / vec25_m,
-        "target": "1000 rollouts well under 100 ms; 25 rollouts >= 1000x faster than ~10 s",
+        "target": "1000 rollouts well under 100 ms (probabilistic belief under 50 ms); 25 rollouts >= 1000x "
+                  "faster than ~10 s",
     }
 
 
 def bench_si(report: dict) -> None:
-    _, obs, core = _assessed_core()
+    _, obs, core = _assessed_core("certain")  # the paper's lookup tables; the conditioned predictive below
     p = core.predictions
     n = 20000
     observations = [Observation(step=1 + i % 200, x=obs.x, y=obs.y, craters=i % 7, dust=i % 5, hits=0,
@@ -131,9 +142,20 @@ def bench_si(report: dict) -> None:
         c = p.counts["craters"][i % 200]
         si_exact(c / max(c.sum(), 1), i % 7)
     per_naive = (time.perf_counter() - t0) / (n // 10)
+    # the conditioned predictive (the default): SI from weighted particles, then the reweighting
+    _, cobs, ccore = _assessed_core("probabilistic", "conditioned")
+    cp = ccore.predictions
+    m = 2000
+    t0 = time.perf_counter()
+    for i in range(m):
+        k = 1 + i % 200
+        {mm: cp.surprise(k, mm, v) for mm, v in (("craters", i % 7), ("dust", i % 5))}
+        cp.absorb(k, {"craters": i % 7, "dust": i % 5})
+    per_conditioned = (time.perf_counter() - t0) / m
     report["si"] = {"per_step_us": per_obs * 1e6, "per_marginal_lookup_us": per_lookup * 1e6,
                     "naive_from_pmf_us": per_naive * 1e6, "speedup_vs_naive": per_naive / per_lookup,
-                    "target": "under 5 us per step (both marginals)"}
+                    "conditioned_per_step_us": per_conditioned * 1e6,
+                    "target": "marginal tables under 5 us per step (both marginals); conditioned under 2 ms"}
 
 
 def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100) -> None:
