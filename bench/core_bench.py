@@ -193,6 +193,7 @@ SECTIONS = {
     "sitl": lambda r: _plugin(r, "bench.sitl_bench", "sitl"),
     "feed": lambda r: _plugin(r, "bench.feed_bench", "feed"),
     "companion": lambda r: _plugin(r, "bench.agent_bench", "companion"),
+    "dashboard": lambda r: r.update(dashboard=importlib.import_module("bench.dashboard_bench").run()),
 }
 
 
