@@ -2,7 +2,7 @@
 pump, request/response transactions, and link health.
 
 The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system.
-One thread: `poll()` drains the socket, sends the 1 Hz heartbeat when due and keeps the
+One thread: `poll()` drains the link (UDP, TCP or serial: etgoa.mavlink.links), sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
 Liveness is any valid message from the vehicle (its sysid, component 1), not only heartbeats,
@@ -22,7 +22,7 @@ from typing import Callable
 
 from etgoa.mavlink import etgoa as mav
 from etgoa.mavlink import signing
-from etgoa.mavlink.links import UdpLink, parse_url
+from etgoa.mavlink.links import open_link
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
@@ -49,7 +49,8 @@ class VehicleLink:
                  link_timeout: float = LINK_TIMEOUT_S):
         self.clock = clock
         self.link_timeout = link_timeout
-        self.link = UdpLink("vehicle", parse_url(url), sysid or 1, COMPANION_COMPID, on_frame=on_frame)
+        # any transport (UDP, TCP, serial): etgoa.mavlink.links; ValueError/LinkOpenError name the URL
+        self.link = open_link("vehicle", url, sysid or 1, COMPANION_COMPID, on_frame=on_frame)
         if signing_key:
             signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)
         # forged or unsigned frames are dropped by the link; say so on stderr, at most every 5 s
@@ -82,11 +83,11 @@ class VehicleLink:
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S
         wait = max(0.0, min(timeout, self._next_heartbeat - now))
         try:
-            ready, _, _ = select.select([self.link.sock], [], [], wait)
+            ready, _, _ = select.select([self.link], [], [], wait)
         except (OSError, ValueError):
             return []
-        if not ready:
-            return []
+        if not ready and self.link.connected:
+            return []  # (a stream link that is not connected yet is kept up by receive() below)
         out = []
         rx = time.perf_counter()
         received = self.link.receive()
@@ -167,3 +168,27 @@ class VehicleLink:
                 self.check_alive(what)
         raise LinkError(f"{what}: no answer from system {self.vehicle.sysid} after {retries + 1} tries "
                         f"of {timeout * 1e3:.0f} ms")
+
+    def read_params(self, names, timeout: float = 0.5, retries: int = 2) -> dict:
+        """PARAM_REQUEST_READ each of `names` from the autopilot; {name: value} of those it answered.
+
+        A vehicle without one of them (a real ArduPilot or PX4 autopilot) simply does not
+        answer: it is absent from the result after `retries + 1` tries. Other messages go to
+        the backlog, so lockstep frames that arrive meanwhile are kept.
+        """
+        want, got = set(names), {}
+        for _attempt in range(retries + 1):
+            for name in sorted(want - got.keys()):
+                self.send(mav.MAVLink_param_request_read_message(*self.target, name.encode(), -1))
+            deadline = self.clock() + timeout
+            while want - got.keys() and self.clock() < deadline:
+                for m in self.poll(0.05):
+                    if m.get_type() == "PARAM_VALUE" and m.get_srcComponent() == AUTOPILOT_COMPID \
+                            and m.param_id in want:
+                        got[m.param_id] = m.param_value
+                    else:
+                        self.backlog.append(m)
+                self.check_alive("reading parameters")
+            if not want - got.keys():
+                break
+        return got

@@ -45,6 +45,7 @@ class Autopilot:
         self.guided_target: tuple[int, int] | None = None
         self.mission.rewind()
         self.params.set("SIM_STEP", 0, force=True)
+        self.params.set("ETGOA_SEED", seed, force=True)  # the companion checks it (etgoa.mavlink.world_id)
         self.clock.reset(0)
 
     @property

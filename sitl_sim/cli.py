@@ -1,4 +1,4 @@
-"""`etgoa sitl SPEC`: run the grid rover as a MAVLink 2 autopilot on UDP (docs/mavlink.md)."""
+"""`etgoa sitl SPEC`: run the grid rover as a MAVLink 2 autopilot on UDP, TCP or serial links (docs/mavlink.md)."""
 from __future__ import annotations
 
 import argparse
@@ -17,6 +17,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"ground-station link, pymavlink URL or 'none' (default {DEFAULT_GCS})")
     parser.add_argument("--companion", default=DEFAULT_COMPANION, metavar="URL",
                         help=f"onboard/API link, pymavlink URL or 'none' (default {DEFAULT_COMPANION})")
+    parser.add_argument("--out", action="append", default=[], metavar="URL",
+                        help="an extra link (repeatable), as ArduPilot's and MAVProxy's --out: udpout:H:P, udpin:H:P, "
+                             "tcp:H:P, tcpin:H:P, /dev/ttyX,BAUD or MAVSDK's udp://, tcp://, serial:// forms")
     parser.add_argument("--sysid", type=int, default=1, metavar="N", help="MAVLink system id (default 1)")
     parser.add_argument("--speedup", type=float, default=1.0, metavar="X",
                         help=f"steps per second = {BASE_RATE_HZ:g} x X; 0 = as fast as possible (default 1)")
@@ -30,7 +33,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args) -> int:
     from etgoa.mavlink import signing
-    from etgoa.mavlink.links import UdpLink, parse_url
+    from etgoa.mavlink.links import open_link
     from etgoa.mavlink.tlog import TlogWriter
     from etgoa.model.policies import spec_policies
     from etgoa.model.spec import load_spec_or_report
@@ -53,15 +56,20 @@ def main(args) -> int:
             print(f"etgoa sitl: {e}", file=sys.stderr)
             return 2
     links = []
-    try:
-        for name, url in (("gcs", args.gcs), ("companion", args.companion)):
-            if url and url.lower() != "none":
-                links.append(UdpLink(name, parse_url(url), args.sysid))
-    except (ValueError, OSError) as e:
-        print(f"etgoa sitl: {e}", file=sys.stderr)
-        return 2
+    wanted = [("gcs", "--gcs", args.gcs), ("companion", "--companion", args.companion)]
+    wanted += [(f"out{i}", "--out", url) for i, url in enumerate(args.out, 1)]
+    for name, flag, url in wanted:
+        if not url or url.lower() == "none":
+            continue
+        try:
+            links.append(open_link(name, url, args.sysid))
+        except (ValueError, OSError) as e:  # a bad URL, a port in use, no such serial device
+            for link in links:
+                link.close()
+            print(f"etgoa sitl: {flag} {url}: {e}", file=sys.stderr)
+            return 2
     if not links:
-        print("etgoa sitl: no links (both --gcs and --companion are 'none')", file=sys.stderr)
+        print("etgoa sitl: no links (--gcs and --companion are 'none' and no --out)", file=sys.stderr)
         return 2
 
     tlog = TlogWriter(args.tlog) if args.tlog else None

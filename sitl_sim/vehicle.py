@@ -23,7 +23,7 @@ import time
 
 from etgoa.mavlink import etgoa as dialect
 from etgoa.mavlink import signing
-from etgoa.mavlink.links import UdpLink
+from etgoa.mavlink.links import Link
 from etgoa.model.geo import GridFrame
 from sitl_sim import vehicle_params
 from sitl_sim.autopilot import Autopilot
@@ -45,7 +45,7 @@ COMPID = 1  # the autopilot component (MAVSDK discovers autopilots on component 
 
 
 class Vehicle:
-    def __init__(self, spec, policies, links: list[UdpLink], *, sysid: int = 1, speedup: float = 1.0,
+    def __init__(self, spec, policies, links: list[Link], *, sysid: int = 1, speedup: float = 1.0,
                  lockstep: bool = False, seed: int = 0, signing_key: bytes | None = None, tlog=None,
                  log=None, clock=time.monotonic):
         self.sysid = sysid
@@ -100,7 +100,7 @@ class Vehicle:
         self.errors += 1
         self.log(text)
 
-    def handle(self, msg, link: UdpLink) -> None:
+    def handle(self, msg, link: Link) -> None:
         self.dispatch.handle(msg, link)
 
     # ------------------------------------------------------------------ the loop

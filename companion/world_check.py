@@ -1,0 +1,39 @@
+"""At connect: is the vehicle simulating the world this companion assesses? (ETGOA_SEED, ETGOA_SPEC_FP)
+
+The a-priori map follows from the spec and the episode seed (AgentView.known_map), so a
+companion started with another seed or spec would silently assess a different world. The
+SITL publishes both (etgoa.mavlink.world_id); a vehicle without them (a real autopilot, or
+ArduPilot/PX4 SITL) cannot be checked, which is said once and is no error.
+"""
+from __future__ import annotations
+
+from etgoa.mavlink.world_id import FP_PARAM, SEED_PARAM, spec_fingerprint
+
+
+class WorldMismatch(Exception):
+    """The vehicle's world is not the companion's: one line saying which and how to fix it."""
+
+
+def check_world(link, view, seed: int | None, say) -> int:
+    """The episode seed to assess with; WorldMismatch when the vehicle's world differs.
+
+    `seed` None means `--seed auto`: adopt the vehicle's. `say(text)` gets the notices.
+    """
+    got = link.read_params((SEED_PARAM, FP_PARAM))
+    fp = spec_fingerprint(view)
+    if FP_PARAM in got and int(got[FP_PARAM]) != fp:
+        raise WorldMismatch(f"the vehicle simulates another spec ({FP_PARAM} {int(got[FP_PARAM])}, "
+                            f"this spec's is {fp}): start both with the same mission-spec file")
+    if SEED_PARAM not in got:
+        if seed is None:
+            raise WorldMismatch(f"--seed auto: the vehicle has no {SEED_PARAM} parameter; give --seed N")
+        say(f"the vehicle does not publish {SEED_PARAM}/{FP_PARAM}: assuming it runs this spec with seed {seed}")
+        return seed
+    theirs = int(got[SEED_PARAM])
+    if seed is None:
+        say(f"--seed auto: adopting the vehicle's episode seed {theirs}")
+        return theirs
+    if theirs != seed:
+        raise WorldMismatch(f"the vehicle runs episode seed {theirs}, this companion --seed {seed}: "
+                            f"its a-priori map would differ (use --seed {theirs} or --seed auto)")
+    return seed
