@@ -12,6 +12,12 @@ state (MISSION_CURRENT, with `mission_state`) is asked for with MAV_CMD_REQUEST_
 Every exchange gives up at once when the link is lost (VehicleLink.check_alive).
 
 A goal mission is ArduPilot-shaped: item 0 is home, item 1 a NAV_WAYPOINT at the goal.
+
+Guided goals (`--goal-by reposition`): MAV_CMD_DO_REPOSITION as COMMAND_INT (frame GLOBAL_INT,
+lat/lon in degE7, flag CHANGE_MODE so the vehicle may switch to its guided mode), confirmed by
+COMMAND_ACK. Vehicles that do not answer DO_SET_MISSION_CURRENT (MAVSDK's MissionRawServer)
+take the legacy MISSION_SET_CURRENT message (`set_current_legacy`). PX4-style autopilots
+spell modes as main/sub mode (`set_mode_px4`), ArduPilot as one mode number (`set_mode`).
 """
 from __future__ import annotations
 
@@ -143,6 +149,35 @@ def set_current(link: VehicleLink, seq: int) -> None:
         raise LinkError(f"set mission current {seq} refused by system {tgt[0]}: MAV_RESULT {seen['ack']}")
 
 
+def set_current_legacy(link: VehicleLink, seq: int) -> bool:
+    """MISSION_SET_CURRENT (deprecated, but what MAVSDK's mission server takes): True when a
+    MISSION_CURRENT(seq) confirms it within the command timeout. Not every vehicle echoes it, so
+    an unconfirmed switch is the caller's to judge (MAVSDK's shows it by driving item `seq`)."""
+    tgt = link.target
+    try:
+        return bool(link.request(lambda: link.send(mav.MAVLink_mission_set_current_message(tgt[0], tgt[1], seq)),
+                                 lambda m: True if m.get_type() == "MISSION_CURRENT" and m.seq == seq else None,
+                                 COMMAND_TIMEOUT_S / 2, 1, f"set mission current {seq} (legacy)"))
+    except LinkError:
+        link.check_alive(f"set mission current {seq} (legacy)")
+        return False
+
+
+def reposition(link: VehicleLink, lat: float, lon: float, alt: float = 0.0) -> None:
+    """MAV_CMD_DO_REPOSITION (COMMAND_INT) to a position, allowing a switch to the guided mode."""
+    tgt = link.target
+    cmd = mav.MAV_CMD_DO_REPOSITION
+    lat_e7, lon_e7 = round(lat * 1e7), round(lon * 1e7)
+    result = link.request(
+        lambda: link.send(mav.MAVLink_command_int_message(tgt[0], tgt[1], mav.MAV_FRAME_GLOBAL_INT, cmd, 0, 0, -1.0,
+                                                          float(mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), 0.0,
+                                                          float("nan"), lat_e7, lon_e7, alt)),
+        lambda m: m.result if m.get_type() == "COMMAND_ACK" and m.command == cmd else None,
+        COMMAND_TIMEOUT_S, COMMAND_RETRIES, "reposition")
+    if result != mav.MAV_RESULT_ACCEPTED:
+        raise LinkError(f"reposition refused by system {tgt[0]}: MAV_RESULT {result}")
+
+
 def mission_current(link: VehicleLink):
     """The vehicle's MISSION_CURRENT now (`seq`, `total`, `mission_state`): MAV_CMD_REQUEST_MESSAGE.
 
@@ -164,6 +199,21 @@ def mission_current(link: VehicleLink):
 
 def arm(link: VehicleLink) -> None:
     command(link, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+
+
+PX4_MODES = {"AUTO": (4, 4), "GUIDED": (4, 3), "HOLD": (4, 3)}  # (main, sub): AUTO.MISSION, AUTO.LOITER
+
+
+def px4_mode(custom_mode: int | None) -> tuple[int, int]:
+    """(main, sub) of a PX4-style heartbeat custom_mode."""
+    c = int(custom_mode or 0)
+    return (c >> 16) & 0xFF, (c >> 24) & 0xFF
+
+
+def set_mode_px4(link: VehicleLink, mode: str) -> None:
+    main, sub = PX4_MODES[mode]
+    command(link, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub,
+            what=f"mode {mode} (main {main}, sub {sub})")
 
 
 def set_mode(link: VehicleLink, mode: str) -> None:

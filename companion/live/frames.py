@@ -59,9 +59,12 @@ class Frame:
     sensor: object = None
     detections: dict = field(default_factory=dict)  # first index -> list of Hazard (None: malformed entry)
     arrived: float = 0.0  # perf_counter when the datagram that completed the frame was read
+    needs_detections: bool = True  # False when the hazards come from another sensing source
 
     def complete(self) -> bool:
-        return self.sensor is not None and sum(len(v) for v in self.detections.values()) >= self.sensor.n_detections
+        if self.sensor is None:
+            return False
+        return not self.needs_detections or sum(len(v) for v in self.detections.values()) >= self.sensor.n_detections
 
     def hazards(self) -> tuple[Hazard, ...]:
         """The step's detections; entries that were malformed (None) count for completeness only."""
@@ -74,8 +77,9 @@ class FrameBuffer:
     def __init__(self):
         self.by_step: dict[int, Frame] = {}
 
-    def sensor(self, m) -> None:
-        self.by_step.setdefault(m.step, Frame()).sensor = m
+    def sensor(self, m, needs_detections: bool = True) -> None:
+        fr = self.by_step.setdefault(m.step, Frame())
+        fr.sensor, fr.needs_detections = m, needs_detections
 
     def detections(self, step: int, first: int, entries: list) -> None:
         self.by_step.setdefault(step, Frame()).detections[first] = entries

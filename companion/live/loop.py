@@ -29,7 +29,7 @@ from companion.live.frames import Frame, FrameKind, hazard
 from companion.live.intake import Intake
 from companion.live.mission import MissionSide
 from companion.live.reports import Reports
-from companion.position import PositionEstimator
+from companion.live.steps import POSITION_TYPES, StepSource
 from companion.vehicle_link import AUTOPILOT_COMPID, LinkError, VehicleLink
 from etgoa.mavlink import etgoa as mav
 from etgoa.mavlink.modes import RoverMode
@@ -54,7 +54,9 @@ def _mode_name(custom_mode) -> str:
 
 class Companion:
     def __init__(self, view: AgentView, link: VehicleLink, vehicle_id: str, seed: int = 0,
-                 strategy: str | None = None, feed=None, log_path: str | None = None, policies=None, hooks=None):
+                 strategy: str | None = None, feed=None, log_path: str | None = None, policies=None, hooks=None,
+                 sensing=None, goal_by: str = "mission", step_timeout: float = 1.0):
+        from companion.sensing.dialect import DialectSensing
         from etgoa.model.policies import spec_policies
 
         self.view = view  # the agent's view of the mission: never the truth
@@ -65,7 +67,9 @@ class Companion:
         self.strategy = strategy or view.assessment.strategy
         self.names = list(view.goal_table.names)
         self.limits = pl.Limits.of(view)
-        self.mission = MissionSide(link, view)
+        self.mission = MissionSide(link, view, goal_by)
+        self.sensing = sensing or DialectSensing()  # where hazards come from (companion.sensing)
+        self.steps = StepSource(view, self.mission.grid, self.sensing, step_timeout, link.clock)
         self.reports = Reports(link.send, vehicle_id, self.names, feed, log_path)
         self.hooks = hooks
         self.ep = Episode()
@@ -169,15 +173,6 @@ class Companion:
         self.reports.event(ep.outcome if ep.outcome != "not_delivered" else "stopped", obs.step, **detail)
 
     # ------------------------------------------------------------------ per step
-    def _observation(self, fr: Frame) -> Observation:
-        s = fr.sensor
-        in_dust = bool(s.flags & F.ETGOA_SENSOR_FLAGS_IN_DUST)
-        x, y = self.ep.position.update(s.x, s.y, in_dust)
-        return Observation(step=s.step, x=x, y=y, craters=s.craters, dust=s.dust, hits=s.hits, in_dust=in_dust,
-                           crater_hit=bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT), detections=fr.hazards(),
-                           reached=bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED),
-                           broken=bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN))
-
     def _start(self, obs: Observation, resume: bool, mission_goal: int | None) -> tuple[Decision, dict]:
         """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way
         (`mission_goal`: the goal of the mission read back from it)."""
@@ -232,11 +227,7 @@ class Companion:
                 return self._reject("implausible", s, "an end the vehicle's position and mission do not confirm")
         elif ended and not self._believed_end(s, ep.goal):
             return self._reject("implausible", s, "an end the position, hits and mission state do not confirm")
-        if ep.position is None:
-            wd = self.view.world
-            ep.position = PositionEstimator(s.x, s.y, self.view.vehicle.dust_position_noise_m / wd.cell_size_m,
-                                            wd.width, wd.height)
-        obs = self._observation(fr)
+        obs = self.steps.observation(fr, ep)  # position estimate, then the sensing source (steps.py)
         w = StepWork(obs, None, lockstep, fr.arrived, previous=ep.goal)
         if ep.core is None:
             is_delivered = complete and mission_goal is not None
@@ -251,7 +242,7 @@ class Companion:
         elif ended:
             w.finish = True
         else:
-            missed = not lockstep and (ep.check_due or (s.step > ep.last_step + 1 and s.step != ep.checked_step))
+            missed = not lockstep and not getattr(s, "own", False) and (ep.check_due or (s.step > ep.last_step + 1 and s.step != ep.checked_step))
             if missed and ep.delivered_goal is None and not self._check_missed():
                 return  # cannot ask the vehicle now: not a frame to decide on
             if ep.delivered_goal is not None:
@@ -294,16 +285,29 @@ class Companion:
             elif m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
                 self._ack(m.step)  # our ack was lost: the vehicle still waits
             return False
-        ep.frames.sensor(m)
+        ep.frames.sensor(m, self.steps.frame_detections)
         return True
 
     def _on_message(self, m) -> None:
         ep = self.ep
         t = m.get_type()
         if t == "ETGOA_SENSOR":
+            self.steps.dialect_seen = True
             if not self._on_sensor(m):
                 return
+        elif t in POSITION_TYPES:
+            if m.get_srcComponent() != AUTOPILOT_COMPID:
+                return
+            own = self.steps.own_frame(m, ep.goal, self.link.vehicle.armed, self.link.target[0])
+            if own is None or not self._on_sensor(own):
+                return
+        elif t == "HEARTBEAT":
+            if m.get_srcComponent() == AUTOPILOT_COMPID:
+                self.mission.autopilot = m.autopilot  # how its modes are spelled (mission.py)
+            return
         elif t == "ETGOA_DETECTIONS":
+            if not self.steps.frame_detections:
+                return  # the hazards come from another source
             if ep.last_step >= 0 and m.step <= ep.last_step:
                 return  # detections of a step already handled (a republished frame)
             if not 0 <= m.step <= self.limits.max_step:
@@ -417,3 +421,4 @@ class Companion:
 
     def close(self) -> None:
         self.reports.close()
+        self.sensing.close()

@@ -4,6 +4,14 @@ Thin over `companion.mission_client` (the protocols); here is what they mean for
 our missions are [home, goal], the goal of a mission read back is `GoalTable.resolve` of item 1
 (the vehicle's own rule), and a complete mission to a goal is a delivery the vehicle vouches for.
 Every call may raise LinkError.
+
+Any autopilot, not only ArduPilot: the heartbeat's `autopilot` field says how modes are spelled
+(ArduPilot: one mode number; any other: PX4's main/sub modes). What a vehicle does not answer is
+learnt once and not asked again: a vehicle that ignores DO_SET_MISSION_CURRENT gets the legacy
+MISSION_SET_CURRENT; one that sends no MISSION_CURRENT on request is judged complete by the
+MISSION_ITEM_REACHED of our goal item. `goal_by="reposition"` drives with MAV_CMD_DO_REPOSITION
+in the guided mode instead of a mission; its read-back is the target we last had accepted (the
+vehicle's mission then says nothing about the goal).
 """
 from __future__ import annotations
 
@@ -18,26 +26,60 @@ from etgoa.model.agent_view import AgentView
 from etgoa.model.geo import GridFrame
 
 log = logging.getLogger("etgoa.companion")
+GOAL_BY = ("mission", "reposition")
+MODE_NUMBER = {"AUTO": RoverMode.AUTO, "GUIDED": RoverMode.GUIDED}
 
 
 class MissionSide:
-    def __init__(self, link: VehicleLink, view: AgentView):
+    def __init__(self, link: VehicleLink, view: AgentView, goal_by: str = "mission"):
+        if goal_by not in GOAL_BY:
+            raise ValueError(f"goal_by {goal_by!r}: one of {', '.join(GOAL_BY)}")
         self.link = link
         self.view = view
+        self.goal_by = goal_by
         self.grid = GridFrame.from_spec(view)
         self.home = self.grid.cell_to_latlon(*view.world.start)
+        self.autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA  # until its heartbeat says otherwise
+        self.legacy_current = False  # learnt: DO_SET_MISSION_CURRENT goes unanswered
+        self.no_state = False  # learnt: MISSION_CURRENT is not sent on request
+        self.guided_goal: int | None = None  # reposition: the goal of the target last accepted
+        self.mode_set = False  # non-ArduPilot: our mode command was accepted since the last goal
+
+    @property
+    def ardupilot(self) -> bool:
+        return self.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA
 
     def send_goal(self, ep: Episode, goal: int) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.view.goals[goal]
         ep.goal_item_reached = False
+        if self.goal_by == "reposition":
+            mc.reposition(self.link, *self.grid.cell_to_latlon(g.x, g.y))
+            self.guided_goal = goal
+            return
         mc.upload(self.link, mc.goal_mission(self.home, self.grid.cell_to_latlon(g.x, g.y)))
-        mc.set_current(self.link, 1)
+        self._set_current(1)
         ep.mission_item = 1
 
+    def _set_current(self, seq: int) -> None:
+        if not self.legacy_current:
+            try:
+                return mc.set_current(self.link, seq)
+            except LinkError as e:
+                if self.ardupilot or not self.link.healthy() or "no answer" not in str(e):
+                    raise
+                log.warning("%s: using MISSION_SET_CURRENT from now on", e)
+                self.legacy_current = True
+        if not mc.set_current_legacy(self.link, seq):
+            log.info("mission current %d: sent (MISSION_SET_CURRENT), the vehicle does not echo it", seq)
+
     def ensure_driving(self) -> None:
-        if self.link.vehicle.custom_mode != RoverMode.AUTO:
-            mc.set_mode(self.link, "AUTO")
+        mode = "GUIDED" if self.goal_by == "reposition" else "AUTO"
+        if self.ardupilot:
+            if self.link.vehicle.custom_mode != MODE_NUMBER[mode]:
+                mc.set_mode(self.link, mode)
+        elif mode == "AUTO" and mc.px4_mode(self.link.vehicle.custom_mode) != mc.PX4_MODES[mode]:
+            mc.set_mode_px4(self.link, mode)  # PX4's reposition switches mode itself (CHANGE_MODE)
         if not self.link.vehicle.armed:
             mc.arm(self.link)
 
@@ -49,12 +91,25 @@ class MissionSide:
         return self.view.goal_table.resolve(x, y)  # the vehicle's own rule (sitl_sim.navigation)
 
     def vehicle_goal(self) -> int | None:
-        """The goal of the mission on the vehicle now (read back)."""
+        """The goal of the mission on the vehicle now (read back); reposition: the target last
+        accepted, while the vehicle is in its guided mode."""
+        if self.goal_by == "reposition":
+            guided = self.link.vehicle.custom_mode == RoverMode.GUIDED if self.ardupilot else True
+            return self.guided_goal if guided else None
         return self.goal_of_mission(mc.download(self.link))
 
     def complete(self, ep: Episode) -> bool:
         """Is the vehicle's mission complete? Asked now (MISSION_CURRENT)."""
-        m = mc.mission_current(self.link)
+        if self.no_state or self.goal_by == "reposition":
+            return ep.goal_item_reached
+        try:
+            m = mc.mission_current(self.link)
+        except LinkError as e:
+            if not self.link.healthy() or self.ardupilot:
+                raise
+            log.warning("%s: judging the mission by MISSION_ITEM_REACHED from now on", e)
+            self.no_state = True
+            return ep.goal_item_reached
         ep.mission_item, ep.mission_state = m.seq, getattr(m, "mission_state", 0)
         if ep.mission_state == mav.MISSION_STATE_UNKNOWN:  # a vehicle that does not report it
             return ep.goal_item_reached
