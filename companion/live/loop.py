@@ -132,6 +132,7 @@ class Companion:
             if dec.assessment is not None and not w.reported:
                 ep.last_confidence = dec.assessment.chosen_assessment.confidence
                 self.reports.assessment(dec.assessment, dec.changed)
+                self.reports.confidence(dec.assessment)  # graphable beside the STATUSTEXT lines
                 w.reported = True
         if w.start is not None:
             self.mission.ensure_driving()

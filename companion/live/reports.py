@@ -1,11 +1,14 @@
 """What the companion tells others: STATUSTEXT to the vehicle's ground stations, the zenoh feed, the JSONL log.
 
 One STATUSTEXT id counter (chunks of one text share an id); every feed message is built by
-`feed_schema` (the envelope) and the log gets exactly what the feed publishes.
+`feed_schema` (the envelope) and the log gets exactly what the feed publishes. Confidence also
+goes out as NAMED_VALUE_FLOAT (`conf_<goal>` per goal, `conf` for the chosen one), which any
+ground station can graph (MAVProxy `graph NAMED_VALUE_FLOAT[conf].value`, QGC's MAVLink Inspector).
 """
 from __future__ import annotations
 
 import logging
+import time
 
 from companion import feed_schema as fs
 from companion.core import AssessmentRecord
@@ -43,11 +46,20 @@ class Reports:
         self.log_file = open(log_path, "a", buffering=1) if log_path else None  # noqa: SIM115
         self.text_id = 0
         self._belief_key = None
+        self._t0 = time.monotonic()  # NAMED_VALUE_FLOAT.time_boot_ms: the companion's own uptime
 
     def text(self, severity: int, text: str) -> None:
         self.text_id = self.text_id % 65535 + 1
         for m in statustext(severity, text, self.text_id):
             self.send(m)
+
+    def confidence(self, rec: AssessmentRecord) -> None:
+        """NAMED_VALUE_FLOAT per goal (`conf_A1`: name cut to MAVLink's 10 characters) and `conf` for the chosen goal."""
+        ms = int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
+        values = [(f"conf_{self.names[g.goal]}"[:10], g.confidence) for g in rec.goals]
+        values.append(("conf", rec.chosen_assessment.confidence))
+        for name, value in values:
+            self.send(mav.MAVLink_named_value_float_message(ms, name.encode(), float(value)))
 
     def event(self, kind: str, step=None, **detail) -> None:
         log.info("event %s %s", kind, detail)

@@ -1,4 +1,5 @@
-"""MAVProxy, headless, with commands piped on stdin once the link is up: waypoints, modes, arming."""
+"""MAVProxy, headless, with commands piped on stdin once the link is up: waypoints, modes, arming, and the
+companion's report lines (component 191), which MAVProxy shows with `--target-system 1 --target-component 0`."""
 import queue
 import re
 import subprocess
@@ -11,7 +12,7 @@ import pytest
 from etgoa.model.geo import GridFrame
 from etgoa.model.spec import load_spec
 from etgoa.ports import free_port
-from tests.support import DEMO
+from tests.support import DEMO, ROOT
 from tests.support.sitl import goal_e7
 
 pytest.importorskip("MAVProxy")
@@ -20,9 +21,9 @@ SPEC = load_spec(DEMO)
 
 
 class MavProxy:
-    def __init__(self, port, cwd):
+    def __init__(self, port, cwd, *extra):
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}"],
+            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{port}", *extra],
             cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
         self.lines = queue.Queue()
         self.seen: list[str] = []
@@ -88,3 +89,41 @@ def test_mavproxy_loads_waypoints_changes_mode_arms_and_prints_statustext(sitl, 
         assert not any("fence breach" in line for line in mp.seen)
     finally:
         mp.stop()
+
+
+def test_an_operator_sees_the_companions_reports_and_confidence_in_mavproxy(tmp_path):
+    """The README's MAVProxy line shows `ETGOA A1 conf ...`; MAVProxy's default (the autopilot's texts only) does not."""
+    gcs, plain, onboard = free_port(), free_port(), free_port()
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    shown = MavProxy(gcs, tmp_path / "a", "--target-system", "1", "--target-component", "0")
+    default = MavProxy(plain, tmp_path / "b")
+    procs = []
+    try:
+        # a second ground station on the SITL's --out link, with MAVProxy's default settings
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "sitl_sim", str(DEMO), "--speedup", "10", "--gcs", f"udpout:127.0.0.1:{gcs}",
+             "--out", f"udpout:127.0.0.1:{plain}", "--companion", f"udpout:127.0.0.1:{onboard}", "--quiet"],
+            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "etgoa.cli", "companion", str(DEMO), "--connect", f"udpin:127.0.0.1:{onboard}",
+             "--no-feed", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        shown.expect(r"Detected vehicle 1:1", 30)
+        shown.expect(r"AP: ETGOA A\d conf \d\.\d\d", 30)  # the companion's first assessment
+        shown.send("status NAMED_VALUE_FLOAT")
+        shown.expect(r"NAMED_VALUE_FLOAT \{.*name : conf", 10)  # graphable: graph NAMED_VALUE_FLOAT[conf].value
+        shown.expect(r"AP: ETGOA delivered at A\d", 60)
+        default.expect(r"AP: Mission complete", 30)
+        default.proc.stdin.close()  # let it flush what it printed and exit
+        default.proc.wait(10)
+        time.sleep(0.5)  # the reader thread drains the rest of its output
+        while not default.lines.empty():
+            default.seen.append(default.lines.get())
+        assert not any("ETGOA" in line for line in default.seen)  # why the README names the setting
+        assert any("AP: Armed" in line for line in default.seen)
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait(10)
+        shown.stop()
+        default.stop()
