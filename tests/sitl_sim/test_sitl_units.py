@@ -77,7 +77,8 @@ def test_parse_url():
     assert str(parse_url("udpout:127.0.0.1:14550")) == "udpout:127.0.0.1:14550"
     assert parse_url("udpin://127.0.0.1:5").mode == "udpin"
     assert parse_url("udp:127.0.0.1:5").mode == "udpin"
-    for bad in ("tcp:1.2.3.4:5", "udpout:127.0.0.1", "udpout:127.0.0.1:99999", "udpin:h:x"):
+    assert str(parse_url("tcp:1.2.3.4:5")) == "tcp:1.2.3.4:5"  # TCP and serial are links too (tests/companion/test_links.py)
+    for bad in ("ftp:1.2.3.4:5", "udpout:127.0.0.1", "udpout:127.0.0.1:99999", "udpin:h:x"):
         with pytest.raises(ValueError):
             parse_url(bad)
 
