@@ -188,6 +188,13 @@ class Link:
     def send_frame(self, buf: bytes) -> None:
         raise NotImplementedError
 
+    def valid(self, frame: bytearray) -> bool:
+        """The frame passes framing and CRC and its id is known; no counters, no tlog, no signing state."""
+        try:
+            return not isinstance(self.decoder.decode(frame), dialect.MAVLink_unknown)
+        except Exception:
+            return False
+
     def _take(self, frame: bytearray):
         """One candidate frame -> its message, False (a real frame, refused by signing) or None (not a frame)."""
         try:

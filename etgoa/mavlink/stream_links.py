@@ -2,7 +2,10 @@
 
 Unlike a datagram, a stream may cut a frame anywhere, so `StreamFramer` keeps the bytes of
 an incomplete frame until the rest arrives and resyncs one byte on after a frame that fails
-its CRC. Every frame then goes through `Link._take` (CRC, signing verdict, tlog), as on UDP.
+its CRC. A false magic byte claiming a long frame would hold every real frame behind it
+until that many bytes came (a stalled lockstep): while a frame is incomplete, a complete
+frame that passes its CRC further on shows the first was junk. Every frame then goes
+through `Link._take` (CRC, signing verdict, tlog), as on UDP.
 
 Writes never block the loop: bytes go to an out-buffer flushed as the transport accepts
 them; when OUT_MAX bytes are already waiting (a peer that stopped reading) whole frames are
@@ -42,31 +45,48 @@ RETRY_S = 0.5  # TCP client reconnect / serial reopen period
 class StreamFramer:
     """Bytes in, candidate frames to `take` out; an incomplete frame waits for its remaining bytes."""
 
-    def __init__(self, take):
+    def __init__(self, take, valid):
         self.take = take  # Link._take: message, False (refused) or None (not a frame)
+        self.valid = valid  # frame -> passes CRC, with no side effects (Link.valid)
         self.buf = bytearray()
+
+    @staticmethod
+    def _size(buf, pos: int, n: int) -> int | None:
+        """The frame length the header at `pos` claims, None while its length bytes are missing."""
+        if buf[pos] == V2_MAGIC:
+            return V2_OVERHEAD + buf[pos + 1] + (SIGNATURE_LEN if buf[pos + 2] & 0x01 else 0) if pos + 3 <= n else None
+        return V1_OVERHEAD + buf[pos + 1] if pos + 2 <= n else None
+
+    def _next_magic(self, pos: int) -> int:
+        starts = [i for i in (self.buf.find(V2_MAGIC, pos), self.buf.find(V1_MAGIC, pos)) if i >= 0]
+        return min(starts) if starts else -1
+
+    def _later_frame(self, pos: int, n: int) -> int | None:
+        """The start of a complete, CRC-valid frame after `pos` (proof that the frame at pos is junk)."""
+        q = self._next_magic(pos + 1)
+        while 0 <= q < n:
+            size = self._size(self.buf, q, n)
+            if size is not None and q + size <= n and self.valid(bytearray(self.buf[q:q + size])):
+                return q
+            q = self._next_magic(q + 1)
+        return None
 
     def feed(self, data: bytes) -> list:
         buf = self.buf
         buf += data
         out, pos, n = [], 0, len(buf)
         while pos < n:
-            v2, v1 = buf.find(V2_MAGIC, pos), buf.find(V1_MAGIC, pos)
-            starts = [i for i in (v2, v1) if i >= 0]
-            if not starts:
+            pos = self._next_magic(pos)
+            if pos < 0:
                 pos = n  # junk without a magic byte
                 break
-            pos = min(starts)
-            if buf[pos] == V2_MAGIC:
-                if pos + 3 > n:
-                    break
-                size = V2_OVERHEAD + buf[pos + 1] + (SIGNATURE_LEN if buf[pos + 2] & 0x01 else 0)
-            else:
-                if pos + 2 > n:
-                    break
-                size = V1_OVERHEAD + buf[pos + 1]
-            if pos + size > n:
-                break  # the rest of this frame has not arrived yet
+            size = self._size(buf, pos, n)
+            if size is None or pos + size > n:
+                later = self._later_frame(pos, n)
+                if later is None:
+                    break  # the rest of this frame has not arrived yet
+                pos = later  # it was a false magic byte: a real frame follows
+                continue
             m = self.take(bytearray(buf[pos:pos + size]))
             if m is None:
                 pos += 1  # a false magic byte: resync on the next one
@@ -99,7 +119,7 @@ class StreamLink(Link):
     """The framing, out-buffer and upkeep shared by TCP and serial; subclasses open, read and write."""
 
     def open(self) -> None:
-        self.framer = StreamFramer(self._take)
+        self.framer = StreamFramer(self._take, self.valid)
         self.out = bytearray()
         self.idle = _Placeholder()
         self._retry_at = 0.0

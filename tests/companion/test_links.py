@@ -1,0 +1,156 @@
+"""The link layer on its own: every URL spelling, stream framing across reads, TCP's one client at a time,
+reconnects, and signing verified on a TCP link exactly as on UDP (real sockets on 127.0.0.1)."""
+import select
+import socket
+import time
+
+import pytest
+
+from etgoa.mavlink import etgoa as mav
+from etgoa.mavlink import signing
+from etgoa.mavlink.links import Endpoint, LinkOpenError, open_link, parse_url
+from etgoa.mavlink.stream_links import StreamFramer
+from etgoa.ports import free_port
+
+TCP = socket.SOCK_STREAM
+
+
+@pytest.mark.parametrize("url,want", [
+    ("udpin:127.0.0.1:14540", ("udpin", "127.0.0.1", 14540)),
+    ("udp:127.0.0.1:14540", ("udpin", "127.0.0.1", 14540)),
+    ("127.0.0.1:14550", ("udpin", "127.0.0.1", 14550)),
+    ("udp://:14540", ("udpin", "0.0.0.0", 14540)),  # MAVSDK: listen on every interface
+    ("udpin://0.0.0.0:14540", ("udpin", "0.0.0.0", 14540)),
+    ("udpout:10.0.0.2:14550", ("udpout", "10.0.0.2", 14550)),
+    ("udpout://10.0.0.2:14550", ("udpout", "10.0.0.2", 14550)),
+    ("tcp:127.0.0.1:5760", ("tcp", "127.0.0.1", 5760)),
+    ("tcp://127.0.0.1:5760", ("tcp", "127.0.0.1", 5760)),
+    ("tcpout://127.0.0.1:5760", ("tcp", "127.0.0.1", 5760)),
+    ("tcpin:0.0.0.0:5760", ("tcpin", "0.0.0.0", 5760)),
+    ("tcpin://:5760", ("tcpin", "0.0.0.0", 5760)),
+    ("/dev/ttyACM0,57600", ("serial", "/dev/ttyACM0", 57600)),
+    ("/dev/ttyACM0", ("serial", "/dev/ttyACM0", 57600)),
+    ("serial:/dev/ttyUSB0:921600", ("serial", "/dev/ttyUSB0", 921600)),
+    ("serial:///dev/ttyUSB0:921600", ("serial", "/dev/ttyUSB0", 921600)),
+    ("COM3,115200", ("serial", "COM3", 115200)),
+])
+def test_every_spelling_users_write(url, want):
+    assert parse_url(url) == Endpoint(*want)
+
+
+@pytest.mark.parametrize("bad", ["", "foo", "http://h:1", "udpout:127.0.0.1", "tcp:h:0", "tcp:h:65536",
+                                 "udpin:h:x", "serial:", "/dev/ttyACM0,fast", "/dev/ttyACM0,0", "udp:::1:5"])
+def test_anything_else_is_a_value_error_naming_it(bad):
+    with pytest.raises(ValueError, match="link URL"):
+        parse_url(bad)
+
+
+def _frames(n, sysid=1):
+    enc = mav.MAVLink(None, sysid, 1)
+    return [mav.MAVLink_named_value_int_message(i, b"n", i).pack(enc) for i in range(n)]
+
+
+def test_stream_framing_survives_any_cut_junk_and_false_magic_bytes():
+    frames = _frames(20)
+    stream = b"\x00junk\xfd\x01" + b"".join(f if i % 3 else b"\xfe" + f for i, f in enumerate(frames))
+    link = open_link("t", "udpout:127.0.0.1:9", 1)  # its _take: CRC, unknown ids, signing, as every link
+    try:
+        for cut in (1, 2, 7, 13, 64, len(stream)):
+            framer, got = StreamFramer(link._take, link.valid), []
+            for i in range(0, len(stream), cut):
+                got += framer.feed(stream[i:i + cut])
+            assert [m.value for m in got] == list(range(20)), cut
+            assert not framer.buf  # nothing left waiting
+    finally:
+        link.close()
+
+
+def _pump(links, until, timeout=3.0):
+    end = time.monotonic() + timeout
+    got = {l.name: [] for l in links}
+    while time.monotonic() < end and not until(got):
+        select.select(links, [], [], 0.02)
+        for l in links:
+            got[l.name] += l.receive()
+    return got
+
+
+def _hb():
+    return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+
+
+def test_a_tcp_server_serves_one_client_at_a_time_and_the_next_after_it_hangs_up():
+    port = free_port(TCP)
+    srv = open_link("srv", f"tcpin:127.0.0.1:{port}", 1)
+    a = open_link("a", f"tcp:127.0.0.1:{port}", 255, 190)
+    b = open_link("b", f"tcp:127.0.0.1:{port}", 255, 191)
+    try:
+        a.send(_hb())
+        got = _pump([srv, a, b], lambda g: g["srv"])
+        assert {m.get_srcComponent() for m in got["srv"]} == {190}
+        b.send(_hb())  # connected at TCP level, but waiting in the backlog: never heard, never answered
+        srv.send(_hb())
+        got = _pump([srv, a, b], lambda g: g["a"], 1.0)
+        assert got["a"] and not got["b"] and not any(m.get_srcComponent() == 191 for m in got["srv"])
+        a.close()
+        end = time.monotonic() + 5
+        while time.monotonic() < end and not any(m.get_srcComponent() == 191 for m in got["srv"]):
+            b.send(_hb())
+            got = _pump([srv, b], lambda g: g["srv"], 0.3)
+        assert any(m.get_srcComponent() == 191 for m in got["srv"]) and srv.stats.connects == 2
+    finally:
+        for l in (srv, a, b):
+            l.close()
+
+
+def test_a_tcp_client_reconnects_when_its_server_comes_back():
+    port = free_port(TCP)
+    cli = open_link("cli", f"tcp:127.0.0.1:{port}", 255, 190)
+    try:
+        for round_ in range(2):
+            srv = open_link("srv", f"tcpin:127.0.0.1:{port}", 1)
+            try:
+                end = time.monotonic() + 5
+                got = []
+                while time.monotonic() < end and not got:
+                    cli.send(_hb())
+                    got = _pump([srv, cli], lambda g: g["srv"], 0.2)["srv"]
+                assert got, f"round {round_}"
+            finally:
+                srv.close()
+            _pump([cli], lambda g: not cli.connected, 2)  # it notices the server went away
+            assert not cli.connected
+        assert cli.stats.connects == 2
+    finally:
+        cli.close()
+
+
+def test_a_port_in_use_is_refused_not_shared():
+    port = free_port()
+    first = open_link("first", f"udpin:127.0.0.1:{port}", 1)
+    try:
+        with pytest.raises(LinkOpenError, match=f"udpin:127.0.0.1:{port}: port {port} is already in use"):
+            open_link("second", f"udpin:127.0.0.1:{port}", 1)
+    finally:
+        first.close()
+    with pytest.raises(LinkOpenError, match="cannot open serial port /dev/etgoa-no-such-tty"):
+        open_link("s", "/dev/etgoa-no-such-tty,57600", 1)
+
+
+def test_signing_on_a_tcp_link_admits_signed_frames_only():
+    key = b"k" * 32
+    port = free_port(TCP)
+    srv = open_link("srv", f"tcpin:127.0.0.1:{port}", 1)
+    good = open_link("good", f"tcp:127.0.0.1:{port}", 255, 190)
+    try:
+        signing.enable(srv, signing.SigningState(key), link_id=0)
+        good.send(_hb())  # unsigned: refused
+        got = _pump([srv, good], lambda g: srv.stats.rx_rejected)
+        assert not got["srv"] and srv.stats.rx_rejected == 1
+        signing.enable(good, signing.SigningState(key), link_id=3)
+        good.send(_hb())
+        got = _pump([srv, good], lambda g: g["srv"])
+        assert [m.get_type() for m in got["srv"]] == ["HEARTBEAT"] and got["srv"][0]._signed
+    finally:
+        srv.close()
+        good.close()
