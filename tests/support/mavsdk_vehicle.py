@@ -13,11 +13,13 @@ home through publish_home. It knows no ETGOA dialect: no steps, no hazards, no l
 
 MAVSDK's C++ log is filtered (`log_subscribe`) to warnings and errors on stderr, so stdout
 carries only this module's own lines: `ready`, `mission N items`, `current N`, `armed`, `mode M`,
-`at x y`, `reached N`.
+`at x y`, `reached N`, and `statustext SYS/COMP SEVERITY TEXT` for every STATUSTEXT it receives
+(MavlinkDirectServer: what the companion's reports look like to a MAVSDK autopilot).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import threading
@@ -43,6 +45,7 @@ def main(argv=None) -> int:
         AllowableFlightModes,
         FlightMode,
     )
+    from mavsdk.plugins.mavlink_direct_server import MavlinkDirectServer
     from mavsdk.plugins.mission_raw_server import MissionRawServer
     from mavsdk.plugins.param_server import ParamServer
     from mavsdk.plugins.telemetry_server import (
@@ -65,7 +68,7 @@ def main(argv=None) -> int:
     grid = GridFrame.from_spec(spec)
     lock = threading.Lock()
     state = {"cell": tuple(args.start or spec.world.start), "items": [], "current": None, "armed": False,
-             "mode": FlightMode.HOLD}
+             "mode": FlightMode.HOLD, "done": None}
 
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.AUTOPILOT))
     sdk.add_any_connection(args.url)
@@ -74,6 +77,7 @@ def main(argv=None) -> int:
     telemetry = TelemetryServer(sc)
     action = ActionServer(sc)
     params = ParamServer(sc)
+    direct = MavlinkDirectServer(sc)  # only to show what the companion told us (STATUSTEXT)
     params.provide_param_int("ETGOA_TEST", 1)
     params.provide_param_float("CELL_SIZE", float(spec.world.cell_size_m))
     action.set_armable(True, True)
@@ -84,11 +88,14 @@ def main(argv=None) -> int:
     def on_mission(result, plan, _ud):
         with lock:
             state["items"] = list(plan.mission_items)
+            state["done"] = None
         _say(f"mission {len(plan.mission_items)} items ({result.name})")
 
     def on_current(item, _ud):
         with lock:
             state["current"] = item.seq
+            if item.seq != state["done"]:
+                state["done"] = None
         _say(f"current {item.seq}")
 
     def on_arm(result, arm, _ud):
@@ -101,6 +108,14 @@ def main(argv=None) -> int:
             state["mode"] = mode
         _say(f"mode {mode.name}")
 
+    def on_text(msg, _ud):
+        try:
+            f = json.loads(msg.fields_json)
+        except ValueError:
+            return
+        _say(f"statustext {msg.system_id}/{msg.component_id} {f.get('severity')} {f.get('text')}")
+
+    direct.subscribe_message("STATUSTEXT", on_text)
     mission.subscribe_incoming_mission(on_mission)
     mission.subscribe_current_item_changed(on_current)
     action.subscribe_arm_disarm(on_arm)
@@ -133,7 +148,11 @@ def main(argv=None) -> int:
                 state["cell"] = cell = (x, y)
             if moved:
                 _say(f"at {x} {y}")
-            if cell == target:
+            with lock:
+                arrived = cell == target and state["done"] != cur
+                if arrived:
+                    state["done"] = cur  # once per item: MAVSDK holds on the last one
+            if arrived:
                 _say(f"reached {cur}")
                 mission.set_current_item_complete()
         lat, lon = grid.cell_to_latlon(*cell)
