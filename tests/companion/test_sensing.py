@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from companion.sensing import Reading, counts, make_sensing
-from companion.sensing.perception import MAX_HAZARDS, MAX_PAYLOAD, PerceptionSensing, parse
+from companion.sensing.perception import (
+    MAX_HAZARDS,
+    MAX_PAYLOAD,
+    PerceptionSensing,
+    parse,
+)
 from companion.sensing.virtual import VirtualSensing, load_map, parse_map
 from etgoa.model.agent_view import AgentView
 from etgoa.model.kernel import Grid, MapTables, detections

@@ -4,17 +4,17 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import pytest  # noqa: E402
+import pytest
 
-from companion.live import plausibility as pl  # noqa: E402
-from companion.live.frames import FrameKind, classify  # noqa: E402
-from companion.live.own_steps import OwnSteps  # noqa: E402
-from companion.sensing.virtual import VirtualSensing  # noqa: E402
-from etgoa.mavlink import etgoa as mav  # noqa: E402
-from etgoa.model.agent_view import AgentView  # noqa: E402
-from etgoa.model.geo import GridFrame  # noqa: E402
-from etgoa.model.spec import load_spec  # noqa: E402
-from tests.support.e2e import DEMO  # noqa: E402
+from companion.live import plausibility as pl
+from companion.live.frames import FrameKind, classify
+from companion.live.own_steps import OwnSteps
+from companion.sensing.virtual import VirtualSensing
+from etgoa.mavlink import etgoa as mav
+from etgoa.model.agent_view import AgentView
+from etgoa.model.geo import GridFrame
+from etgoa.model.spec import load_spec
+from tests.support.e2e import DEMO
 
 F = mav
 
