@@ -28,3 +28,45 @@ def start_vehicle(procs, spec, url: str, *args, name: str = "mavsdk"):
              procs.tmp / f"{name}-{len(procs.started)}.out")
     procs.started.append(p)
     return p
+
+
+def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by: str = "mission",
+                 timeout_s: float = 90.0) -> dict:
+    """One lockstep episode through a real `etgoa sitl` process with the companion in this process,
+    given a sensing source and goal mode; returns the companion's summary (as run_episode_mavlink)
+    and `mode`, the vehicle's custom_mode last heard."""
+    import os
+    import subprocess
+    import tempfile
+    import time
+
+    from companion.live import Companion
+    from companion.vehicle_link import VehicleLink
+    from etgoa.experiments.mavlink_episode import sitl_command
+    from etgoa.model.agent_view import AgentView
+    from etgoa.ports import free_port
+
+    port = free_port()
+    link = VehicleLink(f"udpin:127.0.0.1:{port}")
+    agent = Companion(AgentView.of(spec), link, "sysid1", seed=seed, strategy=strategy, policies=policies,
+                      sensing=sensing, goal_by=goal_by)
+    err = tempfile.TemporaryFile()
+    proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed), env=dict(os.environ, MAVLINK20="1"),
+                            stdout=subprocess.DEVNULL, stderr=err)
+    deadline = time.monotonic() + timeout_s
+    try:
+        agent.run(timeout_s=30.0, linger_s=0.2, stop=lambda: proc.poll() is not None or time.monotonic() > deadline)
+        if agent.outcome is None:
+            err.seek(0)
+            raise AssertionError(f"seed {seed}: no end (step {agent.last_step}); SITL: {err.read()[-800:]!r}")
+        return dict(agent.summary(), mode=link.vehicle.custom_mode)  # the vehicle's mode at the end
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+        agent.close()
+        link.close()
+        err.close()
