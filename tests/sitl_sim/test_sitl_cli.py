@@ -25,8 +25,10 @@ def test_cli_errors(tmp_path):
     assert run(tmp_path / "missing.toml").returncode == 2
     out = run(DEMO, "--gcs", "none", "--companion", "none")
     assert out.returncode == 2 and "no links" in out.stderr
-    out = run(DEMO, "--gcs", "tcp:127.0.0.1:5")
-    assert out.returncode == 2 and "udpout" in out.stderr
+    out = run(DEMO, "--gcs", "ftp:127.0.0.1:5")  # (tcp: is a link now: tests/e2e/test_e2e_links.py)
+    assert out.returncode == 2 and "--gcs ftp:127.0.0.1:5" in out.stderr and "tcp:HOST:PORT" in out.stderr
+    out = run(DEMO, "--out", "udpout:127.0.0.1")
+    assert out.returncode == 2 and "--out udpout:127.0.0.1" in out.stderr
     assert run(DEMO, "--sysid", 0).returncode == 2
     out = run("--help")
     assert out.returncode == 0 and "--lockstep" in out.stdout and "--signing-key" in out.stdout

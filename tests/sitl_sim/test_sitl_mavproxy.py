@@ -110,9 +110,17 @@ def test_an_operator_sees_the_companions_reports_and_confidence_in_mavproxy(tmp_
              "--no-feed", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         shown.expect(r"Detected vehicle 1:1", 30)
         shown.expect(r"AP: ETGOA A\d conf \d\.\d\d", 30)  # the companion's first assessment
-        shown.send("status NAMED_VALUE_FLOAT")
-        shown.expect(r"NAMED_VALUE_FLOAT \{.*name : conf", 10)  # graphable: graph NAMED_VALUE_FLOAT[conf].value
-        shown.expect(r"AP: ETGOA delivered at A\d", 60)
+        for _ in range(10):  # (the command may run before MAVProxy has handled the values sent after the text)
+            shown.send("status NAMED_VALUE_FLOAT")
+            try:
+                shown.expect(r"NAMED_VALUE_FLOAT \{.*name : conf", 2)  # graphable: graph NAMED_VALUE_FLOAT[conf].value
+                break
+            except AssertionError:
+                continue
+        else:
+            raise AssertionError("MAVProxy never showed NAMED_VALUE_FLOAT conf:\n" + "\n".join(shown.seen[-40:]))
+        if not any(re.search(r"AP: ETGOA delivered at A\d", line) for line in shown.seen):
+            shown.expect(r"AP: ETGOA delivered at A\d", 60)
         default.expect(r"AP: Mission complete", 30)
         default.proc.stdin.close()  # let it flush what it printed and exit
         default.proc.wait(10)
