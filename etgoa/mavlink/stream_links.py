@@ -22,6 +22,7 @@ program cannot silently take the link, as ArduPilot's SITL serves its TCP ports.
 from __future__ import annotations
 
 import errno
+import os
 import select
 import socket
 import time
@@ -348,7 +349,11 @@ class SerialLink(StreamLink):
             raise OSError(str(e)) from None
 
     def _write(self, data: bytes) -> int:
-        try:
+        if self.port.fd is not None:
+            # os.write on pyserial's non-blocking descriptor: pyserial's own write with
+            # write_timeout 0 spins forever on EAGAIN when the line is full
+            return os.write(self.port.fd, data)
+        try:  # (no descriptor: Windows) pyserial's write, non-blocking
             return self.port.port.write(data) or 0
         except Exception as e:
             raise OSError(str(e)) from None

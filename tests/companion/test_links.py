@@ -154,3 +154,23 @@ def test_signing_on_a_tcp_link_admits_signed_frames_only():
     finally:
         srv.close()
         good.close()
+
+
+def test_a_serial_line_nobody_reads_never_blocks_the_sender():
+    import os
+
+    master, slave = os.openpty()  # the far end (master) is never read: the line fills up
+    link = open_link("s", f"{os.ttyname(slave)},57600", 1)
+    try:
+        t0 = time.monotonic()
+        for _ in range(20_000):  # ~420 kB: far beyond the pty's buffer and OUT_MAX
+            link.send(_hb())
+        assert time.monotonic() - t0 < 10
+        assert link.stats.tx_errors > 0 and link.stats.tx_messages > 0  # whole frames dropped, the rest queued
+        os.set_blocking(master, False)
+        data = os.read(master, 4096)
+        assert data[:1] == b"\xfd"  # what did go out starts at a frame boundary
+    finally:
+        link.close()
+        os.close(master)
+        os.close(slave)
