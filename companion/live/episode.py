@@ -64,6 +64,16 @@ class Episode:
     decisions: list = field(default_factory=list)  # {step, goal, trigger} per assessment
     goals_per_step: list = field(default_factory=list)  # the decided goal at each step
 
+    def summary(self, seed: int, strategy: str, names, episodes: int, restarts: int, rejected: dict) -> dict:
+        """As `EpisodeResult.summary()` reports it in-process, plus the companion's counts."""
+        f = self.final
+        return {"seed": seed, "strategy": strategy, "delivered": self.outcome == "delivered",
+                "broken": bool(f and f.broken), "steps": f.step if f else self.last_step,
+                "hits": f.hits if f else None, "goal": None if self.goal is None else names[self.goal],
+                "assessments": len(self.decisions), "trigger_steps": [d["step"] for d in self.decisions],
+                "goals_chosen": [d["goal"] for d in self.decisions], "goals_per_step": list(self.goals_per_step),
+                "episodes": episodes, "vehicle_restarts": restarts, "rejected": rejected}
+
 
 @dataclass
 class RestartWitness:

@@ -3,7 +3,8 @@
 Per step the vehicle sends ETGOA_SENSOR and its ETGOA_DETECTIONS (docs/mavlink.md). A frame
 is first checked (plausibility.py: ranges, then consistency with the episode), classified
 (frames.classify), and once complete the companion estimates its position, builds the
-Observation and lets the core decide. What the step then asks (mission, reports, arming, ack)
+Observation (the sensing source's reading: steps.py) and lets the core decide; a vehicle that
+sends no ETGOA frames gets the companion's own steps from its position reports (own_steps.py). What the step then asks (mission, reports, arming, ack)
 is a `StepWork` finished after a link failure, not redone. In lockstep the step is acknowledged
 (ETGOA_STEP_ACK) only after all of that, so the vehicle's next step sees exactly what an
 in-process run would. The companion knows only what the vehicle reports plus the AgentView.
@@ -410,15 +411,8 @@ class Companion:
 
     def summary(self) -> dict:
         """The episode as `EpisodeResult.summary()` reports it in-process (for equivalence checks)."""
-        ep = self.ep
-        f = ep.final
-        return {"seed": self.seed, "strategy": self.strategy, "delivered": ep.outcome == "delivered",
-                "broken": bool(f and f.broken), "steps": f.step if f else ep.last_step,
-                "hits": f.hits if f else None, "goal": None if ep.goal is None else self.names[ep.goal],
-                "assessments": len(ep.decisions), "trigger_steps": [d["step"] for d in ep.decisions],
-                "goals_chosen": [d["goal"] for d in ep.decisions], "goals_per_step": list(ep.goals_per_step),
-                "episodes": self.episodes, "vehicle_restarts": self.vehicle_restarts,
-                "rejected": dict(self.rejected)}
+        return self.ep.summary(self.seed, self.strategy, self.names, self.episodes, self.vehicle_restarts,
+                               dict(self.rejected))
 
     def close(self) -> None:
         self.reports.close()
