@@ -4,8 +4,9 @@ Per step the vehicle sends ETGOA_SENSOR and its ETGOA_DETECTIONS (docs/mavlink.m
 is first checked (plausibility.py: ranges, then consistency with the episode), classified
 (frames.classify), and once complete the companion estimates its position, builds the
 Observation (the sensing source's reading: steps.py) and lets the core decide; a vehicle that
-sends no ETGOA frames gets the companion's own steps from its position reports (own_steps.py). What the step then asks (mission, reports, arming, ack)
-is a `StepWork` finished after a link failure, not redone. In lockstep the step is acknowledged
+sends no ETGOA frames gets the companion's own steps from its position reports (own_steps.py).
+What the step then asks (mission, reports, arming, ack) is a `StepWork` finished after a link
+failure, not redone. In lockstep the step is acknowledged
 (ETGOA_STEP_ACK) only after all of that, so the vehicle's next step sees exactly what an
 in-process run would. The companion knows only what the vehicle reports plus the AgentView.
 
