@@ -76,6 +76,14 @@ def main(args) -> int:
             from companion.zenoh_config import config_from_args
 
             feed_config = config_from_args(args, "companion")
+        if args.sensing_map and args.sensing != "virtual":
+            raise ValueError("--sensing-map needs --sensing virtual")
+        if args.sensing == "zenoh" and feed_config is None:
+            raise ValueError("--sensing zenoh needs a zenoh session (not with --no-feed)")
+        if args.sensing_map:
+            from companion.sensing.virtual import load_map
+
+            load_map(args.sensing_map, AgentView.of(spec))  # a bad map file stops us before the vehicle
     except ValueError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2
