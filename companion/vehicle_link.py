@@ -17,8 +17,8 @@ import select
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from etgoa.mavlink import etgoa as mav
 from etgoa.mavlink import signing

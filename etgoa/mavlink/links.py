@@ -28,8 +28,8 @@ from __future__ import annotations
 import errno
 import re
 import socket
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from etgoa.mavlink import etgoa as dialect
 from etgoa.mavlink.signing import REJECTED, SIGNED
@@ -192,14 +192,14 @@ class Link:
         """The frame passes framing and CRC and its id is known; no counters, no tlog, no signing state."""
         try:
             return not isinstance(self.decoder.decode(frame), dialect.MAVLink_unknown)
-        except Exception:
+        except Exception:  # noqa: BLE001 - whatever pymavlink raises on junk means no
             return False
 
     def _take(self, frame: bytearray):
         """One candidate frame -> its message, False (a real frame, refused by signing) or None (not a frame)."""
         try:
             m = self.decoder.decode(frame)  # framing and CRC only: the decoder holds no key
-        except Exception:  # MAVError, and anything pymavlink raises on hostile input
+        except Exception:  # noqa: BLE001 - MAVError, and anything pymavlink raises on hostile input
             self.stats.rx_bad += 1
             return None
         if isinstance(m, dialect.MAVLink_unknown):

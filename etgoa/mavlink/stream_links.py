@@ -21,6 +21,7 @@ program cannot silently take the link, as ArduPilot's SITL serves its TCP ports.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import select
@@ -325,7 +326,7 @@ class SerialLink(StreamLink):
         try:
             self.port = mavutil.mavserial(self.endpoint.host, baud=self.endpoint.port,
                                           source_system=self.sysid, source_component=self.compid)
-        except Exception as e:  # serial.SerialException, OSError: no such device, busy, no permission
+        except Exception as e:  # noqa: BLE001 - serial.SerialException, OSError: no such device, busy, no permission
             self._why = str(e).splitlines()[0] if str(e) else type(e).__name__
             self.port = None
             return False
@@ -345,7 +346,7 @@ class SerialLink(StreamLink):
     def _read(self) -> bytes:
         try:
             return self.port.port.read(READ_CHUNK)
-        except Exception as e:  # pyserial's SerialException on a vanished device
+        except Exception as e:  # noqa: BLE001 - pyserial's SerialException on a vanished device
             raise OSError(str(e)) from None
 
     def _write(self, data: bytes) -> int:
@@ -355,13 +356,11 @@ class SerialLink(StreamLink):
             return os.write(self.port.fd, data)
         try:  # (no descriptor: Windows) pyserial's write, non-blocking
             return self.port.port.write(data) or 0
-        except Exception as e:
+        except Exception as e:  # noqa: BLE001 - pyserial's SerialException, as in _read
             raise OSError(str(e)) from None
 
     def _drop(self) -> None:
         if self.port is not None:
-            try:
+            with contextlib.suppress(Exception):  # a vanished device may fail to close too: it is gone either way
                 self.port.close()
-            except Exception:
-                pass
             self.port = None

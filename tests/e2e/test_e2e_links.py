@@ -87,7 +87,7 @@ def test_pymavlink_hears_the_sitl_heartbeat_on_a_serial_line(tmp_path):
 
 def _companion(*args, timeout=30):
     return subprocess.run([sys.executable, "-m", "etgoa.cli", "companion", str(DEMO), "--no-feed", *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+                          cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False)
 
 
 @pytest.mark.parametrize("kind,scheme", [(socket.SOCK_DGRAM, "udpin"), (TCP, "tcpin")])
@@ -104,7 +104,7 @@ def test_a_port_already_taken_is_a_one_line_error_and_exit_2(kind, scheme):
         assert len(lines) == 1 and f"--connect {scheme}:127.0.0.1:{port}" in lines[0] and "in use" in lines[0], lines
         s = subprocess.run([sys.executable, "-m", "sitl_sim", str(DEMO), "--gcs", "none", "--companion", "none",
                             "--out", f"{scheme}:127.0.0.1:{port}"], cwd=ROOT, capture_output=True, text=True,
-                           timeout=30)
+                           timeout=30, check=False)
         assert s.returncode == 2 and s.stderr.strip().count("\n") == 0 and "--out" in s.stderr \
             and "in use" in s.stderr, s.stderr
     finally:

@@ -28,7 +28,7 @@ def _pair(sitl_seed: int, spec, *companion_args):
 
 def _finish(sitl, comp, timeout=40):
     try:
-        out, err = comp.communicate(timeout=timeout)
+        _out, err = comp.communicate(timeout=timeout)
     finally:
         sitl.terminate()
         sitl.wait(10)

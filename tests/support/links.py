@@ -32,7 +32,7 @@ def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: 
                        timeout_s: float = 90.0, companion_first: bool = True) -> dict:
     """One lockstep episode; the companion's summary. `companion_first`: open its link before the SITL starts
     (it must, when it is the server); otherwise the SITL starts first and the companion connects to it."""
-    err = tempfile.TemporaryFile()
+    err = tempfile.TemporaryFile()  # noqa: SIM115 - closed in the finally below, after the SITL stopped
     proc = None
     link = None
     try:
