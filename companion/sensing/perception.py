@@ -81,7 +81,9 @@ class PerceptionSensing(Sensing):
         except Exception as e:  # noqa: BLE001  (a zenoh callback must never raise: count and go on)
             with self._lock:
                 self.dropped += 1
-            log.warning("%s: payload dropped: %s", self.key, e)
+                n = self.dropped
+            if n <= 3 or n % 100 == 0:  # a flood of garbage must not flood the log too
+                log.warning("%s: payload dropped (%d so far): %s", self.key, n, e)
             return
         with self._lock:
             self._latest = got
