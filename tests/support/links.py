@@ -15,6 +15,8 @@ import sys
 import tempfile
 import time
 
+import pytest
+
 from companion.live import Companion
 from companion.vehicle_link import VehicleLink
 from etgoa.model.agent_view import AgentView
@@ -65,8 +67,10 @@ class PtyPair:
 
     def __init__(self, tmp):
         socat = shutil.which("socat")
-        if socat is None:
-            raise RuntimeError("socat is not installed")
+        if socat is None:  # .ci/run installs it; on a developer's machine the serial test is skipped
+            if os.environ.get("CI"):
+                raise RuntimeError("socat is not installed (Debian package socat)")
+            pytest.skip("socat is not installed (Debian package socat): no serial-link test")
         self.a, self.b = str(tmp / "ttyA"), str(tmp / "ttyB")
         self.proc = subprocess.Popen([socat, "-d", "-d", f"pty,raw,echo=0,link={self.a}",
                                       f"pty,raw,echo=0,link={self.b}"], stdout=subprocess.DEVNULL,
