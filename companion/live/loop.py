@@ -306,7 +306,7 @@ class Companion:
                 return
         elif t == "HEARTBEAT":
             if m.get_srcComponent() == AUTOPILOT_COMPID:
-                self.mission.autopilot = m.autopilot  # how its modes are spelled (mission.py)
+                self.mission.note_autopilot(m.autopilot)  # how its modes are spelled (mission.py)
             return
         elif t == "ETGOA_DETECTIONS":
             if not self.steps.frame_detections:

@@ -40,10 +40,17 @@ class MissionSide:
         self.grid = GridFrame.from_spec(view)
         self.home = self.grid.cell_to_latlon(*view.world.start)
         self.autopilot = mav.MAV_AUTOPILOT_ARDUPILOTMEGA  # until its heartbeat says otherwise
+        self.autopilot_known = False
         self.legacy_current = False  # learnt: DO_SET_MISSION_CURRENT goes unanswered
         self.no_state = False  # learnt: MISSION_CURRENT is not sent on request
         self.guided_goal: int | None = None  # reposition: the goal of the target last accepted
         self.mode_set = False  # non-ArduPilot: our mode command was accepted since the last goal
+
+    def note_autopilot(self, autopilot: int) -> None:
+        """The autopilot's first heartbeat fixes how its modes are spelled; later ones cannot change
+        it (a forged heartbeat must not switch our mode numbers)."""
+        if not self.autopilot_known:
+            self.autopilot, self.autopilot_known = int(autopilot), True
 
     @property
     def ardupilot(self) -> bool:
