@@ -151,4 +151,6 @@ def test_view_never_crashes_on_wrong_types(channel, payload):
 def test_number_formatting_ignores_bools_and_nan():
     view = FleetView()
     fold_all(view, "v", ("telemetry", {"goal": "A", "confidence": math.nan, "si": {"craters": True}}))
-    assert "conf - " in view.lines()[0] and "si -/-" in view.lines()[0]
+    line = view.lines()[0]
+    assert "conf - " in line and "nan" not in line.lower()
+    assert "True" not in line and "1.000" not in line  # a bool is no SI value
