@@ -28,7 +28,6 @@ from etgoa.mavlink import etgoa as mav
 from etgoa.model.goals import in_reach
 
 F = mav
-MAX_JUMP_CELLS = 64  # a position report this far from the last one is one step, not a flood of them
 
 
 @dataclass
@@ -103,7 +102,9 @@ class OwnSteps:
         if self.frame is None:
             return self._step(0, cell, ms, goal, armed, sysid, now)
         if cell != self.cell:
-            gap = min(abs(cell[0] - self.cell[0]) + abs(cell[1] - self.cell[1]), MAX_JUMP_CELLS)
+            # k cells at once are k steps (one cell per step), so the plausibility rules hold for a
+            # jump too; a position glitch costs budget, but never locks the episode out
+            gap = abs(cell[0] - self.cell[0]) + abs(cell[1] - self.cell[1])
             return self._step(self.frame.step + gap, cell, ms, goal, armed, sysid, now)
         if armed and now - self.since >= self.timeout_s:
             return self._step(self.frame.step + 1, cell, ms, goal, armed, sysid, now)

@@ -70,9 +70,10 @@ def test_companion_retargets_and_delivers_on_a_mavsdk_autopilot(procs, feedwatch
     assert any(t.startswith("ETGOA A2 conf") for t in texts) and "ETGOA delivered at A1 t=" in " ".join(texts)
 
 
-def test_companion_survives_a_restart_of_the_mavsdk_vehicle(procs, feedwatch, endpoint, tmp_path):
+@pytest.mark.parametrize("transport", ["udp", "tcp"])
+def test_companion_survives_a_restart_of_the_mavsdk_vehicle(procs, feedwatch, endpoint, transport):
     watch = feedwatch(peer_listening(endpoint))
-    vurl, curl = links("udp")
+    vurl, curl = links(transport)
     vehicle = start_vehicle(procs, DEMO, vurl, "--tick", "0.15")
     wait_for(lambda: "ready" in vehicle.output(), 20, "the MAVSDK vehicle")
     comp = procs.start("companion", "companion", DEMO, "--connect", curl, "--vehicle-id", "mav2", "--seed", SEED,
