@@ -159,19 +159,19 @@ def _read_tlog(rec: Record) -> None:
 
 def observations(rec: Record, view):
     """(Observation, sensor flags) per recorded step, built as the companion builds them."""
-    from companion.live.frames import Frame
-    from companion.live.loop import Companion
-    from companion.position import PositionEstimator
+    import time
 
-    est = None
+    from companion.live.frames import Frame
+    from companion.live.steps import StepSource
+    from companion.sensing.dialect import DialectSensing
+    from etgoa.model.geo import GridFrame
+
+    # the companion's own Observation builder (its dialect sensing and position filter), on an
+    # episode that holds only the position filter
+    steps = StepSource(view, GridFrame.from_spec(view), DialectSensing(), 1.0, time.monotonic)
+    ep = SimpleNamespace(position=None)
     for s, hazards in rec.frames:
-        if est is None:
-            wd = view.world
-            est = PositionEstimator(s.x, s.y, view.vehicle.dust_position_noise_m / wd.cell_size_m, wd.width, wd.height)
-        fr = Frame(sensor=s, detections={0: hazards})
-        # the companion's own Observation builder, on an episode that holds only the position filter
-        obs = Companion._observation(SimpleNamespace(ep=SimpleNamespace(position=est)), fr)
-        yield obs, s.flags
+        yield steps.observation(Frame(sensor=s, detections={0: hazards}), ep), s.flags
 
 
 def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, predictive=None):
