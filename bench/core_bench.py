@@ -194,6 +194,7 @@ SECTIONS = {
     "feed": lambda r: _plugin(r, "bench.feed_bench", "feed"),
     "companion": lambda r: _plugin(r, "bench.agent_bench", "companion"),
     "dashboard": lambda r: r.update(dashboard=importlib.import_module("bench.dashboard_bench").run()),
+    "sensing": lambda r: _plugin(r, "bench.sensing_bench", "sensing"),
 }
 
 
