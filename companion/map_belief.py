@@ -145,18 +145,19 @@ class MapBelief:
             self.viewed |= newly
             changed = True
         used = np.zeros(len(det), bool)
+        pool = _Pool(det, used)
         # a-priori hazards in view: confirmed if reported, refuted if not
         p = self.prior_hazards
         confirmed = []
         if len(p):
             in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
-            for row in p[in_view]:
-                j = _take(row, det, used)
-                self.a[int(row[3])] += j >= 0
-                self.b[int(row[3])] += j < 0
-                if j >= 0:
-                    confirmed.append(det[j])
             if in_view.any():
+                rows = p[in_view]
+                for row, j in zip(rows, pool.take_all(rows)):
+                    self.a[int(row[3])] += j >= 0
+                    self.b[int(row[3])] += j < 0
+                    if j >= 0:
+                        confirmed.append(det[j])
                 self.prior_hazards = p[~in_view]
                 changed = True
         # seen hazards in view must be reported again; one that is not has gone
@@ -164,8 +165,8 @@ class MapBelief:
         keep = np.ones(len(s), bool)
         if len(s):
             in_view = np.flatnonzero(np.hypot(s[:, 0] - x, s[:, 1] - y) <= s[:, 2] + fov)
-            for i in in_view:
-                if _take(s[i], det, used) < 0:
+            for i, j in zip(in_view, pool.take_all(s[in_view])):
+                if j < 0:
                     keep[i] = False
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         novel = det[~used]
@@ -201,16 +202,33 @@ class MapBelief:
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, novel, self.typical_r)
 
 
-def _take(row: np.ndarray, det: np.ndarray, used: np.ndarray) -> int:
-    """Index of an unused detection equal to `row` (same centre, radius and kind), marked used; or -1.
+class _Pool:
+    """One step's detections, taken one to one by equal hazards (same centre, radius and kind).
 
     Equal hazards can stand on one cell (generated centres are rounded), so detections are
-    matched one to one, not by lookup.
+    matched one to one, not by lookup. Rows are keyed on a 1/1000 grid, the precision MAVLink
+    and the truth share, so a match is a dictionary lookup rather than a scan per row.
     """
-    if not len(det):
-        return -1
-    eq = np.flatnonzero(~used & np.all(np.abs(det - row) < 1e-3, axis=1))
-    if not len(eq):
-        return -1
-    used[eq[0]] = True
-    return int(eq[0])
+
+    def __init__(self, det: np.ndarray, used: np.ndarray):
+        self.used = used
+        self.free: dict[tuple, list[int]] = {}
+        for j, key in enumerate(_keys(det)):
+            self.free.setdefault(key, []).append(j)
+        for v in self.free.values():
+            v.reverse()  # pop() takes the lowest index first
+
+    def take_all(self, rows: np.ndarray) -> list[int]:
+        """For each row in order, the index of a free equal detection (now used), or -1."""
+        out = []
+        for key in _keys(rows):
+            js = self.free.get(key)
+            j = js.pop() if js else -1
+            if j >= 0:
+                self.used[j] = True
+            out.append(j)
+        return out
+
+
+def _keys(rows: np.ndarray) -> list[tuple]:
+    return [tuple(r) for r in np.round(np.asarray(rows, float).reshape(-1, 4) * 1000.0).astype(np.int64).tolist()]
