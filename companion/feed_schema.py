@@ -19,6 +19,8 @@ import math
 import time
 from typing import Any, Mapping
 
+import numpy as np
+
 SCHEMA = 1
 DEFAULT_PREFIX = "etgoa"
 CHANNELS = ("assessment", "telemetry", "event")
@@ -202,6 +204,12 @@ HAZARD_KINDS = ("crater", "dust")
 def hazard_list(hazards: Any) -> list[dict]:
     """`[{"kind", "x", "y", "r"}, ...]` from Hazard-like objects, dicts or (K, 4) rows
     (x, y, r, kind code 0 crater / 1 dust); rows it cannot read are left out."""
+    if isinstance(hazards, np.ndarray) and hazards.dtype.kind in "fiu" and hazards.size % 4 == 0:
+        # the belief map, every step it changes: one conversion, not a Python loop over numpy scalars
+        rows = hazards.astype(float).reshape(-1, 4)
+        rows = rows[np.isfinite(rows).all(axis=1)]
+        return [{"kind": HAZARD_KINDS[int(k)] if int(k) in (0, 1) else str(int(k)), "x": x, "y": y, "r": r}
+                for x, y, r, k in rows.tolist()]
     out: list[dict] = []
     for item in (hazards if hazards is not None else ()):
         try:
