@@ -73,8 +73,8 @@ def test_forged_reached_broken_and_restart_frames_do_not_change_the_episode(proc
 
 
 def test_thousands_of_hostile_datagrams_change_neither_outcome_nor_episodes(procs, tmp_path, reference):
-    # all of them within the first 5 s of an ~8 s episode (10 steps/s, still lockstep: 3k at 600/s, 20k at 4k/s)
-    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, NOISE / 5), seed=3,
+    # all of them within the first 3.3 s of a ~5 s episode (10 steps/s, still lockstep: 3k at 900/s, 20k at 6k/s)
+    out, triples, _, attacker = _episode(procs, tmp_path, hostile=lambda a: a.start(a.noise, NOISE, NOISE / 3), seed=3,
                                          speedup=10)
     assert attacker.sent["messages"] + attacker.sent["bytes"] == NOISE  # every one went out during the episode
     assert attacker.sent["messages"] > NOISE * 0.2 and attacker.sent["bytes"] > NOISE * 0.5
