@@ -328,6 +328,17 @@ def feed_target(args: argparse.Namespace):
     return settings, config, prefix, vehicle
 
 
+def messages(station, stop: threading.Event, deadline: float | None):
+    """The station's messages until `stop` is set or the monotonic `deadline` passes."""
+    while not stop.is_set():
+        left = None if deadline is None else deadline - time.monotonic()
+        if left is not None and left <= 0:
+            return
+        message = station.get(timeout=min(0.1, left) if left is not None else 0.1)
+        if message is not None:
+            yield message
+
+
 def main(args: argparse.Namespace) -> int:
     try:
         settings, config, prefix, vehicle = feed_target(args)
@@ -346,14 +357,9 @@ def main(args: argparse.Namespace) -> int:
                         describe=f"zenoh {settings.describe()}  keys {prefix}/{vehicle}/")
         station = GroundStation(session, prefix, vehicle).start()
         view = FleetView(events_shown=args.events, si_threshold=args.si_threshold)
-        while not stop.is_set():
-            left = None if deadline is None else deadline - time.monotonic()
-            if left is not None and left <= 0:
-                break
-            message = station.get(timeout=min(0.1, left) if left is not None else 0.1)
-            if message is not None:
-                view.fold(message)
-                output.message(message)
+        for message in messages(station, stop, deadline):
+            view.fold(message)
+            output.message(message)
             output.tick(view, time.time())
         if not args.json:
             output.tick(view, time.time(), final=True)

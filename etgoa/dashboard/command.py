@@ -15,7 +15,7 @@ import time
 
 from companion import feed_schema as fs
 from companion.zenoh_config import add_zenoh_arguments
-from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open, feed_target
+from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open, feed_target, messages
 from etgoa.dashboard.fleet import Fleet, Vehicle
 from etgoa.dashboard.server import Hub, serve
 
@@ -93,15 +93,10 @@ def main(args: argparse.Namespace) -> int:
         station = GroundStation(session, prefix, vehicle,
                                 warn=lambda text: print(text.replace("etgoa gcs", "etgoa dashboard"),
                                                         file=sys.stderr, flush=True)).start()
-        while not stop.is_set():
-            left = None if deadline is None else deadline - time.monotonic()
-            if left is not None and left <= 0:
-                break
-            message = station.get(timeout=min(0.1, left) if left is not None else 0.1)
-            if message is not None:
-                state = fleet.fold(message)
-                if state is not None:
-                    hub.publish(state)
+        for message in messages(station, stop, deadline):
+            state = fleet.fold(message)
+            if state is not None:
+                hub.publish(state)
         return 0
     finally:
         hub.close()
