@@ -14,11 +14,32 @@ what it cannot believe it drops and counts (`dropped`).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from etgoa.model.spec import Hazard
 
 SOURCES = ("etgoa", "virtual", "zenoh")
+
+
+def hazard_entry(i: int, h, width: int, height: int, default_r: float | None = None) -> tuple[str, float, float, float]:
+    """(kind, x, y, r) of entry i of a `hazards` list (a map file, a perception payload); ValueError if bad.
+
+    x, y, r must be finite numbers (not booleans), r in (0, grid diagonal], the circle touching
+    the grid. `default_r` stands in for a missing r (map files); without it r is required.
+    """
+    if not isinstance(h, dict) or h.get("kind") not in ("crater", "dust"):
+        raise ValueError(f"hazards[{i}]: needs kind \"crater\" or \"dust\"")
+    vals = [h.get("x"), h.get("y"), h.get("r", default_r)]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vals):
+        raise ValueError(f"hazards[{i}]: x, y{'' if default_r is None else ' (and r)'} must be finite numbers")
+    x, y, r = (float(v) for v in vals)
+    diag = math.hypot(width, height)
+    if not 0 < r <= diag:
+        raise ValueError(f"hazards[{i}]: r must be finite and in (0, {diag:.0f}] cells")
+    if not (-r <= x <= width - 1 + r and -r <= y <= height - 1 + r):
+        raise ValueError(f"hazards[{i}]: ({x:g}, {y:g}) is off the {width}x{height} grid")
+    return h["kind"], x, y, r
 
 
 @dataclass(frozen=True)

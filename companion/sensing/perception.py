@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import threading
 
-from companion.sensing import Reading, Sensing, counts
+from companion.sensing import Reading, Sensing, counts, hazard_entry
 from etgoa.model.spec import Hazard
 
 log = logging.getLogger("etgoa.companion")
@@ -42,22 +41,11 @@ def parse(payload: bytes, width: int, height: int) -> tuple[tuple[Hazard, ...], 
     items = doc.get("hazards")
     if not isinstance(items, list) or len(items) > MAX_HAZARDS:
         raise ValueError(f"`hazards` must be a list of at most {MAX_HAZARDS}")
-    diag = math.hypot(width, height)
-    out = []
-    for i, h in enumerate(items):
-        if not isinstance(h, dict) or h.get("kind") not in ("crater", "dust"):
-            raise ValueError(f"hazards[{i}]: kind must be crater or dust")
-        vals = [h.get(k) for k in ("x", "y", "r")]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vals):
-            raise ValueError(f"hazards[{i}]: x, y, r must be finite numbers")
-        x, y, r = (float(v) for v in vals)
-        if not (0 < r <= diag and -r <= x <= width - 1 + r and -r <= y <= height - 1 + r):
-            raise ValueError(f"hazards[{i}]: outside the grid or r not in (0, {diag:.0f}]")
-        out.append(Hazard(h["kind"], x, y, r))
+    out = tuple(Hazard(*hazard_entry(i, h, width, height)) for i, h in enumerate(items))
     in_dust = doc.get("in_dust")
     if in_dust is not None and not isinstance(in_dust, bool):
         raise ValueError("in_dust must be true or false")
-    return tuple(out), in_dust
+    return out, in_dust
 
 
 class PerceptionSensing(Sensing):

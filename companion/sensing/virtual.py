@@ -21,12 +21,11 @@ hand: refusing is better than guessing).
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from companion.sensing import Reading, Sensing
+from companion.sensing import Reading, Sensing, hazard_entry
 from etgoa.model.hazards import CRATER, KIND_CODE
 from etgoa.model.kernel import detections
 
@@ -46,20 +45,10 @@ def parse_map(doc, width: int, height: int) -> np.ndarray:
     items = doc.get("hazards")
     if not isinstance(items, list) or len(items) > MAX_HAZARDS:
         raise ValueError(f"`hazards` must be a list of at most {MAX_HAZARDS} entries")
-    diag = math.hypot(width, height)
     rows = []
     for i, h in enumerate(items):
-        if not isinstance(h, dict) or h.get("kind") not in KIND_CODE:
-            raise ValueError(f"hazards[{i}]: needs kind \"crater\" or \"dust\"")
-        try:
-            x, y, r = float(h["x"]), float(h["y"]), float(h.get("r", DEFAULT_R))
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"hazards[{i}]: x, y (and r) must be numbers ({e})") from None
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(r) and 0 < r <= diag):
-            raise ValueError(f"hazards[{i}]: x, y finite and r in (0, {diag:.0f}] cells")
-        if not (-r <= x <= width - 1 + r and -r <= y <= height - 1 + r):
-            raise ValueError(f"hazards[{i}]: ({x:g}, {y:g}) is off the {width}x{height} grid")
-        rows.append((x, y, r, KIND_CODE[h["kind"]]))
+        kind, x, y, r = hazard_entry(i, h, width, height, default_r=DEFAULT_R)
+        rows.append((x, y, r, KIND_CODE[kind]))
     return np.array(rows, dtype=float).reshape(-1, 4)
 
 
