@@ -17,12 +17,21 @@ class BeliefMap:
         self.fov_radius = fov_radius
         self.version = 0  # bumped on every change, so the model rebuilds its tables lazily
 
-    def update(self, x: float, y: float, detections) -> bool:
-        """Fold one step's detections (Hazard objects or a (D, 4) array) in; True if the map changed."""
-        det = detections if isinstance(detections, np.ndarray) else as_array(detections)
+    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
+        """Fold one step's detections (Hazard objects or a (D, 4) array) in; True if the map changed.
+
+        `blind`: the sensor may have missed hazards this step (in dust), so believed hazards in view
+        that were not reported stay; reported ones are added."""
+        det = (detections if isinstance(detections, np.ndarray) else as_array(detections)).reshape(-1, 4)
         h = self.hazards
         in_view = np.hypot(h[:, 0] - x, h[:, 1] - y) <= h[:, 2] + self.fov_radius
         seen = h[in_view]
+        if blind:
+            known = {tuple(r) for r in np.round(seen * 1000.0).astype(np.int64).tolist()}
+            new = np.array([tuple(r) not in known for r in np.round(det * 1000.0).astype(np.int64).tolist()], bool)
+            if not new.any():
+                return False
+            det = np.vstack([seen, det[new]])
         if len(seen) == len(det) and _same_rows(seen, det):
             return False
         self.hazards = np.vstack([h[~in_view], det])

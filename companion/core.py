@@ -94,7 +94,7 @@ class EtGoaCore:
         self.predictions: PredictionTables | ConditionedPredictions | None = None
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
-        self.belief.update(obs.x, obs.y, obs.detections)
+        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
         if self.strategy == "random":
             previous = self.goal
             self.goal = int(self.rng.integers(len(self.view.goals)))
@@ -105,7 +105,7 @@ class EtGoaCore:
     def update(self, obs: Observation) -> Decision:
         """One observation in, one decision out."""
         self._learn_motion(obs)
-        self.belief.update(obs.x, obs.y, obs.detections)
+        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
         si = self.surprise(obs)
@@ -131,10 +131,16 @@ class EtGoaCore:
         prev, self.last_obs = self.last_obs, obs
         if self.motion is None or self.goal is None or obs.step != prev.step + 1:
             return
+        if self.view.vehicle.dust_position_noise_m > 0 and (prev.in_dust or obs.in_dust):
+            return  # a position in dust is an estimate: an apparent slip may be the sensor's scatter
         grid = self.model.grid
         start = grid.cell(prev.x, prev.y)
         commanded = int(self.model.next_cell[start, self.model.policies[self.goal, start]])
         self.motion.observe(commanded, start, grid.cell(obs.x, obs.y), prev.in_dust)
+
+    def _blind(self, obs: Observation) -> bool:
+        """Whether the model says this step's sensor may have missed hazards (in dust)."""
+        return obs.in_dust and self.view.vehicle.dust_miss > 0
 
     def _no_si(self) -> dict:
         return {m: None for m in self.delta}
@@ -185,6 +191,10 @@ class EtGoaCore:
         if ro.map_offset is not None:
             P = P + ro.map_offset[cols]
         samples = {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}
+        q = self.view.vehicle.dust_miss
+        if q > 0:  # in dust each hazard in view is reported with probability 1 - q, in the model as in the truth
+            keep = np.where(tables.in_dust[P], 1.0 - q, 1.0)
+            samples = {m: self.rng.binomial(v, keep) for m, v in samples.items()}
         if a.predictive == "conditioned":
             self.predictions = ConditionedPredictions.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor,
                                                                    a.bandwidth)

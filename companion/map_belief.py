@@ -131,8 +131,12 @@ class MapBelief:
         return float((shape / rate)[~self.viewed].sum())
 
     # -- in-situ update
-    def update(self, x: float, y: float, detections) -> bool:
-        """Fold one step's detections in; True if anything the samples depend on changed."""
+    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
+        """Fold one step's detections in; True if anything the samples depend on changed.
+
+        `blind`: the sensor may have missed hazards this step (the rover is in dust and the model
+        says dust hides some), so only what it reported counts: nothing in view is refuted and no
+        cell counts as seen empty."""
         if len(detections) and hasattr(detections[0], "kind"):  # Hazard objects, as an Observation has them
             detections = as_array(detections)
         det = np.asarray(detections, float).reshape(-1, 4)
@@ -140,7 +144,7 @@ class MapBelief:
         changed = False
         # cells whose centre would be in view: their emptiness is evidence about the density
         d_cells = np.hypot(self.cell_xy[:, 0] - x, self.cell_xy[:, 1] - y).reshape(self.size)
-        newly = (d_cells <= self.typical_r + fov) & ~self.viewed
+        newly = (d_cells <= self.typical_r + fov) & ~self.viewed & (not blind)
         if newly.any():
             self.viewed |= newly
             changed = True
@@ -153,12 +157,14 @@ class MapBelief:
             in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
             if in_view.any():
                 rows = p[in_view]
-                for row, j in zip(rows, pool.take_all(rows)):
+                unseen = np.zeros(len(rows), bool)
+                for i, (row, j) in enumerate(zip(rows, pool.take_all(rows))):
                     self.a[int(row[3])] += j >= 0
-                    self.b[int(row[3])] += j < 0
+                    self.b[int(row[3])] += j < 0 and not blind
                     if j >= 0:
                         confirmed.append(det[j])
-                self.prior_hazards = p[~in_view]
+                    unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
+                self.prior_hazards = np.vstack([p[~in_view], rows[unseen]])
                 changed = True
         # seen hazards in view must be reported again; one that is not has gone
         s = self.seen
@@ -166,7 +172,7 @@ class MapBelief:
         if len(s):
             in_view = np.flatnonzero(np.hypot(s[:, 0] - x, s[:, 1] - y) <= s[:, 2] + fov)
             for i, j in zip(in_view, pool.take_all(s[in_view])):
-                if j < 0:
+                if j < 0 and not blind:
                     keep[i] = False
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         novel = det[~used]

@@ -25,6 +25,12 @@ class PositionEstimator:
         self.dust_var = float(dust_sigma_cells) ** 2
         self.width, self.height = width, height
 
+    @classmethod
+    def for_view(cls, view, x: float, y: float) -> "PositionEstimator":
+        """The estimator of the agent's model (its [vehicle] noise, not the truth's), started at (x, y)."""
+        w = view.world
+        return cls(x, y, view.vehicle.dust_position_noise_m / w.cell_size_m, w.width, w.height)
+
     def update(self, x: float, y: float, in_dust: bool) -> tuple[int, int]:
         """Fold one report in; returns the estimated cell."""
         r = self.dust_var if in_dust else 0.0

@@ -26,7 +26,7 @@ class Rover:
         self.heading = 0.0
         self.step_dt = 0.0
         self.last_step_wall = None
-        self.mx, self.my = float(self.obs.x), float(self.obs.y)
+        self.mx, self.my = self.world.measured
 
     def step(self, target, now: float) -> list[tuple[int, str]]:
         """One grid step toward `target` (None holds); the step's events as (severity, text), in order."""
@@ -42,17 +42,8 @@ class Rover:
         if self.last_step_wall is not None:
             self.step_dt = now - self.last_step_wall
         self.last_step_wall = now
-        self.mx, self.my = self._measure()
+        self.mx, self.my = self.world.measured  # the reported position, dust-degraded by the world
         return self._events(was_in_dust)
-
-    def _measure(self) -> tuple[float, float]:
-        """Reported position: the true cell, plus Gaussian noise inside dust (sigma in metres)."""
-        o = self.obs
-        sigma = self.params["SIM_DUST_POS_NS"] / self.frame.cell_size_m
-        if o.in_dust and sigma > 0:
-            nx, ny = self.world.sensor_rng.normal(0.0, sigma, 2)
-            return o.x + float(nx), o.y + float(ny)
-        return float(o.x), float(o.y)
 
     def _events(self, was_in_dust: bool) -> list[tuple[int, str]]:
         obs, spec = self.obs, self.world.spec

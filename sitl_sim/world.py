@@ -160,10 +160,30 @@ class DeliveryWorld:
         if target is not None and not self.broken:
             reached = self.within_reach(target, x, y)
         self.reached = reached
+        v = self.spec.truth_vehicle
+        in_dust = bool(self.tables.in_dust[self.cell])
+        craters, dust = int(self.tables.craters_fov[self.cell]), int(self.tables.dust_fov[self.cell])
+        seen = detections(self.hazards, x, y, v.fov_radius)
+        # Dust degrades the sensors (the paper's dust zones): the position fix scatters and hazards in
+        # view may go unreported. Both draw from the sensor stream, position first, and only when
+        # the truth says so, so a spec without sensor noise keeps every stream as it was.
+        self.measured = self._measure_position(x, y, in_dust, v.dust_position_noise_m / self.spec.world.cell_size_m)
+        if in_dust and v.dust_miss > 0 and seen:
+            kept = self.sensor_rng.random(len(seen)) >= v.dust_miss
+            seen = tuple(h for h, k in zip(seen, kept) if k)
+            craters = sum(h.kind == "crater" for h in seen)
+            dust = len(seen) - craters
         return Observation(
-            step=self.t, x=x, y=y,
-            craters=int(self.tables.craters_fov[self.cell]), dust=int(self.tables.dust_fov[self.cell]),
-            hits=self.hits, in_dust=bool(self.tables.in_dust[self.cell]), crater_hit=crater_hit,
-            detections=detections(self.hazards, x, y, self.spec.truth_vehicle.fov_radius),
-            reached=reached, broken=self.broken,
+            step=self.t, x=x, y=y, craters=craters, dust=dust,
+            hits=self.hits, in_dust=in_dust, crater_hit=crater_hit,
+            detections=seen, reached=reached, broken=self.broken,
         )
+
+    def _measure_position(self, x: int, y: int, in_dust: bool, sigma_cells: float) -> tuple[float, float]:
+        """What the position sensor reports, in cells: the true cell, plus N(0, sigma) per axis inside
+        dust. Single precision, as the vehicle's sensor frame carries it, so every transport sees the
+        same numbers."""
+        if in_dust and sigma_cells > 0:
+            nx, ny = self.sensor_rng.normal(0.0, sigma_cells, 2)
+            return float(np.float32(x + nx)), float(np.float32(y + ny))
+        return float(x), float(y)

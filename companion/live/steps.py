@@ -58,9 +58,7 @@ class StepSource:
     def observation(self, fr, ep) -> Observation:
         s = fr.sensor
         if ep.position is None:
-            wd = self.view.world
-            ep.position = PositionEstimator(s.x, s.y, self.view.vehicle.dust_position_noise_m / wd.cell_size_m,
-                                            wd.width, wd.height)
+            ep.position = PositionEstimator.for_view(self.view, s.x, s.y)
         in_dust = bool(s.flags & F.ETGOA_SENSOR_FLAGS_IN_DUST)
         x, y = ep.position.update(s.x, s.y, in_dust)
         reached, broken = bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED), bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN)

@@ -5,10 +5,11 @@ same seeds give the same map, the same motion noise and the same rollouts.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from companion.core import AssessmentRecord, Decision, new_core
+from companion.position import PositionEstimator
 from etgoa.model.agent_view import AgentView
 from etgoa.model.goals import delivered
 from etgoa.model.observation import Observation
@@ -44,18 +45,27 @@ class EpisodeResult:
                                                 if self.assessments and self.assessments[0].step == 0 else None)}
 
 
+def sensed(world: DeliveryWorld, obs: Observation, position: PositionEstimator) -> Observation:
+    """The observation as the agent has it: at the cell its position filter estimates from the
+    (dust-degraded) reported position, as the companion does with the vehicle's sensor frame."""
+    x, y = position.update(*world.measured, obs.in_dust)
+    return obs if (x, y) == (obs.x, obs.y) else replace(obs, x=x, y=y)
+
+
 def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
                 on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
     world = DeliveryWorld(spec, policies)
     obs = world.reset(seed)
     view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
+    position = PositionEstimator.for_view(view, *world.measured)
+    obs = sensed(world, obs, position)
     core = new_core(view, policies, strategy, seed)
     dec = core.reset(obs, view.known_map(seed))
     goals = [dec.goal]
     if on_step:
         on_step(obs, dec)
     for _ in range(spec.episode.steps):
-        obs = world.step(dec.goal)
+        obs = sensed(world, world.step(dec.goal), position)
         if obs.reached or obs.broken:
             if on_step:
                 on_step(obs, None)

@@ -18,7 +18,9 @@ import copy
 from typing import Sequence
 
 from companion.core import EtGoaCore, new_core
+from companion.position import PositionEstimator
 from etgoa.experiments.calibration import calibration
+from etgoa.experiments.episode import sensed
 from etgoa.experiments.inprocess import policies_for
 from etgoa.model.agent_view import AgentView
 from etgoa.model.goals import delivered
@@ -67,6 +69,8 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     world = DeliveryWorld(spec, policies)
     obs = world.reset(seed)
     view = AgentView.of(spec)
+    position = PositionEstimator.for_view(view, *world.measured)
+    obs = sensed(world, obs, position)
     core = new_core(view, policies, "etgoa", seed)
     dec = core.reset(obs, view.known_map(seed))
     records, pending = [], list(at)
@@ -75,7 +79,7 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
             records.append(_asked_now(core, world, obs, spec, pending.pop(0)))
         if not pending or world.t >= spec.episode.steps:
             break
-        obs = world.step(dec.goal)
+        obs = sensed(world, world.step(dec.goal), position)
         if obs.reached or obs.broken:
             break
         dec = core.update(obs)

@@ -64,3 +64,14 @@ def test_after_an_update_the_view_holds_exactly_what_was_reported():
         in_view = np.hypot(b.hazards[:, 0] - x, b.hazards[:, 1] - y) <= b.hazards[:, 2] + FOV
         assert sorted(map(tuple, b.hazards[in_view].tolist())) == sorted(map(tuple, as_array(seen).tolist()))
         assert sorted(map(tuple, b.hazards[~in_view].tolist())) == sorted(map(tuple, out_before.tolist()))
+
+
+def test_a_blind_view_adds_what_it_reports_and_refutes_nothing():
+    # in dust the sensor may miss hazards: an unreported one is not evidence of absence
+    b = BeliefMap(as_array([A, B, FAR]), FOV)
+    assert not b.update(5, 5, (B,), blind=True)  # nothing new reported, nothing dropped
+    assert rows(b) == sorted(map(tuple, as_array([A, B, FAR]).tolist())) and b.version == 0
+    assert b.update(5, 5, (B, NEW), blind=True)
+    assert rows(b) == sorted(map(tuple, as_array([A, B, FAR, NEW]).tolist()))
+    assert b.update(5, 5, (B, NEW))  # a clear view then refutes A
+    assert rows(b) == sorted(map(tuple, as_array([B, FAR, NEW]).tolist()))

@@ -98,3 +98,14 @@ def test_samples_keep_prior_hazards_at_the_trusted_rate():
 
 def _h(x, y, kind=CRATER, r=2.0):
     return np.array([[x, y, r, kind]], float)[0]
+
+
+def test_a_blind_view_confirms_but_never_refutes_nor_counts_cells_as_empty():
+    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], trust=0.5, trust_strength=2)
+    b.update(5, 7, [_h(5, 5)], blind=True)  # (6,5) in view, not reported: perhaps missed in dust
+    assert b.a[CRATER] == pytest.approx(2.0) and b.b[CRATER] == pytest.approx(1.0)
+    assert len(b.seen) == 1 and len(b.prior_hazards) == 2 and not b.viewed.any()
+    b.update(5, 7, [], blind=True)  # the seen one unreported: kept, trust unchanged
+    assert len(b.seen) == 1 and b.b[CRATER] == pytest.approx(1.0)
+    b.update(5, 7, [_h(5, 5)])  # a clear view: (6,5) is refuted now, and the cells around count as seen
+    assert b.b[CRATER] == pytest.approx(2.0) and len(b.prior_hazards) == 1 and b.viewed.any()

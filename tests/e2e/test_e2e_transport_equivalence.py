@@ -17,18 +17,28 @@ SAME = ("delivered", "broken", "steps", "hits", "goal", "trigger_steps")
 # demo.toml seed 0 delivers at A1, seed 4 breaks on the way, seed 8 re-targets A3 -> A1 at step 36
 CASES = [("demo", "etgoa", (0, 4, 8)), ("demo", "periodic", (0, 8)), ("demo", "goa", (0, 4)),
          ("demo", "random", (0, 8)), ("dynamic", "etgoa", (0, 1, 2)), ("dynamic", "periodic", (1,)),
-         ("dynamic", "goa", (0, 1)), ("dynamic", "random", (2,))]
+         ("dynamic", "goa", (0, 1)), ("dynamic", "random", (2,)), ("dusty", "etgoa", (0, 1, 2))]
+# dusty: the dynamic world with dust degrading the sensors (position scatter, missed hazards), the
+# agent's model of it differing from the truth's
+
+
+def dusty_copy(src, dst):
+    text = src.read_text().replace("[vehicle]\n", "[vehicle]\ndust_position_noise_m = 1.5\ndust_miss = 0.2\n", 1)
+    dst.write_text(text + "\n[truth]\ndust_position_noise_m = 2.5\ndust_miss = 0.3\n")
+    return dst
 
 
 @pytest.fixture(scope="module")
 def specs(tmp_path_factory):
     # Experiment 1's dynamic world with fewer rollouts, for speed (the SITL reads the copy too)
     fast = with_spec_changes(DYNAMIC, tmp_path_factory.mktemp("specs") / "dynamic_300.toml", rollouts=300)
+    dusty = dusty_copy(fast, fast.with_name("dusty_300.toml"))
     out = {}
-    for name, path in (("demo", DEMO), ("dynamic", fast)):
+    for name, path in (("demo", DEMO), ("dynamic", fast), ("dusty", dusty)):
         spec = load_spec(path)
         out[name] = (spec, spec_policies(spec))
     assert out["dynamic"][0].assessment.rollouts == 300
+    assert out["dusty"][0].truth_vehicle.dust_miss == 0.3 and out["dusty"][0].vehicle.dust_miss == 0.2
     return out
 
 

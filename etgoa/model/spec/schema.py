@@ -219,7 +219,8 @@ class Vehicle:
     dust_slip: float = num(0.5, 0, 1, truth=True)  # P(action replaced by one of the other 3) inside dust
     action_noise: float = num(0.1, 0, 1, truth=True)  # P(any action replaced by one of the other 3)
     fov_radius: float = num(10.0, 0, 1000)
-    dust_position_noise_m: float = num(0.0, 0, 1000, truth=True)  # sigma of reported position in dust (SITL)
+    dust_position_noise_m: float = num(0.0, 0, 1000, truth=True)  # sigma of reported position in dust
+    dust_miss: float = num(0.0, 0, 1, truth=True)  # P(a hazard in view goes unreported while the rover is in dust)
 
 
 def truth_keys() -> set[str]:
