@@ -21,7 +21,7 @@ from companion.belief import BeliefMap
 from companion.map_belief import MapBelief, MapPrior
 from companion.motion_belief import MotionBelief
 from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
-from companion.surprise import ConditionedPredictions, PredictionTables
+from companion.surprise import ConditionedPredictions, PredictionTables, make_trigger
 from etgoa.model.agent_view import AgentView
 from etgoa.model.observation import Observation
 from etgoa.model.seeds import episode_streams
@@ -73,6 +73,7 @@ class EtGoaCore:
         self.model = Model.for_spec(self.view, self.policies)
         self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
+        self.trigger = make_trigger(a.trigger, self.delta)
         self.settings = self.view.belief
 
     # -- life cycle
@@ -114,7 +115,7 @@ class EtGoaCore:
         if self.strategy == "etgoa":
             if any(v is None for v in si.values()):
                 trigger = "exhausted"
-            elif any(si[m] <= d for m, d in self.delta.items()):
+            elif self.trigger.fires(si):
                 trigger = "surprise"
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
@@ -204,6 +205,7 @@ class EtGoaCore:
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms)
         self.goal = chosen
         self.t_assess = obs.step
+        self.trigger.reset()
         self.history.append(rec)
         return rec
 

@@ -174,13 +174,13 @@ def observations(rec: Record, view):
         yield steps.observation(Frame(sensor=s, detections={0: hazards}), ep), s.flags
 
 
-def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, predictive=None):
+def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, predictive=None, trigger=None):
     """The spec's AgentView with the command line's changes to its assessment and belief."""
     from etgoa.model.agent_view import AgentView
 
     a = spec.assessment
-    changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("predictive", predictive))
-               if v is not None}
+    changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("predictive", predictive),
+                                 ("trigger", trigger)) if v is not None}
     if delta is not None:
         changes["delta"] = {m: float(delta) for m in a.delta}
     spec = replace(spec, assessment=replace(a, **changes))
@@ -243,6 +243,7 @@ def configure(p):
     p.add_argument("--si-method", choices=("exact", "gaussian"))
     p.add_argument("--belief", choices=("probabilistic", "certain"))
     p.add_argument("--predictive", choices=("conditioned", "marginal"))
+    p.add_argument("--trigger", choices=("evidence", "si"), help="when to re-assess (si: the paper's per-step threshold)")
     p.add_argument("--json", action="store_true", help="one JSON object: settings, recorded, replayed, differences")
 
 
@@ -277,14 +278,14 @@ def main(args) -> int:
     if loaded is None:
         return 2
     rec, spec = loaded
-    view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive)
+    view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive, args.trigger)
     result = replay(rec, view, rec.strategy)
     recorded = rec.decisions()
     diffs = compare(recorded, result["decisions"])
     a = view.assessment
     settings = {"spec": spec.path, "seed": rec.seed, "strategy": result["strategy"], "delta": a.delta,
                 "rollouts": a.rollouts, "si_method": a.si_method, "predictive": a.predictive,
-                "belief": view.belief.kind}
+                "trigger": a.trigger, "belief": view.belief.kind}
     source = str(rec.log) if rec.log_records else f"{rec.tlog} (STATUSTEXT)"
     if args.json:
         print(json.dumps({"settings": settings, "recorded_from": source, "steps": len(result["steps"]),
@@ -292,7 +293,7 @@ def main(args) -> int:
         return 0
     print(f"replay of {args.record}: {Path(spec.path).stem}, seed {rec.seed}, {result['strategy']}, delta "
           + ", ".join(f"{m} {d:g}" for m, d in a.delta.items())
-          + f", {a.rollouts} rollouts, SI {a.si_method} on the {a.predictive} predictive, belief {view.belief.kind}")
+          + f", {a.rollouts} rollouts, SI {a.si_method} on the {a.predictive} predictive, trigger {a.trigger}, belief {view.belief.kind}")
     print(f"recorded decisions from {source}")
     if diffs:
         w = max(len(_fmt(d["recorded"])) for d in diffs)

@@ -17,7 +17,7 @@ from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
-from etgoa.model.spec import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, SpecError
+from etgoa.model.spec import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, TRIGGERS, SpecError
 
 
 def _positive(text: str) -> int:
@@ -59,8 +59,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="override the specs' belief (certain: the paper's a-priori map corrected in view only)")
     common.add_argument("--predictive", choices=PREDICTIVES, default=None,
                         help="override the specs' trigger predictive (marginal: the paper's per-step SI)")
+    common.add_argument("--trigger", choices=TRIGGERS, default=None,
+                        help="override the specs' trigger (si: the paper's first step with SI <= delta; "
+                             "evidence: accumulated evidence reaches 1 / delta)")
     common.add_argument("--paper", action="store_true",
-                        help="the paper's agent: --belief certain --predictive marginal")
+                        help="the paper's agent: --belief certain --predictive marginal --trigger si")
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
                         help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
@@ -93,9 +96,10 @@ def _specs(args: argparse.Namespace, default: list) -> list | None:
     """The run's specs with the command line's overrides, or None after printing why not."""
     if args.paper:
         args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
+        args.trigger = args.trigger or "si"
     try:
         return load_specs(args.specs or default, args.rollouts, args.si_method, args.mapping, args.belief,
-                          args.predictive)
+                          args.predictive, args.trigger)
     except SpecError as e:
         for line in e.problems:
             print(line, file=sys.stderr)

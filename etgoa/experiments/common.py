@@ -30,12 +30,12 @@ class RunSettings:
 
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,
                mapping: str | None = None, belief: str | None = None,
-               predictive: str | None = None) -> list[MissionSpec]:
+               predictive: str | None = None, trigger: str | None = None) -> list[MissionSpec]:
     """The specs, with the command line's overrides (e.g. the paper's reproduction: `belief="certain"`,
     or the authors' 25 rollouts + Gaussian SI)."""
     specs = [load_spec(mission_specs.resolve(p)) for p in paths]
     changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("mapping", mapping),
-                                 ("predictive", predictive)) if v}
+                                 ("predictive", predictive), ("trigger", trigger)) if v}
     if changes:
         specs = [replace(s, assessment=replace(s.assessment, **changes)) for s in specs]
     if belief:
@@ -46,6 +46,7 @@ def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_meth
 def assessment_settings(specs: Sequence[MissionSpec]) -> str:
     """One line for reports: how the specs assess (SI method, delta, mapping)."""
     kinds = sorted({f"belief {s.belief.kind}, SI {s.assessment.si_method} on the {s.assessment.predictive} predictive, "
+                    f"trigger {s.assessment.trigger}, "
                     f"delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
                     f", mapping {s.assessment.mapping}" for s in specs})
     return "; ".join(kinds)

@@ -23,6 +23,7 @@ from etgoa.model.spec.schema import (
     BELIEFS,
     MOTION_MODELS,
     PREDICTIVES,
+    TRIGGERS,
     Assessment,
     Belief,
     Episode,
@@ -42,7 +43,7 @@ from etgoa.model.spec.schema import (
 )
 
 __all__ = [
-    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
+    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "TRIGGERS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
     "SI_METHODS", "STRATEGIES", "Assessment", "Episode", "Event", "Experiment", "Generator", "Goal", "Hazard",
     "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Spawn", "Vehicle", "World", "key_lines", "load_spec",
     "load_spec_or_report", "parse_spec",

@@ -25,6 +25,7 @@ EXPERIMENTS = ("performance", "difficulty", "")
 BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
 PREDICTIVES = ("conditioned", "marginal")
+TRIGGERS = ("evidence", "si")
 
 # Resource limits: every spec the validator accepts must run in bounded time and memory.
 MAX_FILE_BYTES = 1 << 20  # a spec file; the shipped ones are ~5 KiB
@@ -278,6 +279,9 @@ class Assessment:
     # marginals of the rollouts; "conditioned", the rollouts reweighted by the path seen since
     predictive: str = text("conditioned", PREDICTIVES)
     bandwidth: float = num(1.0, 0, 1000, lo_open=True)  # counts: the conditioned predictive's tolerance
+    # when to re-assess: "si", the paper's first step with SI <= delta; "evidence", when the
+    # evidence against the predictive accumulated since the last assessment reaches 1 / delta
+    trigger: str = text("evidence", TRIGGERS)
     mapping: str = text("margin", MAPPINGS)
     period: int = num(10, 1, 100_000, integer=True)
     outcomes: tuple[Outcome, ...] = custom((Outcome("delivered"),))

@@ -100,12 +100,13 @@ def test_replay_from_the_tlog_alone_reads_the_companions_statustext(record, tmp_
                              for d in json.loads(etgoa("replay", out, "--json").stdout)["replayed"]]
 
 
-def test_replay_with_another_delta_reports_the_differences(record):
+def test_replay_with_another_trigger_reports_the_differences(record):
+    # the paper's per-step threshold at delta 0.3 re-assesses on steps the recorded run let pass
     out, _ = record
-    r = json.loads(etgoa("replay", out, "--json", "--delta", "0.3").stdout)
-    assert r["settings"]["delta"] == {"craters": 0.3, "dust": 0.3}
+    r = json.loads(etgoa("replay", out, "--json", "--trigger", "si", "--delta", "0.3").stdout)
+    assert r["settings"]["delta"] == {"craters": 0.3, "dust": 0.3} and r["settings"]["trigger"] == "si"
     assert r["differences"], r["replayed"]
-    text = etgoa("replay", out, "--delta", "0.3").stdout
+    text = etgoa("replay", out, "--trigger", "si", "--delta", "0.3").stdout
     assert f"{len(r['differences'])} differing decision" in text and "recorded" in text.splitlines()[2]
 
 
