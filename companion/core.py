@@ -73,7 +73,7 @@ class EtGoaCore:
         self.model = Model.for_spec(self.view, self.policies)
         self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
-        self.trigger = make_trigger(a.trigger, self.delta)
+        self.trigger = make_trigger(a.trigger, self.delta, a.rollouts)
         self.settings = self.view.belief
 
     # -- life cycle
@@ -86,9 +86,9 @@ class EtGoaCore:
             self.motion = None
         else:
             prior = MapPrior(b.prior_trust, b.prior_trust_strength, b.unmapped_per_map, b.unmapped_strength,
-                             b.unmapped_radius, b.unmapped_global_weight)
+                             b.unmapped_radius, b.unmapped_global_weight, b.relocate, b.group_link)
             self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height), prior)
-            self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength) if b.motion == "learnt" else None
+            self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength) if b.motion == "learnt" else None
         self.last_obs = obs
         self._model_version = -1
         self.goal = goal

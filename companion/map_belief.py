@@ -29,6 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import fftconvolve
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from etgoa.model.hazards import CRATER, DUST, as_array
 
@@ -45,6 +48,8 @@ class MapPrior:
     novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
     radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
     global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
+    relocate: float = 1.0  # once the map is known to be out of date: P(a group of missing hazards lies elsewhere)
+    group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,13 @@ class MapBelief:
         W, H = size
         self.cell_xy = np.stack(np.meshgrid(np.arange(W), np.arange(H), indexing="ij"), -1).reshape(-1, 2)
         self.prior_hazards = h  # (P, 4) not yet seen
+        self.origin = h.copy()  # the a-priori map as given, and each hazard's group in it
+        self.prior_ids = np.arange(len(h))  # row of origin each unseen prior hazard is
+        self.group = _groups(h, prior.group_link)
+        self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
+        self.vanished = 0  # seen hazards a later view did not find
+        self.relocate = prior.relocate
+        self.trusts_novel = False
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
@@ -156,15 +168,18 @@ class MapBelief:
         if len(p):
             in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
             if in_view.any():
-                rows = p[in_view]
+                rows, ids = p[in_view], self.prior_ids[in_view]
                 unseen = np.zeros(len(rows), bool)
                 for i, (row, j) in enumerate(zip(rows, pool.take_all(rows))):
                     self.a[int(row[3])] += j >= 0
                     self.b[int(row[3])] += j < 0 and not blind
                     if j >= 0:
                         confirmed.append(det[j])
+                    elif not blind:
+                        self.refuted_ids.append(int(ids[i]))
                     unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
                 self.prior_hazards = np.vstack([p[~in_view], rows[unseen]])
+                self.prior_ids = np.concatenate([self.prior_ids[~in_view], ids[unseen]])
                 changed = True
         # seen hazards in view must be reported again; one that is not has gone
         s = self.seen
@@ -174,12 +189,15 @@ class MapBelief:
             for i, j in zip(in_view, pool.take_all(s[in_view])):
                 if j < 0 and not blind:
                     keep[i] = False
+                    self.vanished += 1
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         novel = det[~used]
         W, H = self.size
         for row in novel:
             cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
             self.novel_seen[int(row[3])][cx, cy] += 1.0
+            if not self.trusts_novel:
+                self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
         if len(novel) or not keep.all():
             changed = True
         self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), novel])
@@ -205,7 +223,63 @@ class MapBelief:
             counts = np.zeros((n_maps, *self.size), np.int32)
             counts[:, unseen] = rng.poisson(lam)
             novel[k] = counts
+        if self.out_of_date:
+            self._relocate(prior_in, novel, rng)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, novel, self.typical_r)
+
+    @property
+    def out_of_date(self) -> bool:
+        """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
+        found that no map had."""
+        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.novel_seen.values())
+
+    def _relocate(self, prior_in: np.ndarray, novel: dict, rng: np.random.Generator) -> None:
+        """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
+
+        A world whose map went out of date has seldom lost its hazards: they lie somewhere else
+        (the paper's map-changing events move clusters). In sample m the missing hazards are the
+        refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
+        keeps its shape and moves so that its centroid lands on a uniformly drawn unseen cell; a
+        hazard landing on a cell already seen is dropped (it would have been reported). Hazards the
+        sensor found that no map had may be moved ones already, so each group moves with
+        probability relocate x max(0, 1 - sightings / missing)."""
+        W, H = self.size
+        unseen = np.flatnonzero(~self.viewed.reshape(-1))
+        if not len(unseen):
+            return
+        # where a group lands: in proportion to the unmapped-hazard rate, so near hazards found that
+        # no map had (the edge of a moved cluster) rather than anywhere
+        rate = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
+        where = rate / rate.sum()
+        sightings = float(sum(v.sum() for v in self.novel_seen.values()))
+        refuted = np.array(self.refuted_ids, int)
+        for m in range(prior_in.shape[0]):
+            missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
+            if not len(missing):
+                continue
+            p_move = self.relocate * max(0.0, 1.0 - sightings / len(missing))
+            for g in np.unique(self.group[missing]):
+                if rng.random() >= p_move:
+                    continue
+                rows = self.origin[missing[self.group[missing] == g]]
+                target = unseen[rng.choice(len(unseen), p=where)]
+                shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
+                xy = np.rint(rows[:, :2] + shift).astype(int)
+                ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+                xy, kinds = xy[ok], rows[ok, 3].astype(int)
+                ok = ~self.viewed[xy[:, 0], xy[:, 1]]
+                for k in KINDS:
+                    sel = ok & (kinds == k)
+                    np.add.at(novel[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+
+
+def _groups(h: np.ndarray, link: float) -> np.ndarray:
+    """Group label per hazard: connected components of hazards within `link` cells of each other."""
+    if not len(h):
+        return np.zeros(0, int)
+    pairs = cKDTree(h[:, :2]).query_pairs(link, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(h), len(h)))
+    return connected_components(graph, directed=False)[1]
 
 
 class _Pool:

@@ -34,13 +34,14 @@ def dust_slip_from_total(s_d, p_a):
 
 
 class MotionBelief:
-    def __init__(self, action_noise: float, dust_slip: float, strength: float = 20.0):
+    def __init__(self, action_noise: float, dust_slip: float, strength: float = 20.0, dust_strength: float | None = None):
         s0 = float(dust_total_slip(action_noise, dust_slip))
+        dust_strength = strength if dust_strength is None else dust_strength
         # a spec may say "never slips" (0) or "always" (1): a Beta needs both counts above zero,
         # so half a pseudo-observation keeps the other outcome possible
         floor = 0.5
         self.out = [max(strength * action_noise, floor), max(strength * (1.0 - action_noise), floor)]  # p_a
-        self.dust = [max(strength * s0, floor), max(strength * (1.0 - s0), floor)]  # s_d
+        self.dust = [max(dust_strength * s0, floor), max(dust_strength * (1.0 - s0), floor)]  # s_d
 
     def observe(self, commanded_cell: int, start_cell: int, reached_cell: int, in_dust: bool) -> None:
         """One step: the cell the commanded action leads to from start_cell, and the one reached."""

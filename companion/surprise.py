@@ -218,13 +218,16 @@ class EvidenceTrigger:
     late in the interval is caught as fast as an early one; the mean number of steps to a false
     alarm is then at least 1 / delta (Shin, Ramdas & Rinaldo, e-detectors), as for the per-step
     threshold under a continuous predictive, but without its false alarm on every isolated
-    unlucky step. One count no rollout predicted (SI = 0) still fires at once; a run of moderately
+    unlucky step. The SI is read as the Monte Carlo p-value it is: N rollouts cannot resolve
+    probabilities below 1 / (N + 1), so a count no rollout predicted counts as that, not as 0
+    (at 1000 rollouts e = 15.8: two such steps in a row fire, one does not). A run of moderately
     surprising steps (SI 0.1 each: e = 1.58) fires within seven steps, which the per-step
     threshold never does.
     """
 
     delta: dict[str, float]
     kappa: float = 0.5
+    floor: float = 0.0  # the smallest SI the predictive can resolve (1 / (rollouts + 1))
     level: dict[str, float] = None
 
     def __post_init__(self):
@@ -236,7 +239,7 @@ class EvidenceTrigger:
     def fires(self, si: dict[str, float]) -> bool:
         fire = False
         for m, d in self.delta.items():
-            self.level[m] = max(self.level[m], 1.0) * e_value(si[m], self.kappa)
+            self.level[m] = max(self.level[m], 1.0) * e_value(max(si[m], self.floor), self.kappa)
             fire |= self.level[m] >= 1.0 / d
         return fire
 
@@ -244,5 +247,7 @@ class EvidenceTrigger:
         return dict(self.level)
 
 
-def make_trigger(kind: str, delta: dict[str, float]) -> ThresholdTrigger | EvidenceTrigger:
-    return EvidenceTrigger(dict(delta)) if kind == "evidence" else ThresholdTrigger(dict(delta))
+def make_trigger(kind: str, delta: dict[str, float], rollouts: int) -> ThresholdTrigger | EvidenceTrigger:
+    if kind == "evidence":
+        return EvidenceTrigger(dict(delta), floor=1.0 / (rollouts + 1))
+    return ThresholdTrigger(dict(delta))

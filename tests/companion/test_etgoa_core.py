@@ -63,6 +63,23 @@ def test_surprise_when_a_count_the_model_gave_zero_probability_appears():
     assert core.t_assess == obs.step
 
 
+def test_the_evidence_trigger_needs_a_second_unpredicted_count_to_fire():
+    # 50 rollouts: an unpredicted count is read as SI 1/51 (e = 3.6), so it takes three in a row
+    # to reach 1 / 0.05 = 20 (3.6^2 = 12.8, 3.6^3 = 45.5)
+    spec, core, world = make(action_noise=0.0, trigger="evidence")
+    obs, dec = start(core, world)
+    fired = []
+    for _ in range(3):
+        obs = world.step(dec.goal)
+        crater = Hazard("crater", obs.x + 2.0, obs.y, 1.0)
+        dec = core.update(Observation(obs.step, obs.x, obs.y, craters=1, dust=0, hits=0, in_dust=False,
+                                      crater_hit=False, detections=(crater,)))
+        fired.append(dec.trigger)
+        assert dec.si["craters"] == 0.0
+    assert fired == [None, None, "surprise"]
+    assert core.trigger.levels() == {"craters": 1.0, "dust": 1.0}  # restarted by the assessment
+
+
 def test_surprise_respects_each_marginals_delta():
     spec, core, world = make(action_noise=0.0, extra="")
     core.delta = {"craters": 0.0, "dust": 0.05}  # 0 craters ... SI = 0 <= 0 still triggers

@@ -109,3 +109,48 @@ def test_a_blind_view_confirms_but_never_refutes_nor_counts_cells_as_empty():
     assert len(b.seen) == 1 and b.b[CRATER] == pytest.approx(1.0)
     b.update(5, 7, [_h(5, 5)])  # a clear view: (6,5) is refuted now, and the cells around count as seen
     assert b.b[CRATER] == pytest.approx(2.0) and len(b.prior_hazards) == 1 and b.viewed.any()
+
+
+# -- an out-of-date map: missing hazards lie elsewhere, a group at a time
+
+CLUSTER = [hz(x, y) for x in (4, 6, 8) for y in (4, 6)]  # one group of six, 2 cells apart
+
+
+def test_a_priori_hazards_close_together_form_one_group():
+    from companion.map_belief import _groups
+    g = _groups(np.array(CLUSTER + [hz(25, 25), hz(27, 25)], float), 4.0)
+    assert len(set(g[:6])) == 1 and g[6] == g[7] and g[6] != g[0]
+
+
+def test_a_map_not_shown_wrong_moves_nothing_and_draws_nothing_more():
+    b, twin = belief(CLUSTER, relocate=1.0), belief(CLUSTER, relocate=0.0)
+    for x in (b, twin):
+        x.update(6, 5, [_h(*h[:2]) for h in CLUSTER])  # all confirmed
+    assert not b.out_of_date
+    s, t = b.sample(20, np.random.default_rng(1)), twin.sample(20, np.random.default_rng(1))
+    assert all(np.array_equal(s.novel[k], t.novel[k]) for k in s.novel)
+
+
+def test_refuted_hazards_reappear_as_their_group_on_unseen_cells():
+    b = belief(CLUSTER, relocate=1.0, novel_per_map=1e-6)
+    b.update(6, 5, [])  # the whole cluster is gone from its place
+    assert b.out_of_date and len(b.refuted_ids) == 6 and not len(b.prior_hazards)
+    s = b.sample(200, np.random.default_rng(2))
+    moved = s.novel[CRATER]
+    assert not moved[:, b.viewed].any()  # never where the sensor has looked
+    per_map = moved.sum(axis=(1, 2))
+    assert per_map.max() <= 6 and (per_map > 0).mean() > 0.9  # moved in (nearly) every map, never more of it
+    m = int(np.argmax(per_map == 6))  # a map where the group landed whole keeps its shape
+    xs, ys = np.nonzero(moved[m])
+    assert sorted(np.ptp(v) for v in (xs, ys)) == [2, 4]
+
+
+def test_a_moved_group_lands_near_hazards_no_map_had():
+    b = belief(CLUSTER, relocate=1.0, radius=5.0, global_weight=0.0)
+    b.update(6, 5, [])  # refuted in place
+    b.update(22, 22, [_h(22, 25, DUST)])  # one unmapped dust zone seen far away
+    s = b.sample(400, np.random.default_rng(3))
+    xs, ys = np.nonzero(s.novel[CRATER].sum(axis=0))
+    w = s.novel[CRATER].sum(axis=0)[xs, ys]
+    near = np.hypot(xs - 22, ys - 25) <= 9
+    assert (w * near).sum() / w.sum() > 0.5  # uniform over unseen cells would put about a quarter there

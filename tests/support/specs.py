@@ -11,7 +11,7 @@ from etgoa.model.spec import parse_spec
 def small_spec(extra: str = "", *, size=(15, 15), start=(2, 2), goals=(("A", 12, 2), ("B", 2, 12)),
                action_noise=0.0, dust_slip=0.5, rollouts=50, horizon=40, steps=40, strategy="etgoa",
                period=5, hazards: str = "", breaking_hits=5, belief="certain",
-               predictive="marginal"):
+               predictive="marginal", trigger="si"):
     goal_text = "".join(f'[[goals]]\nname = "{n}"\ncell = [{x}, {y}]\n\n' for n, x, y in goals)
     text = f"""
 [mission]
@@ -43,6 +43,7 @@ rollouts = {rollouts}
 horizon = {horizon}
 period = {period}
 predictive = "{predictive}"
+trigger = "{trigger}"
 
 [[assessment.outcomes]]
 name = "delivered"
