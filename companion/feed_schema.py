@@ -238,6 +238,7 @@ def mission_payload(view: Any) -> dict:
             "goals": [{"name": g.name, "x": int(g.x), "y": int(g.y)} for g in view.goals],
             "fov_radius": float(vehicle.fov_radius), "breaking_hits": int(vehicle.breaking_hits),
             "si_threshold": {str(k): float(v) for k, v in dict(assessment.delta).items()},
+            "trigger": getattr(assessment, "trigger", "si"),
             "strategy": getattr(assessment, "strategy", None), "steps": int(view.episode.steps)}
 
 

@@ -105,6 +105,7 @@ class Companion:
         self.reports.telemetry({
             "step": obs.step, "x": obs.x, "y": obs.y, "lat": lat, "lon": lon, "craters": obs.craters, "dust": obs.dust,
             "hits": obs.hits, "si": ep.last_decision.si if ep.last_decision else {},
+            "evidence": ep.core.trigger.levels() if ep.core is not None else {},
             "mode": _mode_name(self.link.vehicle.custom_mode), "mission_item": ep.mission_item,
             "goal": None if ep.goal is None else self.names[ep.goal], "confidence": ep.last_confidence,
             "rejected": {"malformed": self.malformed, "implausible": self.implausible},
