@@ -48,7 +48,7 @@ class MapPrior:
     novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
     radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
     global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
-    relocate: float = 1.0  # once the map is known to be out of date: P(a group of missing hazards lies elsewhere)
+    relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
 
 
@@ -241,8 +241,12 @@ class MapBelief:
         refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
         keeps its shape and moves so that its centroid lands on a uniformly drawn unseen cell; a
         hazard landing on a cell already seen is dropped (it would have been reported). Hazards the
-        sensor found that no map had may be moved ones already, so each group moves with
-        probability relocate x max(0, 1 - sightings / missing)."""
+        sensor found that no map had may be moved ones already, so each group moves with probability
+        P(moved | not found yet) x max(0, 1 - sightings / missing). P(moved | not found yet) =
+        r U / (r U + 1 - r), U the share of the grid not yet seen (the more of the world seen without
+        finding them, the likelier they are gone), and r the posterior mean of "this world moves
+        hazards rather than loses them", Beta(2 r0 + sightings, 2 (1 - r0) + refutations) with r0 =
+        `relocate`: hazards found that no map had are evidence of moving, refutations of losing."""
         W, H = self.size
         unseen = np.flatnonzero(~self.viewed.reshape(-1))
         if not len(unseen):
@@ -252,12 +256,22 @@ class MapBelief:
         rate = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
         where = rate / rate.sum()
         sightings = float(sum(v.sum() for v in self.novel_seen.values()))
+        # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
+        # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
+        # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
+        # probability U (the unseen share of the grid), and a gone one is never found.
+        if self.relocate <= 0.0:
+            return
+        refutations = len(self.refuted_ids) + self.vanished
+        r = (2.0 * self.relocate + sightings) / (2.0 + sightings + refutations)
+        U = len(unseen) / (W * H)
+        moved = r * U / (r * U + 1.0 - r) if r < 1.0 else 1.0
         refuted = np.array(self.refuted_ids, int)
         for m in range(prior_in.shape[0]):
             missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
             if not len(missing):
                 continue
-            p_move = self.relocate * max(0.0, 1.0 - sightings / len(missing))
+            p_move = moved * max(0.0, 1.0 - sightings / len(missing))
             for g in np.unique(self.group[missing]):
                 if rng.random() >= p_move:
                     continue

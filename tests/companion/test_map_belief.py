@@ -131,18 +131,38 @@ def test_a_map_not_shown_wrong_moves_nothing_and_draws_nothing_more():
     assert all(np.array_equal(s.novel[k], t.novel[k]) for k in s.novel)
 
 
+def relocated(b: MapBelief, n_maps: int, seed: int) -> np.ndarray:
+    """(M, W, H) craters the relocation alone puts in each of n_maps samples (no Poisson draws)."""
+    novel = {k: np.zeros((n_maps, *b.size), np.int32) for k in (CRATER, DUST)}
+    b._relocate(np.ones((n_maps, len(b.prior_hazards)), bool), novel, np.random.default_rng(seed))
+    return novel[CRATER]
+
+
 def test_refuted_hazards_reappear_as_their_group_on_unseen_cells():
-    b = belief(CLUSTER, relocate=1.0, novel_per_map=1e-6)
+    b = belief(CLUSTER, relocate=1.0)
     b.update(6, 5, [])  # the whole cluster is gone from its place
+    b.update(25, 25, [_h(25, 27, DUST)] * 2)  # and far away two dust zones no map had: this world moves hazards
     assert b.out_of_date and len(b.refuted_ids) == 6 and not len(b.prior_hazards)
-    s = b.sample(200, np.random.default_rng(2))
-    moved = s.novel[CRATER]
+    moved = relocated(b, 400, 2)
     assert not moved[:, b.viewed].any()  # never where the sensor has looked
     per_map = moved.sum(axis=(1, 2))
-    assert per_map.max() <= 6 and (per_map > 0).mean() > 0.9  # moved in (nearly) every map, never more of it
+    # r = (2 + 2) / (2 + 2 + 6) = 0.4, U = 0.82, P(moved) = 0.35, x (1 - 2/6): about 0.24 of the maps
+    assert per_map.max() <= 6 and 0.16 < (per_map > 0).mean() < 0.32
     m = int(np.argmax(per_map == 6))  # a map where the group landed whole keeps its shape
     xs, ys = np.nonzero(moved[m])
-    assert sorted(np.ptp(v) for v in (xs, ys)) == [2, 4]
+    assert per_map[m] == 6 and sorted(np.ptp(v) for v in (xs, ys)) == [2, 4]
+
+
+def test_refutations_with_nothing_found_say_the_hazards_are_gone():
+    share = []
+    for found in (0, 2):
+        b = belief(CLUSTER, relocate=0.5)
+        b.update(6, 5, [])
+        b.update(25, 25, [_h(25, 27, DUST)] * found)
+        share.append((relocated(b, 2000, 4).sum(axis=(1, 2)) > 0).mean())
+    # none found: r = 1/8, P(moved) = 0.11; two found: r = 3/10, P(moved) = 0.26, times 1 - 2/6 for the
+    # two that may be moved ones already: 0.17 (2000 maps: sd of each share below 0.01)
+    assert share[0] < 0.14 and share[1] > share[0] + 0.03
 
 
 def test_a_moved_group_lands_near_hazards_no_map_had():

@@ -251,7 +251,7 @@ class Belief:
     unmapped_strength: float = num(20.0, 0, 1e9, lo_open=True)  # its weight, in cells seen
     unmapped_radius: float = num(7.0, 0, 1000)  # cells a sighting or an empty view informs
     unmapped_global_weight: float = num(20.0, 0, 1e9)  # cells: pull toward the rate seen over the whole view
-    relocate: float = num(1.0, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
+    relocate: float = num(0.5, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
     motion_strength: float = num(12.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
