@@ -157,6 +157,9 @@ def summary(res: dict, out: Path) -> str:
         for h, v in res["stats"]["hypotheses"].items():
             checks = ", ".join(f"{k} {_p(c['p'])}" for k, c in v["checks"].items())
             lines.append(f"  {h} {'holds' if v['holds'] else 'FAILS'}: {checks}")
+        for env, c in res.get("against_periodic", {}).items():
+            lines.append(f"  {env}: ET-GOA vs periodic {c['deliveries'][0]} vs {c['deliveries'][1]} deliveries "
+                         f"(McNemar {_p(c['mcnemar']['p'])}), {report.fx(c['ratio'], 2)}x its assessments")
         cal = res.get("calibration")
         if cal:
             lines.append(f"  calibration (GOA, static, t=0): ECE {cal['ece']:.4f} over {cal['episodes']} episodes")

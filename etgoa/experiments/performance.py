@@ -24,7 +24,7 @@ from etgoa.experiments.common import (
 )
 from etgoa.experiments.maps import example_map
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
-from etgoa.experiments.stats import performance_stats
+from etgoa.experiments.stats import against_periodic, performance_stats
 from etgoa.model.spec import MissionSpec
 
 DEFAULT_SPECS = [SHIPPED["experiment1_static"], SHIPPED["experiment1_dynamic"]]
@@ -84,6 +84,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
         "episode_seeds": seeds,
         "environments": environments,
         "stats": performance_stats(deliveries),
+        "against_periodic": against_periodic(environments),
     }
     if cal_n:
         main_goa = by_group[CALIBRATION_ENV].get(CALIBRATION_STRATEGY, []) if reuse else []

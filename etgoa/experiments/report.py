@@ -112,6 +112,18 @@ def performance(res: dict) -> str:
           "Assessment time is the ET-GOA core's own time (rollouts, outcome assessment, experience buffer); episode "
           "wall time includes the truth world.", ""]
     L += _compute_table(envs)
+    if res.get("against_periodic"):
+        L += ["", "ET-GOA against periodic re-assessment on the same episodes (the trigger exists to save compute: "
+              "the target is at least periodic's deliveries, or fewer with paired McNemar p > 0.05, at at most half "
+              "its assessments per episode):", "",
+              "| environment | deliveries ET-GOA / periodic | only ET-GOA / only periodic | McNemar p | "
+              "assessments / episode ET-GOA / periodic | ratio | target |", "|---|---|---|---|---|---|---|"]
+        for env, c in res["against_periodic"].items():
+            m = c["mcnemar"]
+            ok = c["not_fewer"] and c["at_most_half"]
+            L.append(f"| {env} | {c['deliveries'][0]} / {c['deliveries'][1]} | {m['only_a']} / {m['only_b']} | "
+                     f"{fp(m['p'])} | {fx(c['assessments'][0], 2)} / {fx(c['assessments'][1], 2)} | "
+                     f"{fx(c['ratio'], 2)} | {'met' if ok else 'missed'} |")
     L += ["", "## Calibration", ""]
     L += _calibration(res["calibration"]) if res.get("calibration") else ["Not run (--calibration-episodes 0)."]
     if res.get("calibration_main"):

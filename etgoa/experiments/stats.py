@@ -114,6 +114,32 @@ def no_difference(tk, a: str, b: str, alpha: float = ALPHA) -> dict:
     return e
 
 
+def mcnemar(a: Sequence, b: Sequence) -> dict:
+    """Exact McNemar test of paired 0/1 outcomes: of the pairs that differ, is a's share 1/2?"""
+    x, y = np.asarray(a, bool), np.asarray(b, bool)
+    only_a, only_b = int((x & ~y).sum()), int((~x & y).sum())
+    n = only_a + only_b
+    p = float(st.binomtest(only_a, n, 0.5).pvalue) if n else 1.0
+    return {"n": int(len(x)), "only_a": only_a, "only_b": only_b, "p": p}
+
+
+def against_periodic(environments: Mapping[str, Mapping[str, dict]], alpha: float = ALPHA) -> dict:
+    """The compute claim per environment: ET-GOA's deliveries against periodic re-assessment's on the
+    same episodes (paired McNemar), and its assessments per episode as a share of periodic's."""
+    out = {}
+    for env, by_s in environments.items():
+        if "etgoa" not in by_s or "periodic" not in by_s:
+            continue
+        e, q = by_s["etgoa"], by_s["periodic"]
+        test = mcnemar(e["delivered"], q["delivered"])
+        ratio = e["assessments_mean"] / q["assessments_mean"] if q["assessments_mean"] else None
+        out[env] = {"deliveries": [e["deliveries"], q["deliveries"]], "mcnemar": test,
+                    "assessments": [e["assessments_mean"], q["assessments_mean"]], "ratio": ratio,
+                    "not_fewer": e["deliveries"] >= q["deliveries"] or not significant(test["p"], alpha),
+                    "at_most_half": ratio is not None and ratio <= 0.5}
+    return out
+
+
 def performance_stats(deliveries: Mapping[str, Mapping[str, Sequence]], alpha: float = ALPHA,
                       conditions: Sequence[str] = PAPER_CONDITIONS) -> dict:
     """deliveries[environment][strategy] = per-episode 0/1."""

@@ -59,8 +59,14 @@ def test_performance_writes_documented_results(performance):
     cal = res["calibration"]
     assert cal["episodes"] == 7 and sum(r["n"] for r in cal["table"]) == 7 and len(cal["table"]) == 10
     assert res["timing"]["calibration_extra_episodes"] == 3  # the first 4 are the main run's GOA episodes
+    for env, c in res["against_periodic"].items():  # the compute claim, from the same episodes
+        e, q = res["environments"][env]["etgoa"], res["environments"][env]["periodic"]
+        assert c["deliveries"] == [e["deliveries"], q["deliveries"]]
+        only_e = sum(a and not b for a, b in zip(e["delivered"], q["delivered"]))
+        assert c["mcnemar"]["only_a"] == only_e and c["mcnemar"]["n"] == 4
+        assert c["ratio"] == pytest.approx(e["assessments_mean"] / q["assessments_mean"])
     report = (out / "report.md").read_text()
-    assert "ECE" in report and "H1" in report and "Tukey" in report
+    assert "ECE" in report and "H1" in report and "Tukey" in report and "McNemar" in report
 
 
 @pytest.fixture(scope="module")

@@ -98,3 +98,14 @@ def test_difficulty_direction_matters():
     r = stats.difficulty_stats(wrong, phases)
     assert not r["hypotheses"]["H3"]["holds"]
     assert r["points"]["after_first"]["p"] < 1e-6 and not r["points"]["after_first"]["right_direction"]
+
+
+def test_mcnemar_counts_only_the_pairs_that_differ():
+    from etgoa.experiments.stats import mcnemar
+    a = [1] * 80 + [1] * 6 + [0] * 9 + [0] * 5
+    b = [1] * 80 + [0] * 6 + [1] * 9 + [0] * 5
+    m = mcnemar(a, b)
+    assert (m["only_a"], m["only_b"], m["n"]) == (6, 9, 100)
+    assert m["p"] == pytest.approx(0.6072, abs=1e-4)  # exact binomial, 6 of 15 at 1/2
+    assert mcnemar([1, 0], [1, 0])["p"] == 1.0
+    assert mcnemar([1] * 12, [0] * 12)["p"] < 0.001
