@@ -27,15 +27,64 @@ def _cut(text: str, width: int) -> str:
     return text if len(text) <= width else text[:max(width - 1, 0)] + "~"
 
 
-def si_text(si: Mapping, threshold: Mapping | None = None) -> str:
-    """`craters 1.000, dust 0.020`, explained: the SI is how expected the counts in view were."""
+def si_text(si: Mapping, threshold: Mapping | None = None, trigger: str = "si",
+            evidence: Mapping | None = None) -> str:
+    """`craters 1.000, dust 0.020`, explained: the SI is how expected the counts in view were;
+    then what makes the vehicle re-assess, which depends on its trigger: under "si" an SI at or
+    below its threshold delta, under "evidence" a marginal's evidence reaching 1 / delta."""
     values = ", ".join(f"{_text(k)} {_fmt(v, 3)}" for k, v in list(si.items())[:MAX_GOALS_SHOWN])
-    vals = [_num(v) for v in (threshold or {}).values()]
-    g = lambda v: "-" if v is None else f"{v:g}"
-    th = g(vals[0]) if vals and len(set(vals)) == 1 else ", ".join(
-        f"{_text(k)} {g(v)}" for k, v in zip(threshold, vals))
+    explained = f"{values or '-'}: how expected the hazards in view were (1 = as predicted, low = surprising)"
+    threshold = {_text(k): _num(v) for k, v in list((threshold or {}).items())[:MAX_GOALS_SHOWN]}
+    if trigger == "evidence":
+        return f"{explained}; {_evidence_when(threshold, evidence or {})}"
+    vals = list(threshold.values())
+    th = _g(vals[0]) if vals and len(set(vals)) == 1 else ", ".join(f"{k} {_g(v)}" for k, v in threshold.items())
     when = f"re-assesses at <= {th}" if th else "re-assesses at or below its threshold"
-    return f"{values}: how expected the hazards in view were (1 = as predicted, low = surprising); {when}"
+    return f"{explained}; {when}"
+
+
+def _g(value: float | None) -> str:
+    return "-" if value is None else f"{value:g}"
+
+
+def _bound(delta: Any) -> str | None:
+    """1 / delta, the evidence at which a marginal re-assesses; None when delta is unknown."""
+    delta = _unit(delta)
+    if delta is None:
+        return None
+    return "inf" if delta == 0.0 else f"{1.0 / delta:g}"  # delta 0: no evidence is enough
+
+
+def _evidence_when(threshold: Mapping, evidence: Mapping) -> str:
+    """`evidence craters 1.0, dust 3.2 of 20 to re-assess`; one bound when the marginals share it."""
+    fallback = threshold.get("all")  # `etgoa gcs --si-threshold 0.05` names no marginal
+    names = list(evidence) or list(threshold)
+    bounds = {k: _bound(threshold.get(k, fallback)) for k in names}
+    shared = set(bounds.values())
+    one = shared.pop() if len(shared) == 1 else None
+    if not evidence:
+        return f"re-assesses when the evidence against the prediction reaches {one or '1 / its threshold'}"
+    levels = ", ".join(f"{_text(k)} {_fmt(v, 1)}" for k, v in evidence.items())
+    if one is not None:
+        return f"evidence {levels} of {one} to re-assess"
+    if None in bounds.values():  # a marginal with no threshold known: no bound to quote for it
+        return f"evidence {levels}: re-assesses when one reaches 1 / its threshold"
+    levels = ", ".join(f"{_text(k)} {_fmt(v, 1)} of {bounds[k]}" for k, v in evidence.items())
+    return f"evidence {levels} to re-assess"
+
+
+def read_trigger(value: Any) -> str:
+    """The mission's `trigger`: "evidence", else "si" (old companions send none, the paper's rule)."""
+    return "evidence" if isinstance(value, str) and value == "evidence" else "si"
+
+
+def evidence_levels(value: Any) -> dict:
+    """The telemetry's `evidence`, bounded like the SI threshold: at most MAX_GOALS_SHOWN marginals,
+    names cut to MAX_TEXT, each level a finite number >= 0 or None (JSON's null for an infinite
+    level, or whatever else was sent); {} when it is not an object."""
+    if not isinstance(value, Mapping):
+        return {}
+    return {str(k)[:MAX_TEXT]: _level(v) for k, v in list(value.items())[:MAX_GOALS_SHOWN]}
 
 
 def event_text(event: Mapping, pairs: bool = False) -> str:
@@ -71,6 +120,13 @@ def _unit(value: Any) -> float | None:
     """A confidence: a number in [0, 1], else None."""
     number = _num(value)
     return number if number is not None and 0.0 <= number <= 1.0 else None
+
+
+def _level(value: Any) -> float | None:
+    """An evidence level: a finite number >= 0 (a product of e-values), else None. Only a number:
+    the companion sends nothing else, so "3.2" is not read as one."""
+    number = _num(value) if isinstance(value, (int, float)) else None
+    return number if number is not None and number >= 0.0 else None
 
 
 def _epoch(value: Any) -> float | None:

@@ -14,7 +14,10 @@ the longest silent go first), and no exception leaves `fold` or the renderers.
 
 Layout fits the width it is given: columns that do not fit are left out whole (never cut
 mid-word) and the detail lines beneath wrap. The Surprise Index is explained where it is shown
-(low = surprising; the threshold from the vehicle's `mission` message or `si_threshold`).
+(low = surprising; the threshold from the vehicle's `mission` message or `si_threshold`), with
+what re-assesses per the mission's `trigger`: an SI at or below its threshold (`si`, the paper's
+rule and what a companion that names no trigger does), or the telemetry's `evidence` reaching
+1 / threshold (`evidence`).
 Values are formatted by `etgoa.feed_text`.
 """
 from __future__ import annotations
@@ -39,6 +42,8 @@ from etgoa.feed_text import (  # noqa: F401  (EPOCH_RANGE, MAX_TEXT, event_text:
     _text,
     _unit,
     event_text,
+    evidence_levels,
+    read_trigger,
     si_text,
 )
 
@@ -88,6 +93,8 @@ class VehicleState:
     mode: Any = None
     mission_item: Any = None
     si_threshold: dict = field(default_factory=dict)  # marginal -> delta, from the `mission` message
+    trigger: str | None = None  # "si" | "evidence" from the `mission` message; None before one came
+    evidence: dict = field(default_factory=dict)  # marginal -> level (evidence_levels), from telemetry
     assessment: dict | None = None
     telemetry: dict | None = None
     events: collections.deque = field(default_factory=lambda: collections.deque(maxlen=20))
@@ -182,6 +189,9 @@ class FleetView:
         si = msg.get("si")
         if isinstance(si, Mapping):
             state.si = dict(si)
+        evidence = msg.get("evidence")
+        if isinstance(evidence, Mapping):
+            state.evidence = evidence_levels(evidence)
         state.mode = msg.get("mode", state.mode)
         state.mission_item = msg.get("mission_item", state.mission_item)
         self._summarize(state)
@@ -197,13 +207,16 @@ class FleetView:
         return True
 
     def _mission(self, state: VehicleState, msg: Mapping) -> bool:
-        """The SI thresholds (delta per marginal, in [0, 1]) the vehicle re-assesses at."""
+        """The SI thresholds (delta per marginal, in [0, 1]) and the trigger that reads them."""
+        trigger = read_trigger(msg.get("trigger"))  # every mission names it, or is from before there was a choice
+        changed = trigger != state.trigger
+        state.trigger = trigger
         th = msg.get("si_threshold")
         if not isinstance(th, Mapping):
-            return False
+            return changed
         kept = {str(k)[:MAX_TEXT]: _unit(v) for k, v in list(th.items())[:MAX_GOALS_SHOWN]}
         kept = {k: v for k, v in kept.items() if v is not None}
-        changed = kept != state.si_threshold
+        changed |= kept != state.si_threshold
         state.si_threshold = kept
         return changed
 
@@ -259,8 +272,9 @@ class FleetView:
     def _details(self, state: VehicleState, pairs: bool = False) -> list[str]:
         """What goes beneath a vehicle's line: SI explained, goals, last events, the outcome."""
         out = []
-        if state.si:
-            out.append(f"si {si_text(state.si, state.si_threshold or self.si_threshold)}")
+        if state.si or state.evidence:
+            threshold = state.si_threshold or self.si_threshold
+            out.append(f"si {si_text(state.si, threshold, _trigger(state), state.evidence)}")
         goals = _goals(state.assessment)
         if goals:
             out.append(f"goals {goals}{_goa(state.assessment)}")
@@ -360,6 +374,14 @@ def _older(msg: Mapping, current: Mapping | None) -> bool:
         return False
     new, old = _num(msg.get("time")), _num(current.get("time"))
     return new is not None and old is not None and new < old
+
+
+def _trigger(state: VehicleState) -> str:
+    """The mission's trigger; with no mission heard, evidence in the telemetry says "evidence"
+    (only that trigger sends any), else the paper's "si"."""
+    if state.trigger is not None:
+        return state.trigger
+    return "evidence" if state.evidence else "si"
 
 
 def _live(state: VehicleState) -> str:

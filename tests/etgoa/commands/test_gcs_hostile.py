@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from companion import feed_schema as fs
 from companion.zenoh_config import make_config
-from etgoa.feed_view import MAX_VEHICLES, FleetView, Message
+from etgoa.feed_view import MAX_GOALS_SHOWN, MAX_TEXT, MAX_VEHICLES, FleetView, Message
 from tests.support.feed import Gcs, wait_until
 
 EXAMPLES = 1000 if os.environ.get("ETGOA_CAMPAIGN") == "1" else 40
@@ -51,6 +51,38 @@ def test_the_view_takes_the_payloads_that_killed_it():
     assert strict(fs.encode(Message("k", "v", "telemetry", {"a": float("nan"), "b": [float("inf")]}).to_json()))
 
 
+@pytest.mark.parametrize("evidence", ["20", [1.0] * 100_000, 7, None, [{"craters": 1.0}]])
+def test_evidence_that_is_not_an_object_is_dropped(evidence):
+    view = FleetView()
+    view.fold(Message("etgoa/rover1/mission", "rover1", "mission",
+                      {"trigger": "evidence", "si_threshold": {"craters": 0.05}}, received=1.0))
+    view.fold(Message("etgoa/rover1/telemetry", "rover1", "telemetry",
+                      {"time": 1.0, "step": 1, "si": {"craters": 0.5}, "evidence": evidence}, received=1.0))
+    assert view.errors == 0 and view.vehicles["rover1"].evidence == {}
+    text = " ".join(view.table(100).split())
+    assert "re-assesses when the evidence against the prediction reaches 20" in text
+
+
+def test_evidence_levels_are_bounded_and_only_finite_non_negative_numbers_shown():
+    view = FleetView()
+    levels = {"craters": float("nan"), "dust": None, "a": "3.2", "b": {"x": [1] * 1000}, "c": -1.0,
+              "d": float("inf"), "e": HUGE, "f": True, "g": 2.5, "k" * 5000: 4.0,
+              **{f"m{i}": 1.0 for i in range(5000)}}
+    view.fold(Message("etgoa/rover1/mission", "rover1", "mission",
+                      {"trigger": "evidence", "si_threshold": {"craters": 0.05}}, received=1.0))
+    view.fold(Message("etgoa/rover1/telemetry", "rover1", "telemetry",
+                      {"time": 1.0, "step": 1, "si": {"craters": 0.5}, "evidence": levels}, received=1.0))
+    kept = view.vehicles["rover1"].evidence
+    assert view.errors == 0 and len(kept) == MAX_GOALS_SHOWN and max(len(k) for k in kept) <= MAX_TEXT
+    assert {k: v for k, v in kept.items() if v is not None} == {"g": 2.5, "k" * MAX_TEXT: 4.0, "m0": 1.0, "m1": 1.0}
+    for width in (40, 120):
+        table = view.table(width)
+        assert max(len(line) for line in table.splitlines()) <= width
+    text = "\n".join(view.lines())
+    assert "craters -, dust -, a -" in text and "g 2.5" in text and "m11" not in text
+    assert max(len(line) for line in view.lines()) < 2000
+
+
 def test_the_vehicle_table_is_bounded_and_the_gone_go_first():
     view = FleetView()
     view.fold(Message("etgoa/old/alive", "old", fs.ALIVE, alive=False, received=5.0))
@@ -77,7 +109,8 @@ values = st.recursive(leaves, lambda inner: st.one_of(st.lists(inner, max_size=4
                                                       st.dictionaries(st.text(max_size=6), inner, max_size=4)),
                       max_leaves=12)
 FIELDS = ("time", "confidence", "step", "x", "y", "goal", "chosen", "label", "si", "kind", "detail", "seq",
-          "vehicle", "mode", "mission_item", "hits", "craters", "compute_ms", "rollouts", "trigger")
+          "vehicle", "mode", "mission_item", "hits", "craters", "compute_ms", "rollouts", "trigger",
+          "evidence", "si_threshold")
 goals = st.lists(st.fixed_dictionaries({"name": st.one_of(st.sampled_from(["A1", "A2"]), values),
                                         "confidence": numbers, "label": values}), max_size=4)
 payloads = st.dictionaries(st.sampled_from(FIELDS), values, max_size=8).flatmap(

@@ -84,3 +84,72 @@ def test_the_final_block_is_drawn_once(tty):
     output.tick(view, 11.0)  # within the refresh period: not yet
     output.tick(view, 11.5, final=True)  # but the last state is shown at the end
     assert out.getvalue().count("outcome: broke") == 2 and "MANUAL" in out.getvalue()
+
+
+MISSION = {"si_threshold": {"craters": 0.05, "dust": 0.05}}
+
+
+def evidence_run(view, trigger="evidence", evidence=None):
+    """A vehicle whose mission names `trigger` (None: an old companion's mission, which names none)."""
+    mission = dict(MISSION, **({} if trigger is None else {"trigger": trigger}))
+    fold(view, "mission", mission)
+    fold(view, "telemetry", {"time": 1002.0, "step": 40, "x": 45, "y": 15, "goal": "A1", "hits": 0,
+                             "si": {"craters": 1.0, "dust": 0.02},
+                             "evidence": {"craters": 1.0, "dust": 3.2} if evidence is None else evidence})
+
+
+def flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+@pytest.mark.parametrize("width", [40, 80, 160])
+def test_under_the_evidence_trigger_the_evidence_is_shown_against_its_bound(width):
+    view = FleetView()
+    evidence_run(view)
+    table, lines = view.table(width), "\n".join(view.lines())
+    assert max(len(line) for line in table.splitlines()) <= width, table
+    for text in (flat(table), lines):
+        assert "si craters 1.000, dust 0.020: how expected the hazards in view were" in text
+        assert "evidence craters 1.0, dust 3.2 of 20 to re-assess" in text
+        assert "<=" not in text and "at or below" not in text  # the paper's rule is not this vehicle's
+
+
+def test_the_evidence_bound_follows_each_marginals_threshold():
+    view = FleetView()
+    evidence_run(view)
+    fold(view, "mission", {"trigger": "evidence", "si_threshold": {"craters": 0.1, "dust": 0.05}})
+    assert "evidence craters 1.0 of 10, dust 3.2 of 20 to re-assess" in flat(view.table(160))
+    view = FleetView(si_threshold={"all": 0.01})  # `--si-threshold 0.01`, for a vehicle that announces none
+    fold(view, "mission", {"trigger": "evidence"})
+    fold(view, "telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.5}, "evidence": {"craters": 2.0}})
+    assert "evidence craters 2.0 of 100 to re-assess" in flat(view.table(160))
+    fold(view, "telemetry", {"time": 2.0, "step": 2, "si": {"craters": 0.5}})  # no evidence sent: kept
+    assert "evidence craters 2.0 of 100" in flat(view.table(160))
+
+
+@pytest.mark.parametrize("trigger", ["si", None, "cusum", {"evidence": 1}, ["evidence"], 5])
+def test_under_the_si_trigger_or_none_named_the_papers_rule_is_told(trigger):
+    view = FleetView()
+    evidence_run(view, trigger=trigger, evidence={} if trigger == "si" else None)
+    text = flat(view.table(160))
+    assert "si craters 1.000, dust 0.020" in text and "re-assesses at <= 0.05" in text
+    assert "evidence" not in text and "of 20" not in text
+
+
+def test_with_no_mission_heard_the_evidence_itself_names_the_trigger():
+    view = FleetView(si_threshold={"craters": 0.05, "dust": 0.05})
+    fold(view, "telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.5, "dust": 1.0},
+                             "evidence": {"craters": 1.4, "dust": 0.5}})
+    assert "evidence craters 1.4, dust 0.5 of 20 to re-assess" in flat(view.table(160))
+    view = FleetView(si_threshold={"craters": 0.05, "dust": 0.05})
+    fold(view, "telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.5, "dust": 1.0}, "evidence": {}})
+    assert "re-assesses at <= 0.05" in flat(view.table(160))
+
+
+def test_an_evidence_trigger_with_no_level_yet_still_says_when_it_re_assesses():
+    view = FleetView()
+    fold(view, "mission", dict(MISSION, trigger="evidence"))
+    fold(view, "assessment", {"time": 1001.0, "step": 0, "trigger": "initial", "chosen": "A1", "goals": GOALS,
+                              "si": {"craters": None, "dust": None}})
+    text = flat(view.table(160))
+    assert "re-assesses when the evidence against the prediction reaches 20" in text and "<=" not in text
