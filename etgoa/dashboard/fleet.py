@@ -8,6 +8,10 @@ late-joining browser (which gets `snapshot()`) and a live one see the same thing
 
 Every fold tolerates missing keys and wrong types (a field it cannot read stays as it was),
 so a malformed payload never raises.
+
+What re-assesses depends on the mission's `trigger` (`si`: an SI at or below its threshold
+delta, the paper's rule and what a mission that names none means; `evidence`: the telemetry's
+`evidence` for a marginal reaching 1 / delta); each state says which as `trigger`.
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ import time
 from typing import Any, Mapping
 
 from companion import feed_schema as fs
+from etgoa.feed_text import evidence_levels, read_trigger
 from etgoa.feed_view import Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
@@ -95,6 +100,7 @@ class Vehicle:
         keep = ("step", "x", "y", "lat", "lon", "craters", "dust", "hits", "mode", "mission_item", "goal")
         self.telemetry = {k: _plain(msg.get(k)) for k in keep}
         self.telemetry["si"] = _si(msg.get("si"))
+        self.telemetry["evidence"] = evidence_levels(msg.get("evidence"))
         self.telemetry["confidence"] = _num(msg.get("confidence"))
         seen = msg.get("seen")  # the detections in view this step, when the companion sends them
         self.telemetry["seen"] = fs.hazard_list(seen) if isinstance(seen, list) else None
@@ -150,7 +156,8 @@ class Vehicle:
                    "start": [_num(v) for v in msg.get("start")][:2] if isinstance(msg.get("start"), list) else None,
                    "goals": [g for g in goals if g["x"] is not None and g["y"] is not None],
                    "fov_radius": _num(msg.get("fov_radius")), "reach_radius": _num(msg.get("reach_radius")),
-                   "breaking_hits": _int(msg.get("breaking_hits")), "si_threshold": _si(msg.get("si_threshold"))}
+                   "breaking_hits": _int(msg.get("breaking_hits")), "si_threshold": _si(msg.get("si_threshold")),
+                   "trigger": read_trigger(msg.get("trigger"))}
         if mission == self.mission and self.mission_source == "feed":
             return False
         self.mission, self.mission_source = mission, "feed"
@@ -183,11 +190,18 @@ class Vehicle:
         assessment = {"chosen": self.assessment.get("chosen"), "goals": self.goals}
         self.summary = fs.summary(assessment, self.telemetry)
 
+    def trigger(self) -> str:
+        """The mission's; with none known, evidence in the telemetry says "evidence" (only that
+        trigger sends any), else the paper's "si"."""
+        if self.mission and self.mission.get("trigger"):
+            return self.mission["trigger"]
+        return "evidence" if self.telemetry.get("evidence") else "si"
+
     def to_json(self) -> dict:
         mission = self.mission or {}
         return {"vehicle": self.name, "alive": self.alive, "link": self.link,
                 "mission": self.mission, "mission_source": self.mission_source,
-                "threshold": mission.get("si_threshold") or None,
+                "threshold": mission.get("si_threshold") or None, "trigger": self.trigger(),
                 "telemetry": self.telemetry, "path": list(self.path), "goals": self.goals,
                 "assessment": self.assessment, "history": list(self.history), "events": list(self.events),
                 "belief": self.belief, **self.summary,

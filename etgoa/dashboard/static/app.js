@@ -155,24 +155,69 @@ function chartSvg(st) {
 }
 
 // ---- the Surprise Index beside its threshold ---------------------------------------------------
+// What re-assesses is the mission's trigger (st.trigger, from fleet.py): "si", an SI at or below
+// δ (the paper's rule), or "evidence", a marginal's evidence since the last assessment reaching 1/δ.
+// Under "evidence" an SI below δ is not the rule, so the SI bar then draws no δ line and no verdict.
+function siBar(v, d) {
+  const pos = x => 100 * (Math.log10(Math.max(SI_MIN, Math.min(1, x))) - Math.log10(SI_MIN)) / -Math.log10(SI_MIN);
+  const surprising = v !== null && d !== null && v <= d;
+  return `<svg viewBox="0 0 100 12" preserveAspectRatio="none" height="14" class="si-bar">` +
+    `<rect x="0" y="2" width="100" height="8" fill="#eef1f5"/>` +
+    (v !== null ? `<rect x="0" y="2" width="${pos(v)}" height="8" fill="${surprising ? "#b03a2e" : "#2f6fb0"}"/>` : "") +
+    (d !== null ? `<line x1="${pos(d)}" x2="${pos(d)}" y1="0" y2="12" stroke="#1d2430" stroke-width="0.8"/>` : "") + `</svg>`;
+}
+// the evidence from 1 (nothing against the prediction) to 1/δ on a log scale, 1/δ at EVIDENCE_AT
+// of the bar so that an overshoot stays visible
+const EVIDENCE_AT = 80;
+function evidenceBar(e, bound) {
+  let width = 0;
+  if (e !== null && bound !== null) {
+    width = bound > 1 ? EVIDENCE_AT * Math.log(Math.max(1, e)) / Math.log(bound) : (e >= bound ? 100 : 0);
+  }
+  const fired = e !== null && bound !== null && e >= bound;
+  return `<svg viewBox="0 0 100 12" preserveAspectRatio="none" height="14" class="evidence-bar">` +
+    `<rect x="0" y="2" width="100" height="8" fill="#eef1f5"/>` +
+    `<rect x="0" y="2" width="${Math.min(100, width)}" height="8" fill="${fired ? "#b03a2e" : "#d4880f"}"/>` +
+    (bound !== null ? `<line x1="${EVIDENCE_AT}" x2="${EVIDENCE_AT}" y1="0" y2="12" stroke="#1d2430" stroke-width="0.8"/>` : "") + `</svg>`;
+}
+function bound(d) { return d === null ? null : d > 0 ? 1 / d : Infinity; }  // δ 0: it never fires
+function fmtBound(b) { return b === Infinity ? "∞" : String(Number(b.toPrecision(3))); }
+
 function siRows(st) {
   const si = (st.telemetry && st.telemetry.si) || (st.assessment && st.assessment.si) || {};
   const thr = st.threshold || {};
-  const names = Array.from(new Set([...Object.keys(si), ...Object.keys(thr)]));
+  const evidence = st.trigger === "evidence" ? ((st.telemetry && st.telemetry.evidence) || {}) : null;
+  const names = Array.from(new Set([...Object.keys(si), ...Object.keys(thr), ...Object.keys(evidence || {})]));
   if (!names.length) return `<div class="hint">no SI yet</div>`;
-  const pos = v => 100 * (Math.log10(Math.max(SI_MIN, Math.min(1, v))) - Math.log10(SI_MIN)) / -Math.log10(SI_MIN);
   return names.map(name => {
     const v = num(si[name]), d = num(thr[name]);
+    if (evidence) {
+      const e = num(evidence[name]), b = bound(d);
+      const fired = e !== null && b !== null && e >= b;
+      const said = e === null ? (Object.prototype.hasOwnProperty.call(evidence, name) ? "evidence -" : "no evidence yet") :
+        b === null ? `evidence ${fmt(e, 1)} (no threshold known)` :
+        `evidence ${fmt(e, 1)} ${fired ? "≥" : "of"} ${fmtBound(b)}${fired ? " re-assess" : ""}`;
+      return `<div class="si-row evidence" data-si="${esc(name)}"><span>${esc(name)}</span>${siBar(v, null)}` +
+             `<span class="si-value">${v === null ? "not computed" : fmt(v, 3)}</span>${evidenceBar(e, b)}` +
+             `<span class="verdict ${fired ? "surprising" : ""}" data-evidence="${e === null ? "" : e}">${said}</span></div>`;
+    }
     const surprising = v !== null && d !== null && v <= d;
-    const bar = `<svg viewBox="0 0 100 12" preserveAspectRatio="none" height="14">` +
-      `<rect x="0" y="2" width="100" height="8" fill="#eef1f5"/>` +
-      (v !== null ? `<rect x="0" y="2" width="${pos(v)}" height="8" fill="${surprising ? "#b03a2e" : "#2f6fb0"}"/>` : "") +
-      (d !== null ? `<line x1="${pos(d)}" x2="${pos(d)}" y1="0" y2="12" stroke="#1d2430" stroke-width="0.8"/>` : "") + `</svg>`;
     const verdict = v === null ? "not computed" : d === null ? `${fmt(v, 3)} (no threshold known)` :
       `${fmt(v, 3)} ${surprising ? "≤" : ">"} δ ${fmt(d, 3)} ${surprising ? "surprising" : "as expected"}`;
-    return `<div class="si-row" data-si="${esc(name)}"><span>${esc(name)}</span>${bar}` +
+    return `<div class="si-row" data-si="${esc(name)}"><span>${esc(name)}</span>${siBar(v, d)}` +
            `<span class="verdict ${surprising ? "surprising" : ""}">${verdict}</span></div>`;
   }).join("");
+}
+
+function siHeading(st) {
+  if (st.trigger !== "evidence") {
+    return `Surprise Index <small>(trigger si: re-assesses at or below the threshold δ, black line; ` +
+           `low = surprising; log scale)</small>`;
+  }
+  const bounds = Array.from(new Set(Object.values(st.threshold || {}).map(num).filter(d => d !== null).map(bound)));
+  const at = bounds.length === 1 ? fmtBound(bounds[0]) : "1/δ";
+  return `Surprise Index and evidence <small>(trigger evidence: re-assesses at evidence ${at} since the ` +
+         `last assessment, black line; low SI = surprising)</small>`;
 }
 
 // ---- one vehicle's card ------------------------------------------------------------------------
@@ -231,7 +276,7 @@ function render(st) {
     `<div class="panel"><h3>Confidence per goal over steps <small>(dashed: assessments, by trigger)</small></h3>${chartSvg(st)}` +
     `<div class="legend">${Object.entries(TRIGGER_COLOURS).map(([k, c]) => `<i style="background:${c}"></i>${k}`).join(" ")}</div></div>` +
     `<div class="panel"><h3>Goals</h3>${goalsTable(st)}</div>` +
-    `<div class="panel"><h3>Surprise Index <small>(low = surprising; log scale, black line = threshold δ)</small></h3>${siRows(st)}</div>` +
+    `<div class="panel si" data-trigger="${esc(st.trigger)}"><h3>${siHeading(st)}</h3>${siRows(st)}</div>` +
     `<div class="panel"><h3>Events</h3>${eventsList(st)}</div></div></div>`;
   ages();
 }

@@ -33,6 +33,8 @@ return Array.from(document.querySelectorAll('section.card')).map(c => ({
   fov: c.querySelectorAll('svg.map circle.fov').length,
   assessments: c.querySelectorAll('svg.chart line.assess').length,
   si: c.querySelectorAll('.si-row').length,
+  trigger: (c.querySelector('.panel.si') || {dataset: {}}).dataset.trigger,
+  evidence: c.querySelectorAll('.si-row.evidence').length,
   events: c.querySelectorAll('ol.events li').length,
   text: c.innerText}));
 """
@@ -93,6 +95,10 @@ def test_two_vehicles_live_in_a_browser_match_the_feed(procs, browser):
         for vid, card in cards.items():
             assert card["map_goals"] == ["A1", "A2", "A3"], card  # placed from --spec
             assert card["rover"] == 1 and card["fov"] == 1 and card["si"] == 2, card
+            # the demo's trigger is the default, evidence: its levels beside the SIs, against 1/δ = 20
+            assert card["trigger"] == "evidence" and card["evidence"] == 2, card
+            assert "of 20" in card["text"] or "≥ 20" in card["text"], card["text"]
+            assert "falls to" not in card["text"] and "≤ δ" not in card["text"]
             assert card["assessments"] >= 1 and card["events"] >= 1, card
             assert vid in card["text"] and "online" in card["text"]
 
@@ -133,7 +139,9 @@ def test_two_vehicles_live_in_a_browser_match_the_feed(procs, browser):
 
 def test_map_channels_drawn_and_garbage_survived(procs, browser, sessions):
     """A feed that publishes its `mission` and `belief` (the companion's new calls) is drawn with
-    no --spec; payloads that are not what they claim do not stop the dashboard."""
+    no --spec; payloads that are not what they claim do not stop the dashboard. A second vehicle
+    under the evidence trigger has its evidence drawn against 1/δ, where the first (a mission that
+    names no trigger: the paper's si) has the SI against δ."""
     from companion import feed_schema as fs
     from companion.feed import Feed
     from companion.zenoh_config import make_config
@@ -144,10 +152,14 @@ def test_map_channels_drawn_and_garbage_survived(procs, browser, sessions):
     wait_for(lambda: tcp_open(ep), 30, "the dashboard's zenoh router")
     junk = sessions(make_config("client", connect=[ep]))
     feed = Feed(make_config("client", connect=[ep]), "probe")
+    evidence_feed = Feed(make_config("client", connect=[ep]), "probe2")
     try:
         for key, data in (("etgoa/probe/telemetry", b"\xff\x00"), ("etgoa/probe/mission", b'{"size": "big", "goals": 7}'),
                           ("etgoa/probe/belief", b'{"hazards": [[1, "x"], {"kind": 3}]}'),
-                          ("etgoa/probe/assessment", b'{"goals": [null, {"name": {"a": 1}}], "step": "z"}')):
+                          ("etgoa/probe/assessment", b'{"goals": [null, {"name": {"a": 1}}], "step": "z"}'),
+                          ("etgoa/probe2/mission", b'{"trigger": {"evidence": 1}, "si_threshold": [0.05]}'),
+                          ("etgoa/probe2/telemetry", b'{"time": 1, "step": 1, "si": 5, "evidence": '
+                                                     b'{"craters": "25", "dust": [1, 2], "x": {"y": NaN}}}')):
             junk.put(key, data)
         mission = {"size": [30, 20], "start": [2, 2], "reach_radius": 2.0, "fov_radius": 6.0, "breaking_hits": 5,
                    "goals": [{"name": "G1", "x": 25, "y": 15}, {"name": "G2", "x": 5, "y": 17}],
@@ -158,6 +170,9 @@ def test_map_channels_drawn_and_garbage_survived(procs, browser, sessions):
         feed.publish_telemetry({"step": 3, "x": 8, "y": 6, "craters": 1, "dust": 1, "hits": 0,
                                 "si": {"craters": 0.01, "dust": 0.4}, "goal": "G1", "confidence": None,
                                 "seen": fs.hazard_list(hazards[:2])})
+        evidence_feed.publish_mission(dict(mission, trigger="evidence"))
+        evidence_feed.publish_telemetry({"step": 3, "x": 8, "y": 6, "si": {"craters": 0.01, "dust": 0.4},
+                                         "evidence": {"craters": 25.0, "dust": 3.2}})
         browser.get(url)
 
         def drawn():
@@ -173,6 +188,29 @@ def test_map_channels_drawn_and_garbage_survived(procs, browser, sessions):
         want = {"size": "30x20", "goals": ["G1", "G2"], "belief": 3, "craters": 2, "seen": 2, "surprising": 1}
         wait_for(lambda: drawn() == want, 20, f"the probe's map drawn from its feed ({drawn()})")
         assert dash.alive() and json.loads(json.dumps(drawn())) == want
+
+        def evidence():
+            return browser.execute_script("""
+              const out = {};
+              for (const v of ['probe', 'probe2']) {
+                const c = document.querySelector(`section.card[data-vehicle=${v}]`);
+                if (!c) return null;
+                out[v] = {trigger: c.querySelector('.panel.si').dataset.trigger,
+                          heading: c.querySelector('.panel.si h3').textContent,
+                          rows: Array.from(c.querySelectorAll('.si-row.evidence .verdict')).map(e => e.textContent),
+                          fired: c.querySelectorAll('.si-row.evidence .verdict.surprising').length};
+              }
+              return out;""")
+        wait_for(lambda: (evidence() or {}).get("probe2", {}).get("rows") == ["evidence 25.0 ≥ 20 re-assess",
+                                                                             "evidence 3.2 of 20"],
+                 20, f"probe2's evidence drawn ({evidence()})")
+        got = evidence()
+        assert got["probe2"]["trigger"] == "evidence" and got["probe2"]["fired"] == 1
+        assert "trigger evidence" in got["probe2"]["heading"] and "re-assesses at evidence 20" in got["probe2"]["heading"]
+        assert got["probe"]["trigger"] == "si" and got["probe"]["rows"] == []
+        assert "trigger si" in got["probe"]["heading"] and "threshold δ" in got["probe"]["heading"]
+        save_screenshot(browser, ROOT / "out" / "dashboard_evidence.png")
     finally:
         feed.close()
+        evidence_feed.close()
     assert dash.stop() == 0, dash.output()

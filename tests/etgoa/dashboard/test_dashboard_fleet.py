@@ -52,12 +52,64 @@ def test_link_events_mission_belief_and_status():
     assert [e["kind"] for e in state["events"]] == ["link_lost", "link_restored"]
 
 
+MISSION = {"size": [30, 20], "si_threshold": {"craters": 0.05, "dust": 0.05}}
+
+
+def test_the_evidence_and_its_trigger_are_sent_to_the_page():
+    fleet = Fleet()
+    state = fleet.fold(msg("mission", dict(MISSION, trigger="evidence")))
+    assert state["trigger"] == "evidence" and state["mission"]["trigger"] == "evidence"
+    state = fleet.fold(msg("telemetry", {"time": 1.0, "step": 1, "si": {"craters": 1.0, "dust": 0.02},
+                                         "evidence": {"craters": 1.0, "dust": 3.2}}))
+    assert state["telemetry"]["evidence"] == {"craters": 1.0, "dust": 3.2}
+    assert state["threshold"] == {"craters": 0.05, "dust": 0.05}  # the page draws 1/δ from it
+    # the page draws from the latest telemetry alone: evidence a telemetry does not carry is not shown
+    state = fleet.fold(msg("telemetry", {"time": 2.0, "step": 2, "si": {"craters": 1.0}}))
+    assert state["telemetry"]["evidence"] == {}
+
+
+@pytest.mark.parametrize("trigger", [None, "si", "cusum", 7, {"evidence": 1}, ["evidence"]])
+def test_a_mission_that_names_no_known_trigger_is_the_papers_si(trigger):
+    fleet = Fleet()
+    fleet.fold(msg("mission", MISSION if trigger is None else dict(MISSION, trigger=trigger)))
+    state = fleet.fold(msg("telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.01},
+                                         "evidence": {"craters": 3.0}}))
+    assert state["trigger"] == "si" and state["mission"]["trigger"] == "si"
+
+
+def test_with_no_mission_the_evidence_itself_names_the_trigger():
+    fleet = Fleet()
+    state = fleet.fold(msg("telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.5}, "evidence": {}}))
+    assert state["trigger"] == "si" and state["mission"] is None
+    state = fleet.fold(msg("telemetry", {"time": 2.0, "step": 2, "si": {"craters": 0.5}, "evidence": {"craters": 1.4}}))
+    assert state["trigger"] == "evidence"
+
+
+@pytest.mark.parametrize("evidence", ["20", [1.0] * 100_000, 3.5, None, [{"craters": 1.0}],
+                                      {"craters": float("nan"), "dust": None, "a": "3.2", "b": {"x": [1] * 1000},
+                                       "c": -1.0, "d": float("inf"), "e": 10 ** 400, "f": True,
+                                       "k" * 5000: 2.0, **{f"m{i}": 1.0 for i in range(5000)}}])
+def test_hostile_evidence_is_dropped_bounded_and_stays_encodable(evidence):
+    fleet = Fleet()
+    fleet.fold(msg("mission", dict(MISSION, trigger="evidence")))
+    state = fleet.fold(msg("telemetry", {"time": 1.0, "step": 1, "si": {"craters": 0.5}, "evidence": evidence}))
+    kept = state["telemetry"]["evidence"]
+    if not isinstance(evidence, dict):
+        assert kept == {}
+    else:
+        assert len(kept) == 12 and all(len(k) <= 48 for k in kept)  # as the text view: MAX_GOALS_SHOWN, MAX_TEXT
+        assert {k: v for k, v in kept.items() if v is not None} == {"k" * 48: 2.0, "m0": 1.0, "m1": 1.0, "m2": 1.0}
+    assert sse("vehicle", state).startswith(b"event: vehicle\ndata: {")  # strict JSON (no NaN)
+
+
 @pytest.mark.parametrize("channel", ["telemetry", "assessment", "event", "mission", "belief", "status"])
 @pytest.mark.parametrize("payload", [
     {"step": "x", "x": [1], "y": {"a": 1}, "si": 3, "goals": "many", "time": "soon"},
     {"goals": [None, 5, {"name": None}], "detail": [1], "hazards": [[1, "a"], None, {"kind": 1}]},
     {"size": [1e308, None], "start": "home", "telemetry": [], "assessment": 5, "events": {"a": 1},
      "step": 10 ** 30, "x": float("nan"), "y": float("inf")},
+    {"trigger": {"evidence": [1]}, "evidence": {"craters": {"a": [float("nan")]}, "dust": "x"},
+     "mission": {"trigger": ["evidence"]}, "telemetry": {"evidence": [float("inf")] * 100}},
 ])
 def test_malformed_payloads_never_raise_and_stay_encodable(channel, payload):
     fleet = Fleet()
