@@ -22,7 +22,7 @@ import time
 from typing import Any, Mapping
 
 from companion import feed_schema as fs
-from etgoa.feed_text import evidence_levels, read_trigger
+from etgoa.feed_text import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_trigger
 from etgoa.feed_view import Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
@@ -46,7 +46,10 @@ def _int(value: Any) -> int | None:
 
 
 def _si(value: Any) -> dict:
-    return {str(k): _num(v) for k, v in value.items()} if isinstance(value, Mapping) else {}
+    """SI per marginal: a few entries at most (a hostile feed could send thousands of rows to draw)."""
+    if not isinstance(value, Mapping):
+        return {}
+    return {str(k)[:MAX_TEXT]: _num(v) for k, v in list(value.items())[:MAX_GOALS_SHOWN]}
 
 
 def _plain(value: Any) -> Any:
