@@ -99,6 +99,15 @@ def bench_assessment(report: dict) -> None:
     # the probabilistic belief (the default): M sampled maps and motion models per assessment
     _, pobs, pcore = _assessed_core("probabilistic", "conditioned")
     prob = _timeit(lambda: pcore._assess(pobs, "bench", pcore._no_si()), repeat=15)
+    # the same once a view has shown the map out of date: an a-priori cluster refuted where it
+    # should be, hazards no map had found elsewhere, so every sample relocates missing groups
+    _, dobs, dcore = _assessed_core("probabilistic", "conditioned")
+    b = dcore.belief
+    hx, hy = b.prior_hazards[0, :2]
+    b.update(hx, hy, [])
+    b.update(dobs.x, dobs.y, np.array([[dobs.x + 3.0, dobs.y, 2.0, 0.0], [dobs.x, dobs.y + 3.0, 2.0, 1.0]]))
+    assert b.out_of_date and b.refuted_ids
+    stale = _timeit(lambda: dcore._assess(dobs, "bench", dcore._no_si()), repeat=15)
     spec, obs, core = _assessed_core("certain")
     full = _timeit(lambda: core._assess(obs, "bench", core._no_si()), repeat=15)
     model = core.model
@@ -114,6 +123,8 @@ def bench_assessment(report: dict) -> None:
         "probabilistic_belief_1000_ms_median": 1e3 * statistics.median(prob),
         "probabilistic_belief_1000_ms_max": 1e3 * max(prob),
         "probabilistic_vs_certain": statistics.median(prob) / statistics.median(full),
+        "probabilistic_out_of_date_ms_median": 1e3 * statistics.median(stale),
+        "probabilistic_out_of_date_ms_max": 1e3 * max(stale),
         "rollouts_25_vectorized_ms": 1e3 * vec25_m,
         "rollouts_25_python_loop_ms": 1e3 * loop25_m,
         "speedup_vs_python_loop": loop25_m / vec25_m,
