@@ -412,7 +412,7 @@ class SilentOnUpload:
 
 @functools.cache
 def paper_demo() -> Path:
-    """demo.toml with the paper's belief (certain map) and per-step SI (marginal predictive).
+    """demo.toml with the paper's agent: belief certain, per-step SI on the marginal predictive, trigger si.
 
     The scenario tests (seed 8: A3, re-target A1 at step 36 with a WARNING, delivered at step 75)
     were written against it; the defaults have moved on (a probabilistic belief), and these tests
@@ -422,7 +422,7 @@ def paper_demo() -> Path:
     folder = Path(tempfile.mkdtemp(prefix="etgoa-paper-demo-"))
     atexit.register(shutil.rmtree, folder, True)
     text = Path(DEMO).read_text().replace(
-        "[assessment]", '[belief]\nkind = "certain"\n\n[assessment]\npredictive = "marginal"', 1)
+        "[assessment]", '[belief]\nkind = "certain"\n\n[assessment]\npredictive = "marginal"\ntrigger = "si"', 1)
     path = folder / "demo.toml"
     path.write_text(text)
     return path
