@@ -39,8 +39,14 @@ class VehicleState:
     sysid: int | None = None
     armed: bool = False
     custom_mode: int | None = None
+    system_status: int | None = None  # MAV_STATE of the latest heartbeat
     last_heartbeat: float = 0.0
     last_seen: float = 0.0  # clock() of the latest valid message from the vehicle (its sysid, component 1)
+
+    @property
+    def critical(self) -> bool:
+        """The heartbeat says the vehicle is out of action (a broken rover reports CRITICAL)."""
+        return self.system_status in (mav.MAV_STATE_CRITICAL, mav.MAV_STATE_EMERGENCY)
 
 
 class VehicleLink:
@@ -104,6 +110,7 @@ class VehicleLink:
                 self.vehicle.last_heartbeat = self.clock()
                 self.vehicle.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.vehicle.custom_mode = m.custom_mode
+                self.vehicle.system_status = m.system_status
             if self.vehicle.sysid is not None and src != self.vehicle.sysid:
                 continue  # another vehicle's traffic on a shared port
             if self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:

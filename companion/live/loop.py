@@ -212,7 +212,7 @@ class Companion:
         delivery that does not add up, the vehicle's mission state asked now (raises LinkError)."""
         h = self.ep.history
         if s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN:
-            return pl.break_plausible(s, h, self.limits)
+            return pl.break_plausible(s, h, self.limits, self.link.vehicle.critical)
         if pl.reach_plausible(s, mission_goal, self.view, self.limits):
             return True
         return self.mission.complete(self.ep)  # the vehicle vouches for it, or not

@@ -91,11 +91,17 @@ def reach_plausible(s, goal: int | None, view: AgentView, lim: Limits) -> bool:
     return bool(math.hypot(s.x - gx, s.y - gy) <= view.goal_table.reach_radius + lim.margin)
 
 
-def break_plausible(s, h: History, lim: Limits) -> bool:
+def break_plausible(s, h: History, lim: Limits, vehicle_critical: bool = False) -> bool:
     """BROKEN is believable when the hits reach the breaking number, grown consistently from the
-    hits seen before (checked by `inconsistent`) and by a crater hit in this step."""
-    hit_now = bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT) or h.last_step < 0
-    return s.hits >= lim.breaking_hits and hit_now
+    hits seen before (checked by `inconsistent`) and by a crater hit in this step. With nothing
+    seen of the episode yet, two equal frames could both be forged (found by the hostile-link
+    test: a forged BROKEN pair ended an episode at its start), so the vehicle's own heartbeat must
+    also say so (system status CRITICAL or EMERGENCY)."""
+    if s.hits < lim.breaking_hits:
+        return False
+    if h.last_step < 0:
+        return vehicle_critical
+    return bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT)
 
 
 

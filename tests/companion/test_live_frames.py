@@ -72,6 +72,12 @@ def test_a_delivery_needs_the_goal_within_reach_and_a_break_the_breaking_hits():
     assert pl.break_plausible(sensor(5, hits=b, flags=hit), h, LIM)
     assert not pl.break_plausible(sensor(5, hits=0, flags=hit), h, LIM)  # "broken after 5 hits" at 0 hits
     assert not pl.break_plausible(sensor(5, hits=b, flags=F.ETGOA_SENSOR_FLAGS_BROKEN), h, LIM)  # no hit now
+    # nothing seen of the episode yet: equal frames may both be forged, the heartbeat must agree
+    first = pl.History()
+    assert not pl.break_plausible(sensor(5, hits=b, flags=hit), first, LIM)
+    assert not pl.break_plausible(sensor(5, hits=b, flags=hit), first, LIM, vehicle_critical=False)
+    assert pl.break_plausible(sensor(5, hits=b, flags=F.ETGOA_SENSOR_FLAGS_BROKEN), first, LIM, vehicle_critical=True)
+    assert not pl.break_plausible(sensor(5, hits=b - 1, flags=hit), first, LIM, vehicle_critical=True)
 
 
 def test_a_restart_needs_a_second_frame_and_a_disarmed_heartbeat_after_the_claim():

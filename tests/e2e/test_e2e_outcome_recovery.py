@@ -142,6 +142,30 @@ def test_companion_started_after_the_episode_ended_reports_it_delivered(procs, m
         watch.close()
 
 
+def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(procs, mavgcs):
+    # a BROKEN frame pair at an episode's start could be forged (test_e2e_hostile_link): the first
+    # frames are believed only because the vehicle's heartbeat says CRITICAL as well
+    broken_seed = 8  # demo.toml, the default agent: broken on the way to A2 at step 58
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
+    watch = watch_listening(ep)
+    gcs = mavgcs(gcs_port)
+    try:
+        first = procs.companion(DEMO, onboard, "rover1", seed=broken_seed, zenoh=peer_connect(ep))
+        procs.sitl(DEMO, onboard, gcs_port, "--speedup", 10, seed=broken_seed)
+        assert first.wait(60) == 0, first.output()
+        assert "outcome: broken at A2 after step 58" in first.output()
+        wait_for(lambda: any(b.system_status == mav.MAV_STATE_CRITICAL for b in gcs.of("HEARTBEAT", 0, compid=1)),
+                 10, "a CRITICAL heartbeat")
+
+        t_second = time.monotonic()
+        second = procs.companion(DEMO, onboard, "rover1", seed=broken_seed, zenoh=peer_connect(ep))
+        assert second.wait(40) == 0, second.output()
+        assert "outcome: broken" in second.output(), second.output()
+        assert [e["kind"] for t, e in watch.arrivals("rover1", "event") if t >= t_second][-1] == "broken"
+    finally:
+        watch.close()
+
+
 # ---------------------------------------------------------------------------- a link outage over the reach
 
 class OutageRelay:
