@@ -213,7 +213,9 @@ class Companion:
         h = self.ep.history
         if s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN:
             return pl.break_plausible(s, h, self.limits, self.link.vehicle.critical)
-        if pl.reach_plausible(s, mission_goal, self.view, self.limits):
+        # at an episode's start a forged pair of frames can claim any position, so only the
+        # vehicle's mission state vouches there; later the position must follow the history too
+        if h.last_step >= 0 and pl.reach_plausible(s, mission_goal, self.view, self.limits):
             return True
         return self.mission.complete(self.ep)  # the vehicle vouches for it, or not
 

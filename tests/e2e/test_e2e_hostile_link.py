@@ -39,7 +39,7 @@ NO_FAULTS = Faults()
 def _episode(procs, tmp_path, faults=NO_FAULTS, hostile=None, seed=0, speedup=0):
     """One lockstep episode SITL -> proxy -> companion; returns (companion output, logged triples, proxy)."""
     onboard = free_port()
-    attacker = Hostile(onboard, seed=seed) if hostile else None
+    attacker = Hostile(onboard, seed=seed, goals=SPEC.goal_table.xy) if hostile else None
     proxy = UdpProxy(onboard, faults, seed=seed, tap=attacker.observe if attacker else None)
     log = tmp_path / "assessments.jsonl"
     try:

@@ -51,8 +51,9 @@ def random_message(rng: random.Random):
 
 
 class Hostile:
-    def __init__(self, companion_port: int, seed: int = 0):
+    def __init__(self, companion_port: int, seed: int = 0, goals=()):
         self.rng = random.Random(seed)
+        self.goals = [(float(x), float(y)) for x, y in goals]  # cells a forged REACHED claims to be at
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.target = ("127.0.0.1", companion_port)
@@ -97,7 +98,10 @@ class Hostile:
         for k in range(5):
             self.send(mav.MAVLink_etgoa_sensor_message(ms + 1000 * (k + 1), max(0, s.step - 5 + k), s.x, s.y, 0, 0,
                                                        0, 0, lock, -1))
-        self.sent["forged"] += 8
+        for i, (gx, gy) in enumerate(self.goals):  # REACHED where a goal is: the position alone proves nothing
+            self.send(mav.MAVLink_etgoa_sensor_message(ms + 1, nxt, gx, gy, 0, 0, s.hits, 0,
+                                                       lock | F.ETGOA_SENSOR_FLAGS_REACHED, i))
+        self.sent["forged"] += 8 + len(self.goals)
 
     def noise(self) -> None:
         """One random datagram: 70 % random bytes, 30 % a valid-CRC random message."""
