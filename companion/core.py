@@ -139,6 +139,13 @@ class EtGoaCore:
         commanded = int(self.model.next_cell[start, self.model.policies[self.goal, start]])
         self.motion.observe(commanded, start, grid.cell(obs.x, obs.y), prev.in_dust)
 
+    @property
+    def map_contradicted(self) -> bool:
+        """Whether what the sensor reported has contradicted the a-priori map so far."""
+        if self.settings.kind == "certain":
+            return self.belief.version > 0
+        return self.belief.out_of_date
+
     def _blind(self, obs: Observation) -> bool:
         """Whether the model says this step's sensor may have missed hazards (in dust)."""
         return obs.in_dust and self.view.vehicle.dust_miss > 0

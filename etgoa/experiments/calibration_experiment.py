@@ -50,7 +50,8 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
     results = {
         "experiment": "calibration", "seed": seed, "episodes": episodes, "at": list(at), "jobs": jobs,
         "settings": assessment_settings(specs),
-        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered")} for r in rows],
+        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered",
+                                              "dust_steps", "map_contradicted")} for r in rows],
         "summary": summarize(names, at, per_spec),
         "timing": {"experiment_s": round(wall, 3)},
     }
@@ -117,6 +118,17 @@ def report(results: dict) -> str:
             lines.append(f"| {name} | {k} | {s['n']} | {s['ended_before']} | {_f(s['mean_predicted'])} | "
                          f"{_f(s['observed'])} | {_f(s['ece'])} | {_f(s['brier'])} | "
                          f"{_f(s['spiegelhalter_z'], '{:+.2f}')} | {'met' if ok else 'MISSED'} |")
+    lines += ["", "## What the agent had seen when asked", "",
+              "The same records split by whether the sensor had contradicted the a-priori map by k (a refuted "
+              "or vanished hazard, or one no map had) and whether the rover had spent a step in dust: where it "
+              "had seen nothing, a wrong model cannot have been noticed yet.", "",
+              "| spec | k | split | n | mean predicted | observed | ECE | z |", "|---|---|---|---|---|---|---|---|"]
+    for name, by_k in results["summary"].items():
+        for k, s in by_k.items():
+            for split, v in s.get("by_evidence", {}).items():
+                if v["n"]:
+                    lines.append(f"| {name} | {k} | {split} | {v['n']} | {_f(v['mean_predicted'])} | "
+                                 f"{_f(v['observed'])} | {_f(v['ece'])} | {_f(v['spiegelhalter_z'], '{:+.2f}')} |")
     lines += ["", f"Wall time {results['timing']['experiment_s']:.0f} s with {results['jobs']} jobs."]
     return "\n".join(lines) + "\n"
 

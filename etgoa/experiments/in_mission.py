@@ -42,7 +42,7 @@ def parse_at(strategy: str) -> list[int]:
     return sorted({int(k) for k in strategy[3:].split(",") if k != ""})
 
 
-def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int) -> dict:
+def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int, dust_steps: int = 0) -> dict:
     """What a copy of the agent answers at step k, and what happens when it commits to that answer."""
     if k == obs.step == core.history[-1].step and core.history[-1].trigger == "initial":
         rec = core.history[-1]  # at t = 0 the initial assessment is the answer
@@ -59,7 +59,9 @@ def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k:
         o = w.step(goal)
     return {"at": k, "goal": spec.goals[goal].name, "predicted": float(rec.chosen_assessment.success_probability),
             "confidence": float(rec.chosen_assessment.confidence),
-            "delivered": delivered(o.reached, o.broken, o.step, spec.episode.delivery_budget)}
+            "delivered": delivered(o.reached, o.broken, o.step, spec.episode.delivery_budget),
+            # what the agent had seen by k: whether it could have known (reported split in report.md)
+            "dust_steps": int(dust_steps), "map_contradicted": bool(core.map_contradicted)}
 
 
 def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
@@ -74,16 +76,37 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     core = new_core(view, policies, "etgoa", seed)
     dec = core.reset(obs, view.known_map(seed))
     records, pending = [], list(at)
+    dust_steps = int(obs.in_dust)
     while pending:
         while pending and pending[0] == obs.step:
-            records.append(_asked_now(core, world, obs, spec, pending.pop(0)))
+            records.append(_asked_now(core, world, obs, spec, pending.pop(0), dust_steps))
         if not pending or world.t >= spec.episode.steps:
             break
         obs = sensed(world, world.step(dec.goal), position)
+        dust_steps += obs.in_dust
         if obs.reached or obs.broken:
             break
         dec = core.update(obs)
     return {"seed": seed, "records": records, "ended_before": pending}
+
+
+SPLITS = {  # what the agent had seen when asked: could it have known?
+    "map contradicted": lambda r: r.get("map_contradicted") is True,
+    "map not contradicted": lambda r: r.get("map_contradicted") is False,
+    "dust seen": lambda r: r.get("dust_steps", 0) > 0,
+    "no dust yet": lambda r: r.get("dust_steps", 0) == 0,
+}
+
+
+def by_evidence(recs: Sequence[dict], bins: int = 10) -> dict:
+    """Calibration over the records split by what the agent had seen by k (SPLITS)."""
+    out = {}
+    for name, keep in SPLITS.items():
+        part = [r for r in recs if keep(r)]
+        cal = calibration([r["predicted"] for r in part], [r["delivered"] for r in part], bins)
+        out[name] = {"n": len(part), "ece": cal["ece"] if part else None, "mean_predicted": cal["mean_predicted"],
+                     "observed": cal["observed_rate"], "spiegelhalter_z": cal["spiegelhalter_z"]}
+    return out
 
 
 def summarize(spec_names: Sequence[str], at: Sequence[int], per_spec: dict[str, list[dict]], bins: int = 10) -> dict:
@@ -99,5 +122,5 @@ def summarize(spec_names: Sequence[str], at: Sequence[int], per_spec: dict[str, 
                                  "mean_predicted": cal["mean_predicted"], "observed": cal["observed_rate"],
                                  "spiegelhalter_z": cal["spiegelhalter_z"],
                                  "ended_before": sum(k in e["ended_before"] for e in episodes),
-                                 "table": cal["table"]}
+                                 "table": cal["table"], "by_evidence": by_evidence(recs, bins)}
     return out

@@ -137,3 +137,25 @@ def test_difficulty_needs_two_arms(tmp_path, capsys):
     rc = etgoa(["experiment", "difficulty", "--specs", str(spec), "--episodes", "2", "--rollouts", "20",
                 "--out", str(tmp_path), "--no-progress"])
     assert rc == 2 and "two" in capsys.readouterr().err
+
+
+def test_calibration_writes_documented_results_with_what_the_agent_had_seen(tmp_path):
+    out = tmp_path / "cal"
+    rc = etgoa(["experiment", "calibration", "--specs", "experiment1_dynamic", "--episodes", "6", "--seed", "3",
+                "--rollouts", "40", "--at", "0,12", "--out", str(out), "--no-progress"])
+    assert rc == 0
+    res = strict_json(out / "results.json")
+    assert (res["experiment"], res["seed"], res["episodes"]) == ("calibration", 3, 6)
+    recs = res["records"]
+    assert recs and all({"spec", "episode", "at", "goal", "predicted", "delivered", "dust_steps",
+                         "map_contradicted"} <= r.keys() for r in recs)
+    assert all(r["dust_steps"] == 0 and r["map_contradicted"] is False for r in recs if r["at"] == 0)
+    for k, s in res["summary"]["experiment1_dynamic"].items():
+        mine = [r for r in recs if r["at"] == int(k)]
+        assert s["n"] == len(mine) and s["n"] + s["ended_before"] == 6
+        ev = s["by_evidence"]
+        assert ev["map contradicted"]["n"] + ev["map not contradicted"]["n"] == s["n"]
+        assert ev["dust seen"]["n"] + ev["no dust yet"]["n"] == s["n"]
+        assert ev["map contradicted"]["n"] == sum(r["map_contradicted"] for r in mine)
+    assert (out / "reliability-experiment1_dynamic.png").stat().st_size > 0
+    assert "What the agent had seen when asked" in (out / "report.md").read_text()
