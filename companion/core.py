@@ -38,6 +38,7 @@ class AssessmentRecord:
     rollouts: int
     steps: int  # rollout length
     compute_ms: float
+    evidence: dict = field(default_factory=dict)  # marginal -> evidence trigger level that fired ({} for si)
 
     @property
     def chosen_assessment(self) -> GoalAssessment:
@@ -209,7 +210,8 @@ class EtGoaCore:
         else:
             self.predictions = PredictionTables.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor)
         ms = (time.perf_counter() - t0) * 1e3
-        rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms)
+        rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms,
+                               self.trigger.levels() if trigger == "surprise" else {})
         self.goal = chosen
         self.t_assess = obs.step
         self.trigger.reset()

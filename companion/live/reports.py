@@ -30,7 +30,8 @@ def severity_for(confidence: float) -> int:
 
 def assessment_payload(rec: AssessmentRecord, names, changed: bool) -> dict:
     """An assessment's feed content (the envelope is feed_schema's)."""
-    return {"step": rec.step, "trigger": rec.trigger, "si": rec.si, "goals": [g.as_dict() for g in rec.goals],
+    return {"step": rec.step, "trigger": rec.trigger, "si": rec.si, "evidence": rec.evidence,
+            "goals": [g.as_dict() for g in rec.goals],
             "chosen": names[rec.chosen], "previous": None if rec.previous is None else names[rec.previous],
             "goal_changed": changed, "rollouts": rec.rollouts, "rollout_steps": rec.steps,
             "compute_ms": rec.compute_ms}

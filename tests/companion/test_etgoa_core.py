@@ -77,6 +77,7 @@ def test_the_evidence_trigger_needs_a_second_unpredicted_count_to_fire():
         fired.append(dec.trigger)
         assert dec.si["craters"] == 0.0
     assert fired == [None, None, "surprise"]
+    assert dec.assessment.evidence["craters"] >= 20 > dec.assessment.evidence["dust"]  # what fired it, kept
     assert core.trigger.levels() == {"craters": 1.0, "dust": 1.0}  # restarted by the assessment
 
 
