@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from etgoa.model.hazards import as_array
+from etgoa.model.hazards import as_array, hazard_keys
 
 
 class BeliefMap:
@@ -27,8 +27,8 @@ class BeliefMap:
         in_view = np.hypot(h[:, 0] - x, h[:, 1] - y) <= h[:, 2] + self.fov_radius
         seen = h[in_view]
         if blind:
-            known = {tuple(r) for r in np.round(seen * 1000.0).astype(np.int64).tolist()}
-            new = np.array([tuple(r) not in known for r in np.round(det * 1000.0).astype(np.int64).tolist()], bool)
+            known = set(hazard_keys(seen))
+            new = np.array([key not in known for key in hazard_keys(det)], bool)
             if not new.any():
                 return False
             det = np.vstack([seen, det[new]])

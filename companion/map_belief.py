@@ -33,7 +33,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from etgoa.model.hazards import CRATER, DUST, as_array
+from etgoa.model.hazards import CRATER, DUST, as_array, hazard_keys
 
 KINDS = (CRATER, DUST)
 
@@ -88,7 +88,6 @@ class MapBelief:
         self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
-        self.trusts_novel = False
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
@@ -196,8 +195,7 @@ class MapBelief:
         for row in novel:
             cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
             self.novel_seen[int(row[3])][cx, cy] += 1.0
-            if not self.trusts_novel:
-                self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
+            self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
         if len(novel) or not keep.all():
             changed = True
         self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), novel])
@@ -307,7 +305,7 @@ class _Pool:
     def __init__(self, det: np.ndarray, used: np.ndarray):
         self.used = used
         self.free: dict[tuple, list[int]] = {}
-        for j, key in enumerate(_keys(det)):
+        for j, key in enumerate(hazard_keys(det)):
             self.free.setdefault(key, []).append(j)
         for v in self.free.values():
             v.reverse()  # pop() takes the lowest index first
@@ -315,14 +313,10 @@ class _Pool:
     def take_all(self, rows: np.ndarray) -> list[int]:
         """For each row in order, the index of a free equal detection (now used), or -1."""
         out = []
-        for key in _keys(rows):
+        for key in hazard_keys(rows):
             js = self.free.get(key)
             j = js.pop() if js else -1
             if j >= 0:
                 self.used[j] = True
             out.append(j)
         return out
-
-
-def _keys(rows: np.ndarray) -> list[tuple]:
-    return [tuple(r) for r in np.round(np.asarray(rows, float).reshape(-1, 4) * 1000.0).astype(np.int64).tolist()]

@@ -15,7 +15,7 @@ possible count, so checking an observation is one lookup.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -228,7 +228,7 @@ class EvidenceTrigger:
     delta: dict[str, float]
     kappa: float = 0.5
     floor: float = 0.0  # the smallest SI the predictive can resolve (1 / (rollouts + 1))
-    level: dict[str, float] = None
+    level: dict[str, float] = field(init=False)
 
     def __post_init__(self):
         self.reset()

@@ -52,20 +52,33 @@ def sensed(world: DeliveryWorld, obs: Observation, position: PositionEstimator) 
     return obs if (x, y) == (obs.x, obs.y) else replace(obs, x=x, y=y)
 
 
+class SensedWorld:
+    """The truth world as the agent senses it: every observation at its position filter's cell."""
+
+    def __init__(self, world: DeliveryWorld, view: AgentView):
+        self.world, self.view = world, view
+
+    def reset(self, seed: int) -> Observation:
+        obs = self.world.reset(seed)
+        self.position = PositionEstimator.for_view(self.view, *self.world.measured)
+        return sensed(self.world, obs, self.position)
+
+    def step(self, target) -> Observation:
+        return sensed(self.world, self.world.step(target), self.position)
+
+
 def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
                 on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
-    world = DeliveryWorld(spec, policies)
-    obs = world.reset(seed)
     view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
-    position = PositionEstimator.for_view(view, *world.measured)
-    obs = sensed(world, obs, position)
+    world = SensedWorld(DeliveryWorld(spec, policies), view)
+    obs = world.reset(seed)
     core = new_core(view, policies, strategy, seed)
     dec = core.reset(obs, view.known_map(seed))
     goals = [dec.goal]
     if on_step:
         on_step(obs, dec)
     for _ in range(spec.episode.steps):
-        obs = sensed(world, world.step(dec.goal), position)
+        obs = world.step(dec.goal)
         if obs.reached or obs.broken:
             if on_step:
                 on_step(obs, None)

@@ -18,9 +18,8 @@ import copy
 from typing import Sequence
 
 from companion.core import EtGoaCore, new_core
-from companion.position import PositionEstimator
 from etgoa.experiments.calibration import calibration
-from etgoa.experiments.episode import sensed
+from etgoa.experiments.episode import SensedWorld
 from etgoa.experiments.inprocess import policies_for
 from etgoa.model.agent_view import AgentView
 from etgoa.model.goals import delivered
@@ -68,11 +67,10 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     """Transport contract: (spec, "at=...", episode seed) -> {"seed", "records", "ended_before"}."""
     at = parse_at(strategy)
     policies = policies_for(spec)
-    world = DeliveryWorld(spec, policies)
-    obs = world.reset(seed)
     view = AgentView.of(spec)
-    position = PositionEstimator.for_view(view, *world.measured)
-    obs = sensed(world, obs, position)
+    sensing = SensedWorld(DeliveryWorld(spec, policies), view)
+    world = sensing.world
+    obs = sensing.reset(seed)
     core = new_core(view, policies, "etgoa", seed)
     dec = core.reset(obs, view.known_map(seed))
     records, pending = [], list(at)
@@ -82,7 +80,7 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
             records.append(_asked_now(core, world, obs, spec, pending.pop(0), dust_steps))
         if not pending or world.t >= spec.episode.steps:
             break
-        obs = sensed(world, world.step(dec.goal), position)
+        obs = sensing.step(dec.goal)
         dust_steps += obs.in_dust
         if obs.reached or obs.broken:
             break

@@ -25,6 +25,12 @@ def as_array(hazards) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, 4)
 
 
+def hazard_keys(rows) -> list[tuple]:
+    """Each (x, y, r, kind) row as an exact key on a 1/1000 grid: the precision MAVLink and the truth
+    share, so a reported hazard equals a believed one by lookup, not by a scan per row."""
+    return [tuple(r) for r in np.round(np.asarray(rows, float).reshape(-1, 4) * 1000.0).astype(np.int64).tolist()]
+
+
 def as_hazards(arr: np.ndarray) -> tuple[Hazard, ...]:
     return tuple(Hazard(KIND_NAME[int(k)], float(x), float(y), float(r)) for x, y, r, k in arr)
 

@@ -116,23 +116,33 @@ def test_companion_restarted_after_the_delivery_reports_it_delivered(procs, mavg
         watch.close()
 
 
+def _second_companion_after_the_end(procs, gcs, gcs_port: int, ep: str, seed: int, first_outcome: str,
+                                    settle) -> tuple[str, float]:
+    """A companion runs the episode to `first_outcome`; after `settle(gcs)` a second one joins the
+    finished vehicle. Returns the second's output and when it started."""
+    onboard = free_port()
+    first = procs.companion(DEMO, onboard, "rover1", seed=seed, zenoh=peer_connect(ep))
+    procs.sitl(DEMO, onboard, gcs_port, "--speedup", 10, seed=seed)
+    assert first.wait(60) == 0, first.output()
+    assert first_outcome in first.output()
+    settle(gcs)
+    t_second = time.monotonic()
+    second = procs.companion(DEMO, onboard, "rover1", seed=seed, zenoh=peer_connect(ep))
+    assert second.wait(40) == 0, second.output()
+    return second.output(), t_second
+
+
 def test_companion_started_after_the_episode_ended_reports_it_delivered(procs, mavgcs):
-    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
-    watch = watch_listening(ep)
-    gcs = mavgcs(gcs_port)
-    try:
-        first = procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
-        procs.sitl(DEMO, onboard, gcs_port, "--speedup", 10, seed=SEED)
-        assert first.wait(60) == 0, first.output()
-        assert "outcome: delivered at A2 after step 34" in first.output()
+    def end_the_episode(gcs):
         # the vehicle holds at the goal; a GCS ends its episode (SIM_EP_STEPS below the step)
         gcs.conn.mav.param_set_send(1, 1, b"SIM_EP_STEPS", 1, mavutil.mavlink.MAV_PARAM_TYPE_INT32)
         wait_for(lambda: [t for _, t in gcs.texts(1) if t.startswith("Episode over at step")], 20, "episode over")
 
-        t_second = time.monotonic()
-        second = procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
-        assert second.wait(40) == 0, second.output()
-        out = second.output()
+    gcs_port, ep = free_port(), free_tcp_endpoint()
+    gcs, watch = mavgcs(gcs_port), watch_listening(ep)
+    try:
+        out, t_second = _second_companion_after_the_end(procs, gcs, gcs_port, ep, SEED,
+                                                        "outcome: delivered at A2 after step 34", end_the_episode)
         assert "outcome: delivered at A2 after step" in out, out
         delivered = _delivered_once(watch, gcs, t_second)
         assert delivered["step"] > 34
@@ -146,21 +156,17 @@ def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(
     # a BROKEN frame pair at an episode's start could be forged (test_e2e_hostile_link): the first
     # frames are believed only because the vehicle's heartbeat says CRITICAL as well
     broken_seed = 8  # demo.toml, the default agent: broken on the way to A2 at step 58
-    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
-    watch = watch_listening(ep)
-    gcs = mavgcs(gcs_port)
-    try:
-        first = procs.companion(DEMO, onboard, "rover1", seed=broken_seed, zenoh=peer_connect(ep))
-        procs.sitl(DEMO, onboard, gcs_port, "--speedup", 10, seed=broken_seed)
-        assert first.wait(60) == 0, first.output()
-        assert "outcome: broken at A2 after step 58" in first.output()
+
+    def critical(gcs):
         wait_for(lambda: any(b.system_status == mav.MAV_STATE_CRITICAL for b in gcs.of("HEARTBEAT", 0, compid=1)),
                  10, "a CRITICAL heartbeat")
 
-        t_second = time.monotonic()
-        second = procs.companion(DEMO, onboard, "rover1", seed=broken_seed, zenoh=peer_connect(ep))
-        assert second.wait(40) == 0, second.output()
-        assert "outcome: broken" in second.output(), second.output()
+    gcs_port, ep = free_port(), free_tcp_endpoint()
+    gcs, watch = mavgcs(gcs_port), watch_listening(ep)
+    try:
+        out, t_second = _second_companion_after_the_end(procs, gcs, gcs_port, ep, broken_seed,
+                                                        "outcome: broken at A2 after step 58", critical)
+        assert "outcome: broken" in out, out
         assert [e["kind"] for t, e in watch.arrivals("rover1", "event") if t >= t_second][-1] == "broken"
     finally:
         watch.close()
