@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 from etgoa.model.hazards import CRATER, DUST, as_array, hazard_keys
 
 KINDS = (CRATER, DUST)
+BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)
 
 
 @dataclass(frozen=True)
@@ -43,13 +44,15 @@ class MapPrior:
     """Prior pseudo-counts: trust in the a-priori map, and the density of hazards it lacks."""
 
     trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
-    trust_strength: float = 10.0  # a + b: how many confirmations the prior is worth
+    trust_strength: float = 2.0  # a + b: how many confirmations the prior is worth
     novel_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
     novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
     radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
     global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
+    relocate_near: str = "goals"  # where a moved group lands: "goals" (as the map's groups lie), "sightings"
+    change_unit: str = "group"  # what an out-of-date map loses or moves: whole groups, or hazards one by one
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,8 @@ class MapSamples:
 
 
 class MapBelief:
-    def __init__(self, hazards: np.ndarray, fov_radius: float, size: tuple[int, int], prior: MapPrior = MapPrior()):
+    def __init__(self, hazards: np.ndarray, fov_radius: float, size: tuple[int, int], prior: MapPrior = MapPrior(),
+                 anchors: np.ndarray | None = None):
         h = np.asarray(hazards, float).reshape(-1, 4).copy()
         self.fov_radius = fov_radius
         self.size = size
@@ -86,16 +90,22 @@ class MapBelief:
         self.prior_ids = np.arange(len(h))  # row of origin each unseen prior hazard is
         self.group = _groups(h, prior.group_link)
         self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
+        self.confirmed_ids: list[int] = []  # a-priori hazards a view showed where the map says
+        self.change_unit = prior.change_unit
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
+        self.relocate_near = prior.relocate_near
+        self.anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
+        self._placement = _placement(h, self.group, self.anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
         self.typical_r = float(np.median(h[:, 2])) if len(h) else 2.0
         self.viewed = np.zeros(size, bool)
         self.novel_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
-        self.a = {k: prior.trust * prior.trust_strength for k in KINDS}
-        self.b = {k: (1.0 - prior.trust) * prior.trust_strength for k in KINDS}
+        self.a0, self.b0 = prior.trust * prior.trust_strength, (1.0 - prior.trust) * prior.trust_strength
+        self.a = {k: self.a0 for k in KINDS}
+        self.b = {k: self.b0 for k in KINDS}
         self.beta0 = prior.novel_strength
         self.global_weight = prior.global_weight
         self.alpha0 = prior.novel_per_map / (W * H) * self.beta0
@@ -174,6 +184,7 @@ class MapBelief:
                     self.b[int(row[3])] += j < 0 and not blind
                     if j >= 0:
                         confirmed.append(det[j])
+                        self.confirmed_ids.append(int(ids[i]))
                     elif not blind:
                         self.refuted_ids.append(int(ids[i]))
                     unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
@@ -208,7 +219,19 @@ class MapBelief:
         P = len(self.prior_hazards)
         kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
         prior_in = np.zeros((n_maps, P), bool)
-        for k in KINDS:
+        if self.change_unit == "group" and P:
+            # a map-changing event moves or removes clusters, not single hazards: a group is kept or
+            # lost as a whole (one uniform per sample and group, against each kind's rho), and a
+            # group the sensor found changed (a hazard refuted, none confirmed) is lost in every sample
+            groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
+            u = rng.random((n_maps, len(groups)))[:, col]
+            # one trust for both kinds: an event moves a cluster's craters and its dust together
+            a0, b0 = self.a0, self.b0
+            rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS), n_maps)
+            prior_in[:] = u < rho[:, None]
+            changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
+            prior_in[:, np.isin(groups[col], changed)] = False
+        for k in KINDS if self.change_unit != "group" else ():
             cols = kinds == k
             if cols.any():
                 rho = rng.beta(self.a[k], self.b[k], n_maps)
@@ -249,10 +272,24 @@ class MapBelief:
         unseen = np.flatnonzero(~self.viewed.reshape(-1))
         if not len(unseen):
             return
-        # where a group lands: in proportion to the unmapped-hazard rate, so near hazards found that
-        # no map had (the edge of a moved cluster) rather than anywhere
-        rate = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
-        where = rate / rate.sum()
+        near_goals = self.relocate_near == "goals" and self._placement is not None
+        if near_goals:
+            # where the a-priori map keeps its groups, relative to the mission's goals
+            per_anchor, anchor_of, size_of = self._placement
+            per_anchor = per_anchor[:, unseen]
+            mass = per_anchor.sum(axis=1)
+            where = per_anchor.sum(axis=0)
+            # the map's clusters keep apart: a large group lands by a goal no other large group holds
+            # (in this sample), as the map's large groups each hold a goal of their own
+            big = size_of >= BIG_GROUP
+            holders = np.bincount(anchor_of[np.flatnonzero(big)], minlength=len(mass))
+            exclusive = bool(len(holders)) and holders.max() <= 1
+        else:
+            # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the
+            # edge of a moved cluster) rather than anywhere
+            where = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
+            exclusive = False
+        where = where / where.sum()
         sightings = float(sum(v.sum() for v in self.novel_seen.values()))
         # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
@@ -270,11 +307,22 @@ class MapBelief:
             if not len(missing):
                 continue
             p_move = moved * max(0.0, 1.0 - sightings / len(missing))
+            if exclusive:
+                present = np.setdiff1d(self.group[self.prior_ids[prior_in[m]]], self.group[missing])
+                present = np.union1d(present, self.group[self.confirmed_ids])
+                held = set(anchor_of[present[big[present]]].tolist())
             for g in np.unique(self.group[missing]):
                 if rng.random() >= p_move:
                     continue
                 rows = self.origin[missing[self.group[missing] == g]]
-                target = unseen[rng.choice(len(unseen), p=where)]
+                if exclusive and big[g]:
+                    free = np.array([a for a in range(len(mass)) if a not in held]) if len(held) < len(mass) \
+                        else np.arange(len(mass))
+                    a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
+                    held.add(int(a))
+                    target = unseen[rng.choice(len(unseen), p=per_anchor[a] / mass[a])]
+                else:
+                    target = unseen[rng.choice(len(unseen), p=where)]
                 shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
                 xy = np.rint(rows[:, :2] + shift).astype(int)
                 ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
@@ -283,6 +331,34 @@ class MapBelief:
                 for k in KINDS:
                     sel = ok & (kinds == k)
                     np.add.at(novel[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+
+
+def _placement(h: np.ndarray, group: np.ndarray, anchors: np.ndarray, cell_xy: np.ndarray):
+    """Where a group of hazards lies, learnt from the a-priori map: (per-anchor cell densities (A, C),
+    each group's anchor, each group's size), or None without hazards or goals.
+
+    The map is one draw of how this world places its hazards; what it shows of that placement is
+    how far its groups' centroids lie from the nearest goal. A moved group is taken to be placed
+    the same way: near a goal, at an isotropic Gaussian offset whose per-axis scale s matches the
+    map's groups, s^2 = mean(d^2) / 2 over the groups' centroid distances d, each group weighted by
+    its size (at least one cell). A map of scattered hazards (many small groups, far from goals)
+    gives a large s and so a nearly uniform placement; one whose clusters sit on the goals a tight one."""
+    if not len(h) or not len(anchors):
+        return None
+    ids, size = np.unique(group, return_counts=True)
+    centroids = np.array([h[group == g, :2].mean(axis=0) for g in ids])
+    d2_all = ((centroids[:, None, :] - anchors[None]) ** 2).sum(-1)
+    d2 = d2_all.min(axis=1)
+    # weighted by group size: a stray hazard or two far from the clusters says little of where clusters lie
+    s2 = max(float((size * d2).sum() / size.sum()) / 2.0, 1.0)
+    cd2 = ((cell_xy[None, :, :] - anchors[:, None, :]) ** 2).sum(-1)
+    w = np.exp(-cd2 / (2.0 * s2))
+    w += 1e-12 * w.max()  # never zero: a cell far from every goal stays possible
+    anchor_of = np.full(group.max() + 1, -1)
+    anchor_of[ids] = d2_all.argmin(axis=1)
+    size_of = np.zeros(group.max() + 1, int)
+    size_of[ids] = size
+    return w, anchor_of, size_of
 
 
 def _groups(h: np.ndarray, link: float) -> np.ndarray:

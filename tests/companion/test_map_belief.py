@@ -174,3 +174,55 @@ def test_a_moved_group_lands_near_hazards_no_map_had():
     w = s.novel[CRATER].sum(axis=0)[xs, ys]
     near = np.hypot(xs - 22, ys - 25) <= 9
     assert (w * near).sum() / w.sum() > 0.5  # uniform over unseen cells would put about a quarter there
+
+
+# -- a map-changing event moves or removes clusters, not single hazards
+
+FAR = [hz(x, y) for x in (22, 24, 26) for y in (22, 24)]  # a second group, far from CLUSTER
+
+
+def _group_rows(b: MapBelief, hazards) -> np.ndarray:
+    keys = {tuple(h[:2]) for h in hazards}
+    return np.array([tuple(r[:2]) in keys for r in b.prior_hazards])
+
+
+def test_a_group_is_kept_or_lost_whole_and_at_the_trusted_rate():
+    b = belief(CLUSTER + FAR, trust=0.7, trust_strength=1e6)
+    s = b.sample(4000, np.random.default_rng(8))
+    for rows in (_group_rows(b, CLUSTER), _group_rows(b, FAR)):
+        kept = s.prior_in[:, rows]
+        assert (kept.all(axis=1) | ~kept.any(axis=1)).all()  # all or nothing, in every map
+        assert kept[:, 0].mean() == pytest.approx(0.7, abs=0.025)
+    one_by_one = belief(CLUSTER + FAR, trust=0.7, trust_strength=1e6, change_unit="hazard").sample(400, np.random.default_rng(8))
+    assert not (one_by_one.prior_in.all(axis=1) | ~one_by_one.prior_in.any(axis=1)).all()
+
+
+def test_a_group_shown_changed_is_lost_in_every_map_unless_part_of_it_was_confirmed():
+    b = belief(CLUSTER + FAR, trust=0.9, trust_strength=1e6)
+    b.update(1, 4, [])  # three of CLUSTER's six in view and not there
+    assert len(b.refuted_ids) == 3
+    s = b.sample(200, np.random.default_rng(9))
+    assert not s.prior_in[:, _group_rows(b, CLUSTER)].any()  # the rest of the changed group went with it
+    assert s.prior_in[:, _group_rows(b, FAR)].any()
+    mixed = belief(CLUSTER + FAR, trust=0.9, trust_strength=1e6)
+    mixed.update(1, 4, [_h(4, 4)])  # one of the three confirmed: the group is partly where the map says
+    assert mixed.sample(200, np.random.default_rng(9)).prior_in[:, _group_rows(mixed, CLUSTER)].any()
+
+
+GOALS = np.array([[5.0, 5.0], [24.0, 23.0], [5.0, 25.0]])  # CLUSTER and FAR each hold a goal, the third is free
+
+
+def test_a_moved_cluster_lands_by_a_goal_no_other_cluster_holds():
+    b = MapBelief(np.array(CLUSTER + FAR, float), FOV, (30, 30), MapPrior(relocate=1.0), GOALS)
+    b.update(6, 5, [])  # CLUSTER is gone from its place
+    b.update(15, 15, [_h(15, 17, DUST)] * 2)  # and hazards no map had are found: this world moves them
+    moved = relocated(b, 400, 6)  # FAR is kept in every map here
+    landed = np.flatnonzero(moved.sum(axis=(1, 2)) > 0)
+    assert len(landed) > 40
+    for m in landed:
+        xs, ys = np.nonzero(moved[m])
+        centre = np.array([np.average(xs, weights=moved[m][xs, ys]), np.average(ys, weights=moved[m][xs, ys])])
+        d = np.hypot(*(GOALS - centre).T)
+        assert d.argmin() != 1  # never by the goal FAR holds
+    share_free = np.mean([np.hypot(*(np.argwhere(moved[m]).mean(axis=0) - GOALS[2])) < 8 for m in landed])
+    assert share_free > 0.8  # by the free goal (its own goal's cells have been seen)

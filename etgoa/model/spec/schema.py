@@ -24,6 +24,8 @@ MARGINALS = ("craters", "dust")
 EXPERIMENTS = ("performance", "difficulty", "")
 BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
+RELOCATE_NEAR = ("goals", "sightings")
+CHANGE_UNITS = ("group", "hazard")
 PREDICTIVES = ("conditioned", "marginal")
 TRIGGERS = ("evidence", "si")
 
@@ -246,13 +248,15 @@ class Belief:
     kind: str = text("probabilistic", BELIEFS)  # certain: the paper's a-priori map, corrected in view only
     map_samples: int = num(25, 1, 1000, integer=True)  # maps drawn per assessment
     prior_trust: float = num(0.9, 0, 0.999, lo_open=True)  # prior mean P(an a-priori hazard is still there)
-    prior_trust_strength: float = num(10.0, 0, 1e6, lo_open=True)  # its weight in confirmations
+    prior_trust_strength: float = num(2.0, 0, 1e6, lo_open=True)  # its weight in confirmations (weak: a few contradictions say the map changed)
     unmapped_per_map: float = num(0.5, 0, 1e5, lo_open=True)  # prior mean of unmapped hazards on the grid
     unmapped_strength: float = num(20.0, 0, 1e9, lo_open=True)  # its weight, in cells seen
     unmapped_radius: float = num(7.0, 0, 1000)  # cells a sighting or an empty view informs
     unmapped_global_weight: float = num(20.0, 0, 1e9)  # cells: pull toward the rate seen over the whole view
     relocate: float = num(0.5, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
+    change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
+    relocate_near: str = text("goals", RELOCATE_NEAR)  # where a moved group lands: as the map's lie near goals, or near sightings
     motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
     motion_strength: float = num(12.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
     motion_dust_strength: float = num(3.0, 0, 1e9, lo_open=True)  # the same for the slip inside dust

@@ -1,6 +1,6 @@
 """`etgoa tlog`, `etgoa replay` and `etgoa plot` on a real recorded run (SITL + companion processes).
 
-One `etgoa run demo --out DIR` (lockstep, real processes on loopback) is recorded per module;
+One `etgoa run demo --seed 6 --out DIR` (lockstep, real processes on loopback) is recorded per module;
 the replay of it with unchanged settings must find zero differing decisions, and with another
 delta it must find some. The tlog reader is also checked on a hand-made tlog, byte for byte.
 """
@@ -31,7 +31,8 @@ def etgoa(*args, timeout=180):
 @pytest.fixture(scope="module")
 def record(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    res = etgoa("run", "demo", "--out", out, "--no-view", "--speedup", "20")
+    # seed 6: a run that re-assesses on the way (seed 0 delivers on its first assessment alone)
+    res = etgoa("run", "demo", "--seed", "6", "--out", out, "--no-view", "--speedup", "20")
     assert res.returncode == 0, res.stderr[-2000:]
     assert (out / "sitl.tlog").stat().st_size > 0 and (out / "assessments.jsonl").exists()
     return out, res.stdout
@@ -77,7 +78,7 @@ def test_run_says_where_the_rover_ended(record):
     out, stdout = record
     line = next(ln for ln in stdout.splitlines() if "outcome:" in ln)
     assert re.search(r"outcome: delivered at A\d \(\d+,\d+\) at step \d+, \d+ crater hits?;", line), line
-    assert json.loads((out / "run.json").read_text())["seed"] == 0
+    assert json.loads((out / "run.json").read_text())["seed"] == 6
 
 
 def test_replay_with_unchanged_settings_reproduces_every_decision(record):
@@ -93,7 +94,7 @@ def test_replay_with_unchanged_settings_reproduces_every_decision(record):
 
 def test_replay_from_the_tlog_alone_reads_the_companions_statustext(record, tmp_path):
     out, _ = record
-    res = etgoa("replay", out / "sitl.tlog", "--spec", "demo", "--json")
+    res = etgoa("replay", out / "sitl.tlog", "--spec", "demo", "--seed", "6", "--json")  # a tlog does not say the seed
     r = json.loads(res.stdout)
     assert "STATUSTEXT" in r["recorded_from"] and r["differences"] == []
     assert r["recorded"] == [{"step": d["step"], "trigger": d["trigger"], "goal": d["goal"]}
