@@ -17,7 +17,9 @@ belief keeps, per hazard kind k (crater, dust):
 
 A refuted prior hazard in view so lowers the trust in the prior out of view, and new hazards
 in view raise the expected density where the sensor has not looked. A map sample (what the
-rollouts drive through) is the seen hazards, each prior hazard with probability rho_k, and
+rollouts drive through) is the seen hazards, each group (cluster) of prior hazards kept whole
+with probability rho (one trust for both kinds, as an event moves a cluster's craters and dust
+together; `change_unit = "hazard"`: each prior hazard of kind k with probability rho_k), and
 Poisson(lambda_k x unseen cells) new hazards on uniformly drawn unseen cells, with rho_k and
 lambda_k themselves drawn from their posteriors per sample, so the predicted counts and the
 success probability carry the map's uncertainty. Conjugate counts keep each update O(hazards
