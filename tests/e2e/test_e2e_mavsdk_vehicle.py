@@ -21,7 +21,7 @@ from tests.support.feed import peer_listening
 from tests.support.sensing import map_file, start_vehicle, wall
 
 pytestmark = pytest.mark.integration
-SEED = 0  # demo.toml seed 0 first chooses A2, at (14, 40) north of the start (10, 10)
+SEED = 5  # demo.toml seed 5 first chooses A2, at (14, 40) north of the start (10, 10)
 WALL_Y = 27  # the surprise: craters across the vehicle's route to A2 (it drives x first, then y)
 
 

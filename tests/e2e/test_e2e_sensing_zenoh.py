@@ -18,7 +18,7 @@ from tests.support.feed import peer_listening
 from tests.support.sensing import start_vehicle, wall
 
 pytestmark = pytest.mark.integration
-SEED = 0
+SEED = 5  # demo.toml seed 5 first chooses A2, whose route the wall crosses
 WALL_Y = 27
 
 
