@@ -6,8 +6,16 @@ since the last assessment,
 
     si_min = min_i SI(s_{t,i}, p(s_hat_{t,i}))     over the monitored marginals (craters, dust)
 
-and re-assess when si_i <= delta_i for some i, or when the predictions ran out (k past the
-rollout horizon, or every predicted rollout had ended). The in-process experiments and the
+and re-assess when si_i <= delta_i for some i (or, with the evidence trigger, when the evidence
+against the predictive has accumulated), or when the predictions ran out (k past the rollout
+horizon, or every predicted rollout had ended). With the conditioned predictive and `outlook =
+"choice"` it also re-assesses when the rollouts that agree with the latest observation deliver
+less often than the best alternative goal did at the last assessment:
+
+    sum_i w_i(k) y_i < max_{g != chosen} p_g        y_i: rollout i of the chosen goal delivered
+
+An observation can be unsurprising (some rollouts predicted it) and still say the goal is now a
+bad bet: a cluster opening up ahead that only the failing rollouts had. The in-process experiments and the
 live companion both drive this object; the transport never sees inside it.
 """
 from __future__ import annotations
@@ -30,7 +38,7 @@ from etgoa.model.seeds import episode_streams
 @dataclass(frozen=True)
 class AssessmentRecord:
     step: int
-    trigger: str  # initial | surprise | exhausted | periodic | resume
+    trigger: str  # initial | surprise | outlook | exhausted | periodic | resume
     si: dict  # marginal -> SI at the trigger (None when there was no prediction)
     goals: tuple[GoalAssessment, ...]
     chosen: int
@@ -122,9 +130,14 @@ class EtGoaCore:
                 trigger = "surprise"
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
-        if trigger is None or self._steps_left(obs.step) <= 0:
+        if trigger is None and self._steps_left(obs.step) > 0:
             if self.predictions is not None:  # the conditioned predictive takes this step in
                 self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
+            if self.strategy == "etgoa" and self._outlook_fell(k):
+                trigger = "outlook"
+            else:
+                return Decision(obs.step, self.goal, False, si)
+        if trigger is None:
             return Decision(obs.step, self.goal, False, si)
         rec = self._assess(obs, trigger, si)
         return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
@@ -148,6 +161,17 @@ class EtGoaCore:
         if self.settings.kind == "certain":
             return self.belief.version > 0
         return self.belief.out_of_date
+
+    def _outlook_fell(self, k: int) -> bool:
+        """Whether the last assessment's rollouts that agree with what the vehicle sees now say its goal
+        has become worse than the best alternative was worth then: the choice may no longer hold."""
+        if self.view.assessment.outlook != "choice" or self._alternative is None:
+            return False
+        p = self.predictions
+        if not isinstance(p, ConditionedPredictions) or not p.covers(k + 1):
+            return False
+        w = p.weights
+        return float((w * self._delivered).sum() / w.sum()) < self._alternative
 
     def _blind(self, obs: Observation) -> bool:
         """Whether the model says this step's sensor may have missed hazards (in dust)."""
@@ -211,6 +235,9 @@ class EtGoaCore:
                                                                    a.bandwidth)
         else:
             self.predictions = PredictionTables.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor)
+        self._delivered = ro.delivered[cols].astype(float)
+        others = [g.success_probability for g in results if g.goal != chosen]
+        self._alternative = max(others) if others else None
         ms = (time.perf_counter() - t0) * 1e3
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms,
                                self.trigger.levels() if trigger == "surprise" else {})

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 GOAL_COLORS = ["#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf"]
-TRIGGER_MARKERS = {"initial": "o", "surprise": "v", "exhausted": "s", "periodic": "D", "resume": "^"}
+TRIGGER_MARKERS = {"initial": "o", "surprise": "v", "outlook": "P", "exhausted": "s", "periodic": "D", "resume": "^"}
 
 
 def timeline(assessments: list[dict], steps: list[dict], delta: dict, names: list[str], end: dict,

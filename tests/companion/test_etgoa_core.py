@@ -176,3 +176,38 @@ def test_experience_buffer_holds_only_rollouts_still_running():
     # so a rover still on its way at step 9 (it slipped, say) finds the predictions ran out
     late = Observation(9, 10, 2, 0, 0, 0, False, False)
     assert core.update(late).trigger == "exhausted"
+
+
+def _outlook_core(outlook="choice"):
+    """A core after its initial assessment, its experience buffer replaced by four hand-made rollouts:
+    two that see no crater at step 1 and deliver, two that see three and fail; the alternative goal
+    was worth 0.6."""
+    from dataclasses import replace
+
+    from companion.surprise import ConditionedPredictions
+    spec, core, world = make(predictive="conditioned", trigger="evidence")
+    core.view = replace(core.view, assessment=replace(core.view.assessment, outlook=outlook))
+    obs, dec = start(core, world)
+    alive = np.ones((5, 4), bool)
+    core.predictions = ConditionedPredictions.from_samples(
+        {"craters": np.array([[0, 0, 3, 3]] * 5), "dust": np.zeros((5, 4), int)}, alive)
+    core._delivered, core._alternative = np.array([1.0, 1.0, 0.0, 0.0]), 0.6
+    return core, obs
+
+
+def _seen(obs, craters):
+    return Observation(obs.step + 1, obs.x, obs.y, craters=craters, dust=0, hits=0, in_dust=False, crater_hit=False,
+                       detections=tuple(Hazard("crater", obs.x + 1.0 + i, obs.y, 1.0) for i in range(craters)))
+
+
+def test_outlook_reassesses_when_the_rollouts_that_agree_with_the_view_mostly_fail():
+    core, obs = _outlook_core()
+    dec = core.update(_seen(obs, 3))  # predicted by half the rollouts: no surprise, but only failing ones had it
+    assert dec.si["craters"] > 0.05 and dec.trigger == "outlook"
+
+
+def test_outlook_stays_quiet_when_the_agreeing_rollouts_deliver_or_when_off():
+    core, obs = _outlook_core()
+    assert core.update(_seen(obs, 0)).assessment is None
+    core, obs = _outlook_core("off")
+    assert core.update(_seen(obs, 3)).assessment is None

@@ -4,7 +4,8 @@
 "use strict";
 
 const vehicles = new Map();  // name -> state
-const TRIGGER_COLOURS = {initial: "#6b7686", surprise: "#b03a2e", exhausted: "#d4880f",
+const TRIGGER_COLOURS = {initial: "#6b7686", surprise: "#b03a2e", outlook: "#1b8a7a",
+                         exhausted: "#d4880f",
                          periodic: "#2f6fb0", resume: "#7b4bb0"};
 const SERIES = ["#2f6fb0", "#d4880f", "#7b4bb0", "#1b8a7a", "#c2417a", "#5d6b1f", "#8c564b"];
 const SI_MIN = 0.001;  // the SI bar is log-scaled from here to 1

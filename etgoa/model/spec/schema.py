@@ -26,6 +26,7 @@ BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
 RELOCATE_NEAR = ("goals", "sightings")
 CHANGE_UNITS = ("group", "hazard")
+OUTLOOKS = ("choice", "off")
 PREDICTIVES = ("conditioned", "marginal")
 TRIGGERS = ("evidence", "si")
 
@@ -285,6 +286,9 @@ class Assessment:
     # the prediction an observation's SI is taken against: "marginal", the paper's per-step
     # marginals of the rollouts; "conditioned", the rollouts reweighted by the path seen since
     predictive: str = text("conditioned", PREDICTIVES)
+    # "choice": also re-assess when the last assessment's rollouts that agree with what the vehicle
+    # sees now say its goal has fallen below what the best alternative was worth (conditioned predictive only)
+    outlook: str = text("choice", OUTLOOKS)
     bandwidth: float = num(1.0, 0, 1000, lo_open=True)  # counts: the conditioned predictive's tolerance
     # when to re-assess: "si", the paper's first step with SI <= delta; "evidence", when the
     # evidence against the predictive accumulated since the last assessment reaches 1 / delta
