@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from etgoa.experiments import same_answer
 from etgoa.experiments.common import assessment_settings
 from etgoa.experiments.figures import _figure, wilson
 from etgoa.experiments.in_mission import at_strategy, summarize
@@ -53,6 +54,7 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
         "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered",
                                               "dust_steps", "map_contradicted")} for r in rows],
         "summary": summarize(names, at, per_spec),
+        "same_answer": same_answer.same_answer(rows),
         "timing": {"experiment_s": round(wall, 3)},
     }
     return results, rows
@@ -129,6 +131,7 @@ def report(results: dict) -> str:
                 if v["n"]:
                     lines.append(f"| {name} | {k} | {split} | {v['n']} | {_f(v['mean_predicted'])} | "
                                  f"{_f(v['observed'])} | {_f(v['ece'])} | {_f(v['spiegelhalter_z'], '{:+.2f}')} |")
+    lines += same_answer.report_lines(results.get("same_answer", []))
     lines += ["", f"Wall time {results['timing']['experiment_s']:.0f} s with {results['jobs']} jobs."]
     return "\n".join(lines) + "\n"
 
