@@ -292,6 +292,9 @@ class MapBelief:
             where = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
             exclusive = False
         where = where / where.sum()
+        # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
+        cdf_where = np.cumsum(where)
+        cdf_anchor = np.cumsum(per_anchor, axis=1) if near_goals else None
         sightings = float(sum(v.sum() for v in self.novel_seen.values()))
         # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
@@ -322,9 +325,9 @@ class MapBelief:
                         else np.arange(len(mass))
                     a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
                     held.add(int(a))
-                    target = unseen[rng.choice(len(unseen), p=per_anchor[a] / mass[a])]
+                    target = unseen[_draw(cdf_anchor[a], rng)]
                 else:
-                    target = unseen[rng.choice(len(unseen), p=where)]
+                    target = unseen[_draw(cdf_where, rng)]
                 shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
                 xy = np.rint(rows[:, :2] + shift).astype(int)
                 ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
@@ -333,6 +336,11 @@ class MapBelief:
                 for k in KINDS:
                     sel = ok & (kinds == k)
                     np.add.at(novel[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+
+
+def _draw(cdf: np.ndarray, rng: np.random.Generator) -> int:
+    """An index drawn in proportion to the increments of a cumulative sum."""
+    return min(int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right")), len(cdf) - 1)
 
 
 def _placement(h: np.ndarray, group: np.ndarray, anchors: np.ndarray, cell_xy: np.ndarray):
