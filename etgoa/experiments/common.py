@@ -46,7 +46,7 @@ def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_meth
 def assessment_settings(specs: Sequence[MissionSpec]) -> str:
     """One line for reports: how the specs assess (SI method, delta, mapping)."""
     kinds = sorted({f"belief {s.belief.kind}, SI {s.assessment.si_method} on the {s.assessment.predictive} predictive, "
-                    f"trigger {s.assessment.trigger}, "
+                    f"trigger {s.assessment.trigger}, outlook {s.assessment.outlook}, "
                     f"delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
                     f", mapping {s.assessment.mapping}" for s in specs})
     return "; ".join(kinds)
