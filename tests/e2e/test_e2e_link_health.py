@@ -157,7 +157,9 @@ def test_companion_killed_vehicle_keeps_its_mission_and_a_new_companion_resumes(
         resumed = wait_for(lambda: [a for t, a in watch.arrivals("rover1", "assessment") if t > t_second],
                            30, "the new companion's first assessment")[0]
         assert resumed["trigger"] == "resume" and resumed["step"] > step_at_kill
-        started = [e for t, e in watch.arrivals("rover1", "event") if t > t_second and e["kind"] == "started"]
+        # "started" follows the first assessment once the vehicle is driving again (a mission round trip)
+        started = wait_for(lambda: [e for t, e in watch.arrivals("rover1", "event")
+                                    if t > t_second and e["kind"] == "started"], 10, "the started event")
         assert started[0]["detail"]["resumed"] is True
         assert started[0]["detail"]["mission_goal"] == goal  # read back from the vehicle's mission
         wait_for(lambda: [t for t in watch.of("rover1", "telemetry") if t["step"] > resumed["step"] + 2], 20,
