@@ -12,7 +12,9 @@ horizon, or every predicted rollout had ended). With the conditioned predictive 
 "choice"` it also re-assesses when the rollouts that agree with the latest observation deliver
 less often than the best alternative goal did at the last assessment:
 
-    sum_i w_i(k) y_i < max_{g != chosen} p_g        y_i: rollout i of the chosen goal delivered
+    q + 2 sqrt(q (1 - q) / ESS) < max_{g != chosen} p_g,   q = sum_i w_i(k) y_i,  ESS = 1 / sum_i w_i(k)^2
+
+y_i whether rollout i of the chosen goal delivered, w_i(k) the normalised conditioned weights.
 
 An observation can be unsurprising (some rollouts predicted it) and still say the goal is now a
 bad bet: a cluster opening up ahead that only the failing rollouts had. The in-process experiments and the
@@ -20,6 +22,7 @@ live companion both drive this object; the transport never sees inside it.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -171,7 +174,15 @@ class EtGoaCore:
         if not isinstance(p, ConditionedPredictions) or not p.covers(k + 1):
             return False
         w = p.weights
-        return float((w * self._delivered).sum() / w.sum()) < self._alternative
+        total = float(w.sum())
+        if total <= 0.0:
+            return False
+        w = w / total
+        now = float((w * self._delivered).sum())
+        # a claim about the choice needs the agreeing rollouts to carry it: two standard errors of the
+        # weighted mean, by its effective sample size (late in an episode few rollouts still run)
+        ess = 1.0 / float((w * w).sum())
+        return now + 2.0 * math.sqrt(max(now * (1.0 - now), 0.0) / ess) < self._alternative
 
     def _blind(self, obs: Observation) -> bool:
         """Whether the model says this step's sensor may have missed hazards (in dust)."""
