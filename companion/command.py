@@ -132,7 +132,7 @@ def main(args) -> int:
                           log_path=args.log, sensing=sensing, goal_by=args.goal_by, step_timeout=args.step_timeout)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
-              + f" after step {agent.last_step}, {len(agent.decisions)} assessments"
+              + f" after step {agent.last_step}, {len(agent.decisions)} assessment{'' if len(agent.decisions) == 1 else 's'}"
               + f"; not believed: {agent.malformed} malformed, {agent.implausible} implausible")
         return 0
     except LinkError as e:

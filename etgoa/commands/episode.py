@@ -52,5 +52,5 @@ def main(args) -> int:
         print()
     outcome = "delivered" if res.delivered else ("broken" if res.broken else "not delivered")
     print(f"outcome: {outcome} at {res.goal} after {res.steps} steps, {res.hits} crater hits, "
-          f"{len(res.assessments)} assessments ({res.compute_ms:.0f} ms), wall {time.perf_counter() - t0:.1f} s")
+          f"{len(res.assessments)} assessment{'' if len(res.assessments) == 1 else 's'} ({res.compute_ms:.0f} ms), wall {time.perf_counter() - t0:.1f} s")
     return 0
