@@ -119,7 +119,7 @@ def outcome_line(companion_line: str, tlog: Path, spec) -> str:
         text = f"not delivered: stopped at {where} at step {step} on the way to {goal or '?'}{hits}"
     else:
         return companion_line
-    return f"outcome: {text}; {n} assessment{'' if n == 1 else 's'}{rest}"
+    return f"outcome: {text}; {n} assessment{'' if n == '1' else 's'}{rest}"
 
 
 def _last_frame(tlog: Path):
