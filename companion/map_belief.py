@@ -97,8 +97,8 @@ class MapBelief:
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
         self.relocate_near = prior.relocate_near
-        self.anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
-        self._placement = _placement(h, self.group, self.anchors, self.cell_xy)
+        anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
+        self._placement = _placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
@@ -221,23 +221,26 @@ class MapBelief:
         P = len(self.prior_hazards)
         kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
         prior_in = np.zeros((n_maps, P), bool)
-        if self.change_unit == "group" and P:
-            # a map-changing event moves or removes clusters, not single hazards: a group is kept or
-            # lost as a whole (one uniform per sample and group, against each kind's rho), and a
-            # group the sensor found changed (a hazard refuted, none confirmed) is lost in every sample
-            groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
-            u = rng.random((n_maps, len(groups)))[:, col]
-            # one trust for both kinds: an event moves a cluster's craters and its dust together
-            a0, b0 = self.a0, self.b0
-            rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS), n_maps)
-            prior_in[:] = u < rho[:, None]
-            changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
-            prior_in[:, np.isin(groups[col], changed)] = False
-        for k in KINDS if self.change_unit != "group" else ():
-            cols = kinds == k
-            if cols.any():
-                rho = rng.beta(self.a[k], self.b[k], n_maps)
-                prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
+        if self.change_unit == "group":
+            if P:
+                # a map-changing event moves or removes clusters, not single hazards: a group is kept or
+                # lost as a whole (one uniform per sample and group, against the sample's rho), and a
+                # group the sensor found changed (a hazard refuted, none confirmed) is lost in every sample
+                groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
+                u = rng.random((n_maps, len(groups)))[:, col]
+                # one trust for both kinds: an event moves a cluster's craters and its dust together
+                a0, b0 = self.a0, self.b0
+                rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
+                               n_maps)
+                prior_in[:] = u < rho[:, None]
+                changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
+                prior_in[:, np.isin(groups[col], changed)] = False
+        else:
+            for k in KINDS:
+                cols = kinds == k
+                if cols.any():
+                    rho = rng.beta(self.a[k], self.b[k], n_maps)
+                    prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
         unseen = ~self.viewed
         novel = {}
         for k in KINDS:
@@ -262,8 +265,10 @@ class MapBelief:
         A world whose map went out of date has seldom lost its hazards: they lie somewhere else
         (the paper's map-changing events move clusters). In sample m the missing hazards are the
         refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
-        keeps its shape and moves so that its centroid lands on a uniformly drawn unseen cell; a
-        hazard landing on a cell already seen is dropped (it would have been reported). Hazards the
+        keeps its shape and moves so that its centroid lands on an unseen cell drawn near the goals as
+        the map's groups lie (`_placement`; a cluster by a goal no other cluster holds), or, with
+        `relocate_near = "sightings"`, by the unmapped-hazard rate; a hazard landing on a cell
+        already seen is dropped (it would have been reported). Hazards the
         sensor found that no map had may be moved ones already, so each group moves with probability
         P(moved | not found yet) x max(0, 1 - sightings / missing). P(moved | not found yet) =
         r U / (r U + 1 - r), U the share of the grid not yet seen (the more of the world seen without
@@ -272,7 +277,7 @@ class MapBelief:
         `relocate`: hazards found that no map had are evidence of moving, refutations of losing."""
         W, H = self.size
         unseen = np.flatnonzero(~self.viewed.reshape(-1))
-        if not len(unseen):
+        if not len(unseen) or self.relocate <= 0.0:
             return
         near_goals = self.relocate_near == "goals" and self._placement is not None
         if near_goals:
@@ -300,8 +305,6 @@ class MapBelief:
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
         # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
         # probability U (the unseen share of the grid), and a gone one is never found.
-        if self.relocate <= 0.0:
-            return
         refutations = len(self.refuted_ids) + self.vanished
         r = (2.0 * self.relocate + sightings) / (2.0 + sightings + refutations)
         U = len(unseen) / (W * H)
