@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from etgoa.ports import free_port as _free_port
+from etgoa_msgs.ports import free_port as _free_port
 from etgoa.processes import stop as _stop
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -125,11 +125,11 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
     import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
 
     from companion.feed import Feed
-    from companion.zenoh_config import make_config
+    from etgoa_msgs.zenoh_config import make_config
     from etgoa.experiments.mavlink_episode import run_episode_mavlink
-    from etgoa.model.policies import spec_policies
-    from etgoa.model.spec import load_spec
-    from etgoa.ports import free_tcp_endpoint
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec
+    from etgoa_msgs.ports import free_tcp_endpoint
 
     spec = load_spec(spec_path)
     policies = spec_policies(spec)
@@ -203,10 +203,10 @@ def _frames(sock, mav, until: float, on_frame) -> None:
 
 def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Path = DEMO) -> None:
     """The companion's CPU share at `speedup` steps per second (a real-time SITL)."""
-    from etgoa.mavlink import etgoa as mav
-    from etgoa.model.policies import spec_policies
-    from etgoa.model.spec import load_spec
-    from etgoa.ports import free_tcp_endpoint
+    from etgoa_msgs.mavlink import etgoa as mav
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec
+    from etgoa_msgs.ports import free_tcp_endpoint
 
     spec = load_spec(spec_path)
     policies = spec_policies(spec)

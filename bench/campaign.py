@@ -28,7 +28,7 @@ GROUPS = [
      ["tests/etgoa/commands/test_gcs_hostile.py", "tests/companion/test_feed_decode_bounds.py"]),
     ("feed: secured router (TLS, users, per-vehicle ACL)", ["tests/companion/test_feed_secure.py"]),
     ("specs: >= 500 generated and mutated specs, clean error or bounded run",
-     ["tests/etgoa/model/test_spec_fuzz.py", "tests/etgoa/model/test_spec_limits.py"]),
+     ["tests/mission_specs/model/test_spec_fuzz.py", "tests/mission_specs/model/test_spec_limits.py"]),
     ("lossy links: identical lockstep episodes under loss, duplication, reordering",
      ["tests/e2e/test_e2e_transport_equivalence.py", "tests/e2e/test_e2e_link_health.py"]),
 ]

@@ -30,12 +30,12 @@ import numpy as np
 from companion.core import EtGoaCore
 from companion.goa import simulate
 from companion.surprise import si_exact
-from etgoa.model.agent_view import AgentView
-from etgoa.model.kernel import transition
-from etgoa.model.observation import Observation
-from etgoa.model.policies import spec_policies
-from etgoa.model.seeds import episode_streams
-from etgoa.model.spec import Episode, load_spec
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.kernel import transition
+from mission_specs.model.observation import Observation
+from mission_specs.model.policies import spec_policies
+from mission_specs.model.seeds import episode_streams
+from mission_specs import Episode, load_spec
 from sitl_sim.world import DeliveryWorld
 
 AUTHORS_ASSESSMENT_S = 10.0  # one 3-goal GOA at 25 rollouts took 10-12 s in the authors' code (BRIEF §3)

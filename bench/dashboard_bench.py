@@ -37,9 +37,9 @@ RATE_HZ = 10.0
 
 PUBLISHER = r"""
 import math, random, signal, sys, threading, time
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from companion.feed import Feed
-from companion.zenoh_config import make_config
+from etgoa_msgs.zenoh_config import make_config
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 rate = float(sys.argv[2])
@@ -69,7 +69,7 @@ feed.close()
 
 ROUTER = r"""
 import signal, sys, threading
-from companion.zenoh_config import make_config, open_session
+from etgoa_msgs.zenoh_config import make_config, open_session
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 session = open_session(make_config("router", listen=[sys.argv[1]]))
@@ -186,7 +186,7 @@ def browser_lags(url: str, seconds: float) -> list[float]:
 
 
 def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser: bool = False) -> dict:
-    from etgoa.ports import free_tcp_endpoint
+    from etgoa_msgs.ports import free_tcp_endpoint
 
     tmp = tmp or ROOT / "out" / "dashboard_bench"
     tmp.mkdir(parents=True, exist_ok=True)

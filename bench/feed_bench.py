@@ -23,8 +23,8 @@ def _subscriber(config_args: dict, ready, done, conn) -> None:
     """Child process: collect (seq, arrival - sent) for every telemetry message."""
     import zenoh
 
-    from companion.feed_schema import decode
-    from companion.zenoh_config import make_config
+    from etgoa_msgs.feed_schema import decode
+    from etgoa_msgs.zenoh_config import make_config
 
     session = zenoh.open(make_config(**config_args))
     latencies: dict[int, int] = {}
@@ -47,8 +47,8 @@ def _subscriber(config_args: dict, ready, done, conn) -> None:
 def measure(topology: str, messages: int = 3000, rate_hz: float = 1000.0) -> dict:
     """Latency figures for `messages` telemetry messages at `rate_hz` over `topology` (peer|router)."""
     from companion.feed import Feed
-    from companion.zenoh_config import embedded_router, make_config
-    from etgoa.ports import free_tcp_endpoint
+    from etgoa_msgs.zenoh_config import embedded_router, make_config
+    from etgoa_msgs.ports import free_tcp_endpoint
 
     ctx = mp.get_context("spawn")  # zenoh is not fork-safe: the child opens its own session
     router = None

@@ -26,7 +26,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 
 from bench.agent_bench import TARGET_STEP_P99_MS, StepTimer, _ms  # noqa: E402
-from etgoa.ports import free_port  # noqa: E402
+from etgoa_msgs.ports import free_port  # noqa: E402
 from etgoa.processes import stop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,7 +37,7 @@ def _episode(spec, policies, seed: int, sensing) -> StepTimer:
     from companion.live import Companion
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
-    from etgoa.model.agent_view import AgentView
+    from mission_specs.model.agent_view import AgentView
 
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
@@ -70,11 +70,11 @@ def bench_reads(report: dict, n: int = 20000) -> None:
     from companion.sensing.dialect import DialectSensing
     from companion.sensing.perception import parse
     from companion.sensing.virtual import VirtualSensing
-    from etgoa.mavlink import etgoa as mav
-    from etgoa.model.agent_view import AgentView
-    from etgoa.model.geo import GridFrame
-    from etgoa.model.kernel import detections
-    from etgoa.model.spec import load_spec
+    from etgoa_msgs.mavlink import etgoa as mav
+    from mission_specs.model.agent_view import AgentView
+    from mission_specs.model.geo import GridFrame
+    from mission_specs.model.kernel import detections
+    from mission_specs import load_spec
 
     view = AgentView.of(load_spec(DEMO))
     hz = view.known_map(8)
@@ -99,9 +99,9 @@ def bench_reads(report: dict, n: int = 20000) -> None:
 
 def bench_steps(report: dict, episodes: int) -> None:
     from companion.sensing.virtual import VirtualSensing
-    from etgoa.model.agent_view import AgentView
-    from etgoa.model.policies import spec_policies
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.agent_view import AgentView
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec
 
     spec = load_spec(DEMO)
     policies = spec_policies(spec)

@@ -32,7 +32,7 @@ class _Companion:
     """Just enough of a companion: a socket, the dialect parser, request/answer helpers."""
 
     def __init__(self):
-        from etgoa.mavlink import etgoa
+        from etgoa_msgs.mavlink import etgoa
 
         self.mav_mod = etgoa
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -106,8 +106,8 @@ def measure(links: int, seconds: float = 3.0, spec: Path = SPEC) -> dict:
                                    ("SIM_EP_STEPS", 10_000_000, m.MAV_PARAM_TYPE_INT32)):
             comp.send(m.MAVLink_param_set_message(1, 1, name.encode(), value, ptype))
             comp.wait("PARAM_VALUE", lambda v, n=name: v.param_id == n)
-        from etgoa.model.geo import GridFrame
-        from etgoa.model.spec import load_spec
+        from mission_specs.model.geo import GridFrame
+        from mission_specs import load_spec
 
         sp = load_spec(spec)
         g = sp.goals[_busiest_goal(sp)]
@@ -156,8 +156,8 @@ def measure(links: int, seconds: float = 3.0, spec: Path = SPEC) -> dict:
 
 def _busiest_goal(sp, seed: int = 0) -> int:
     """The goal with the most hazards in view once every map event has fired (episode seed 0)."""
-    from etgoa.model.kernel import detections
-    from etgoa.model.policies import spec_policies
+    from mission_specs.model.kernel import detections
+    from mission_specs.model.policies import spec_policies
     from sitl_sim.world import DeliveryWorld
 
     w = DeliveryWorld(sp, spec_policies(sp))
@@ -172,8 +172,8 @@ def world_only(spec: Path = SPEC, steps: int = 3000) -> float:
     """In-process DeliveryWorld steps/s (driving to goal 0): the scale of the MAVLink overhead."""
     import dataclasses
 
-    from etgoa.model.policies import spec_policies
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec
     from sitl_sim.world import DeliveryWorld
 
     sp = load_spec(spec)

@@ -2,11 +2,11 @@
 import argparse
 import sys
 
-from companion import command
+from companion import cli
 
-parser = argparse.ArgumentParser(prog="python -m companion", description=command.__doc__.splitlines()[0])
-command.configure(parser)
+parser = argparse.ArgumentParser(prog="python -m companion", description=cli.__doc__.splitlines()[0])
+cli.configure(parser)
 try:
-    sys.exit(command.main(parser.parse_args()))
+    sys.exit(cli.main(parser.parse_args()))
 except KeyboardInterrupt:
     sys.exit(130)

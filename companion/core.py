@@ -28,14 +28,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.belief import BeliefMap
+from companion.certain_belief import BeliefMap
 from companion.map_belief import MapBelief, MapPrior
 from companion.motion_belief import MotionBelief
 from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
 from companion.surprise import ConditionedPredictions, PredictionTables, make_trigger
-from etgoa.model.agent_view import AgentView
-from etgoa.model.observation import Observation
-from etgoa.model.seeds import episode_streams
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.observation import Observation
+from mission_specs.model.seeds import episode_streams
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,8 @@ from typing import Any, Mapping
 
 import zenoh
 
-from companion import feed_schema as fs
-from companion.zenoh_config import open_session
+from etgoa_msgs import feed_schema as fs
+from etgoa_msgs.zenoh_config import open_session
 
 log = logging.getLogger("etgoa.feed")
 

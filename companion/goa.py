@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from etgoa.model.kernel import Grid, MapTables, noise_offsets, step_cells
-from etgoa.model.spec import Outcome
+from mission_specs.model.kernel import Grid, MapTables, noise_offsets, step_cells
+from mission_specs import Outcome
 
 from companion.map_belief import MapSamples
 from companion.sampled_tables import SampledTables

@@ -1,6 +1,6 @@
 """The probabilistic map belief: how far the a-priori map is still trusted, how dense unmapped hazards are.
 
-The certain belief (`companion.belief.BeliefMap`) keeps the a-priori map with full confidence
+The certain belief (`companion.certain_belief.BeliefMap`) keeps the a-priori map with full confidence
 wherever the sensor has not looked, which is exactly wrong after the world has changed. This
 belief keeps, per hazard kind k (crater, dust):
 
@@ -35,7 +35,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from etgoa.model.hazards import CRATER, DUST, as_array, hazard_keys
+from mission_specs.model.hazards import CRATER, DUST, as_array, hazard_keys
 
 KINDS = (CRATER, DUST)
 BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)

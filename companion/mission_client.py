@@ -24,8 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from companion.vehicle_link import LinkError, VehicleLink
-from etgoa.mavlink import etgoa as mav
-from etgoa.mavlink.modes import MODE_BY_NAME  # ArduPilot Rover's mode numbers
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink.modes import MODE_BY_NAME  # ArduPilot Rover's mode numbers
 
 TIMEOUT_S = 1.5  # the mission protocol's default timeout
 ITEM_TIMEOUT_S = 0.25  # download: an item not in within this long is requested again (the spec's item timeout)

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import fft
 
-from etgoa.model.hazards import CRATER, DUST
-from etgoa.model.kernel import Grid
+from mission_specs.model.hazards import CRATER, DUST
+from mission_specs.model.kernel import Grid
 
 from companion.map_belief import MapSamples
 

@@ -2,12 +2,12 @@
 
 The a-priori map follows from the spec and the episode seed (AgentView.known_map), so a
 companion started with another seed or spec would silently assess a different world. The
-SITL publishes both (etgoa.mavlink.world_id); a vehicle without them (a real autopilot, or
+SITL publishes both (etgoa_msgs.mavlink.world_id); a vehicle without them (a real autopilot, or
 ArduPilot/PX4 SITL) cannot be checked, which is said once and is no error.
 """
 from __future__ import annotations
 
-from etgoa.mavlink.world_id import FP_PARAM, SEED_PARAM, spec_fingerprint
+from etgoa_msgs.mavlink.world_id import FP_PARAM, SEED_PARAM, spec_fingerprint
 
 
 class WorldMismatch(Exception):

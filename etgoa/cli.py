@@ -13,11 +13,11 @@ os.environ.setdefault("MAVLINK20", "1")  # before any pymavlink import: we speak
 
 COMMANDS = {
     "validate": ("etgoa.commands.validate", "check mission-spec files"),
-    "experiment": ("etgoa.experiments.cli", "run the paper's experiments in-process (or over MAVLink)"),
+    "experiment": ("etgoa.commands.experiment", "run the paper's experiments in-process (or over MAVLink)"),
     "sitl": ("sitl_sim.cli", "run the SITL grid rover (a MAVLink 2 autopilot)"),
-    "companion": ("companion.command", "run the onboard ET-GOA companion against a vehicle"),
+    "companion": ("companion.cli", "run the onboard ET-GOA companion against a vehicle"),
     "gcs": ("etgoa.commands.gcs", "watch vehicles' confidence over zenoh"),
-    "dashboard": ("etgoa.dashboard.command", "a live web page of the vehicles on the zenoh feed"),
+    "dashboard": ("etgoa.commands.dashboard", "a live web page of the vehicles on the zenoh feed"),
     "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
     "tlog": ("etgoa.commands.tlog", "print a telemetry log (.tlog) decoded with the etgoa dialect"),

@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from etgoa.feed_text import (  # noqa: F401  (EPOCH_RANGE, MAX_TEXT, event_text: re-exported for callers)
     EPOCH_RANGE,
     MAX_GOALS_SHOWN,

@@ -14,8 +14,8 @@ returning a MAV_RESULT, so the MAVLink services only translate messages into cal
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
-from etgoa.mavlink.modes import RoverMode, heartbeat
+from etgoa_msgs.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink.modes import RoverMode, heartbeat
 from sitl_sim.mission_run import MissionRun
 from sitl_sim.navigation import Navigator
 
@@ -45,7 +45,7 @@ class Autopilot:
         self.guided_target: tuple[int, int] | None = None
         self.mission.rewind()
         self.params.set("SIM_STEP", 0, force=True)
-        self.params.set("ETGOA_SEED", seed, force=True)  # the companion checks it (etgoa.mavlink.world_id)
+        self.params.set("ETGOA_SEED", seed, force=True)  # the companion checks it (etgoa_msgs.mavlink.world_id)
         self.clock.reset(0)
 
     @property

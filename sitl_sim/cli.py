@@ -32,11 +32,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args) -> int:
-    from etgoa.mavlink import signing
-    from etgoa.mavlink.links import open_link
-    from etgoa.mavlink.tlog import TlogWriter
-    from etgoa.model.policies import spec_policies
-    from etgoa.model.spec import load_spec_or_report
+    from etgoa_msgs.mavlink import signing
+    from etgoa_msgs.mavlink.links import open_link
+    from etgoa_msgs.mavlink.tlog import TlogWriter
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec_or_report
     from sitl_sim.vehicle import Vehicle
 
     spec = load_spec_or_report(args.spec)

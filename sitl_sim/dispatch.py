@@ -7,7 +7,7 @@ the loop.
 """
 from __future__ import annotations
 
-from sitl_sim.mavlink.mission import Peer
+from sitl_sim.services.mission import Peer
 
 
 class Dispatcher:

@@ -1,15 +1,15 @@
 """Flying the stored mission in AUTO: which item is current, and what reaching it leads to.
 
-sitl_sim.mavlink.mission moves plans in and out of the MissionStore; this is the other half
+sitl_sim.services.mission moves plans in and out of the MissionStore; this is the other half
 of the mission service, the part ArduPilot calls mission execution. Only positional items
 are driven to: a grid rover has nothing to do for DO_/CONDITION_ items, so they are
 skipped (docs/mavlink.md). Reaching the last item completes the mission and holds.
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
-from etgoa.mavlink.modes import RoverMode
-from sitl_sim.mavlink.mission import MissionItem, MissionStore
+from etgoa_msgs.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink.modes import RoverMode
+from sitl_sim.services.mission import MissionItem, MissionStore
 
 S = dialect
 

@@ -8,9 +8,9 @@ because WP_RADIUS changes it while the vehicle runs.
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
-from etgoa.model.goals import GoalTable
-from sitl_sim.mavlink.mission import MissionItem
+from etgoa_msgs.mavlink import etgoa as dialect
+from mission_specs.model.goals import GoalTable
+from sitl_sim.services.mission import MissionItem
 
 
 class Navigator:

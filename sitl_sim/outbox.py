@@ -7,8 +7,8 @@ of one vehicle.
 """
 from __future__ import annotations
 
-from etgoa.mavlink.statustext import statustext
-from sitl_sim.mavlink.mission import Peer
+from etgoa_msgs.mavlink.statustext import statustext
+from sitl_sim.services.mission import Peer
 
 
 class Outbox:

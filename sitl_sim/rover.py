@@ -6,7 +6,7 @@ means.
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink import etgoa as dialect
 
 HEADING_DEG = {(1, 0): 90.0, (-1, 0): 270.0, (0, 1): 0.0, (0, -1): 180.0}
 MAX_SPEED_M_S = 300.0  # what the int16 cm/s telemetry fields can carry at high speedups

@@ -7,8 +7,8 @@ sends and records, so the handshake's timing stays in one pure, tested place.
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
-from sitl_sim.mavlink import telemetry as tm
+from etgoa_msgs.mavlink import etgoa as dialect
+from sitl_sim.services import telemetry as tm
 
 S = dialect
 

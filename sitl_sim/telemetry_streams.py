@@ -1,14 +1,14 @@
 """Standard telemetry of the vehicle's state, sent on request or on each link's streams.
 
-The message builders (sitl_sim.mavlink.telemetry) take a plain Snapshot so that they know
+The message builders (sitl_sim.services.telemetry) take a plain Snapshot so that they know
 nothing of the autopilot; this module is where the autopilot's state becomes that
 snapshot, and where each link's StreamTable says which messages are due.
 """
 from __future__ import annotations
 
-from etgoa.mavlink import etgoa as dialect
-from sitl_sim.mavlink import telemetry as tm
-from sitl_sim.mavlink.streams import StreamTable
+from etgoa_msgs.mavlink import etgoa as dialect
+from sitl_sim.services import telemetry as tm
+from sitl_sim.services.streams import StreamTable
 
 
 class Telemetry:

@@ -21,20 +21,20 @@ from __future__ import annotations
 import select
 import time
 
-from etgoa.mavlink import etgoa as dialect
-from etgoa.mavlink import signing
-from etgoa.mavlink.links import Link
-from etgoa.model.geo import GridFrame
+from etgoa_msgs.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink import signing
+from etgoa_msgs.mavlink.links import Link
+from mission_specs.model.geo import GridFrame
 from sitl_sim import vehicle_params
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.clock import StepClock
 from sitl_sim.dispatch import Dispatcher
-from sitl_sim.mavlink import timesync
-from sitl_sim.mavlink.commands import CommandService
-from sitl_sim.mavlink.mission import MissionProtocol, MissionStore
-from sitl_sim.mavlink.params import ParamService, ParamTable
-from sitl_sim.mavlink.routing import Routes
-from sitl_sim.mavlink.setpoints import Setpoints
+from sitl_sim.services import timesync
+from sitl_sim.services.commands import CommandService
+from sitl_sim.services.mission import MissionProtocol, MissionStore
+from sitl_sim.services.params import ParamService, ParamTable
+from sitl_sim.services.routing import Routes
+from sitl_sim.services.setpoints import Setpoints
 from sitl_sim.outbox import Outbox
 from sitl_sim.rover import Rover
 from sitl_sim.sensing import Sensing

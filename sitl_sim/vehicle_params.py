@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from etgoa.mavlink.world_id import FP_PARAM, SEED_MAX, SEED_PARAM, spec_fingerprint
+from etgoa_msgs.mavlink.world_id import FP_PARAM, SEED_MAX, SEED_PARAM, spec_fingerprint
 from sitl_sim.clock import BASE_RATE_HZ
-from sitl_sim.mavlink.params import INT, REAL, ParamDef, ParamTable
+from sitl_sim.services.params import INT, REAL, ParamDef, ParamTable
 
 
 def definitions(spec, sysid: int, speedup: float, lockstep: bool, seed: int) -> list[ParamDef]:
@@ -33,7 +33,7 @@ def definitions(spec, sysid: int, speedup: float, lockstep: bool, seed: int) -> 
         ParamDef("SIM_CELL_SIZE", w.cell_size_m, REAL, readonly=True, doc="grid cell edge, metres"),
         ParamDef("SIM_GRID_W", w.width, INT, readonly=True, doc="grid width, cells"),
         ParamDef("SIM_GRID_H", w.height, INT, readonly=True, doc="grid height, cells"),
-        # what identifies this world to a companion (etgoa.mavlink.world_id): read at its connect
+        # what identifies this world to a companion (etgoa_msgs.mavlink.world_id): read at its connect
         ParamDef(SEED_PARAM, seed, INT, 0, SEED_MAX, readonly=True, doc="seed of the current episode (SIM_SEED at its start)"),
         ParamDef(FP_PARAM, spec_fingerprint(spec), INT, 0, 2 ** 24 - 1, readonly=True,
                  doc="24-bit fingerprint of the spec's shared content (world, goals, a-priori map, episode, policy)"),

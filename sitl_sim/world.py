@@ -1,6 +1,6 @@
 """The truth world for one episode: the spec's hazards, its events, one vehicle.
 
-It steps the shared kernel (`etgoa.model.kernel`) with N = 1 on the truth map; only this
+It steps the shared kernel (`mission_specs.model.kernel`) with N = 1 on the truth map; only this
 module applies the spec's events, which the agent never sees, and it moves the truth's vehicle
 (`spec.truth_vehicle`: `[vehicle]` with the spec's `[truth]` overrides), not the agent's model.
 """
@@ -10,18 +10,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from etgoa.model.goals import in_reach
-from etgoa.model.hazards import KIND_CODE, apply_event, materialise
-from etgoa.model.kernel import (
+from mission_specs.model.goals import in_reach
+from mission_specs.model.hazards import KIND_CODE, apply_event, materialise
+from mission_specs.model.kernel import (
     Grid,
     MapTables,
     detections,
     greedy_action_towards,
     transition,
 )
-from etgoa.model.observation import Observation
-from etgoa.model.seeds import episode_streams
-from etgoa.model.spec import MissionSpec
+from mission_specs.model.observation import Observation
+from mission_specs.model.seeds import episode_streams
+from mission_specs import MissionSpec
 
 
 @dataclass

@@ -10,8 +10,8 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
-from etgoa.model.hazards import KIND_NAME
-from etgoa.model.spec import Hazard
+from mission_specs.model.hazards import KIND_NAME
+from mission_specs import Hazard
 
 REORDER_MS = 500  # a clock this far behind the newest one seen: a rebooted vehicle
 STALE_STEPS = 8  # incomplete frames this far behind the newest are leftovers of lost datagrams

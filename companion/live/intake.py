@@ -12,7 +12,7 @@ import logging
 from collections import Counter
 
 from companion.live import plausibility as pl
-from companion.live.episode import Episode, RestartWitness
+from companion.live.episode_state import Episode, RestartWitness
 from companion.live.frames import FrameKind, classify
 from companion.vehicle_link import AUTOPILOT_COMPID
 

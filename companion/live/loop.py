@@ -23,21 +23,21 @@ from __future__ import annotations
 import logging
 import time
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from companion.core import Decision, new_core
 from companion.live import plausibility as pl
-from companion.live.episode import Episode, StepWork
+from companion.live.episode_state import Episode, StepWork
 from companion.live.frames import Frame, FrameKind, hazard
 from companion.live.intake import Intake
 from companion.live.mission import MissionSide
 from companion.live.reports import Reports
 from companion.live.steps import POSITION_TYPES, StepSource
 from companion.vehicle_link import AUTOPILOT_COMPID, LinkError, VehicleLink
-from etgoa.mavlink import etgoa as mav
-from etgoa.mavlink.modes import RoverMode
-from etgoa.model.agent_view import AgentView
-from etgoa.model.goals import delivered
-from etgoa.model.observation import Observation
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink.modes import RoverMode
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.goals import delivered
+from mission_specs.model.observation import Observation
 
 log = logging.getLogger("etgoa.companion")
 
@@ -59,7 +59,7 @@ class Companion:
                  strategy: str | None = None, feed=None, log_path: str | None = None, policies=None, hooks=None,
                  sensing=None, goal_by: str = "mission", step_timeout: float = 1.0):
         from companion.sensing.dialect import DialectSensing
-        from etgoa.model.policies import spec_policies
+        from mission_specs.model.policies import spec_policies
 
         self.view = view  # the agent's view of the mission: never the truth
         self.link = link

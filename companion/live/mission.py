@@ -18,12 +18,12 @@ from __future__ import annotations
 import logging
 
 from companion import mission_client as mc
-from companion.live.episode import Episode
+from companion.live.episode_state import Episode
 from companion.vehicle_link import LinkError, VehicleLink
-from etgoa.mavlink import etgoa as mav
-from etgoa.mavlink.modes import RoverMode
-from etgoa.model.agent_view import AgentView
-from etgoa.model.geo import GridFrame
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink.modes import RoverMode
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.geo import GridFrame
 
 log = logging.getLogger("etgoa.companion")
 GOAL_BY = ("mission", "reposition")

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 from companion.live.frames import REORDER_MS
 from companion.sensing import Reading
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.goals import in_reach
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.goals import in_reach
 
 F = mav
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.agent_view import AgentView
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.agent_view import AgentView
 
 F = mav
 NOISE_SIGMAS = 5.0  # a measured position in dust lies within this many sigmas of the true cell

@@ -10,11 +10,11 @@ from __future__ import annotations
 import logging
 import time
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from companion.core import AssessmentRecord
 from companion.report_text import detail_report, short_report
-from etgoa.mavlink import etgoa as mav
-from etgoa.mavlink.statustext import statustext
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink.statustext import statustext
 
 log = logging.getLogger("etgoa.companion")
 

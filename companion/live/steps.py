@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from companion.live.own_steps import OwnSteps
 from companion.position import PositionEstimator
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.observation import Observation
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.observation import Observation
 
 F = mav
 GRACE_S = 1.5  # heard this long with no ETGOA_SENSOR: the vehicle does not publish steps

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from etgoa.model.spec import Hazard
+from mission_specs import Hazard
 
 SOURCES = ("etgoa", "virtual", "zenoh")
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 
 from companion.sensing import Reading, Sensing
-from etgoa.mavlink import etgoa as mav
+from etgoa_msgs.mavlink import etgoa as mav
 
 log = logging.getLogger("etgoa.companion")
 EMPTY = Reading((), 0, 0, False, False)

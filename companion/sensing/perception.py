@@ -19,7 +19,7 @@ import logging
 import threading
 
 from companion.sensing import Reading, Sensing, counts, hazard_entry
-from etgoa.model.spec import Hazard
+from mission_specs import Hazard
 
 log = logging.getLogger("etgoa.companion")
 SCHEMA = "etgoa.detections/1"
@@ -52,8 +52,8 @@ class PerceptionSensing(Sensing):
     name = "zenoh"
 
     def __init__(self, config, view, vehicle_id: str, prefix: str = "etgoa"):
-        from companion.feed_schema import key
-        from companion.zenoh_config import open_session
+        from etgoa_msgs.feed_schema import key
+        from etgoa_msgs.zenoh_config import open_session
 
         self.width, self.height = view.world.width, view.world.height
         self.key = key(prefix, vehicle_id, LEAF)

@@ -1,7 +1,7 @@
 """Virtual sensing: detections computed from a surveyed hazard map at the vehicle's reported position.
 
 For any vehicle without a hazard sensor: a SITL that knows nothing of hazards, or a test field
-whose hazards were surveyed. The sensor rule is the model's own (`etgoa.model.kernel.detections`:
+whose hazards were surveyed. The sensor rule is the model's own (`mission_specs.model.kernel.detections`:
 every hazard with distance <= r + FOV), so with the map the truth uses, the readings equal the
 dialect's (the lockstep test checks it decision for decision).
 
@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from companion.sensing import Reading, Sensing, hazard_entry
-from etgoa.model.hazards import CRATER, KIND_CODE
-from etgoa.model.kernel import detections
+from mission_specs.model.hazards import CRATER, KIND_CODE
+from mission_specs.model.kernel import detections
 
 MAP_SCHEMA = "etgoa.hazard_map/1"
 MAX_HAZARDS = 100_000

@@ -6,9 +6,9 @@ import time
 
 import mission_specs
 from companion.report_text import detail_report, short_report
-from etgoa.experiments.episode import run_episode
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import STRATEGIES, load_spec_or_report
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs.model.policies import spec_policies
+from mission_specs import STRATEGIES, load_spec_or_report
 
 
 def configure(p):

@@ -23,8 +23,8 @@ from typing import Callable, TextIO
 
 import zenoh
 
-from companion import feed_schema as fs
-from companion.zenoh_config import add_zenoh_arguments, open_session, settings_from_args
+from etgoa_msgs import feed_schema as fs
+from etgoa_msgs.zenoh_config import add_zenoh_arguments, open_session, settings_from_args
 from etgoa.feed_view import MAX_ID_LEN, MAX_VEHICLES, FleetView, Message, event_text
 
 

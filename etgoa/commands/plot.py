@@ -130,7 +130,7 @@ def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
 
 def end_of(rec, result) -> dict:
     """How the recorded run ended, from its last frame's flags."""
-    from etgoa.mavlink import etgoa as mav
+    from etgoa_msgs.mavlink import etgoa as mav
 
     if not rec.frames:
         return {"outcome": "unknown", "step": 0}

@@ -144,7 +144,7 @@ def _read_tlog(rec: Record) -> None:
                                                    "goal": last_short})
     except TlogError as e:
         raise RecordError(str(e)) from None
-    from etgoa.mavlink import etgoa as mav
+    from etgoa_msgs.mavlink import etgoa as mav
 
     over = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN | mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER
     for step in sorted(sensors):
@@ -164,7 +164,7 @@ def observations(rec: Record, view):
     from companion.live.frames import Frame
     from companion.live.steps import StepSource
     from companion.sensing.dialect import DialectSensing
-    from etgoa.model.geo import GridFrame
+    from mission_specs.model.geo import GridFrame
 
     # the companion's own Observation builder (its dialect sensing and position filter), on an
     # episode that holds only the position filter
@@ -176,7 +176,7 @@ def observations(rec: Record, view):
 
 def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, predictive=None, trigger=None):
     """The spec's AgentView with the command line's changes to its assessment and belief."""
-    from etgoa.model.agent_view import AgentView
+    from mission_specs.model.agent_view import AgentView
 
     a = spec.assessment
     changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("predictive", predictive),
@@ -192,8 +192,8 @@ def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, 
 def replay(rec: Record, view, strategy: str | None = None) -> dict:
     """Drive a fresh core over the record's observations; its decisions, per assessment."""
     from companion.core import new_core
-    from etgoa.mavlink import etgoa as mav
-    from etgoa.model.policies import spec_policies
+    from etgoa_msgs.mavlink import etgoa as mav
+    from mission_specs.model.policies import spec_policies
 
     ended = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN
     names = list(view.goal_table.names)
@@ -254,7 +254,7 @@ def _fmt(d) -> str:
 def open_record(command: str, path, spec=None, seed=None, strategy=None, need_frames: bool = True):
     """(record, spec) for `etgoa <command>`, or None after printing one line saying why not."""
     import mission_specs
-    from etgoa.model.spec import load_spec_or_report
+    from mission_specs import load_spec_or_report
 
     try:
         rec = load_record(path, spec, seed, strategy, need_frames=need_frames)

@@ -17,8 +17,8 @@ import time
 from pathlib import Path
 
 import mission_specs
-from etgoa.model.spec import STRATEGIES, load_spec_or_report
-from etgoa.ports import free_port
+from mission_specs import STRATEGIES, load_spec_or_report
+from etgoa_msgs.ports import free_port
 from etgoa.processes import stop
 
 
@@ -43,7 +43,7 @@ def main(args) -> int:
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
-    from etgoa.model.policies import spec_policies
+    from mission_specs.model.policies import spec_policies
 
     spec_policies(spec)  # train (or load) the goal policies once, before three processes want them
     out = Path(args.out)

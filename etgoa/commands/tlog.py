@@ -1,7 +1,7 @@
 """`etgoa tlog FILE`: print a telemetry log (.tlog) decoded with our dialect, one line per message.
 
 A record is an 8-byte big-endian microsecond timestamp followed by one raw MAVLink frame
-(etgoa/mavlink/tlog.py). The frame's length is read from its own header, so a record whose
+(etgoa_msgs/mavlink/tlog.py). The frame's length is read from its own header, so a record whose
 frame does not decode (a foreign id, a bad CRC) is counted and skipped, never a reason to
 lose the records after it. `read_tlog` is also what `etgoa replay` and `etgoa plot` read.
 """
@@ -26,7 +26,7 @@ class TlogError(ValueError):
 @dataclass
 class TlogRecord:
     t_us: int  # the recorder's wall clock, microseconds since the Unix epoch
-    msg: object  # the decoded message (pymavlink MAVLink_message of etgoa.mavlink.etgoa)
+    msg: object  # the decoded message (pymavlink MAVLink_message of etgoa_msgs.mavlink.etgoa)
 
 
 @dataclass
@@ -48,7 +48,7 @@ def _frame_length(buf: bytes, pos: int) -> int:
 
 def read_tlog(path: str | Path, stats: TlogStats | None = None):
     """Yield the records of a tlog in file order; raises TlogError on a file that is not one."""
-    from etgoa.mavlink import etgoa as mav
+    from etgoa_msgs.mavlink import etgoa as mav
 
     stats = stats if stats is not None else TlogStats()
     try:

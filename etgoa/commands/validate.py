@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 import mission_specs
-from etgoa.model.spec import SpecError, load_spec
+from mission_specs import SpecError, load_spec
 
 
 def configure(parser) -> None:

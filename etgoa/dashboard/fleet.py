@@ -21,7 +21,7 @@ import threading
 import time
 from typing import Any, Mapping
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from etgoa.feed_text import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_trigger
 from etgoa.feed_view import Message
 

@@ -21,7 +21,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Callable
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 
 STATIC = Path(__file__).with_name("static")
 QUEUE = 256  # SSE events buffered per browser before it is dropped

@@ -21,7 +21,7 @@ from etgoa.experiments.common import assessment_settings
 from etgoa.experiments.figures import _figure, wilson
 from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
-from etgoa.model.spec import MissionSpec
+from mission_specs import MissionSpec
 
 CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered"]
 TARGET_ECE = 0.05

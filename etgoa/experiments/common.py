@@ -9,7 +9,7 @@ from typing import Sequence
 import numpy as np
 
 import mission_specs
-from etgoa.model.spec import MissionSpec, load_spec
+from mission_specs import MissionSpec, load_spec
 
 SHIPPED = mission_specs.shipped()  # name -> path of the specs installed with the package
 

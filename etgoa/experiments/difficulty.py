@@ -32,7 +32,7 @@ from etgoa.experiments.traces import (
     event_steps,
     point_names,
 )
-from etgoa.model.spec import MissionSpec
+from mission_specs import MissionSpec
 
 DEFAULT_SPECS = [SHIPPED["experiment2_easy_hard_easy"], SHIPPED["experiment2_hard_easy_hard"]]
 STRATEGY = "etgoa"

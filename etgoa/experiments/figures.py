@@ -17,7 +17,7 @@ from matplotlib.patches import Circle
 from scipy import stats
 
 from etgoa.experiments.maps import ExampleMap
-from etgoa.model.hazards import CRATER, DUST
+from mission_specs.model.hazards import CRATER, DUST
 
 STRATEGY_LABELS = {"random": "random", "goa": "GOA", "etgoa": "ET-GOA", "periodic": "periodic"}
 STRATEGY_COLORS = {"random": "#9e9e9e", "goa": "#1f77b4", "etgoa": "#d62728", "periodic": "#2ca02c"}

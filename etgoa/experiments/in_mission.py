@@ -19,11 +19,11 @@ from typing import Sequence
 
 from companion.core import EtGoaCore, new_core
 from etgoa.experiments.calibration import calibration
-from etgoa.experiments.episode import SensedWorld
-from etgoa.experiments.inprocess import policies_for
-from etgoa.model.agent_view import AgentView
-from etgoa.model.goals import delivered
-from etgoa.model.spec import MissionSpec
+from etgoa.experiments.inprocess_episode import SensedWorld
+from etgoa.experiments.inprocess_transport import policies_for
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.goals import delivered
+from mission_specs import MissionSpec
 from sitl_sim.world import DeliveryWorld
 
 DEFAULT_AT = (0, 15, 25, 35)

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from etgoa.experiments.episode import run_episode
-from etgoa.experiments.inprocess import policies_for
+from etgoa.experiments.inprocess_episode import run_episode
+from etgoa.experiments.inprocess_transport import policies_for
 from etgoa.experiments.traces import event_steps
 from sitl_sim.world import DeliveryWorld
 

@@ -1,6 +1,6 @@
 """One episode over MAVLink: a SITL process in lockstep and the companion agent in this process.
 
-The MAVLink counterpart of `etgoa.experiments.episode.run_episode`, used by
+The MAVLink counterpart of `etgoa.experiments.inprocess_episode.run_episode`, used by
 `etgoa experiment --transport mavlink` and the transport-equivalence tests: for the same spec,
 strategy and seed both must make the same goal choices at the same steps with the same outcome.
 
@@ -18,9 +18,9 @@ import time
 
 from companion.live import Companion
 from companion.vehicle_link import VehicleLink
-from etgoa.model.agent_view import AgentView
-from etgoa.model.spec import MissionSpec
-from etgoa.ports import free_port
+from mission_specs.model.agent_view import AgentView
+from mission_specs import MissionSpec
+from etgoa_msgs.ports import free_port
 from etgoa.processes import stop
 
 

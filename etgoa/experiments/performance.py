@@ -25,7 +25,7 @@ from etgoa.experiments.common import (
 from etgoa.experiments.maps import example_map
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from etgoa.experiments.stats import against_periodic, performance_stats
-from etgoa.model.spec import MissionSpec
+from mission_specs import MissionSpec
 
 DEFAULT_SPECS = [SHIPPED["experiment1_static"], SHIPPED["experiment1_dynamic"]]
 CALIBRATION_STRATEGY, CALIBRATION_ENV = "goa", "static"

@@ -17,11 +17,11 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from etgoa.experiments.progress import Progress
-from etgoa.model.spec import MissionSpec
+from mission_specs import MissionSpec
 
 TRANSPORTS = {
-    "inprocess": "etgoa.experiments.inprocess:run",
-    "mavlink": "etgoa.experiments.over_mavlink:run",  # a SITL process in lockstep + the companion
+    "inprocess": "etgoa.experiments.inprocess_transport:run",
+    "mavlink": "etgoa.experiments.mavlink_transport:run",  # a SITL process in lockstep + the companion
     "in_mission": "etgoa.experiments.in_mission:run",  # the calibration experiment's episodes (strategy "at=...")
 }
 

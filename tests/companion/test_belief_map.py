@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.belief import BeliefMap
-from etgoa.model.hazards import as_array
-from etgoa.model.kernel import detections
-from etgoa.model.spec import Hazard
+from companion.certain_belief import BeliefMap
+from mission_specs.model.hazards import as_array
+from mission_specs.model.kernel import detections
+from mission_specs import Hazard
 
 FOV = 3.0
 A = Hazard("crater", 5.0, 5.0, 1.0)  # distance 0 from (5, 5): in view

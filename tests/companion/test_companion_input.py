@@ -5,11 +5,11 @@ import pytest
 
 from companion.live import Companion, hazard as _hazard
 from companion.vehicle_link import VehicleLink
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.agent_view import AgentView
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
-from etgoa.ports import free_port
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO
 
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from companion.core import EtGoaCore
-from etgoa.model.observation import Observation
-from etgoa.model.spec import Hazard
+from mission_specs.model.observation import Observation
+from mission_specs import Hazard
 from sitl_sim.world import DeliveryWorld
 from tests.support.specs import small_spec, straight_policies
 

@@ -1,4 +1,4 @@
-"""companion.zenoh_config: every config has multicast off and explicit loopback endpoints."""
+"""etgoa_msgs.zenoh_config: every config has multicast off and explicit loopback endpoints."""
 from __future__ import annotations
 
 import argparse
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion import zenoh_config as zc
+from etgoa_msgs import zenoh_config as zc
 
 
 def parse(*argv: str) -> argparse.Namespace:

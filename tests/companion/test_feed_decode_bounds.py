@@ -1,7 +1,7 @@
 """feed_schema.decode: hostile JSON is bounded once for every reader (numbers, size, depth)."""
 import json
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 
 
 def test_overflowing_and_non_finite_numbers_become_null():

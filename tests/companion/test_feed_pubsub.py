@@ -9,8 +9,8 @@ import time
 import zenoh
 
 from companion.feed import Feed
-from companion.zenoh_config import embedded_router, make_config
-from etgoa.ports import free_tcp_endpoint
+from etgoa_msgs.zenoh_config import embedded_router, make_config
+from etgoa_msgs.ports import free_tcp_endpoint
 from tests.support.feed import (
     ASSESSMENT,
     PYTHON,
@@ -130,7 +130,7 @@ def test_token_disappears_when_the_process_holding_the_feed_is_killed(endpoint, 
     watcher = sessions(peer_listening(endpoint))
     alive = Collector(watcher, "etgoa/*/alive", liveliness=True)
     code = ("import sys, time\n"
-            "from companion.feed import Feed\nfrom companion.zenoh_config import make_config\n"
+            "from companion.feed import Feed\nfrom etgoa_msgs.zenoh_config import make_config\n"
             f"feed = Feed(make_config('peer', connect=[{endpoint!r}]), 'doomed')\n"
             "print('ready', flush=True)\n"
             "while True:\n    feed.publish_telemetry({'step': 0}); time.sleep(0.05)\n")
@@ -187,7 +187,7 @@ def test_a_client_feed_started_before_its_router_connects_when_the_router_comes(
 def test_a_program_that_forgets_close_still_exits_and_withdraws_its_token(endpoint, sessions):
     watcher = sessions(peer_listening(endpoint))
     alive = Collector(watcher, "etgoa/*/alive", liveliness=True)
-    code = ("from companion.feed import Feed\nfrom companion.zenoh_config import make_config, free_tcp_endpoint\n"
+    code = ("from companion.feed import Feed\nfrom etgoa_msgs.zenoh_config import make_config, free_tcp_endpoint\n"
             f"feed = Feed(make_config('peer', connect=[{endpoint!r}]), 'careless')\n"
             "waiting = Feed(make_config('client', connect=[free_tcp_endpoint()]), 'early', retry_s=0.1)\n"
             "import time; time.sleep(1.0); feed.publish_telemetry({'step': 1})\n")  # and no close()

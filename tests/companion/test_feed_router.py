@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 
 from companion.feed import Feed
-from companion.zenoh_config import make_config
+from etgoa_msgs.zenoh_config import make_config
 from tests.support.feed import (
     ASSESSMENT,
     Collector,

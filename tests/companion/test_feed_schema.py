@@ -1,4 +1,4 @@
-"""companion.feed_schema and etgoa.feed_view: messages, encoding, folding, rendering."""
+"""etgoa_msgs.feed_schema and etgoa.feed_view: messages, encoding, folding, rendering."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from etgoa.feed_view import FleetView, Message
 
 ASSESSMENT = {"step": 4, "trigger": "surprise", "si": {"craters": 0.02, "dust": None},

@@ -14,8 +14,8 @@ import pytest
 import zenoh
 
 from companion.feed import Feed
-from companion.zenoh_config import make_config
-from etgoa.ports import free_tcp_endpoint
+from etgoa_msgs.zenoh_config import make_config
+from etgoa_msgs.ports import free_tcp_endpoint
 from tests.support.feed import Gcs, telemetry, wait_until
 from tests.support.zenoh_secure import client, write_deployment
 

@@ -20,7 +20,7 @@ from companion.goa import (
     outcome_classes,
     partial_moments,
 )
-from etgoa.model.spec import Outcome
+from mission_specs import Outcome
 
 # -------------------------------------------------------------------- partial moments
 

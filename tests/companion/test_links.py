@@ -6,11 +6,11 @@ import time
 
 import pytest
 
-from etgoa.mavlink import etgoa as mav
-from etgoa.mavlink import signing
-from etgoa.mavlink.links import Endpoint, LinkOpenError, open_link, parse_url
-from etgoa.mavlink.stream_links import StreamFramer
-from etgoa.ports import free_port
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink import signing
+from etgoa_msgs.mavlink.links import Endpoint, LinkOpenError, open_link, parse_url
+from etgoa_msgs.mavlink.stream_links import StreamFramer
+from etgoa_msgs.ports import free_port
 
 TCP = socket.SOCK_STREAM
 

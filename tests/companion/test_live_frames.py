@@ -4,11 +4,11 @@ import math
 import pytest
 
 from companion.live import plausibility as pl
-from companion.live.episode import RestartWitness
+from companion.live.episode_state import RestartWitness
 from companion.live.frames import REORDER_MS, FrameKind, classify
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.agent_view import AgentView
-from etgoa.model.spec import load_spec
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.agent_view import AgentView
+from mission_specs import load_spec
 from tests.support import DEMO
 
 F = mav

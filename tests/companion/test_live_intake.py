@@ -4,12 +4,12 @@ from types import SimpleNamespace
 import pytest
 
 from companion.live import plausibility as pl
-from companion.live.episode import Episode
+from companion.live.episode_state import Episode
 from companion.live.frames import FrameKind
 from companion.live.intake import Intake
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.agent_view import AgentView
-from etgoa.model.spec import load_spec
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.agent_view import AgentView
+from mission_specs import load_spec
 from tests.support import DEMO
 
 LOCK = mav.ETGOA_SENSOR_FLAGS_LOCKSTEP

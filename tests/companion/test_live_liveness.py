@@ -5,8 +5,8 @@ import subprocess
 import pytest
 
 from companion.vehicle_link import VehicleLink
-from etgoa.mavlink import etgoa as mav
-from etgoa.ports import free_port
+from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO, PYTHON, ROOT
 
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from etgoa.model.hazards import CRATER, DUST
-from etgoa.model.kernel import Grid, MapTables
+from mission_specs.model.hazards import CRATER, DUST
+from mission_specs.model.kernel import Grid, MapTables
 
 from companion.map_belief import MapBelief, MapPrior
 from companion.sampled_tables import SampledTables

@@ -14,9 +14,9 @@ from companion.sensing.perception import (
     parse,
 )
 from companion.sensing.virtual import VirtualSensing, load_map, parse_map
-from etgoa.model.agent_view import AgentView
-from etgoa.model.kernel import Grid, MapTables, detections
-from etgoa.model.spec import Hazard, load_spec
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.kernel import Grid, MapTables, detections
+from mission_specs import Hazard, load_spec
 from tests.support.e2e import DEMO, wait_for
 from tests.support.feed import peer_connecting, peer_listening
 

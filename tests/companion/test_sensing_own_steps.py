@@ -10,10 +10,10 @@ from companion.live import plausibility as pl
 from companion.live.frames import FrameKind, classify
 from companion.live.own_steps import OwnSteps
 from companion.sensing.virtual import VirtualSensing
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.agent_view import AgentView
-from etgoa.model.geo import GridFrame
-from etgoa.model.spec import load_spec
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.geo import GridFrame
+from mission_specs import load_spec
 from tests.support.e2e import DEMO
 
 F = mav

@@ -8,12 +8,12 @@ import json
 
 import pytest
 
-from companion.feed_schema import EVENT_KINDS, TRIGGERS
+from etgoa_msgs.feed_schema import EVENT_KINDS, TRIGGERS
 from companion.live import severity_for
-from etgoa.experiments.episode import run_episode
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from etgoa.experiments.inprocess_episode import run_episode
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from tests.support.e2e import (
     COMPANION_COMPID,
     free_port,

@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from etgoa.experiments.episode import run_episode
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from tests.support.e2e import (
     DEMO,
     client_of,

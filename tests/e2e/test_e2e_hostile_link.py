@@ -11,9 +11,9 @@ import re
 
 import pytest
 
-from etgoa.experiments.episode import run_episode
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from tests.support.e2e import DEMO, free_port
 from tests.support.hostile import Hostile
 from tests.support.udp_proxy import Faults, UdpProxy

@@ -6,10 +6,10 @@ import sys
 
 import pytest
 
-from etgoa.experiments.episode import run_episode
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
-from etgoa.ports import free_port
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO, ROOT
 from tests.support.links import PtyPair, run_linked_episode, sitl_process
 

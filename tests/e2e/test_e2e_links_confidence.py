@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from etgoa.ports import free_port
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO, ROOT
 from tests.support.links import sitl_process
 from tests.support.sitl import Client

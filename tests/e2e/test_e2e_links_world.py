@@ -6,9 +6,9 @@ import time
 
 import pytest
 
-from etgoa.mavlink.world_id import spec_fingerprint
-from etgoa.model.spec import load_spec
-from etgoa.ports import free_port
+from etgoa_msgs.mavlink.world_id import spec_fingerprint
+from mission_specs import load_spec
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO, ROOT, SPECS
 from tests.support.links import sitl_process
 

@@ -21,8 +21,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from etgoa.mavlink import etgoa as mav
-from etgoa.model.spec import load_spec
+from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs import load_spec
 from tests.support.e2e import (
     AUTO,
     COMPANION_COMPID,

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from companion.sensing.virtual import VirtualSensing, load_map
-from etgoa.experiments.episode import run_episode
-from etgoa.mavlink.modes import RoverMode
-from etgoa.model.agent_view import AgentView
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from etgoa.experiments.inprocess_episode import run_episode
+from etgoa_msgs.mavlink.modes import RoverMode
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from tests.support import ROOT
 from tests.support.e2e import DEMO, with_spec_changes
 from tests.support.sensing import map_file, run_lockstep, wall

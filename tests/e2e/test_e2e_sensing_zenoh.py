@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from companion.sensing.virtual import VirtualSensing
-from etgoa.model.agent_view import AgentView
-from etgoa.model.spec import load_spec
-from etgoa.ports import free_port
+from mission_specs.model.agent_view import AgentView
+from mission_specs import load_spec
+from etgoa_msgs.ports import free_port
 from tests.support.e2e import DEMO, peer_connect, wait_for
 from tests.support.feed import peer_listening
 from tests.support.sensing import start_vehicle, wall

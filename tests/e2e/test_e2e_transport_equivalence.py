@@ -6,10 +6,10 @@ import time
 
 import pytest
 
-from etgoa.experiments.episode import run_episode
+from etgoa.experiments.inprocess_episode import run_episode
 from etgoa.experiments.mavlink_episode import EpisodeError, run_episode_mavlink
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from tests.support.e2e import DEMO, DYNAMIC, with_spec_changes
 
 pytestmark = pytest.mark.integration

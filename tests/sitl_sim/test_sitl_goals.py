@@ -1,7 +1,7 @@
 """The rover, sent over MAVLink to each goal of the demo spec, reaches it, meeting craters and dust."""
 import pytest
 
-from etgoa.model.spec import load_spec
+from mission_specs import load_spec
 from tests.support import DEMO
 from tests.support.sitl import goal_e7, mav, run_lockstep, waypoint
 

@@ -1,8 +1,8 @@
 """Lockstep: runs over MAVLink are a function of spec, seed and commands, and equal the in-process world."""
 import pytest
 
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import load_spec
+from mission_specs.model.policies import spec_policies
+from mission_specs import load_spec
 from sitl_sim.world import DeliveryWorld
 from tests.support import DEMO
 from tests.support.sitl import goal_e7, mav, run_lockstep, waypoint

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from etgoa.model.geo import GridFrame
-from etgoa.model.spec import load_spec
-from etgoa.ports import free_port
+from mission_specs.model.geo import GridFrame
+from mission_specs import load_spec
+from etgoa_msgs.ports import free_port
 from tests.support import DEMO, ROOT
 from tests.support.sitl import goal_e7
 

@@ -1,7 +1,7 @@
 """The mission protocol over UDP against the real process: upload, download, retries, timeouts, AUTO."""
 import pytest
 
-from etgoa.model.spec import load_spec
+from mission_specs import load_spec
 from tests.support import DEMO
 from tests.support.sitl import goal_e7, mav, waypoint
 
@@ -29,7 +29,7 @@ def test_upload_download_roundtrip_with_home_at_zero(sitl):
 
 
 def goal_e7_start():
-    from etgoa.model.geo import GridFrame
+    from mission_specs.model.geo import GridFrame
     return GridFrame.from_spec(SPEC).cell_to_e7(*SPEC.world.start)
 
 
@@ -79,7 +79,7 @@ def test_client_vanishing_mid_upload_times_out_cleanly(sitl):
 
 def test_legacy_item_upload_and_request(sitl):
     c = sitl(DEMO).gcs
-    from etgoa.model.geo import GridFrame
+    from mission_specs.model.geo import GridFrame
     lat, lon = GridFrame.from_spec(SPEC).cell_to_latlon(SPEC.goals[0].x, SPEC.goals[0].y)
     c.send(mav.MAVLink_mission_count_message(1, 1, 2, 0))
     for seq in (0, 1):

@@ -1,7 +1,7 @@
 """The mission protocol state machine, without sockets: feed messages in, read what it sends."""
 import pytest
 
-from sitl_sim.mavlink.mission import (
+from sitl_sim.services.mission import (
     ITEM_TIMEOUT,
     MAX_RETRIES,
     MissionItem,

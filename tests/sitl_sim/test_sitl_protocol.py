@@ -71,8 +71,8 @@ def test_request_message_autopilot_version_and_home(sitl):
     assert av.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert c.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION).result == 0
     home = c.wait("HOME_POSITION")
-    from etgoa.model.geo import GridFrame
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.geo import GridFrame
+    from mission_specs import load_spec
     spec = load_spec(DEMO)
     assert (home.latitude, home.longitude) == GridFrame.from_spec(spec).cell_to_e7(*spec.world.start)
     gp = c.wait("GLOBAL_POSITION_INT")
@@ -159,8 +159,8 @@ def test_companion_statustext_is_forwarded_to_the_gcs_and_targeted_acks_routed(s
 def test_guided_reposition_drives_there(sitl):
     s = sitl(DEMO, "--speedup", 50)
     c = s.gcs
-    from etgoa.model.geo import GridFrame
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.geo import GridFrame
+    from mission_specs import load_spec
     spec = load_spec(DEMO)
     frame = GridFrame.from_spec(spec)
     sx, sy = spec.world.start
@@ -210,8 +210,8 @@ def test_two_instances_side_by_side(sitl):
 def test_rtl_home_and_a_new_episode_by_reboot(sitl):
     s = sitl(DEMO, "--speedup", 50)
     c = s.gcs
-    from etgoa.model.geo import GridFrame
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.geo import GridFrame
+    from mission_specs import load_spec
     spec = load_spec(DEMO)
     frame = GridFrame.from_spec(spec)
     sx, sy = spec.world.start

@@ -1,7 +1,7 @@
 """MAVLink 2 signing: unsigned or badly signed writes are rejected and counted, telemetry still flows."""
 import pytest
 
-from etgoa.model.spec import load_spec
+from mission_specs import load_spec
 from tests.support import DEMO
 from tests.support.sitl import KEY_HEX, Client, goal_e7, mav, waypoint
 

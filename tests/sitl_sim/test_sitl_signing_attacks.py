@@ -1,7 +1,7 @@
 """Signing that holds: forged frames change nothing, replays fail across links and restarts, unsigned frames steer nothing."""
 import pytest
 
-from etgoa.model.spec import load_spec
+from mission_specs import load_spec
 from tests.support import DEMO
 from tests.support.mavlink_attack import Attacker, every_stream, forged, heartbeat, unsigned
 from tests.support.sitl import KEY_HEX, goal_e7, mav, run_lockstep, waypoint

@@ -3,13 +3,13 @@ import math
 
 import pytest
 
-from etgoa.mavlink.links import UdpLink, parse_url
-from etgoa.mavlink.statustext import statustext
-from etgoa.model.geo import GridFrame
-from etgoa.model.spec import load_spec
+from etgoa_msgs.mavlink.links import UdpLink, parse_url
+from etgoa_msgs.mavlink.statustext import statustext
+from mission_specs.model.geo import GridFrame
+from mission_specs import load_spec
 from sitl_sim.clock import IDLE_RESEND_S, RESEND_S, StepClock
-from sitl_sim.mavlink.params import INT, REAL, ParamDef, ParamTable
-from sitl_sim.mavlink.routing import Routes
+from sitl_sim.services.params import INT, REAL, ParamDef, ParamTable
+from sitl_sim.services.routing import Routes
 from tests.support import STATIC
 from tests.support.sitl import mav
 
@@ -132,7 +132,7 @@ def test_param_table_types_ranges_readonly():
 def test_param_changes_reach_the_world_without_sockets():
     from tests.support import DEMO
 
-    from etgoa.model.policies import spec_policies
+    from mission_specs.model.policies import spec_policies
     from sitl_sim.vehicle import Vehicle
 
     spec = load_spec(DEMO)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etgoa.experiments.episode import run_episode, sensed
+from etgoa.experiments.inprocess_episode import run_episode, sensed
 from companion.position import PositionEstimator
-from etgoa.model.agent_view import AgentView
-from etgoa.model.kernel import detections
-from etgoa.model.policies import spec_policies
-from etgoa.model.spec import parse_spec
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.kernel import detections
+from mission_specs.model.policies import spec_policies
+from mission_specs import parse_spec
 from sitl_sim.world import DeliveryWorld
 
 # a 20 x 20 world whose start lies in a wide dust zone with craters around it

@@ -2,7 +2,7 @@
 
 Every test gets fresh ports; every process is started through `Procs` and killed at teardown
 whatever happened. Zenoh sessions have multicast scouting off and explicit tcp/127.0.0.1
-endpoints (companion.zenoh_config.make_config). The ground station on the SITL's GCS stream
+endpoints (etgoa_msgs.zenoh_config.make_config). The ground station on the SITL's GCS stream
 is plain pymavlink (`mavutil`, ardupilotmega dialect), as any standard GCS would be: it does
 not know the etgoa dialect, so it sees exactly what a real one sees.
 """
@@ -27,8 +27,8 @@ os.environ.setdefault("MAVLINK20", "1")
 import zenoh  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from companion.zenoh_config import make_config
-from etgoa.ports import free_port, free_tcp_endpoint  # noqa: E402
+from etgoa_msgs.zenoh_config import make_config
+from etgoa_msgs.ports import free_port, free_tcp_endpoint  # noqa: E402
 from tests.support import DEMO, DYNAMIC, PYTHON, ROOT  # noqa: E402
 
 COMPANION_COMPID = 191
@@ -67,7 +67,7 @@ def with_spec_changes(src: Path, dst: Path, **assessment) -> Path:
 
 ROUTER_CODE = """
 import signal, sys, threading
-from companion.zenoh_config import make_config, open_session
+from etgoa_msgs.zenoh_config import make_config, open_session
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 session = open_session(make_config("router", listen=[sys.argv[1]]))
@@ -354,7 +354,7 @@ class SilentOnUpload:
     upload (MISSION_COUNT). Then it goes silent for good, as a vehicle that died mid-transaction."""
 
     def __init__(self, companion_port: int):
-        from etgoa.mavlink import etgoa as mav
+        from etgoa_msgs.mavlink import etgoa as mav
 
         self.mav = mav
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

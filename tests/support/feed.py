@@ -12,8 +12,8 @@ import pytest
 import zenoh
 
 from companion.feed import Feed
-from companion.zenoh_config import embedded_router, make_config
-from etgoa.ports import free_tcp_endpoint
+from etgoa_msgs.zenoh_config import embedded_router, make_config
+from etgoa_msgs.ports import free_tcp_endpoint
 from tests.support import PYTHON, ROOT
 
 

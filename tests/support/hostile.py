@@ -13,7 +13,7 @@ import struct
 import threading
 import time
 
-from etgoa.mavlink import etgoa as mav
+from etgoa_msgs.mavlink import etgoa as mav
 
 F = mav
 CLASSES = sorted((c for c in mav.mavlink_map.values()), key=lambda c: c.id)

@@ -19,7 +19,7 @@ import pytest
 
 from companion.live import Companion
 from companion.vehicle_link import VehicleLink
-from etgoa.model.agent_view import AgentView
+from mission_specs.model.agent_view import AgentView
 from etgoa.processes import stop
 from tests.support import ROOT
 

@@ -55,8 +55,8 @@ def main(argv=None) -> int:
         VelocityNed,
     )
 
-    from etgoa.model.geo import GridFrame
-    from etgoa.model.spec import load_spec
+    from mission_specs.model.geo import GridFrame
+    from mission_specs import load_spec
 
     def log_filter(level, message, file, line):
         if level >= mavsdk.LogLevel.WARN:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from etgoa.model.hazards import KIND_NAME
+from mission_specs.model.hazards import KIND_NAME
 from tests.support import PYTHON
 
 
@@ -43,8 +43,8 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
     from companion.live import Companion
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
-    from etgoa.model.agent_view import AgentView
-    from etgoa.ports import free_port
+    from mission_specs.model.agent_view import AgentView
+    from etgoa_msgs.ports import free_port
 
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from etgoa.mavlink import etgoa as mav  # noqa: E402
+from etgoa_msgs.mavlink import etgoa as mav  # noqa: E402
 from tests.support import DEMO  # noqa: E402
 from tests.support import ROOT as REPO  # noqa: E402
 
@@ -35,7 +35,7 @@ class Client:
         self.mav = mav.MAVLink(None, sysid, compid)
         self.mav.robust_parsing = True
         if key:
-            from etgoa.mavlink.signing import timestamp_now
+            from etgoa_msgs.mavlink.signing import timestamp_now
             s = self.mav.signing
             s.secret_key, s.sign_outgoing, s.link_id, s.timestamp = key, True, link_id, timestamp_now()
         self.peer = None
@@ -235,7 +235,7 @@ class Sitl:
 
 
 def goal_e7(spec, goal_index: int) -> tuple[int, int]:
-    from etgoa.model.geo import GridFrame
+    from mission_specs.model.geo import GridFrame
 
     g = spec.goals[goal_index]
     return GridFrame.from_spec(spec).cell_to_e7(g.x, g.y)

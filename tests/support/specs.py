@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etgoa.model.kernel import Grid, greedy_action_towards
-from etgoa.model.spec import parse_spec
+from mission_specs.model.kernel import Grid, greedy_action_towards
+from mission_specs import parse_spec
 
 
 def small_spec(extra: str = "", *, size=(15, 15), start=(2, 2), goals=(("A", 12, 2), ("B", 2, 12)),

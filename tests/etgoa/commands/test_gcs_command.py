@@ -8,10 +8,10 @@ import subprocess
 import time
 
 from companion.feed import Feed
-from companion.zenoh_config import make_config
+from etgoa_msgs.zenoh_config import make_config
 from etgoa.commands.gcs import Output
 from etgoa.feed_view import FleetView, Message
-from etgoa.ports import free_tcp_endpoint
+from etgoa_msgs.ports import free_tcp_endpoint
 from tests.support.feed import (
     ASSESSMENT,
     PYTHON,

@@ -16,8 +16,8 @@ import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from companion import feed_schema as fs
-from companion.zenoh_config import make_config
+from etgoa_msgs import feed_schema as fs
+from etgoa_msgs.zenoh_config import make_config
 from etgoa.feed_view import MAX_GOALS_SHOWN, MAX_TEXT, MAX_VEHICLES, FleetView, Message
 from tests.support.feed import Gcs, wait_until
 

@@ -5,7 +5,7 @@ import json
 import time
 
 from companion.feed import Feed
-from companion.zenoh_config import make_config
+from etgoa_msgs.zenoh_config import make_config
 from etgoa.commands.gcs import GroundStation
 from etgoa.feed_view import FleetView
 from tests.support.feed import telemetry

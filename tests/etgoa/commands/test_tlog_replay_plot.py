@@ -18,7 +18,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from etgoa.commands.tlog import TlogError, read_tlog  # noqa: E402
-from etgoa.mavlink import etgoa as mav  # noqa: E402
+from etgoa_msgs.mavlink import etgoa as mav  # noqa: E402
 
 ETGOA = [sys.executable, "-m", "etgoa.cli"]
 ENV = dict(os.environ, MAVLINK20="1")

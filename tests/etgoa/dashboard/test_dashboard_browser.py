@@ -142,9 +142,9 @@ def test_map_channels_drawn_and_garbage_survived(procs, browser, sessions):
     no --spec; payloads that are not what they claim do not stop the dashboard. A second vehicle
     under the evidence trigger has its evidence drawn against 1/δ, where the first (a mission that
     names no trigger: the paper's si) has the SI against δ."""
-    from companion import feed_schema as fs
+    from etgoa_msgs import feed_schema as fs
     from companion.feed import Feed
-    from companion.zenoh_config import make_config
+    from etgoa_msgs.zenoh_config import make_config
 
     ep = free_tcp_endpoint()
     dash = procs.start("dashboard", "dashboard", "--zenoh-listen", ep, "--http", "127.0.0.1:0")

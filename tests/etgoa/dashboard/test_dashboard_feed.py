@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from companion import feed_schema as fs
+from etgoa_msgs import feed_schema as fs
 from companion.feed import Feed
 from etgoa.dashboard.fleet import Fleet
 from etgoa.feed_view import FleetView, Message
@@ -46,7 +46,7 @@ def test_mission_and_belief_published_kept_for_status_and_folded(endpoint, sessi
 
 
 def test_mission_payload_from_the_demo_spec():
-    from etgoa.model.spec import load_spec
+    from mission_specs import load_spec
     from tests.support import DEMO
 
     payload = fs.mission_payload(load_spec(DEMO))

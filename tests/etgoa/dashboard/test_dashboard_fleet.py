@@ -5,8 +5,8 @@ import argparse
 
 import pytest
 
-from companion import feed_schema as fs
-from etgoa.dashboard.command import configure, main, parse_http
+from etgoa_msgs import feed_schema as fs
+from etgoa.commands.dashboard import configure, main, parse_http
 from etgoa.dashboard.fleet import Fleet
 from etgoa.dashboard.server import sse
 from etgoa.feed_view import Message

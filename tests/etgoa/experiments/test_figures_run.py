@@ -3,7 +3,7 @@ every figure it lists is there as PNG and SVG."""
 import json
 
 from etgoa.cli import main as etgoa
-from etgoa.experiments.cli import calibration_default
+from etgoa.commands.experiment import calibration_default
 
 
 def test_calibration_default_is_proportional_and_capped():

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etgoa.model import policies as P
-from etgoa.model.kernel import Grid
-from etgoa.model.spec import Policy, load_spec
+from mission_specs.model import policies as P
+from mission_specs.model.kernel import Grid
+from mission_specs import Policy, load_spec
 from tests.support import STATIC
 from tests.support.specs import small_spec
 

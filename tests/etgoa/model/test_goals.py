@@ -1,9 +1,9 @@
 """The one reach rule and goal resolution, which the world, the SITL, the rollouts and the companion share."""
 import numpy as np
 
-from etgoa.model.goals import GoalTable, delivered, in_reach
-from etgoa.model.kernel import Grid
-from etgoa.model.spec import Goal
+from mission_specs.model.goals import GoalTable, delivered, in_reach
+from mission_specs.model.kernel import Grid
+from mission_specs import Goal
 
 
 def table(reach=2.0):

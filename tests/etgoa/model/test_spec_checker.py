@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from etgoa.model.hazards import CRATER, DUST, KIND_CODE, materialise
-from etgoa.model.kernel import Grid, greedy_action_towards
-from etgoa.model.seeds import episode_streams
-from etgoa.model.spec import load_spec
+from mission_specs.model.hazards import CRATER, DUST, KIND_CODE, materialise
+from mission_specs.model.kernel import Grid, greedy_action_towards
+from mission_specs.model.seeds import episode_streams
+from mission_specs import load_spec
 from sitl_sim.world import DeliveryWorld
 from tests.support import ROOT
 

@@ -3,7 +3,7 @@
 Mutations start from the shipped specs in mission_specs/ (values swapped for hostile ones, lines
 dropped or duplicated, keys renamed); generated specs are built from scratch with values inside
 and outside the declared ranges. A spec that loads runs one in-process episode
-(`etgoa.experiments.episode.run_episode`) with small settings (straight-line policies instead
+(`etgoa.experiments.inprocess_episode.run_episode`) with small settings (straight-line policies instead
 of Q-learning, at most 16 rollouts and 40 steps), within bounded time and peak RSS.
 
 A few dozen examples in the normal suite; with ETGOA_CAMPAIGN=1, >= 500 per test and a one-line
@@ -22,9 +22,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from etgoa.experiments.episode import run_episode
-from etgoa.model.kernel import Grid
-from etgoa.model.spec import SpecError, parse_spec
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs.model.kernel import Grid
+from mission_specs import SpecError, parse_spec
 from tests.support import ROOT
 
 CAMPAIGN = bool(os.environ.get("ETGOA_CAMPAIGN"))

@@ -7,10 +7,10 @@ import os
 import numpy as np
 import pytest
 
-from etgoa.model.agent_view import AgentView
-from etgoa.model.kernel import Grid, MapTables
-from etgoa.model.spec import SpecError, Vehicle, load_spec, parse_spec
-from etgoa.model.spec.schema import (
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.kernel import Grid, MapTables
+from mission_specs import SpecError, Vehicle, load_spec, parse_spec
+from mission_specs.schema import (
     MAX_EVENTS,
     MAX_FILE_BYTES,
     Generator,
@@ -18,7 +18,7 @@ from etgoa.model.spec.schema import (
     declared,
     keys_of,
 )
-from etgoa.model.spec.schema import Vehicle as SchemaVehicle
+from mission_specs.schema import Vehicle as SchemaVehicle
 from sitl_sim.world import DeliveryWorld
 from tests.support import DEMO
 

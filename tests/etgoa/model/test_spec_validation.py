@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from etgoa.model.spec import Hazard, SpecError, key_lines, load_spec, parse_spec
+from mission_specs import Hazard, SpecError, key_lines, load_spec, parse_spec
 from tests.support import ROOT
 
 DYNAMIC = (ROOT / "mission_specs" / "experiment1_dynamic.toml").read_text()

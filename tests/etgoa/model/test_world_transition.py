@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from companion.goa import Model, simulate
-from etgoa.model.hazards import CRATER, DUST, as_array
-from etgoa.model.kernel import ACTIONS, Grid, MapTables, transition
-from etgoa.model.spec import Hazard
+from mission_specs.model.hazards import CRATER, DUST, as_array
+from mission_specs.model.kernel import ACTIONS, Grid, MapTables, transition
+from mission_specs import Hazard
 from sitl_sim.world import DeliveryWorld
 from tests.support.specs import small_spec, straight_policies
 

@@ -1,0 +1,146 @@
+"""`etgoa companion SPEC`: the onboard ET-GOA companion next to a MAVLink vehicle."""
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+
+from mission_specs import STRATEGIES, load_spec_or_report
+
+
+def configure(p):
+    from etgoa_msgs.zenoh_config import add_zenoh_arguments
+
+    p.add_argument("spec", help="mission-spec file: goals, a-priori map, assessment settings (never the truth)")
+    p.add_argument("--connect", default="udpin:127.0.0.1:14540",
+                   help="vehicle link: udpin:H:P, udpout:H:P, tcp:H:P, tcpin:H:P, /dev/ttyX,BAUD or MAVSDK's "
+                        "udp://, tcp://, serial:// forms (default: %(default)s, the SITL's onboard stream)")
+    p.add_argument("--vehicle-id", default=None, help="name on the zenoh feed (default: sysid<N>)")
+    p.add_argument("--strategy", choices=STRATEGIES, help="override the spec's assessment strategy")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="episode seed: fixes the a-priori map and the rollouts; must match the vehicle's "
+                        "ETGOA_SEED, or 'auto' to adopt it")
+    p.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+    p.add_argument("--log", help="assessment log (JSONL, one record per assessment, flushed per record)")
+    p.add_argument("--no-feed", action="store_true", help="do not open a zenoh session")
+    p.add_argument("--prefix", default="etgoa", help="zenoh key prefix (keys are PREFIX/<vehicle-id>/...)")
+    p.add_argument("--wait", type=float, default=30.0, help="seconds to wait for the autopilot's heartbeat")
+    p.add_argument("--link-timeout", type=float, default=None, metavar="S",
+                   help="the link is lost after S seconds without any message from the vehicle (default 2.0: "
+                        "frames at 5+ Hz and 1 Hz heartbeats survive 30 %% loss; lost within 3 s)")
+    p.add_argument("--quiet", action="store_true")
+    # where hazards come from and who makes the steps (companion/sensing, companion/live/steps.py)
+    p.add_argument("--sensing", choices=("etgoa", "virtual", "zenoh"), default="etgoa",
+                   help="detections: the vehicle's ETGOA frames (default), a hazard map at the reported position "
+                        "(virtual), or a perception process on zenoh key PREFIX/<vehicle-id>/detections")
+    p.add_argument("--sensing-map", metavar="FILE", help="--sensing virtual: hazard map file (JSON/TOML, "
+                   "docs/vehicles.md); default: the spec's a-priori map for --seed")
+    p.add_argument("--step-timeout", type=float, default=1.0, metavar="S",
+                   help="a vehicle without ETGOA frames: a step on each new grid cell, or after S s in one (armed)")
+    p.add_argument("--goal-by", choices=("mission", "reposition"), default="mission",
+                   help="change goals by mission upload (AUTO) or MAV_CMD_DO_REPOSITION (GUIDED)")
+    add_zenoh_arguments(p)
+
+
+def _seed(text: str):
+    """--seed N or --seed auto (None: the vehicle's ETGOA_SEED)."""
+    return None if text.strip().lower() == "auto" else int(text)
+
+
+def main(args) -> int:
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="%(asctime)s companion %(levelname)s %(message)s", stream=sys.stderr)
+    spec = load_spec_or_report(args.spec)
+    if spec is None:
+        return 2
+    from companion.live import Companion
+    from companion.vehicle_link import LINK_TIMEOUT_S, LinkError, VehicleLink
+    from etgoa_msgs.mavlink.signing import parse_key
+    from mission_specs.model.agent_view import AgentView
+
+    key = None
+    if args.signing_key:
+        try:
+            key = parse_key(args.signing_key)
+        except ValueError as e:
+            print(f"etgoa companion: --signing-key: {e}", file=sys.stderr)
+            return 2
+    feed_config = None
+    try:  # bad flags fail now, not after the vehicle appeared
+        from etgoa_msgs.feed_schema import check_chunk, check_prefix
+
+        if args.vehicle_id is not None:
+            check_chunk(args.vehicle_id)
+        check_prefix(args.prefix)
+        if not args.no_feed:
+            from etgoa_msgs.zenoh_config import config_from_args
+
+            feed_config = config_from_args(args, "companion")
+        if args.sensing_map and args.sensing != "virtual":
+            raise ValueError("--sensing-map needs --sensing virtual")
+        if args.sensing == "zenoh" and feed_config is None:
+            raise ValueError("--sensing zenoh needs a zenoh session (not with --no-feed)")
+        if args.sensing_map:
+            from companion.sensing.virtual import load_map
+
+            load_map(args.sensing_map, AgentView.of(spec))  # a bad map file stops us before the vehicle
+    except ValueError as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 2
+    timeout = LINK_TIMEOUT_S if args.link_timeout is None else args.link_timeout
+    if not 0.1 <= timeout <= 3600:  # NaN fails too
+        print(f"etgoa companion: --link-timeout must be 0.1..3600 s, got {args.link_timeout}", file=sys.stderr)
+        return 2
+    if not 0.05 <= args.step_timeout <= 3600:  # NaN fails too
+        print(f"etgoa companion: --step-timeout must be 0.05..3600 s, got {args.step_timeout}", file=sys.stderr)
+        return 2
+    try:
+        link = VehicleLink(args.connect, signing_key=key, link_timeout=timeout)
+    except (ValueError, OSError) as e:
+        print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
+        return 2
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    feed = None
+    agent = None
+    try:
+        if link.wait_autopilot(args.wait, stop=lambda: bool(stopping)) is None:
+            print("outcome: stopped before the vehicle appeared")
+            return 0
+        from companion.world_check import WorldMismatch, check_world
+
+        try:  # the same world on both sides (companion/world_check.py)
+            seed = check_world(link, AgentView.of(spec), args.seed,
+                               lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
+        except WorldMismatch as e:
+            print(f"etgoa companion: {e}", file=sys.stderr)
+            return 2
+        vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
+        if feed_config is not None:
+            from companion.feed import Feed
+
+            feed = Feed(feed_config, vehicle_id, prefix=args.prefix)
+        from companion.sensing import make_sensing
+
+        try:
+            sensing = make_sensing(args.sensing, AgentView.of(spec), seed, args.sensing_map, feed_config,
+                                   vehicle_id, args.prefix)
+        except (ValueError, OSError) as e:
+            print(f"etgoa companion: {e}", file=sys.stderr)
+            return 2
+        agent = Companion(AgentView.of(spec), link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed,
+                          log_path=args.log, sensing=sensing, goal_by=args.goal_by, step_timeout=args.step_timeout)
+        outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
+        print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
+              + f" after step {agent.last_step}, {len(agent.decisions)} assessment{'' if len(agent.decisions) == 1 else 's'}"
+              + f"; not believed: {agent.malformed} malformed, {agent.implausible} implausible")
+        return 0
+    except LinkError as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if agent:
+            agent.close()
+        if feed:
+            feed.close()
+        link.close()

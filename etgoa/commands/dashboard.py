@@ -1,0 +1,109 @@
+"""`etgoa dashboard`: a live web page of the fleet on the zenoh feed (docs/dashboard.md).
+
+The zenoh side is `etgoa gcs`'s (`GroundStation`: liveliness, status for late joiners, gap
+repair) with the same flags; every message is folded into a `Fleet` and the changed vehicle
+is pushed to the open pages as a server-sent event. The page is served on loopback
+(127.0.0.1:8080) unless `--http` names another address and `--allow-remote` says so.
+"""
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import sys
+import threading
+import time
+
+from etgoa_msgs import feed_schema as fs
+from etgoa_msgs.zenoh_config import add_zenoh_arguments
+from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open, feed_target, messages
+from etgoa.dashboard.fleet import Fleet, Vehicle
+from etgoa.dashboard.server import Hub, serve
+
+DEFAULT_HTTP = "127.0.0.1:8080"
+
+
+def parse_http(text: str, allow_remote: bool = False) -> tuple[str, int]:
+    """(host, port) from HOST:PORT ([v6]:PORT too); ValueError for a bad one, or a non-loopback
+    host without `allow_remote` (the page has no login: keep it on this machine by default)."""
+    host, sep, port_text = text.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise ValueError(f"--http must be HOST:PORT, e.g. {DEFAULT_HTTP}: {text!r}")
+    if host != "localhost":
+        try:
+            loopback = ipaddress.ip_address(host).is_loopback
+        except ValueError:
+            raise ValueError(f"--http host must be an IP address or localhost: {host!r}") from None
+        if not loopback and not allow_remote:
+            raise ValueError(f"--http {text} is not a loopback address: the dashboard has no access control; "
+                             "add --allow-remote to serve it to other machines")
+    return host, int(port_text)
+
+
+def spec_mission(path: str) -> dict:
+    """The map a spec file describes, in the form the feed's `mission` message folds to."""
+    from mission_specs import load_spec  # only with --spec: the feed alone needs no spec
+
+    holder = Vehicle("spec")
+    holder.mission_fold(fs.mission_payload(load_spec(path)))
+    return holder.mission
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_zenoh_arguments(parser)
+    parser.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
+                        help=f"serve the page here (default {DEFAULT_HTTP}; port 0 picks a free one)")
+    parser.add_argument("--allow-remote", action="store_true",
+                        help="allow a non-loopback --http address (the page has no login)")
+    parser.add_argument("--spec", metavar="FILE.toml",
+                        help="mission spec for the map (grid, goals, FOV, SI threshold) of vehicles whose feed "
+                             "does not publish its `mission`")
+    parser.add_argument("--vehicle", default="*", metavar="ID|*", help="show one vehicle (default: all)")
+    parser.add_argument("--prefix", default=fs.DEFAULT_PREFIX, help="root key prefix (default: etgoa)")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        settings, config, prefix, vehicle = feed_target(args)
+        host, port = parse_http(args.http, args.allow_remote)
+        default_mission = spec_mission(args.spec) if args.spec else None
+    except Exception as exc:  # bad flags, an unreadable spec (SpecError, OSError)
+        print(f"etgoa dashboard: {exc}", file=sys.stderr)
+        return 2
+    fleet, hub = Fleet(default_mission), Hub()
+    about = {"zenoh": settings.describe(), "keys": f"{prefix}/{vehicle}/", "spec": args.spec,
+             "started": time.time()}
+    try:
+        server = serve(host, port, hub, fleet.snapshot, lambda: about)
+    except OSError as exc:
+        print(f"etgoa dashboard: cannot serve on {host}:{port}: {exc}", file=sys.stderr)
+        return 1
+    url_host = f"[{host}]" if ":" in host else host
+    print(f"etgoa dashboard: http://{url_host}:{server.server_address[1]}/ "
+          f"(zenoh {settings.describe()}, keys {prefix}/{vehicle}/)", flush=True)
+    stop = threading.Event()
+    restore = _install_signal_handlers(stop)
+    deadline = time.monotonic() + args.duration if args.duration is not None else None
+    session = station = None
+    try:
+        session = _open(config, settings.describe(), stop, deadline)
+        if session is None:
+            return 0 if stop.is_set() else 1
+        station = GroundStation(session, prefix, vehicle,
+                                warn=lambda text: print(text.replace("etgoa gcs", "etgoa dashboard"),
+                                                        file=sys.stderr, flush=True)).start()
+        for message in messages(station, stop, deadline):
+            state = fleet.fold(message)
+            if state is not None:
+                hub.publish(state)
+        return 0
+    finally:
+        hub.close()
+        server.shutdown()
+        server.server_close()
+        if station is not None:
+            station.close()
+        if session is not None:
+            session.close()  # before the interpreter exits (zenoh threads must not outlive it)
+        restore()

@@ -1,0 +1,199 @@
+"""`etgoa experiment performance|difficulty`: run an experiment, write results, figures and report.
+
+    DIR/results.json   everything measured, including the statistics and verdicts
+    DIR/episodes.csv   one row per episode
+    DIR/*.png          the figures
+    DIR/report.md      tables, statistics, hypothesis verdicts, calibration, compute
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from etgoa.experiments import calibration_experiment, difficulty, in_mission, performance, report
+from etgoa.experiments.common import CSV_COLUMNS, load_specs
+from etgoa.experiments.files import write_csv, write_json
+from etgoa.experiments.runner import TRANSPORTS
+from etgoa.experiments.stats import ALPHA
+from mission_specs import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, TRIGGERS, SpecError
+
+
+def _positive(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+CALIBRATION_PER_EPISODE = 10  # a short experiment gets a calibration of proportional cost
+CALIBRATION_MAX = 1000  # enough for an ECE near 0.01 (docs/experiments.md)
+
+
+def calibration_default(episodes: int) -> int:
+    """The calibration episodes when --calibration-episodes is not given."""
+    return min(CALIBRATION_PER_EPISODE * episodes, CALIBRATION_MAX)
+
+
+def _non_negative(text: str) -> int:
+    v = int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--episodes", type=_positive, default=None,
+                        help="episodes per strategy and environment/arm (default: the specs' [experiment] episodes)")
+    common.add_argument("--seed", type=int, default=0, help="run seed S; episode i uses seed S * 1000003 + i")
+    common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
+    common.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
+    common.add_argument("--rollouts", type=_positive, default=None, help="override the specs' rollouts per goal")
+    common.add_argument("--si-method", choices=SI_METHODS, default=None,
+                        help="override the specs' Surprise Index (gaussian: the authors' code)")
+    common.add_argument("--mapping", choices=MAPPINGS, default=None,
+                        help="override the specs' GOA mapping")
+    common.add_argument("--belief", choices=BELIEFS, default=None,
+                        help="override the specs' belief (certain: the paper's a-priori map corrected in view only)")
+    common.add_argument("--predictive", choices=PREDICTIVES, default=None,
+                        help="override the specs' trigger predictive (marginal: the paper's per-step SI)")
+    common.add_argument("--trigger", choices=TRIGGERS, default=None,
+                        help="override the specs' trigger (si: the paper's first step with SI <= delta; "
+                             "evidence: accumulated evidence reaches 1 / delta)")
+    common.add_argument("--paper", action="store_true",
+                        help="the paper's agent: --belief certain --predictive marginal --trigger si")
+    common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
+    common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
+                        help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
+    common.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    perf = sub.add_parser("performance", parents=[common],
+                          help="Experiment 1: deliveries of random / GOA / ET-GOA / periodic, static and dynamic")
+    perf.add_argument("--calibration-episodes", type=_non_negative, default=None,
+                      help="GOA static episodes for the calibration of the t = 0 success probability "
+                           f"(default: {CALIBRATION_PER_EPISODE} x --episodes, at most {CALIBRATION_MAX}; 0: skip)")
+    sub.add_parser("difficulty", parents=[common],
+                   help="Experiment 2: confidence of easy->hard->easy vs hard->easy->hard")
+    cal = sub.add_parser("calibration", parents=[common],
+                         help="is the confidence asked mid-mission honest? forced assessments at steps --at, then commit")
+    cal.add_argument("--at", type=_steps, default=list(in_mission.DEFAULT_AT),
+                     help="steps at which the agent is asked, comma-separated (default: %(default)s)")
+
+
+def _steps(text: str) -> list[int]:
+    try:
+        steps = sorted({int(k) for k in text.split(",") if k.strip()})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"steps must be whole numbers separated by commas, got {text!r}") from None
+    if not steps or steps[0] < 0:
+        raise argparse.ArgumentTypeError(f"steps must be >= 0, got {text!r}")
+    return steps
+
+
+def _specs(args: argparse.Namespace, default: list) -> list | None:
+    """The run's specs with the command line's overrides, or None after printing why not."""
+    if args.paper:
+        args.belief, args.predictive = args.belief or "certain", args.predictive or "marginal"
+        args.trigger = args.trigger or "si"
+    try:
+        return load_specs(args.specs or default, args.rollouts, args.si_method, args.mapping, args.belief,
+                          args.predictive, args.trigger)
+    except SpecError as e:
+        for line in e.problems:
+            print(line, file=sys.stderr)
+    except OSError as e:
+        print(f"etgoa experiment: {e}", file=sys.stderr)
+    return None
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.experiment == "calibration":
+        return _calibration(args)
+    module = performance if args.experiment == "performance" else difficulty
+    specs = _specs(args, module.DEFAULT_SPECS)
+    if specs is None:
+        return 2
+    episodes = args.episodes or specs[0].experiment.episodes
+    out = args.out or Path("out") / args.experiment
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    common = dict(episodes=episodes, seed=args.seed, jobs=args.jobs, transport=args.transport,
+                  progress=not args.no_progress)
+    try:
+        if module is performance:
+            results, rows = performance.run(specs, performance.Settings(
+                calibration_episodes=calibration_default(episodes) if args.calibration_episodes is None
+                else args.calibration_episodes, **common))
+            columns = CSV_COLUMNS
+        else:
+            results, rows = difficulty.run(specs, difficulty.Settings(**common))
+            columns = difficulty.csv_columns(results)
+    except ValueError as e:
+        print(f"etgoa experiment {args.experiment}: {e}", file=sys.stderr)
+        return 2
+    results["figures"] = module.write_figures(results, specs, out)
+    results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
+    write_json(out / "results.json", results)
+    write_csv(out / "episodes.csv", rows, columns)
+    (out / "report.md").write_text((report.performance if module is performance else report.difficulty)(results))
+    print(summary(results, out))
+    return 0
+
+
+def _p(p) -> str:
+    return report.pv(p).replace(" ", "")
+
+
+def summary(res: dict, out: Path) -> str:
+    lines = []
+    if res["experiment"] == "performance":
+        lines.append(f"Experiment 1: {res['episodes']} episodes per strategy and environment, seed {res['seed']}")
+        for env, by_s in res["environments"].items():
+            lines.append(f"  {env:8s} " + "  ".join(f"{report._label(s)} {v['deliveries']}/{v['episodes']}"
+                                                    f" ({v['assessments_mean']:.1f} assessments)"
+                                                    for s, v in by_s.items()))
+        for h, v in res["stats"]["hypotheses"].items():
+            checks = ", ".join(f"{k} {_p(c['p'])}" for k, c in v["checks"].items())
+            lines.append(f"  {h} {'holds' if v['holds'] else 'FAILS'}: {checks}")
+        for env, c in res.get("against_periodic", {}).items():
+            lines.append(f"  {env}: ET-GOA vs periodic {c['deliveries'][0]} vs {c['deliveries'][1]} deliveries "
+                         f"(McNemar {_p(c['mcnemar']['p'])}), {report.fx(c['ratio'], 2)}x its assessments")
+        cal = res.get("calibration")
+        if cal:
+            lines.append(f"  calibration (GOA, static, t=0): ECE {cal['ece']:.4f} over {cal['episodes']} episodes")
+    else:
+        lines.append(f"Experiment 2: {res['episodes']} episodes per arm, seed {res['seed']}")
+        a, b = res["stats"]["arms"]
+        for name, t in res["stats"]["points"].items():
+            lines.append(f"  {name:13s} {a} {report.fx(t['mean_a'])} (n {t['n_a']})  {b} {report.fx(t['mean_b'])} "
+                         f"(n {t['n_b']})  {_p(t['p'])}  {'ok' if t['holds'] else 'NOT ok'}")
+        h3 = res["stats"]["hypotheses"]["H3"]
+        lines.append(f"  H3 {'holds' if h3['holds'] else 'FAILS'} (alpha {ALPHA})")
+    lines.append(f"  wall {res['timing']['total_s']:.1f} s; wrote {out}/results.json, episodes.csv, report.md, "
+                 + ", ".join(res["figures"]))
+    return "\n".join(lines)
+
+
+def _calibration(args: argparse.Namespace) -> int:
+    if args.transport != "inprocess":
+        print("etgoa experiment calibration: runs in-process only (--transport inprocess)", file=sys.stderr)
+        return 2
+    specs = _specs(args, in_mission.DEFAULT_SPECS)
+    if specs is None:
+        return 2
+    out = args.out or Path("out") / "calibration"
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results, rows = calibration_experiment.run(specs, args.episodes or 1000, args.seed, args.at, args.jobs,
+                                               not args.no_progress)
+    results["figures"] = calibration_experiment.write_figures(results, out)
+    results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
+    write_json(out / "results.json", results)
+    write_csv(out / "calibration.csv", rows, calibration_experiment.CSV_COLUMNS)
+    (out / "report.md").write_text(calibration_experiment.report(results))
+    print("\n".join(calibration_experiment.summary_lines(results)))
+    print(f"  wrote {out / 'results.json'}, calibration.csv, report.md, " + ", ".join(results["figures"]))
+    return 0
+

@@ -1,0 +1,91 @@
+"""One in-process episode: the truth world and the ET-GOA core, wired by direct calls.
+
+This is the reference the MAVLink transport must reproduce decision for decision: the
+same seeds give the same map, the same motion noise and the same rollouts.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+from companion.core import AssessmentRecord, Decision, new_core
+from companion.position import PositionEstimator
+from mission_specs.model.agent_view import AgentView
+from mission_specs.model.goals import delivered
+from mission_specs.model.observation import Observation
+from mission_specs import MissionSpec
+from sitl_sim.world import DeliveryWorld
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    strategy: str
+    delivered: bool
+    broken: bool
+    steps: int
+    hits: int
+    goal: str  # the goal being driven to at the end
+    assessments: list[AssessmentRecord] = field(default_factory=list)
+    goals_per_step: list[int] = field(default_factory=list)
+
+    @property
+    def trigger_steps(self) -> list[int]:
+        return [a.step for a in self.assessments]
+
+    @property
+    def compute_ms(self) -> float:
+        return sum(a.compute_ms for a in self.assessments)
+
+    def summary(self) -> dict:
+        return {"seed": self.seed, "strategy": self.strategy, "delivered": self.delivered, "broken": self.broken,
+                "steps": self.steps, "hits": self.hits, "goal": self.goal, "assessments": len(self.assessments),
+                "trigger_steps": self.trigger_steps, "compute_ms": round(self.compute_ms, 3),
+                "initial_success_probability": (self.assessments[0].chosen_assessment.success_probability
+                                                if self.assessments and self.assessments[0].step == 0 else None)}
+
+
+def sensed(world: DeliveryWorld, obs: Observation, position: PositionEstimator) -> Observation:
+    """The observation as the agent has it: at the cell its position filter estimates from the
+    (dust-degraded) reported position, as the companion does with the vehicle's sensor frame."""
+    x, y = position.update(*world.measured, obs.in_dust)
+    return obs if (x, y) == (obs.x, obs.y) else replace(obs, x=x, y=y)
+
+
+class SensedWorld:
+    """The truth world as the agent senses it: every observation at its position filter's cell."""
+
+    def __init__(self, world: DeliveryWorld, view: AgentView):
+        self.world, self.view = world, view
+
+    def reset(self, seed: int) -> Observation:
+        obs = self.world.reset(seed)
+        self.position = PositionEstimator.for_view(self.view, *self.world.measured)
+        return sensed(self.world, obs, self.position)
+
+    def step(self, target) -> Observation:
+        return sensed(self.world, self.world.step(target), self.position)
+
+
+def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
+                on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
+    view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
+    world = SensedWorld(DeliveryWorld(spec, policies), view)
+    obs = world.reset(seed)
+    core = new_core(view, policies, strategy, seed)
+    dec = core.reset(obs, view.known_map(seed))
+    goals = [dec.goal]
+    if on_step:
+        on_step(obs, dec)
+    for _ in range(spec.episode.steps):
+        obs = world.step(dec.goal)
+        if obs.reached or obs.broken:
+            if on_step:
+                on_step(obs, None)
+            break
+        dec = core.update(obs)
+        goals.append(dec.goal)
+        if on_step:
+            on_step(obs, dec)
+    return EpisodeResult(seed, core.strategy, delivered(obs.reached, obs.broken, obs.step, spec.episode.delivery_budget), obs.broken, obs.step, obs.hits,
+                         spec.goals[dec.goal].name, list(core.history), goals)

@@ -1,0 +1,155 @@
+"""The batch-first transition kernel both worlds step: the truth (N = 1) and the agent's model (N rollouts).
+
+Cells are flat indices c = x * height + y. For a hazard map, `MapTables` precomputes per
+cell what a step needs (inside a crater, inside dust, hazards in view), so stepping N
+rollouts is a handful of array lookups. The truth world (`sitl_sim.world.DeliveryWorld`)
+is the case N = 1; the companion's model calls the same kernel with its belief map.
+
+Randomness is explicit: the kernel takes two uniforms per rollout and step, drawn by the
+caller from its own seeded generator, which is what makes batch == scalar testable.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission_specs.model.hazards import CRATER, DUST, as_hazards
+from mission_specs import Hazard
+
+# Actions: 0 +x, 1 -x, 2 +y, 3 -y (the paper's 4-connected grid)
+ACTIONS = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.int64)
+N_ACTIONS = 4
+
+
+@dataclass(frozen=True)
+class Grid:
+    width: int
+    height: int
+
+    @property
+    def n_cells(self) -> int:
+        return self.width * self.height
+
+    def cell(self, x: int, y: int) -> int:
+        return int(x) * self.height + int(y)
+
+    def xy(self, c):
+        return np.divmod(c, self.height)
+
+    def cell_xy(self) -> np.ndarray:
+        """(C, 2) coordinates of every cell."""
+        xs, ys = np.divmod(np.arange(self.n_cells), self.height)
+        return np.column_stack([xs, ys]).astype(float)
+
+    def next_cell_table(self) -> np.ndarray:
+        """(C, 4) successor of each cell under each action; moves off the grid stay put."""
+        xy = self.cell_xy().astype(np.int64)
+        nxt = xy[:, None, :] + ACTIONS[None, :, :]
+        nxt[..., 0] = np.clip(nxt[..., 0], 0, self.width - 1)
+        nxt[..., 1] = np.clip(nxt[..., 1], 0, self.height - 1)
+        return (nxt[..., 0] * self.height + nxt[..., 1]).astype(np.int32)
+
+
+@dataclass
+class MapTables:
+    """Per-cell lookups for one hazard map.
+
+    in_crater[c]  any crater with |c - centre| < r           (a hit when entering c)
+    in_dust[c]    any dust zone with |c - centre| < r        (actions may slip from c)
+    fov_count[m][c]  hazards of kind m with |c - centre| <= r + fov   (the sensor's counts)
+    """
+
+    hazards: np.ndarray
+    in_crater: np.ndarray
+    in_dust: np.ndarray
+    craters_fov: np.ndarray
+    dust_fov: np.ndarray
+
+    CHUNK_ELEMENTS = 1 << 21  # cells x hazards per block: bounds memory whatever the map (~50 MB of temporaries)
+
+    @classmethod
+    def build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> "MapTables":
+        xy = grid.cell_xy()
+        C = grid.n_cells
+        in_crater = np.zeros(C, bool)
+        in_dust = np.zeros(C, bool)
+        cfov = np.zeros(C, np.int32)
+        dfov = np.zeros(C, np.int32)
+        if len(hazards):
+            r = hazards[:, 2]
+            kind = hazards[:, 3].astype(int)
+            crater, dust = kind == CRATER, kind == DUST
+            # Blocks of cells: each cell's row is computed exactly as in one (C, K) matrix, so the
+            # tables are bit-identical to the unchunked build.
+            step = max(1, cls.CHUNK_ELEMENTS // len(hazards))
+            for lo in range(0, C, step):
+                sl = slice(lo, min(C, lo + step))
+                d = np.sqrt(((xy[sl, None, :] - hazards[None, :, :2]) ** 2).sum(axis=2))  # (block, K)
+                inside = d < r
+                view = d <= r + fov_radius
+                in_crater[sl] = inside[:, crater].any(axis=1)
+                in_dust[sl] = inside[:, dust].any(axis=1)
+                cfov[sl] = view[:, crater].sum(axis=1)
+                dfov[sl] = view[:, dust].sum(axis=1)
+        return cls(hazards, in_crater, in_dust, cfov, dfov)
+
+
+def noise_offsets(u, p):
+    """Action offsets from uniforms: with probability p one of the other three actions.
+
+    On the ring of 4 actions "one of the other three" is an offset 1, 2 or 3; one uniform
+    serves both draws: u < p selects, and u / p (uniform on [0, 1) given the selection)
+    picks the offset. Vectorized over any shape, so rollouts draw all steps at once.
+    """
+    u = np.asarray(u)
+    if np.ndim(p) == 0:
+        if p <= 1e-300:  # 3 / p would overflow; a slip this rare is never drawn anyway
+            return np.zeros(u.shape, np.int32)
+        off = np.minimum((u * (3.0 / p)).astype(np.int32), 2) + 1
+        return np.where(u < p, off, 0).astype(np.int32)
+    # one probability per rollout (the last axis): rollouts that sampled their own motion model
+    p = np.asarray(p, u.dtype if u.dtype.kind == "f" else float)  # stay in the uniforms' precision
+    off = np.minimum((u * (3.0 / np.where(p > 0, p, 1.0)).astype(p.dtype)).astype(np.int32), 2) + 1
+    return np.where(u < p, off, 0).astype(np.int32)
+
+
+def step_cells(cells, actions, act_offset, dust_offset, in_dust, next_cell, map_offset=None):
+    """The move: actuation noise everywhere, then inside dust a second slip of the result.
+
+    With `map_offset` each rollout reads its own map: in_dust is then M maps' tables flattened,
+    and rollout i looks up cell c at map_offset[i] + c.
+    """
+    dust = np.take(in_dust, cells if map_offset is None else cells + map_offset)
+    a = (actions + act_offset + dust * dust_offset) & (N_ACTIONS - 1)
+    return np.take(next_cell.reshape(-1), cells * N_ACTIONS + a)
+
+
+def transition(cells, actions, u_act, u_dust, in_dust, next_cell, action_noise, dust_slip):
+    """One step of N vehicles: cells (N,), commanded actions (N,), two uniforms each -> new cells.
+
+    Actuation noise (action_noise) applies everywhere; inside dust the (possibly already
+    perturbed) action slips again with probability dust_slip. Hits, counts and reaching
+    are read off the new cells by the caller from MapTables, so the kernel does only what
+    must be sequential.
+    """
+    return step_cells(cells, actions, noise_offsets(u_act, action_noise), noise_offsets(u_dust, dust_slip),
+                      in_dust, next_cell)
+
+
+def greedy_action_towards(x: int, y: int, tx: int, ty: int) -> int:
+    """The rule for a target that is no spec goal: step along the axis with the larger gap."""
+    dx, dy = tx - x, ty - y
+    if dx == 0 and dy == 0:
+        return 0
+    if abs(dx) >= abs(dy):
+        return 0 if dx > 0 else 1
+    return 2 if dy > 0 else 3
+
+
+def detections(hazards: np.ndarray, x: float, y: float, fov_radius: float) -> tuple[Hazard, ...]:
+    """Hazards the sensor reports from (x, y): every hazard with distance <= r + fov."""
+    if not len(hazards):
+        return ()
+    d = np.hypot(hazards[:, 0] - x, hazards[:, 1] - y)
+    return as_hazards(hazards[d <= hazards[:, 2] + fov_radius])
