@@ -1,11 +1,12 @@
-"""etgoa: the parts both sides share (`mission_specs.model`, `etgoa_msgs.mavlink`) and the tools around them.
+"""etgoa: the tools, the top floor of the house (docs/architecture.md).
 
-    mission_specs.model        the mission model: spec, goals, hazards, transition kernel, policies, geo frame
-    etgoa_msgs.mavlink      the dialect, links, signing, STATUSTEXT, modes, tlogs
+    etgoa.cli          the `etgoa` command line (it also starts `companion` and `sitl_sim`)
+    etgoa.commands     its subcommands: validate, episode, experiment, run, gcs, dashboard, replay, plot, tlog
     etgoa.experiments  the paper's experiments (in-process truth world + core, or over MAVLink)
-    etgoa.commands     the `etgoa` subcommands that are neither the companion nor the SITL
-    etgoa.cli          the `etgoa` command line
+    etgoa.dashboard    the live web page over the zenoh feed
+    etgoa.feed_view, etgoa.feed_text   what a ground station makes of the feed, and how it prints it
+    etgoa.processes    starting and stopping the processes of a run on loopback
 
-`companion` (the onboard agent) and `sitl_sim` (the simulated vehicle) import only
-`mission_specs.model` and `etgoa_msgs.mavlink`; docs/architecture.md draws the rule.
+The tools may import every floor below: the ground floor (`mission_specs`, `etgoa_msgs`) and the
+onboard agent and the vehicle (`companion`, `sitl_sim`). Nothing below imports them.
 """
