@@ -1,7 +1,7 @@
 """`etgoa dashboard`: a live web page of the fleet on the zenoh feed (docs/dashboard.md).
 
-The zenoh side is `etgoa gcs`'s (`GroundStation`: liveliness, status for late joiners, gap
-repair) with the same flags; every message is folded into a `Fleet` and the changed vehicle
+The zenoh side is `etgoa gcs`'s, `etgoa.ground_station` (liveliness, status for late joiners,
+gap repair), with the same flags; every message is folded into a `Fleet` and the changed vehicle
 is pushed to the open pages as a server-sent event. The page is served on loopback
 (127.0.0.1:8080) unless `--http` names another address and `--allow-remote` says so.
 """
@@ -15,9 +15,9 @@ import time
 
 from etgoa_msgs import feed_schema as fs
 from etgoa_msgs.zenoh_config import add_zenoh_arguments
-from etgoa.commands.gcs import GroundStation, _install_signal_handlers, _open, feed_target, messages
 from etgoa.dashboard.fleet import Fleet, Vehicle
 from etgoa.dashboard.server import Hub, serve
+from etgoa.ground_station import GroundStation, connect, feed_target, install_signal_handlers, messages
 
 DEFAULT_HTTP = "127.0.0.1:8080"
 
@@ -83,11 +83,11 @@ def main(args: argparse.Namespace) -> int:
     print(f"etgoa dashboard: http://{url_host}:{server.server_address[1]}/ "
           f"(zenoh {settings.describe()}, keys {prefix}/{vehicle}/)", flush=True)
     stop = threading.Event()
-    restore = _install_signal_handlers(stop)
+    restore = install_signal_handlers(stop)
     deadline = time.monotonic() + args.duration if args.duration is not None else None
     session = station = None
     try:
-        session = _open(config, settings.describe(), stop, deadline)
+        session = connect(config, settings.describe(), stop, deadline)
         if session is None:
             return 0 if stop.is_set() else 1
         station = GroundStation(session, prefix, vehicle,

@@ -9,8 +9,8 @@ import time
 
 from companion.feed import Feed
 from etgoa_msgs.zenoh_config import make_config
-from etgoa.commands.gcs import Output
 from etgoa.feed_view import FleetView, Message
+from etgoa.gcs_output import Output
 from etgoa_msgs.ports import free_tcp_endpoint
 from tests.support.feed import (
     ASSESSMENT,

@@ -1,4 +1,4 @@
-"""etgoa.commands.gcs.GroundStation in-process (the part `etgoa run` reuses) on real sessions."""
+"""etgoa.ground_station.GroundStation in-process (what `etgoa gcs` and the dashboard share) on real sessions."""
 from __future__ import annotations
 
 import json
@@ -6,8 +6,8 @@ import time
 
 from companion.feed import Feed
 from etgoa_msgs.zenoh_config import make_config
-from etgoa.commands.gcs import GroundStation
 from etgoa.feed_view import FleetView
+from etgoa.ground_station import GroundStation
 from tests.support.feed import telemetry
 
 

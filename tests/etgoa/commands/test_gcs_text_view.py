@@ -6,8 +6,8 @@ import io
 
 import pytest
 
-from etgoa.commands.gcs import Output
 from etgoa.feed_view import FleetView, Message
+from etgoa.gcs_output import Output
 
 GOALS = [{"name": "A1", "confidence": 0.02, "label": "highly unlikely"},
          {"name": "A2", "confidence": 0.95, "label": "highly likely"},
