@@ -22,7 +22,7 @@ import time
 from typing import Any, Mapping
 
 from etgoa_msgs import feed_schema as fs
-from etgoa.feed_text import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_trigger
+from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_trigger
 from etgoa.feed_view import Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)

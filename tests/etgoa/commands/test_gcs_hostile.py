@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from etgoa_msgs import feed_schema as fs
 from etgoa_msgs.zenoh_config import make_config
-from etgoa.feed_view import MAX_GOALS_SHOWN, MAX_TEXT, MAX_VEHICLES, FleetView, Message
+from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT
+from etgoa.feed_view import MAX_VEHICLES, FleetView, Message
 from tests.support.feed import Gcs, wait_until
 
 EXAMPLES = 1000 if os.environ.get("ETGOA_CAMPAIGN") == "1" else 40

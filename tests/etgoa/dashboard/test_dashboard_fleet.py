@@ -141,6 +141,6 @@ def test_bad_flags_exit_2(capsys):
 
 def test_a_hostile_si_with_thousands_of_marginals_keeps_a_few():
     from etgoa.dashboard.fleet import _si
-    from etgoa.feed_text import MAX_GOALS_SHOWN, MAX_TEXT
+    from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT
     got = _si({str(i) + "k" * 5000: 0.5 for i in range(5000)})
     assert len(got) == MAX_GOALS_SHOWN and all(len(k) <= MAX_TEXT for k in got)
