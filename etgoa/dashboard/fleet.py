@@ -16,13 +16,12 @@ delta, the paper's rule and what a mission that names none means; `evidence`: th
 from __future__ import annotations
 
 import collections
-import math
 import threading
 import time
 from typing import Any, Mapping
 
 from etgoa_msgs import feed_schema as fs
-from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_trigger
+from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_number, read_trigger
 from etgoa.feed_view import Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
@@ -30,18 +29,8 @@ HISTORY_KEPT = 500  # assessments kept for the confidence chart
 EVENTS_KEPT = 50
 
 
-def _num(value: Any) -> float | None:
-    if isinstance(value, bool):
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        return None
-    return number if math.isfinite(number) else None
-
-
 def _int(value: Any) -> int | None:
-    number = _num(value)
+    number = read_number(value)
     return int(number) if number is not None and number == int(number) else None
 
 
@@ -49,7 +38,7 @@ def _si(value: Any) -> dict:
     """SI per marginal: a few entries at most (a hostile feed could send thousands of rows to draw)."""
     if not isinstance(value, Mapping):
         return {}
-    return {str(k)[:MAX_TEXT]: _num(v) for k, v in list(value.items())[:MAX_GOALS_SHOWN]}
+    return {str(k)[:MAX_TEXT]: read_number(v) for k, v in list(value.items())[:MAX_GOALS_SHOWN]}
 
 
 def _plain(value: Any) -> Any:
@@ -60,7 +49,7 @@ def _plain(value: Any) -> Any:
         return value[:200]
     if isinstance(value, int):
         return value if abs(value) < 2 ** 53 else None
-    return _num(value)
+    return read_number(value)
 
 
 def _text(value: Any) -> str | None:
@@ -90,10 +79,10 @@ class Vehicle:
     # ---- folds: each returns True when something the page shows changed -------------------
 
     def telemetry_fold(self, msg: Mapping) -> bool:
-        t = _num(msg.get("time"))
+        t = read_number(msg.get("time"))
         if t is not None and self.telemetry_time is not None and t < self.telemetry_time:
             return False  # a status reply racing the live feed
-        step, x, y = _int(msg.get("step")), _num(msg.get("x")), _num(msg.get("y"))
+        step, x, y = _int(msg.get("step")), read_number(msg.get("x")), read_number(msg.get("y"))
         last = self.path[-1] if self.path else None
         if step is not None and last is not None and last[0] is not None and step < last[0]:
             self.path.clear()  # a new episode (or a restarted vehicle) counts from 0 again
@@ -104,7 +93,7 @@ class Vehicle:
         self.telemetry = {k: _plain(msg.get(k)) for k in keep}
         self.telemetry["si"] = _si(msg.get("si"))
         self.telemetry["evidence"] = evidence_levels(msg.get("evidence"))
-        self.telemetry["confidence"] = _num(msg.get("confidence"))
+        self.telemetry["confidence"] = read_number(msg.get("confidence"))
         seen = msg.get("seen")  # the detections in view this step, when the companion sends them
         self.telemetry["seen"] = fs.hazard_list(seen) if isinstance(seen, list) else None
         self.telemetry_time = t if t is not None else self.telemetry_time
@@ -112,7 +101,7 @@ class Vehicle:
         return True
 
     def assessment_fold(self, msg: Mapping) -> bool:
-        step, when = _int(msg.get("step")), _num(msg.get("time"))
+        step, when = _int(msg.get("step")), read_number(msg.get("time"))
         if when is not None and any(h["time"] == when for h in self.history):
             return False  # the status reply repeats the assessment we already have
         if when is not None and self.assessment.get("time") is not None and when < self.assessment["time"]:
@@ -120,12 +109,12 @@ class Vehicle:
         goals = []
         for entry in msg.get("goals") if isinstance(msg.get("goals"), list) else ():
             if isinstance(entry, Mapping) and entry.get("name") is not None:
-                goals.append({"name": str(entry["name"]), "confidence": _num(entry.get("confidence")),
+                goals.append({"name": str(entry["name"]), "confidence": read_number(entry.get("confidence")),
                               "label": _text(entry.get("label")),
-                              "success_probability": _num(entry.get("success_probability"))})
+                              "success_probability": read_number(entry.get("success_probability"))})
         self.goals = goals
         self.assessment = {"step": step, "trigger": _text(msg.get("trigger")), "chosen": _text(msg.get("chosen")),
-                           "rollouts": _int(msg.get("rollouts")), "compute_ms": _num(msg.get("compute_ms")),
+                           "rollouts": _int(msg.get("rollouts")), "compute_ms": read_number(msg.get("compute_ms")),
                            "time": when, "si": _si(msg.get("si"))}
         self.history.append({"step": step, "time": when, "trigger": self.assessment["trigger"],
                              "chosen": self.assessment["chosen"],
@@ -134,7 +123,7 @@ class Vehicle:
         return True
 
     def event_fold(self, msg: Mapping) -> bool:
-        ident = (_num(msg.get("time")), _text(msg.get("kind")), _int(msg.get("step")))
+        ident = (read_number(msg.get("time")), _text(msg.get("kind")), _int(msg.get("step")))
         if any((e["time"], e["kind"], e["step"]) == ident for e in self.events):
             return False
         detail = msg.get("detail") if isinstance(msg.get("detail"), Mapping) else {}
@@ -151,14 +140,15 @@ class Vehicle:
         return True
 
     def mission_fold(self, msg: Mapping) -> bool:
-        size = msg.get("size")
-        goals = [{"name": str(g.get("name")), "x": _num(g.get("x")), "y": _num(g.get("y"))}
+        size, start = msg.get("size"), msg.get("start")
+        goals = [{"name": str(g.get("name")), "x": read_number(g.get("x")), "y": read_number(g.get("y"))}
                  for g in (msg.get("goals") if isinstance(msg.get("goals"), list) else ()) if isinstance(g, Mapping)]
         mission = {"name": _text(msg.get("name")),
-                   "size": [_num(v) for v in size][:2] if isinstance(size, list) else None,
-                   "start": [_num(v) for v in msg.get("start")][:2] if isinstance(msg.get("start"), list) else None,
+                   "size": [read_number(v) for v in size][:2] if isinstance(size, list) else None,
+                   "start": [read_number(v) for v in start][:2] if isinstance(start, list) else None,
                    "goals": [g for g in goals if g["x"] is not None and g["y"] is not None],
-                   "fov_radius": _num(msg.get("fov_radius")), "reach_radius": _num(msg.get("reach_radius")),
+                   "fov_radius": read_number(msg.get("fov_radius")),
+                   "reach_radius": read_number(msg.get("reach_radius")),
                    "breaking_hits": _int(msg.get("breaking_hits")), "si_threshold": _si(msg.get("si_threshold")),
                    "trigger": read_trigger(msg.get("trigger"))}
         if mission == self.mission and self.mission_source == "feed":
@@ -170,7 +160,7 @@ class Vehicle:
         hazards = msg.get("hazards")
         if not isinstance(hazards, list):
             return False
-        self.belief = {"step": _int(msg.get("step")), "time": _num(msg.get("time")),
+        self.belief = {"step": _int(msg.get("step")), "time": read_number(msg.get("time")),
                        "hazards": fs.hazard_list(hazards)}
         return True
 
@@ -184,7 +174,7 @@ class Vehicle:
             if isinstance(event, Mapping):
                 changed |= self.event_fold(event)
         if self.summary["goal"] is None and msg.get("goal") is not None:
-            self.summary = {"goal": _text(msg.get("goal")), "confidence": _num(msg.get("confidence")),
+            self.summary = {"goal": _text(msg.get("goal")), "confidence": read_number(msg.get("confidence")),
                             "label": _text(msg.get("label"))}
             changed = True
         return changed
@@ -239,7 +229,7 @@ class Fleet:
                     changed = getattr(vehicle, self.FOLDS[message.channel])(message.payload)
                 except Exception:  # a payload shaped like nothing we know: keep what we had
                     changed = False
-                feed_time = _num(message.payload.get("time"))
+                feed_time = read_number(message.payload.get("time"))
                 if changed and message.channel != fs.STATUS and feed_time is not None:
                     vehicle.feed_time = feed_time
             else:
