@@ -47,7 +47,8 @@ def _pct(values, q) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
-def _ms(values) -> dict:
+def latency_summary(values) -> dict:
+    """Durations in seconds summarized in ms as the reports give them: n, p50, p95, p99, max (None when empty)."""
     v = np.asarray(values, float) * 1e3
     return {"n": int(v.size), "p50_ms": _pct(v, 50), "p95_ms": _pct(v, 95), "p99_ms": _pct(v, 99),
             "max_ms": float(v.max()) if v.size else None}
@@ -166,23 +167,23 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
     finally:
         _stop(gcs)
         feed.close()
-    step = _ms(plain)
-    base = _ms(base_plain)
+    step = latency_summary(plain)
+    base = latency_summary(base_plain)
     report["companion"] = {
         "spec": spec_path.name, "episodes": episodes, "rollouts": spec.assessment.rollouts,
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
-        "per_step_no_trigger_cpu": _ms(plain_cpu),
-        "per_step_no_trigger_with_ack_sendto": _ms(plain_with_send),
+        "per_step_no_trigger_cpu": latency_summary(plain_cpu),
+        "per_step_no_trigger_with_ack_sendto": latency_summary(plain_with_send),
         "per_step_no_trigger_baseline_core_update": base,
         "per_step_mavlink_and_feed_overhead_p50_ms": (step["p50_ms"] or 0) - (base["p50_ms"] or 0),
-        "per_step_with_assessment": _ms(triggered),
-        "per_step_with_goal_change": _ms(changed),
+        "per_step_with_assessment": latency_summary(triggered),
+        "per_step_with_goal_change": latency_summary(changed),
         "per_step_target": f"p99 < {TARGET_STEP_P99_MS} ms without a trigger",
         "per_step_ok": step["p99_ms"] is not None and step["p99_ms"] < TARGET_STEP_P99_MS,
-        "mission_latency_retarget": _ms(retarget),
-        "mission_latency_initial": _ms(initial),
-        "mission_latency_baseline_assessment_only": _ms(compute),
+        "mission_latency_retarget": latency_summary(retarget),
+        "mission_latency_initial": latency_summary(initial),
+        "mission_latency_baseline_assessment_only": latency_summary(compute),
         "mission_target": f"p95 < {TARGET_MISSION_P95_MS} ms (frame arrival -> new mission confirmed)",
         "mission_ok": bool(retarget) and _pct(np.asarray(retarget) * 1e3, 95) < TARGET_MISSION_P95_MS,
     }

@@ -25,7 +25,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from bench.agent_bench import TARGET_STEP_P99_MS, StepTimer, _ms  # noqa: E402
+from bench.agent_bench import TARGET_STEP_P99_MS, StepTimer, latency_summary  # noqa: E402
 from etgoa_msgs.ports import free_port  # noqa: E402
 from etgoa.processes import stop  # noqa: E402
 
@@ -113,7 +113,7 @@ def bench_steps(report: dict, episodes: int) -> None:
             timer = _episode(spec, policies, seed, sensing)
             plain[name] += [before_ack for _, _, before_ack, _, assessed, changed in timer.step_log
                             if not assessed and not changed]
-    v, base = _ms(plain["virtual"]), _ms(plain["etgoa"])
+    v, base = latency_summary(plain["virtual"]), latency_summary(plain["etgoa"])
     report["sensing_per_step"] = {
         "spec": DEMO.name, "episodes": episodes, "per_step_no_trigger_virtual": v,
         "per_step_no_trigger_baseline_etgoa": base,

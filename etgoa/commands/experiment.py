@@ -151,7 +151,7 @@ def summary(res: dict, out: Path) -> str:
     if res["experiment"] == "performance":
         lines.append(f"Experiment 1: {res['episodes']} episodes per strategy and environment, seed {res['seed']}")
         for env, by_s in res["environments"].items():
-            lines.append(f"  {env:8s} " + "  ".join(f"{report._label(s)} {v['deliveries']}/{v['episodes']}"
+            lines.append(f"  {env:8s} " + "  ".join(f"{report.strategy_label(s)} {v['deliveries']}/{v['episodes']}"
                                                     f" ({v['assessments_mean']:.1f} assessments)"
                                                     for s, v in by_s.items()))
         for h, v in res["stats"]["hypotheses"].items():

@@ -20,9 +20,9 @@ TRIGGER_MARKERS = {"initial": "o", "surprise": "v", "outlook": "P", "exhausted":
 def timeline(assessments: list[dict], steps: list[dict], delta: dict, names: list[str], end: dict,
              title: str, path: Path) -> Path:
     """assessments: {step, trigger, goal (chosen), goals: name -> confidence}; steps: {step, si} per step."""
-    from etgoa.experiments.figures import _figure, _save
+    from etgoa.experiments.figures import new_figure, save_figure
 
-    fig = _figure(7.5, 5.4)
+    fig = new_figure(7.5, 5.4)
     ax, axs = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
     last = max([end["step"]] + [a["step"] for a in assessments])
     for j, name in enumerate(names):
@@ -73,7 +73,7 @@ def timeline(assessments: list[dict], steps: list[dict], delta: dict, names: lis
         axis.spines[["top", "right"]].set_visible(False)
         axis.set_xlim(-1, last + 1)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
@@ -81,15 +81,15 @@ def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
     from matplotlib.patches import Circle
 
     from etgoa.experiments.figures import (
-        _figure,
-        _save,
         draw_goals,
         map_legend_handles,
+        new_figure,
         outlined,
+        save_figure,
     )
 
     W, H = view.world.width, view.world.height
-    fig = _figure(6.4, 5.6)
+    fig = new_figure(6.4, 5.6)
     ax = fig.add_subplot()
     ax.set_facecolor("#3a3a3a")
     seen = {(h.kind, h.x, h.y, h.r) for _, hazards in frames for h in hazards}
@@ -125,7 +125,7 @@ def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1), fontsize=8, frameon=False,
               title="hazards: as detected", title_fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def end_of(rec, result) -> dict:

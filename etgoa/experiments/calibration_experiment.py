@@ -18,7 +18,7 @@ import numpy as np
 
 from etgoa.experiments import same_answer
 from etgoa.experiments.common import assessment_settings
-from etgoa.experiments.figures import _figure, wilson
+from etgoa.experiments.figures import new_figure, wilson
 from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
@@ -62,7 +62,7 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
 
 def reliability_figure(name: str, by_k: dict, path_stem: Path) -> list[str]:
     """One reliability diagram per spec: observed against predicted per bin, one curve per k."""
-    fig = _figure(5.6, 5.2)
+    fig = new_figure(5.6, 5.2)
     ax = fig.add_subplot()
     ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1, label="perfect calibration")
     colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]

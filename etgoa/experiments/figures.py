@@ -24,13 +24,14 @@ STRATEGY_COLORS = {"random": "#9e9e9e", "goa": "#1f77b4", "etgoa": "#d62728", "p
 ARM_COLORS = ["#1f77b4", "#ff7f0e"]  # the paper: easy->hard->easy blue, hard->easy->hard orange
 
 
-def _figure(w: float, h: float) -> Figure:
+def new_figure(w: float, h: float) -> Figure:
+    """A `w` x `h` inch figure on its own Agg canvas: no pyplot state to leak between figures or threads."""
     fig = Figure(figsize=(w, h), dpi=110)
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """`path` (PNG) and the same figure as SVG beside it (vector, for papers); returns `path`."""
     path = Path(path)
     # "tight": legends placed outside the axes are kept inside the saved image
@@ -66,11 +67,11 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def deliveries(envs: Mapping[str, Mapping[str, dict]], path: Path) -> Path:
     """Grouped bars: deliveries per strategy, one group per environment, 95 % Wilson intervals."""
-    return _save(deliveries_figure(envs), path)
+    return save_figure(deliveries_figure(envs), path)
 
 
 def deliveries_figure(envs: Mapping[str, Mapping[str, dict]]) -> Figure:
-    fig = _figure(7.5, 4.0)
+    fig = new_figure(7.5, 4.0)
     ax = fig.add_subplot()
     env_names = list(envs)
     strategies = list(dict.fromkeys(s for e in envs.values() for s in e))
@@ -108,7 +109,7 @@ def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> P
 
     arms[arm] = {"mean": [...], "std": [...] (ddof 0), "n": [...]} per step (None where no episode ran).
     """
-    fig = _figure(7.5, 5.2)
+    fig = new_figure(7.5, 5.2)
     ax, axn = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     n_max = 0
     for j, (arm, tr) in enumerate(arms.items()):
@@ -138,7 +139,7 @@ def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> P
     for a in (ax, axn):
         a.spines[["top", "right"]].set_visible(False)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_map(ax, m: ExampleMap, phase) -> None:
@@ -191,7 +192,7 @@ def map_legend_handles(path_label: str = "rover path") -> list:
 def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
     """One row per map, one panel per phase: craters white/red, dust blue, goals green, FOV orange."""
     cols = max(len(m.phases) for m in maps)
-    fig = _figure(3.3 * cols, 3.5 * len(maps))
+    fig = new_figure(3.3 * cols, 3.5 * len(maps))
     for i, m in enumerate(maps):
         for j, ph in enumerate(m.phases):
             ax = fig.add_subplot(len(maps), cols, i * cols + j + 1)
@@ -204,17 +205,17 @@ def example_maps(maps: Sequence[ExampleMap], path: Path) -> Path:
     # below every panel (the saved image is cropped to include it), so it covers no axis label
     fig.legend(handles=map_legend_handles(), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncols=3, fontsize=8,
                frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def reliability(table: Sequence[dict], ece: float, title: str, path: Path) -> Path:
     """Observed delivery frequency against the mean reported probability per bin (95 % Wilson),
     and below it the episodes per bin (so no count sits on the tick labels)."""
-    return _save(reliability_figure(table, ece, title), path)
+    return save_figure(reliability_figure(table, ece, title), path)
 
 
 def reliability_figure(table: Sequence[dict], ece: float, title: str) -> Figure:
-    fig = _figure(4.8, 6.0)
+    fig = new_figure(4.8, 6.0)
     ax, axn = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3.2, 1]})
     ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1, label="perfect calibration")
     rows = [r for r in table if r["n"]]

@@ -38,7 +38,8 @@ def _t(t: dict) -> str:
     return f"t({fx(t['df'], 1)}) = {fx(t['t'], 2)}, {pv(t['p'])}"
 
 
-def _label(s: str) -> str:
+def strategy_label(s: str) -> str:
+    """A strategy as the paper names it (`etgoa` -> `ET-GOA`); unknown ones as they are."""
     return STRATEGY_LABELS.get(s, s)
 
 
@@ -48,7 +49,7 @@ def _compute_table(groups: dict) -> list[str]:
     for g, by_s in groups.items():
         for s, v in by_s.items():
             trig = ", ".join(f"{k} {n}" for k, n in v["triggers"].items()) or "none"
-            lines.append(f"| {g} | {_label(s)} | {v['episodes']} | {fx(v['assessments_mean'], 2)} "
+            lines.append(f"| {g} | {strategy_label(s)} | {v['episodes']} | {fx(v['assessments_mean'], 2)} "
                          f"({fx(v['assessments_sd'], 2)}) | {fx(v['compute_ms_mean'], 1)} | "
                          f"{fx(v['compute_ms_per_assessment'], 2)} | {fx(v['wall_ms_mean'], 1)} | {trig} |")
     return lines
@@ -82,7 +83,7 @@ def performance(res: dict) -> str:
          f"{res['jobs']} jobs. Wall time: experiment {res['timing']['experiment_s']:.1f} s, calibration "
          f"{res['timing']['calibration_s']:.1f} s ({res['timing']['calibration_extra_episodes']} extra episodes).",
          "", "## Deliveries", "",
-         "| environment | " + " | ".join(_label(s) for s in strategies) + " |",
+         "| environment | " + " | ".join(strategy_label(s) for s in strategies) + " |",
          "|---|" + "---|" * len(strategies)]
     for env, by_s in envs.items():
         L.append(f"| {env} | " + " | ".join(f"{by_s[s]['deliveries']}/{by_s[s]['episodes']}" if s in by_s else "-"
@@ -94,7 +95,7 @@ def performance(res: dict) -> str:
                  f"{fx(st['environment']['mean_b'])}. Over all four strategies: {_t(st['environment_all'])}.")
     for env, e in st["per_environment"].items():
         a, a4 = e["anova"], e["anova_all"]
-        L.append(f"- {env}: one-way ANOVA over {', '.join(map(_label, a['groups']))}: F({a['df_between']}, "
+        L.append(f"- {env}: one-way ANOVA over {', '.join(map(strategy_label, a['groups']))}: F({a['df_between']}, "
                  f"{a['df_within']}) = {fx(a['F'], 2)}, {pv(a['p'])}; over all four: F({a4['df_between']}, "
                  f"{a4['df_within']}) = {fx(a4['F'], 2)}, {pv(a4['p'])}.")
     L += ["", "Tukey HSD (diff = mean of the first minus the second, in deliveries per episode):", "",
@@ -143,7 +144,7 @@ def difficulty(res: dict) -> str:
     arms = res["arms"]
     L = ["# Experiment 2: detecting changes in difficulty", "",
          f"{res['episodes']} episodes per arm, seed {res['seed']} (episode i uses seed {res['seed']} * 1000003 + i in "
-         f"both arms), strategy {_label(res['strategy'])}, transport `{res['transport']}`, rollouts "
+         f"both arms), strategy {strategy_label(res['strategy'])}, transport `{res['transport']}`, rollouts "
          f"{', '.join(f'{k} {v}' for k, v in res['rollouts'].items())} ({res.get('assessment_settings', '')}), "
          f"{res['jobs']} jobs, events at steps "
          f"{', '.join(map(str, res['events']))}. Wall time {res['timing']['experiment_s']:.1f} s.", "",

@@ -71,7 +71,7 @@ def example():
 
 def test_the_map_has_axes_a_legend_and_goal_labels_above_the_hazards(tmp_path):
     figures.example_maps([example()], tmp_path / "map.png")
-    fig = figures._figure(4, 4)
+    fig = figures.new_figure(4, 4)
     ax = fig.add_subplot()
     figures._draw_map(ax, example(), example().phases[0])
     labels = [t for t in ax.texts if t.get_text() in ("A1", "A3")]
