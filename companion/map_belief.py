@@ -45,12 +45,12 @@ BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are stra
 class MapPrior:
     """Prior pseudo-counts: trust in the a-priori map, and the density of hazards it lacks."""
 
-    trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
-    trust_strength: float = 2.0  # a + b: how many confirmations the prior is worth
-    novel_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
-    novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
-    radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
-    global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
+    prior_trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
+    prior_trust_strength: float = 2.0  # a + b: how many confirmations the prior is worth
+    unmapped_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
+    unmapped_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
+    unmapped_radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
+    unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     relocate_near: str = "goals"  # where a moved group lands: "goals" (as the map's groups lie), "sightings"
@@ -65,16 +65,16 @@ class MapSamples:
     base: np.ndarray  # (B, 4) hazards in every sample (the seen ones)
     prior: np.ndarray  # (P, 4) a-priori hazards not yet seen
     prior_in: np.ndarray  # (M, P) bool: sample m keeps prior hazard p
-    novel: dict  # kind -> (M, W, H) int: unmapped hazards drawn per sample and cell
-    novel_r: float  # their radius
+    unmapped: dict  # kind -> (M, W, H) int: unmapped hazards drawn per sample and cell
+    unmapped_r: float  # their radius
 
     def hazards(self, m: int) -> np.ndarray:
         """Sample m's map as one (K, 4) array (for tests and pictures; rollouts use the tables)."""
         rows = [self.base, self.prior[self.prior_in[m]]]
-        for k, counts in self.novel.items():
+        for k, counts in self.unmapped.items():
             xs, ys = np.nonzero(counts[m])
             n = counts[m][xs, ys]
-            rows.append(np.column_stack([np.repeat(xs, n), np.repeat(ys, n), np.full(n.sum(), self.novel_r),
+            rows.append(np.column_stack([np.repeat(xs, n), np.repeat(ys, n), np.full(n.sum(), self.unmapped_r),
                                          np.full(n.sum(), k)]).astype(float))
         return np.vstack(rows)
 
@@ -104,16 +104,17 @@ class MapBelief:
         # know stands for the radius of those we do not
         self.typical_r = float(np.median(h[:, 2])) if len(h) else 2.0
         self.viewed = np.zeros(size, bool)
-        self.novel_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
-        self.a0, self.b0 = prior.trust * prior.trust_strength, (1.0 - prior.trust) * prior.trust_strength
+        self.unmapped_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
+        n0 = prior.prior_trust_strength
+        self.a0, self.b0 = prior.prior_trust * n0, (1.0 - prior.prior_trust) * n0
         self.a = {k: self.a0 for k in KINDS}
         self.b = {k: self.b0 for k in KINDS}
-        self.beta0 = prior.novel_strength
-        self.global_weight = prior.global_weight
-        self.alpha0 = prior.novel_per_map / (W * H) * self.beta0
-        r = int(np.floor(prior.radius))
+        self.beta0 = prior.unmapped_strength
+        self.global_weight = prior.unmapped_global_weight
+        self.alpha0 = prior.unmapped_per_map / (W * H) * self.beta0
+        r = int(np.floor(prior.unmapped_radius))
         dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
-        self.kernel = (np.hypot(dx, dy) <= prior.radius).astype(float)
+        self.kernel = (np.hypot(dx, dy) <= prior.unmapped_radius).astype(float)
         self.version = 0
         self._rate, self._rate_key = {}, {}
 
@@ -134,12 +135,12 @@ class MapBelief:
             # sightings of either kind count toward both: craters and dust zones come together
             # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
             # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
-            seen = self.novel_seen[CRATER] + self.novel_seen[DUST]
-            total = {k: self.novel_seen[k].sum() for k in KINDS}
+            seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
+            total = {k: self.unmapped_seen[k].sum() for k in KINDS}
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n = np.maximum(np.rint(fftconvolve(seen, self.kernel, mode="same")), 0)
             v = np.maximum(np.rint(fftconvolve(self.viewed.astype(float), self.kernel, mode="same")), 0)
-            # shrink toward the rate seen over the whole view, worth `global_weight` cells: a world
+            # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
             kappa = self.global_weight
@@ -203,15 +204,15 @@ class MapBelief:
                     keep[i] = False
                     self.vanished += 1
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
-        novel = det[~used]
+        unmapped = det[~used]
         W, H = self.size
-        for row in novel:
+        for row in unmapped:
             cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
-            self.novel_seen[int(row[3])][cx, cy] += 1.0
+            self.unmapped_seen[int(row[3])][cx, cy] += 1.0
             self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
-        if len(novel) or not keep.all():
+        if len(unmapped) or not keep.all():
             changed = True
-        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), novel])
+        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
         if changed:
             self.version += 1
         return changed
@@ -242,24 +243,24 @@ class MapBelief:
                     rho = rng.beta(self.a[k], self.b[k], n_maps)
                     prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
         unseen = ~self.viewed
-        novel = {}
+        unmapped = {}
         for k in KINDS:
             shape, rate = self.rate(k)
             lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
             counts = np.zeros((n_maps, *self.size), np.int32)
             counts[:, unseen] = rng.poisson(lam)
-            novel[k] = counts
+            unmapped[k] = counts
         if self.out_of_date:
-            self._relocate(prior_in, novel, rng)
-        return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, novel, self.typical_r)
+            self._relocate(prior_in, unmapped, rng)
+        return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
     @property
     def out_of_date(self) -> bool:
         """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
         found that no map had."""
-        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.novel_seen.values())
+        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
 
-    def _relocate(self, prior_in: np.ndarray, novel: dict, rng: np.random.Generator) -> None:
+    def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
 
         A world whose map went out of date has seldom lost its hazards: they lie somewhere else
@@ -300,7 +301,7 @@ class MapBelief:
         # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
         cdf_where = np.cumsum(where)
         cdf_anchor = np.cumsum(per_anchor, axis=1) if near_goals else None
-        sightings = float(sum(v.sum() for v in self.novel_seen.values()))
+        sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))
         # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
         # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
@@ -338,7 +339,7 @@ class MapBelief:
                 ok = ~self.viewed[xy[:, 0], xy[:, 1]]
                 for k in KINDS:
                     sel = ok & (kinds == k)
-                    np.add.at(novel[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+                    np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
 
 def _draw(cdf: np.ndarray, rng: np.random.Generator) -> int:

@@ -45,18 +45,18 @@ class SampledTables:
             pcols = samples.prior[:, 3] == kind
             rows = np.vstack([base, samples.prior[pcols]])
             member = np.hstack([np.ones((M, len(base)), bool), samples.prior_in[:, pcols]])
-            on_grid = _on_cells(rows, samples.novel_r, W, H)
+            on_grid = _on_cells(rows, samples.unmapped_r, W, H)
             counts = np.zeros((M, W, H), np.float32)
             if on_grid.any():  # each sample's cell-centred hazards counted on its grid
                 cells = (rows[on_grid, 0] * H + rows[on_grid, 1]).astype(np.int64)
                 flat = counts.reshape(M, C)
                 for m in range(M):
                     flat[m] += np.bincount(cells, weights=member[m, on_grid], minlength=C)
-            novel = samples.novel.get(kind)
-            if novel is not None:
-                counts += novel
+            unmapped = samples.unmapped.get(kind)
+            if unmapped is not None:
+                counts += unmapped
             if counts.any():
-                stamp_in, stamp_view = _stamps(samples.novel_r, fov_radius)
+                stamp_in, stamp_view = _stamps(samples.unmapped_r, fov_radius)
                 conv_in, conv_view = _convolve(counts, (stamp_in, stamp_view))
                 inside |= (conv_in > 0.5).reshape(M, C)
                 view += np.rint(conv_view).astype(np.int32).reshape(M, C)

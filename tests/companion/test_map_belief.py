@@ -20,7 +20,7 @@ def belief(hazards, size=(30, 30), **prior):
 
 
 def test_a_prior_hazard_in_view_is_confirmed_or_refuted_and_moves_the_trust():
-    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], trust=0.5, trust_strength=2)
+    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], prior_trust=0.5, prior_trust_strength=2)
     assert b.trust(CRATER) == pytest.approx(0.5)
     b.update(5, 7, [_h(5, 5)])  # (5,5) reported, (6,5) in view but not reported
     assert b.a[CRATER] == pytest.approx(2.0) and b.b[CRATER] == pytest.approx(2.0)
@@ -33,14 +33,14 @@ def test_equal_hazards_on_one_cell_are_matched_one_to_one():
     """Rounded generated centres put identical hazards on a cell; none may count as new twice."""
     b = belief([hz(5, 5), hz(5, 5)])
     b.update(5, 6, [_h(5, 5), _h(5, 5)])
-    assert len(b.seen) == 2 and not b.novel_seen[CRATER].any()
+    assert len(b.seen) == 2 and not b.unmapped_seen[CRATER].any()
     for _ in range(3):
         b.update(5, 6, [_h(5, 5), _h(5, 5)])
-    assert len(b.seen) == 2 and not b.novel_seen[CRATER].any()
+    assert len(b.seen) == 2 and not b.unmapped_seen[CRATER].any()
 
 
 def test_new_hazards_raise_the_rate_near_them_not_far_away():
-    b = belief([], radius=5.0, global_weight=0.0)
+    b = belief([], unmapped_radius=5.0, unmapped_global_weight=0.0)
     before_near, before_far = (b.rate(DUST)[0] / b.rate(DUST)[1])[10, 14], (b.rate(DUST)[0] / b.rate(DUST)[1])[28, 28]
     b.update(10, 10, [_h(10, 12, DUST), _h(11, 12, DUST)])
     shape, rate = b.rate(DUST)
@@ -53,7 +53,7 @@ def test_new_hazards_raise_the_rate_near_them_not_far_away():
 def test_many_sightings_raise_the_rate_everywhere_through_the_global_pull():
     far = []
     for weight in (0.0, 20.0):
-        b = belief([], radius=5.0, global_weight=weight)
+        b = belief([], unmapped_radius=5.0, unmapped_global_weight=weight)
         b.update(10, 10, [_h(9 + i % 3, 9 + i // 3, DUST) for i in range(9)])
         shape, rate = b.rate(DUST)
         far.append((shape / rate)[28, 28])
@@ -65,7 +65,7 @@ def test_a_reported_hazard_that_is_gone_on_a_later_view_is_dropped():
     b.update(10, 10, [_h(10, 11)])
     assert len(b.seen) == 1
     b.update(10, 10, [])
-    assert len(b.seen) == 0 and b.b[CRATER] > MapPrior().trust_strength * (1 - MapPrior().trust)
+    assert len(b.seen) == 0 and b.b[CRATER] > MapPrior().prior_trust_strength * (1 - MapPrior().prior_trust)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -75,10 +75,10 @@ def test_sampled_tables_equal_each_sample_tabulated_alone(seed):
     prior = [hz(int(x), int(y), k) for x, y, k in zip(rng.integers(0, 20, 12), rng.integers(0, 16, 12),
                                                       rng.integers(0, 2, 12))]
     prior += [hz(7.5, 3.25, CRATER, 1.5), hz(3, 3, DUST, 3.0)]  # off-cell and odd radius: the direct path
-    b = MapBelief(np.array(prior, float), FOV, (20, 16), MapPrior(trust=0.6, novel_per_map=30.0))
+    b = MapBelief(np.array(prior, float), FOV, (20, 16), MapPrior(prior_trust=0.6, unmapped_per_map=30.0))
     b.update(4, 4, [_h(4, 5), _h(3, 3, DUST, 3.0)])
     samples = b.sample(6, rng)
-    assert any(c.any() for c in samples.novel.values())  # the test covers drawn hazards too
+    assert any(c.any() for c in samples.unmapped.values())  # the test covers drawn hazards too
     t = SampledTables.build(grid, samples, FOV)
     C = grid.n_cells
     for m in range(6):
@@ -91,7 +91,7 @@ def test_sampled_tables_equal_each_sample_tabulated_alone(seed):
 
 
 def test_samples_keep_prior_hazards_at_the_trusted_rate():
-    b = belief([hz(x, 20) for x in range(0, 30, 2)], trust=0.7, trust_strength=1e6)
+    b = belief([hz(x, 20) for x in range(0, 30, 2)], prior_trust=0.7, prior_trust_strength=1e6)
     s = b.sample(4000, np.random.default_rng(5))
     assert s.prior_in.mean() == pytest.approx(0.7, abs=0.01)
 
@@ -101,7 +101,7 @@ def _h(x, y, kind=CRATER, r=2.0):
 
 
 def test_a_blind_view_confirms_but_never_refutes_nor_counts_cells_as_empty():
-    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], trust=0.5, trust_strength=2)
+    b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], prior_trust=0.5, prior_trust_strength=2)
     b.update(5, 7, [_h(5, 5)], blind=True)  # (6,5) in view, not reported: perhaps missed in dust
     assert b.a[CRATER] == pytest.approx(2.0) and b.b[CRATER] == pytest.approx(1.0)
     assert len(b.seen) == 1 and len(b.prior_hazards) == 2 and not b.viewed.any()
@@ -128,14 +128,14 @@ def test_a_map_not_shown_wrong_moves_nothing_and_draws_nothing_more():
         x.update(6, 5, [_h(*h[:2]) for h in CLUSTER])  # all confirmed
     assert not b.out_of_date
     s, t = b.sample(20, np.random.default_rng(1)), twin.sample(20, np.random.default_rng(1))
-    assert all(np.array_equal(s.novel[k], t.novel[k]) for k in s.novel)
+    assert all(np.array_equal(s.unmapped[k], t.unmapped[k]) for k in s.unmapped)
 
 
 def relocated(b: MapBelief, n_maps: int, seed: int) -> np.ndarray:
     """(M, W, H) craters the relocation alone puts in each of n_maps samples (no Poisson draws)."""
-    novel = {k: np.zeros((n_maps, *b.size), np.int32) for k in (CRATER, DUST)}
-    b._relocate(np.ones((n_maps, len(b.prior_hazards)), bool), novel, np.random.default_rng(seed))
-    return novel[CRATER]
+    unmapped = {k: np.zeros((n_maps, *b.size), np.int32) for k in (CRATER, DUST)}
+    b._relocate(np.ones((n_maps, len(b.prior_hazards)), bool), unmapped, np.random.default_rng(seed))
+    return unmapped[CRATER]
 
 
 def test_refuted_hazards_reappear_as_their_group_on_unseen_cells():
@@ -166,12 +166,12 @@ def test_refutations_with_nothing_found_say_the_hazards_are_gone():
 
 
 def test_a_moved_group_lands_near_hazards_no_map_had():
-    b = belief(CLUSTER, relocate=1.0, radius=5.0, global_weight=0.0)
+    b = belief(CLUSTER, relocate=1.0, unmapped_radius=5.0, unmapped_global_weight=0.0)
     b.update(6, 5, [])  # refuted in place
     b.update(22, 22, [_h(22, 25, DUST)])  # one unmapped dust zone seen far away
     s = b.sample(400, np.random.default_rng(3))
-    xs, ys = np.nonzero(s.novel[CRATER].sum(axis=0))
-    w = s.novel[CRATER].sum(axis=0)[xs, ys]
+    xs, ys = np.nonzero(s.unmapped[CRATER].sum(axis=0))
+    w = s.unmapped[CRATER].sum(axis=0)[xs, ys]
     near = np.hypot(xs - 22, ys - 25) <= 9
     assert (w * near).sum() / w.sum() > 0.5  # uniform over unseen cells would put about a quarter there
 
@@ -187,24 +187,24 @@ def _group_rows(b: MapBelief, hazards) -> np.ndarray:
 
 
 def test_a_group_is_kept_or_lost_whole_and_at_the_trusted_rate():
-    b = belief(CLUSTER + FAR, trust=0.7, trust_strength=1e6)
+    b = belief(CLUSTER + FAR, prior_trust=0.7, prior_trust_strength=1e6)
     s = b.sample(4000, np.random.default_rng(8))
     for rows in (_group_rows(b, CLUSTER), _group_rows(b, FAR)):
         kept = s.prior_in[:, rows]
         assert (kept.all(axis=1) | ~kept.any(axis=1)).all()  # all or nothing, in every map
         assert kept[:, 0].mean() == pytest.approx(0.7, abs=0.025)
-    one_by_one = belief(CLUSTER + FAR, trust=0.7, trust_strength=1e6, change_unit="hazard").sample(400, np.random.default_rng(8))
+    one_by_one = belief(CLUSTER + FAR, prior_trust=0.7, prior_trust_strength=1e6, change_unit="hazard").sample(400, np.random.default_rng(8))
     assert not (one_by_one.prior_in.all(axis=1) | ~one_by_one.prior_in.any(axis=1)).all()
 
 
 def test_a_group_shown_changed_is_lost_in_every_map_unless_part_of_it_was_confirmed():
-    b = belief(CLUSTER + FAR, trust=0.9, trust_strength=1e6)
+    b = belief(CLUSTER + FAR, prior_trust=0.9, prior_trust_strength=1e6)
     b.update(1, 4, [])  # three of CLUSTER's six in view and not there
     assert len(b.refuted_ids) == 3
     s = b.sample(200, np.random.default_rng(9))
     assert not s.prior_in[:, _group_rows(b, CLUSTER)].any()  # the rest of the changed group went with it
     assert s.prior_in[:, _group_rows(b, FAR)].any()
-    mixed = belief(CLUSTER + FAR, trust=0.9, trust_strength=1e6)
+    mixed = belief(CLUSTER + FAR, prior_trust=0.9, prior_trust_strength=1e6)
     mixed.update(1, 4, [_h(4, 4)])  # one of the three confirmed: the group is partly where the map says
     assert mixed.sample(200, np.random.default_rng(9)).prior_in[:, _group_rows(mixed, CLUSTER)].any()
 
