@@ -97,11 +97,8 @@ class EtGoaCore:
             self.belief = BeliefMap(known_hazards, v.fov_radius)
             self.motion = None
         else:
-            prior = MapPrior(b.prior_trust, b.prior_trust_strength, b.unmapped_per_map, b.unmapped_strength,
-                             b.unmapped_radius, b.unmapped_global_weight, b.relocate, b.group_link, b.relocate_near,
-                             b.change_unit)
-            self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height), prior,
-                                    self.view.goal_table.xy)
+            self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height),
+                                    MapPrior.of(b), self.view.goal_table.xy)
             self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength) if b.motion == "learnt" else None
         self.last_obs = obs
         self._model_version = -1

@@ -27,7 +27,7 @@ success probability carry the map's uncertainty. Conjugate counts keep each upda
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.signal import fftconvolve
@@ -55,6 +55,11 @@ class MapPrior:
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     relocate_near: str = "goals"  # where a moved group lands: "goals" (as the map's groups lie), "sightings"
     change_unit: str = "group"  # what an out-of-date map loses or moves: whole groups, or hazards one by one
+
+    @classmethod
+    def of(cls, belief) -> "MapPrior":
+        """The prior a spec's [belief] section declares: each field here carries that section's name."""
+        return cls(**{f.name: getattr(belief, f.name) for f in fields(cls)})
 
 
 @dataclass(frozen=True)

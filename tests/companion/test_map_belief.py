@@ -19,6 +19,19 @@ def belief(hazards, size=(30, 30), **prior):
     return MapBelief(np.array(hazards, float).reshape(-1, 4), FOV, size, MapPrior(**prior))
 
 
+def test_the_prior_is_the_spec_belief_section_by_name():
+    """MapPrior's fields carry the [belief] names and defaults, so a spec value reaches the field of its name."""
+    from dataclasses import fields, replace
+
+    from mission_specs import Belief
+    section = {f.name: f.default for f in fields(Belief)}
+    assert {f.name: f.default for f in fields(MapPrior)}.items() <= section.items()
+    custom = replace(Belief(), prior_trust=0.6, unmapped_radius=3.0, unmapped_global_weight=5.0, change_unit="hazard")
+    prior = MapPrior.of(custom)
+    assert (prior.prior_trust, prior.unmapped_radius, prior.unmapped_global_weight, prior.change_unit) == \
+        (0.6, 3.0, 5.0, "hazard")
+
+
 def test_a_prior_hazard_in_view_is_confirmed_or_refuted_and_moves_the_trust():
     b = belief([hz(5, 5), hz(6, 5), hz(25, 25)], prior_trust=0.5, prior_trust_strength=2)
     assert b.trust(CRATER) == pytest.approx(0.5)
