@@ -25,7 +25,7 @@ import numpy as np
 from mission_specs.model.kernel import Grid, MapTables, noise_offsets, step_cells
 from mission_specs import Outcome
 
-from companion.map_belief import MapSamples
+from companion.map_samples import MapSamples
 from companion.sampled_tables import SampledTables
 
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))

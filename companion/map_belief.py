@@ -31,11 +31,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.signal import fftconvolve
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from mission_specs.model.hazards import CRATER, DUST, as_array, hazard_keys
+
+from companion.map_samples import MapSamples, draw, group_placement, hazard_groups
 
 KINDS = (CRATER, DUST)
 BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)
@@ -62,28 +61,6 @@ class MapPrior:
         return cls(**{f.name: getattr(belief, f.name) for f in fields(cls)})
 
 
-@dataclass(frozen=True)
-class MapSamples:
-    """M sampled maps, stored as the hazards they share plus each sample's own ones."""
-
-    n_maps: int
-    base: np.ndarray  # (B, 4) hazards in every sample (the seen ones)
-    prior: np.ndarray  # (P, 4) a-priori hazards not yet seen
-    prior_in: np.ndarray  # (M, P) bool: sample m keeps prior hazard p
-    unmapped: dict  # kind -> (M, W, H) int: unmapped hazards drawn per sample and cell
-    unmapped_r: float  # their radius
-
-    def hazards(self, m: int) -> np.ndarray:
-        """Sample m's map as one (K, 4) array (for tests and pictures; rollouts use the tables)."""
-        rows = [self.base, self.prior[self.prior_in[m]]]
-        for k, counts in self.unmapped.items():
-            xs, ys = np.nonzero(counts[m])
-            n = counts[m][xs, ys]
-            rows.append(np.column_stack([np.repeat(xs, n), np.repeat(ys, n), np.full(n.sum(), self.unmapped_r),
-                                         np.full(n.sum(), k)]).astype(float))
-        return np.vstack(rows)
-
-
 class MapBelief:
     def __init__(self, hazards: np.ndarray, fov_radius: float, size: tuple[int, int], prior: MapPrior = MapPrior(),
                  anchors: np.ndarray | None = None):
@@ -95,7 +72,7 @@ class MapBelief:
         self.prior_hazards = h  # (P, 4) not yet seen
         self.origin = h.copy()  # the a-priori map as given, and each hazard's group in it
         self.prior_ids = np.arange(len(h))  # row of origin each unseen prior hazard is
-        self.group = _groups(h, prior.group_link)
+        self.group = hazard_groups(h, prior.group_link)
         self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
         self.confirmed_ids: list[int] = []  # a-priori hazards a view showed where the map says
         self.change_unit = prior.change_unit
@@ -103,7 +80,7 @@ class MapBelief:
         self.relocate = prior.relocate
         self.relocate_near = prior.relocate_near
         anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
-        self._placement = _placement(h, self.group, anchors, self.cell_xy)
+        self._placement = group_placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
@@ -272,7 +249,7 @@ class MapBelief:
         (the paper's map-changing events move clusters). In sample m the missing hazards are the
         refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
         keeps its shape and moves so that its centroid lands on an unseen cell drawn near the goals as
-        the map's groups lie (`_placement`; a cluster by a goal no other cluster holds), or, with
+        the map's groups lie (`group_placement`; a cluster by a goal no other cluster holds), or, with
         `relocate_near = "sightings"`, by the unmapped-hazard rate; a hazard landing on a cell
         already seen is dropped (it would have been reported). Hazards the
         sensor found that no map had may be moved ones already, so each group moves with probability
@@ -334,9 +311,9 @@ class MapBelief:
                         else np.arange(len(mass))
                     a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
                     held.add(int(a))
-                    target = unseen[_draw(cdf_anchor[a], rng)]
+                    target = unseen[draw(cdf_anchor[a], rng)]
                 else:
-                    target = unseen[_draw(cdf_where, rng)]
+                    target = unseen[draw(cdf_where, rng)]
                 shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
                 xy = np.rint(rows[:, :2] + shift).astype(int)
                 ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
@@ -345,48 +322,6 @@ class MapBelief:
                 for k in KINDS:
                     sel = ok & (kinds == k)
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
-
-
-def _draw(cdf: np.ndarray, rng: np.random.Generator) -> int:
-    """An index drawn in proportion to the increments of a cumulative sum."""
-    return min(int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right")), len(cdf) - 1)
-
-
-def _placement(h: np.ndarray, group: np.ndarray, anchors: np.ndarray, cell_xy: np.ndarray):
-    """Where a group of hazards lies, learnt from the a-priori map: (per-anchor cell densities (A, C),
-    each group's anchor, each group's size), or None without hazards or goals.
-
-    The map is one draw of how this world places its hazards; what it shows of that placement is
-    how far its groups' centroids lie from the nearest goal. A moved group is taken to be placed
-    the same way: near a goal, at an isotropic Gaussian offset whose per-axis scale s matches the
-    map's groups, s^2 = mean(d^2) / 2 over the groups' centroid distances d, each group weighted by
-    its size (at least one cell). A map of scattered hazards (many small groups, far from goals)
-    gives a large s and so a nearly uniform placement; one whose clusters sit on the goals a tight one."""
-    if not len(h) or not len(anchors):
-        return None
-    ids, size = np.unique(group, return_counts=True)
-    centroids = np.array([h[group == g, :2].mean(axis=0) for g in ids])
-    d2_all = ((centroids[:, None, :] - anchors[None]) ** 2).sum(-1)
-    d2 = d2_all.min(axis=1)
-    # weighted by group size: a stray hazard or two far from the clusters says little of where clusters lie
-    s2 = max(float((size * d2).sum() / size.sum()) / 2.0, 1.0)
-    cd2 = ((cell_xy[None, :, :] - anchors[:, None, :]) ** 2).sum(-1)
-    w = np.exp(-cd2 / (2.0 * s2))
-    w += 1e-12 * w.max()  # never zero: a cell far from every goal stays possible
-    anchor_of = np.full(group.max() + 1, -1)
-    anchor_of[ids] = d2_all.argmin(axis=1)
-    size_of = np.zeros(group.max() + 1, int)
-    size_of[ids] = size
-    return w, anchor_of, size_of
-
-
-def _groups(h: np.ndarray, link: float) -> np.ndarray:
-    """Group label per hazard: connected components of hazards within `link` cells of each other."""
-    if not len(h):
-        return np.zeros(0, int)
-    pairs = cKDTree(h[:, :2]).query_pairs(link, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(h), len(h)))
-    return connected_components(graph, directed=False)[1]
 
 
 class _Pool:

@@ -20,7 +20,7 @@ from scipy import fft
 from mission_specs.model.hazards import CRATER, DUST
 from mission_specs.model.kernel import Grid
 
-from companion.map_belief import MapSamples
+from companion.map_samples import MapSamples
 
 
 @dataclass

@@ -130,8 +130,8 @@ CLUSTER = [hz(x, y) for x in (4, 6, 8) for y in (4, 6)]  # one group of six, 2 c
 
 
 def test_a_priori_hazards_close_together_form_one_group():
-    from companion.map_belief import _groups
-    g = _groups(np.array(CLUSTER + [hz(25, 25), hz(27, 25)], float), 4.0)
+    from companion.map_samples import hazard_groups
+    g = hazard_groups(np.array(CLUSTER + [hz(25, 25), hz(27, 25)], float), 4.0)
     assert len(set(g[:6])) == 1 and g[6] == g[7] and g[6] != g[0]
 
 
