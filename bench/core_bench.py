@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.core import EtGoaCore
-from companion.goa import simulate
+from companion.rollouts import simulate
 from companion.surprise import si_exact
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.kernel import transition

@@ -31,7 +31,8 @@ import numpy as np
 from companion.certain_belief import BeliefMap
 from companion.map_belief import MapBelief, MapPrior
 from companion.motion_belief import MotionBelief
-from companion.goa import GoalAssessment, Model, assess_goals, choose_goal, simulate
+from companion.goa import GoalAssessment, assess_goals, choose_goal
+from companion.rollouts import Model, simulate
 from companion.surprise import ConditionedPredictions, PredictionTables, make_trigger
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.observation import Observation

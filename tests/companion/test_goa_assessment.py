@@ -12,7 +12,6 @@ from scipy.special import expit
 from companion.goa import (
     GoalAssessment,
     OutcomeAssessment,
-    Rollouts,
     assess_goals,
     choose_goal,
     label,
@@ -20,6 +19,7 @@ from companion.goa import (
     outcome_classes,
     partial_moments,
 )
+from companion.rollouts import Rollouts
 from mission_specs import Outcome
 
 # -------------------------------------------------------------------- partial moments

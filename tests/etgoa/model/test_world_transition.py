@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.goa import Model, simulate
+from companion.rollouts import Model, simulate
 from mission_specs.model.hazards import CRATER, DUST, as_array
 from mission_specs.model.kernel import ACTIONS, Grid, MapTables, transition
 from mission_specs import Hazard
