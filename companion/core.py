@@ -33,7 +33,8 @@ from companion.map_belief import MapBelief, MapPrior
 from companion.motion_belief import MotionBelief
 from companion.goa import GoalAssessment, assess_goals, choose_goal
 from companion.rollouts import Model, simulate
-from companion.surprise import ConditionedPredictions, PredictionTables, make_trigger
+from companion.predictives import ConditionedPredictions, PredictionTables
+from companion.triggers import make_trigger
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.observation import Observation
 from mission_specs.model.seeds import episode_streams

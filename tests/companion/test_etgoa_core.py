@@ -184,7 +184,7 @@ def _outlook_core(outlook="choice"):
     was worth 0.6."""
     from dataclasses import replace
 
-    from companion.surprise import ConditionedPredictions
+    from companion.predictives import ConditionedPredictions
     spec, core, world = make(predictive="conditioned", trigger="evidence")
     core.view = replace(core.view, assessment=replace(core.view.assessment, outlook=outlook))
     obs, dec = start(core, world)

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import norm
 
+from companion.predictives import PredictionTables
 from companion.surprise import (
-    PredictionTables,
     si_exact,
     si_gaussian,
     si_table_from_counts,
@@ -211,7 +211,7 @@ def test_the_conditioned_predictive_absorbs_a_mismatch_the_rollouts_explain():
     Against the per-step marginals 3 has SI 1 (a 50/50 tie) every step; what matters is that
     after absorbing it, the conditioned predictive expects 3 again and a return to 0 is the surprise.
     """
-    from companion.surprise import ConditionedPredictions
+    from companion.predictives import ConditionedPredictions
     T, N = 5, 200
     v = np.zeros((T, N), int)
     v[:, N // 2:] = 3
@@ -224,7 +224,7 @@ def test_the_conditioned_predictive_absorbs_a_mismatch_the_rollouts_explain():
 
 
 def test_the_conditioned_predictive_only_counts_rollouts_still_running():
-    from companion.surprise import ConditionedPredictions
+    from companion.predictives import ConditionedPredictions
     v = np.array([[1, 2], [1, 2]])
     alive = np.array([[True, True], [True, False]])
     cp = ConditionedPredictions.from_samples({"craters": v}, alive)
@@ -233,44 +233,3 @@ def test_the_conditioned_predictive_only_counts_rollouts_still_running():
     assert cp.surprise(2, "craters", 1) == pytest.approx(1.0)  # the one that still runs
     assert cp.surprise(2, "craters", 2) == 0.0
     assert not ConditionedPredictions.from_samples({"craters": v}, np.zeros((2, 2), bool)).covers(1)
-
-
-# -- the triggers
-
-def test_the_calibrator_is_an_e_value_and_an_unpredicted_count_is_infinite_evidence():
-    from scipy.integrate import quad
-    from companion.surprise import e_value
-    assert quad(e_value, 0, 1)[0] == pytest.approx(1.0, abs=1e-6)  # mean 1 under a uniform SI
-    assert e_value(0.0) == float("inf") and e_value(1.0) == pytest.approx(0.5)
-
-
-def test_the_evidence_trigger_accumulates_and_restarts():
-    from companion.surprise import EvidenceTrigger
-    t = EvidenceTrigger({"craters": 0.05, "dust": 0.05})  # fires at 1 / 0.05 = 20
-    assert t.fires({"craters": 0.0, "dust": 1.0})  # a count no rollout predicted: at once
-    t.reset()
-    assert not t.fires({"craters": 0.01, "dust": 1.0})  # e = 5: one unlucky step is not enough
-    assert t.fires({"craters": 0.01, "dust": 1.0})  # 25: two in a row are
-    t.reset()
-    fired = [t.fires({"craters": 1.0, "dust": 0.1}) for _ in range(7)]  # e = 1.58 per step
-    assert fired == [False] * 6 + [True]  # a sustained mild departure the per-step rule never sees
-    t.reset()
-    for _ in range(50):  # a long quiet run does not bank credit against a later departure
-        assert not t.fires({"craters": 1.0, "dust": 1.0})
-    assert t.levels()["craters"] == pytest.approx(0.5)
-    assert not t.fires({"craters": 0.01, "dust": 1.0}) and t.fires({"craters": 0.01, "dust": 1.0})
-
-
-def test_under_a_right_model_the_evidence_trigger_false_alarms_far_less_often():
-    from companion.surprise import EvidenceTrigger, ThresholdTrigger
-    rng = np.random.default_rng(0)
-
-    def run_length(trigger) -> int:
-        for k in range(1, 5000):
-            if trigger.fires({"c": rng.random()}):  # SI uniform: the model is right
-                return k
-        return 5000
-    threshold = np.mean([run_length(ThresholdTrigger({"c": 0.05})) for _ in range(2000)])
-    evidence = np.mean([run_length(EvidenceTrigger({"c": 0.05})) for _ in range(2000)])
-    assert 18 < threshold < 23  # 1 / delta steps; the mean of 2000 has an sd of about 0.45
-    assert evidence > 150  # measured 238 (sd of the mean about 5)
