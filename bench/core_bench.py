@@ -102,7 +102,7 @@ def bench_assessment(report: dict) -> None:
     # the same once a view has shown the map out of date: an a-priori cluster refuted where it
     # should be, hazards no map had found elsewhere, so every sample relocates missing groups
     _, dobs, dcore = _assessed_core("probabilistic", "conditioned")
-    b = dcore.belief
+    b = dcore.belief.map_belief
     hx, hy = b.prior_hazards[0, :2]
     b.update(hx, hy, [])
     b.update(dobs.x, dobs.y, np.array([[dobs.x + 3.0, dobs.y, 2.0, 0.0], [dobs.x, dobs.y + 3.0, 2.0, 1.0]]))

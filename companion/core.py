@@ -17,8 +17,13 @@ less often than the best alternative goal did at the last assessment:
 y_i whether rollout i of the chosen goal delivered, w_i(k) the normalised conditioned weights.
 
 An observation can be unsurprising (some rollouts predicted it) and still say the goal is now a
-bad bet: a cluster opening up ahead that only the failing rollouts had. The in-process experiments and the
-live companion both drive this object; the transport never sees inside it.
+bad bet: a cluster opening up ahead that only the failing rollouts had. The in-process experiments
+and the live companion both drive this object; the transport never sees inside it.
+
+The core holds one of each family, each chosen once from the spec by its factory and read only
+through its interface: the belief (`companion.belief`), the predictive an assessment leaves behind
+(`companion.predictives`, scoring with the SI of `companion.surprise`) and the trigger
+(`companion.triggers`).
 """
 from __future__ import annotations
 
@@ -28,13 +33,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.certain_belief import BeliefMap
-from companion.map_belief import MapBelief, MapPrior
-from companion.motion_belief import MotionBelief
+from companion.belief import Belief, belief_for
 from companion.goa import GoalAssessment, assess_goals, choose_goal
+from companion.predictives import ConditionedPredictive, Predictive, predictive_for
 from companion.rollouts import Model, simulate
-from companion.predictives import ConditionedPredictions, PredictionTables
-from companion.triggers import make_trigger
+from companion.triggers import trigger_for
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.observation import Observation
 from mission_specs.model.seeds import episode_streams
@@ -87,25 +90,19 @@ class EtGoaCore:
         self.model = Model.for_spec(self.view, self.policies)
         self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
-        self.trigger = make_trigger(a.trigger, self.delta, a.rollouts)
-        self.settings = self.view.belief
+        # each family chosen once, from the spec; past here nothing asks which kind it holds
+        self.new_belief = belief_for(self.view, self.model)
+        self.new_predictive = predictive_for(a)
+        self.trigger = trigger_for(a)
 
     # -- life cycle
     def reset(self, obs: Observation, known_hazards: np.ndarray, trigger: str = "initial",
               goal: int | None = None) -> Decision:
         """Start (or resume, mid-episode) from an observation and the a-priori map."""
-        v, b = self.view.vehicle, self.settings
-        if b.kind == "certain":  # the paper's belief: the a-priori map, corrected only in view
-            self.belief = BeliefMap(known_hazards, v.fov_radius)
-            self.motion = None
-        else:
-            self.belief = MapBelief(known_hazards, v.fov_radius, (self.model.grid.width, self.model.grid.height),
-                                    MapPrior.of(b), self.view.goal_table.xy)
-            self.motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength) if b.motion == "learnt" else None
+        self.belief: Belief = self.new_belief(known_hazards)
         self.last_obs = obs
-        self._model_version = -1
         self.goal = goal
-        self.predictions: PredictionTables | ConditionedPredictions | None = None
+        self.predictions: Predictive | None = None
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
@@ -133,7 +130,7 @@ class EtGoaCore:
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
         if trigger is None and self._steps_left(obs.step) > 0:
-            if self.predictions is not None:  # the conditioned predictive takes this step in
+            if isinstance(self.predictions, ConditionedPredictive):  # it takes this step in
                 self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
             if self.strategy == "etgoa" and self._outlook_fell(k):
                 trigger = "outlook"
@@ -148,20 +145,19 @@ class EtGoaCore:
     def _learn_motion(self, obs: Observation) -> None:
         """Count the last step's slip: the cell the goal's policy commanded against the cell reached."""
         prev, self.last_obs = self.last_obs, obs
-        if self.motion is None or self.goal is None or obs.step != prev.step + 1:
+        motion = self.belief.motion
+        if motion is None or self.goal is None or obs.step != prev.step + 1:
             return
         if self.view.vehicle.dust_position_noise_m > 0 and (prev.in_dust or obs.in_dust):
             return  # a position in dust is an estimate: an apparent slip may be the sensor's scatter
         grid = self.model.grid
         start = grid.cell(prev.x, prev.y)
         commanded = int(self.model.next_cell[start, self.model.policies[self.goal, start]])
-        self.motion.observe(commanded, start, grid.cell(obs.x, obs.y), prev.in_dust)
+        motion.observe(commanded, start, grid.cell(obs.x, obs.y), prev.in_dust)
 
     @property
     def map_contradicted(self) -> bool:
         """Whether what the sensor reported has contradicted the a-priori map so far."""
-        if self.settings.kind == "certain":
-            return self.belief.version > 0
         return self.belief.out_of_date
 
     def _outlook_fell(self, k: int) -> bool:
@@ -170,7 +166,7 @@ class EtGoaCore:
         if self.view.assessment.outlook != "choice" or self._alternative is None:
             return False
         p = self.predictions
-        if not isinstance(p, ConditionedPredictions) or not p.covers(k + 1):
+        if not isinstance(p, ConditionedPredictive) or not p.covers(k + 1):
             return False
         w = p.weights
         total = float(w.sum())
@@ -205,18 +201,7 @@ class EtGoaCore:
     def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
         a = self.view.assessment
         t0 = time.perf_counter()
-        if self.settings.kind == "certain":
-            if self._model_version != self.belief.version:
-                self.model.set_map(self.belief.hazards)
-                self._model_version = self.belief.version
-        else:  # a fresh sample of maps and motion models at every assessment
-            M = self.settings.map_samples
-            samples = self.belief.sample(M, self.rng)
-            if self.motion is not None:
-                p_a, p_d = self.motion.sample(M, self.rng)
-            else:
-                p_a, p_d = np.full(M, self.model.action_noise), np.full(M, self.model.dust_slip)
-            self.model.set_samples(samples, p_a, p_d)
+        self.belief.load(self.model, self.rng)
         steps = max(1, min(a.horizon, self._steps_left(obs.step)))
         budget = self.view.episode.delivery_budget - obs.step
         cell = self.model.grid.cell(obs.x, obs.y)
@@ -240,11 +225,7 @@ class EtGoaCore:
         if q > 0:  # in dust each hazard in view is reported with probability 1 - q, in the model as in the truth
             keep = np.where(tables.in_dust[P], 1.0 - q, 1.0)
             samples = {m: self.rng.binomial(v, keep) for m, v in samples.items()}
-        if a.predictive == "conditioned":
-            self.predictions = ConditionedPredictions.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor,
-                                                                   a.bandwidth)
-        else:
-            self.predictions = PredictionTables.from_samples(samples, alive, a.si_method, a.gaussian_sigma_floor)
+        self.predictions = self.new_predictive(samples, alive)
         self._delivered = ro.delivered[cols].astype(float)
         others = [g.success_probability for g in results if g.goal != chosen]
         self._alternative = max(others) if others else None

@@ -1,18 +1,49 @@
 """The experience buffer: what the last assessment's rollouts predicted the vehicle would report.
 
-`PredictionTables` (the paper's) keeps the per-step marginals of the chosen goal's rollouts and
-precomputes, when an assessment is made, SI for every step and every possible count, so checking
-an observation is one lookup. `ConditionedPredictions` keeps the rollouts as weighted particles
-and conditions the prediction for the next step on what the vehicle reported.
+Two predictives, [assessment] predictive, each scoring with the `SurpriseIndex` it was given:
+
+    marginal     `PredictionTables` (the paper's): the per-step marginals of the chosen goal's
+                 rollouts, tabulated when the assessment is made, so an observation is one lookup
+    conditioned  `ConditionedPredictions`: the rollouts as weighted particles, the prediction for
+                 the next step conditioned on what the vehicle just reported
+
+Only the second takes observations in, so only it is a `ConditionedPredictive`; the core asks the
+predictive which it is rather than the spec which it named. `predictive_for` is the one place
+that reads the spec's choice.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from companion.surprise import si_gaussian, si_table_from_counts, si_weighted
+from companion.surprise import ExactSI, SurpriseIndex, si_for
+
+
+class Predictive(Protocol):
+    """What the last assessment's rollouts predict the vehicle reports k steps on, per marginal."""
+
+    @property
+    def horizon(self) -> int: ...
+
+    def covers(self, k: int) -> bool:
+        """Whether there is a prediction for k steps after the assessment."""
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        """SI of an observed value k steps after the assessment (the caller checks covers(k))."""
+
+
+@runtime_checkable
+class ConditionedPredictive(Predictive, Protocol):
+    """A predictive that takes in what the vehicle reports, so its rollouts carry weights: the core
+    hands it each step after checking the step's surprise, and the outlook reads the weights."""
+
+    weights: np.ndarray  # (N,) one per rollout of the chosen goal
+
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        """Condition on the observation k steps after the assessment."""
 
 
 @dataclass
@@ -26,17 +57,16 @@ class PredictionTables:
 
     marginals: tuple[str, ...]
     counts: dict[str, np.ndarray]  # marginal -> (T, V) rollout counts per value
-    si: dict[str, np.ndarray]  # marginal -> (T, V) exact SI per value
     mean: dict[str, np.ndarray]  # marginal -> (T,)
     std: dict[str, np.ndarray]  # marginal -> (T,)
     alive: np.ndarray  # (T,) rollouts contributing at each step
-    method: str = "exact"
-    sigma_floor: float = 1.0
+    si: SurpriseIndex = ExactSI()
+    tables: dict[str, Any] = field(default_factory=dict)  # marginal -> what `si` tabulated of its counts
 
     @classmethod
-    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, method="exact", sigma_floor=1.0):
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI()):
         """samples: marginal -> (T, N) observed values per step and rollout; alive (T, N) bool."""
-        counts, si, mean, std = {}, {}, {}, {}
+        counts, tables, mean, std = {}, {}, {}, {}
         T = alive.shape[0]
         n_alive = alive.sum(axis=1)
         for m, s in samples.items():
@@ -44,13 +74,13 @@ class PredictionTables:
             flat = (np.arange(T)[:, None] * V + s)[alive]
             c = np.bincount(flat, minlength=T * V).reshape(T, V)
             counts[m] = c
-            si[m] = si_table_from_counts(c) if method == "exact" else np.zeros((T, 0))
             vals = np.arange(V)
             nz = np.maximum(n_alive, 1)
             mu = (c * vals).sum(axis=1) / nz
             mean[m] = mu
             std[m] = np.sqrt(np.maximum((c * vals**2).sum(axis=1) / nz - mu**2, 0.0))
-        return cls(tuple(samples), counts, si, mean, std, n_alive, method, sigma_floor)
+            tables[m] = si.tabulate(c, mean[m], std[m])
+        return cls(tuple(samples), counts, mean, std, n_alive, si, tables)
 
     @property
     def horizon(self) -> int:
@@ -60,15 +90,9 @@ class PredictionTables:
         """Whether there is a prediction for k steps after the assessment."""
         return 1 <= k <= self.horizon and self.alive[k - 1] > 0
 
-    def absorb(self, k: int, observed: dict[str, int]) -> None:
-        """The paper's per-step marginals are not conditioned on the path: nothing to do."""
-
     def surprise(self, k: int, marginal: str, value: int) -> float:
         """SI of an observed value k steps after the assessment (caller checks covers(k))."""
-        if self.method == "gaussian":
-            return si_gaussian(self.mean[marginal][k - 1], self.std[marginal][k - 1], value, self.sigma_floor)
-        row = self.si[marginal][k - 1]
-        return float(row[value]) if 0 <= value < row.shape[0] else 0.0
+        return self.si.lookup(self.tables[marginal], k, value)
 
 
 @dataclass
@@ -94,15 +118,14 @@ class ConditionedPredictions:
     alive: np.ndarray  # (T, N) bool: rollout i still running at step k
     weights: np.ndarray  # (N,)
     bandwidth: float = 1.0
-    method: str = "exact"
-    sigma_floor: float = 1.0
+    si: SurpriseIndex = ExactSI()
 
     @classmethod
-    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, method="exact", sigma_floor=1.0,
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI(),
                      bandwidth=1.0):
         n = alive.shape[1]
         return cls({m: np.asarray(v, np.int64) for m, v in samples.items()}, alive, np.full(n, 1.0 / max(n, 1)),
-                   bandwidth, method, sigma_floor)
+                   bandwidth, si)
 
     @property
     def horizon(self) -> int:
@@ -115,12 +138,7 @@ class ConditionedPredictions:
         return 1 <= k <= self.horizon and self._w(k).sum() > 1e-300
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
-        w, v = self._w(k), self.values[marginal][k - 1]
-        if self.method == "gaussian":
-            mu = float((w * v).sum() / w.sum())
-            sd = math.sqrt(max(float((w * (v - mu) ** 2).sum() / w.sum()), 0.0))
-            return si_gaussian(mu, sd, value, self.sigma_floor)
-        return si_weighted(v, w, int(value))
+        return self.si.weighted(self.values[marginal][k - 1], self._w(k), value)
 
     def absorb(self, k: int, observed: dict[str, int]) -> None:
         """Condition on the observation at step k (call after its surprise was checked)."""
@@ -132,3 +150,14 @@ class ConditionedPredictions:
         total = w.sum()
         # no particle explains it at all: keep the step's survivors rather than divide by zero
         self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
+
+
+def predictive_for(assessment) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
+    """How each assessment's rollouts become the predictive the spec's [assessment] names (predictive,
+    si_method, gaussian_sigma_floor, bandwidth): a maker of one from (samples, alive)."""
+    si = si_for(assessment.si_method, assessment.gaussian_sigma_floor)
+    if assessment.predictive == "conditioned":
+        return partial(ConditionedPredictions.from_samples, si=si, bandwidth=assessment.bandwidth)
+    if assessment.predictive == "marginal":
+        return partial(PredictionTables.from_samples, si=si)
+    raise ValueError(f"unknown predictive {assessment.predictive!r}")

@@ -2,12 +2,27 @@
 
 Both read the SIs of each step's observation (`companion.surprise`) against the predictive
 (`companion.predictives`): `ThresholdTrigger` the paper's per-step threshold, `EvidenceTrigger`
-the evidence accumulated since the last assessment.
+the evidence accumulated since the last assessment. `trigger_for` is the one place that reads
+which the spec names ([assessment] trigger).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
+
+
+class Trigger(Protocol):
+    """When to re-assess, from each step's SIs since the last assessment."""
+
+    def reset(self) -> None:
+        """A new assessment: start over."""
+
+    def fires(self, si: dict[str, float]) -> bool:
+        """Take one step's SIs (marginal -> SI) in; True: re-assess now."""
+
+    def levels(self) -> dict[str, float]:
+        """The evidence per marginal, for the record of an assessment it fired ({} if it keeps none)."""
 
 
 def e_value(si: float, kappa: float = 0.5) -> float:
@@ -78,7 +93,10 @@ class EvidenceTrigger:
         return dict(self.level)
 
 
-def make_trigger(kind: str, delta: dict[str, float], rollouts: int) -> ThresholdTrigger | EvidenceTrigger:
-    if kind == "evidence":
-        return EvidenceTrigger(dict(delta), floor=1.0 / (rollouts + 1))
-    return ThresholdTrigger(dict(delta))
+def trigger_for(assessment) -> Trigger:
+    """The trigger the spec's [assessment] names (trigger, delta; rollouts bound what an SI resolves)."""
+    if assessment.trigger == "evidence":
+        return EvidenceTrigger(dict(assessment.delta), floor=1.0 / (assessment.rollouts + 1))
+    if assessment.trigger == "si":
+        return ThresholdTrigger(dict(assessment.delta))
+    raise ValueError(f"unknown trigger {assessment.trigger!r}")

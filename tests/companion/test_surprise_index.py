@@ -12,6 +12,7 @@ from scipy.stats import norm
 from companion.predictives import PredictionTables
 from companion.surprise import (
     si_exact,
+    si_for,
     si_gaussian,
     si_table_from_counts,
 )
@@ -68,7 +69,7 @@ def test_si_table_equals_si_exact_row_by_row():
 def tables_from(samples_craters, alive, method="exact", floor=1.0):
     s = np.asarray(samples_craters)
     return PredictionTables.from_samples({"craters": s, "dust": np.zeros_like(s)}, np.asarray(alive, bool),
-                                         method, floor)
+                                         si_for(method, floor))
 
 
 def test_prediction_tables_lookup_matches_the_empirical_pmf():
