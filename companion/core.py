@@ -130,7 +130,7 @@ class EtGoaCore:
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
         if trigger is None and self._steps_left(obs.step) > 0:
-            if isinstance(self.predictions, ConditionedPredictive):  # it takes this step in
+            if isinstance(self.predictions, ConditionedPredictive):  # its next prediction weighs this step in
                 self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
             if self.strategy == "etgoa" and self._outlook_fell(k):
                 trigger = "outlook"
