@@ -27,15 +27,14 @@ success probability carry the map's uncertainty. Conjugate counts keep each upda
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.signal import fftconvolve
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from mission_specs.model.hazards import CRATER, DUST, as_array, hazard_keys
+
+from companion.map_samples import MapSamples, draw, group_placement, hazard_groups
 
 KINDS = (CRATER, DUST)
 BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)
@@ -45,38 +44,21 @@ BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are stra
 class MapPrior:
     """Prior pseudo-counts: trust in the a-priori map, and the density of hazards it lacks."""
 
-    trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
-    trust_strength: float = 2.0  # a + b: how many confirmations the prior is worth
-    novel_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
-    novel_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
-    radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
-    global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
+    prior_trust: float = 0.9  # prior mean of rho: the a-priori map is mostly right
+    prior_trust_strength: float = 2.0  # a + b: how many confirmations the prior is worth
+    unmapped_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
+    unmapped_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
+    unmapped_radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
+    unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     relocate_near: str = "goals"  # where a moved group lands: "goals" (as the map's groups lie), "sightings"
     change_unit: str = "group"  # what an out-of-date map loses or moves: whole groups, or hazards one by one
 
-
-@dataclass(frozen=True)
-class MapSamples:
-    """M sampled maps, stored as the hazards they share plus each sample's own ones."""
-
-    n_maps: int
-    base: np.ndarray  # (B, 4) hazards in every sample (the seen ones)
-    prior: np.ndarray  # (P, 4) a-priori hazards not yet seen
-    prior_in: np.ndarray  # (M, P) bool: sample m keeps prior hazard p
-    novel: dict  # kind -> (M, W, H) int: unmapped hazards drawn per sample and cell
-    novel_r: float  # their radius
-
-    def hazards(self, m: int) -> np.ndarray:
-        """Sample m's map as one (K, 4) array (for tests and pictures; rollouts use the tables)."""
-        rows = [self.base, self.prior[self.prior_in[m]]]
-        for k, counts in self.novel.items():
-            xs, ys = np.nonzero(counts[m])
-            n = counts[m][xs, ys]
-            rows.append(np.column_stack([np.repeat(xs, n), np.repeat(ys, n), np.full(n.sum(), self.novel_r),
-                                         np.full(n.sum(), k)]).astype(float))
-        return np.vstack(rows)
+    @classmethod
+    def of(cls, belief) -> "MapPrior":
+        """The prior a spec's [belief] section declares: each field here carries that section's name."""
+        return cls(**{f.name: getattr(belief, f.name) for f in fields(cls)})
 
 
 class MapBelief:
@@ -90,7 +72,7 @@ class MapBelief:
         self.prior_hazards = h  # (P, 4) not yet seen
         self.origin = h.copy()  # the a-priori map as given, and each hazard's group in it
         self.prior_ids = np.arange(len(h))  # row of origin each unseen prior hazard is
-        self.group = _groups(h, prior.group_link)
+        self.group = hazard_groups(h, prior.group_link)
         self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
         self.confirmed_ids: list[int] = []  # a-priori hazards a view showed where the map says
         self.change_unit = prior.change_unit
@@ -98,22 +80,23 @@ class MapBelief:
         self.relocate = prior.relocate
         self.relocate_near = prior.relocate_near
         anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
-        self._placement = _placement(h, self.group, anchors, self.cell_xy)
+        self._placement = group_placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
         self.typical_r = float(np.median(h[:, 2])) if len(h) else 2.0
         self.viewed = np.zeros(size, bool)
-        self.novel_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
-        self.a0, self.b0 = prior.trust * prior.trust_strength, (1.0 - prior.trust) * prior.trust_strength
+        self.unmapped_seen = {k: np.zeros(size) for k in KINDS}  # sightings no map had, by centre cell
+        n0 = prior.prior_trust_strength
+        self.a0, self.b0 = prior.prior_trust * n0, (1.0 - prior.prior_trust) * n0
         self.a = {k: self.a0 for k in KINDS}
         self.b = {k: self.b0 for k in KINDS}
-        self.beta0 = prior.novel_strength
-        self.global_weight = prior.global_weight
-        self.alpha0 = prior.novel_per_map / (W * H) * self.beta0
-        r = int(np.floor(prior.radius))
+        self.beta0 = prior.unmapped_strength
+        self.global_weight = prior.unmapped_global_weight
+        self.alpha0 = prior.unmapped_per_map / (W * H) * self.beta0
+        r = int(np.floor(prior.unmapped_radius))
         dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
-        self.kernel = (np.hypot(dx, dy) <= prior.radius).astype(float)
+        self.kernel = (np.hypot(dx, dy) <= prior.unmapped_radius).astype(float)
         self.version = 0
         self._rate, self._rate_key = {}, {}
 
@@ -134,12 +117,12 @@ class MapBelief:
             # sightings of either kind count toward both: craters and dust zones come together
             # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
             # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
-            seen = self.novel_seen[CRATER] + self.novel_seen[DUST]
-            total = {k: self.novel_seen[k].sum() for k in KINDS}
+            seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
+            total = {k: self.unmapped_seen[k].sum() for k in KINDS}
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n = np.maximum(np.rint(fftconvolve(seen, self.kernel, mode="same")), 0)
             v = np.maximum(np.rint(fftconvolve(self.viewed.astype(float), self.kernel, mode="same")), 0)
-            # shrink toward the rate seen over the whole view, worth `global_weight` cells: a world
+            # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
             kappa = self.global_weight
@@ -203,15 +186,15 @@ class MapBelief:
                     keep[i] = False
                     self.vanished += 1
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
-        novel = det[~used]
+        unmapped = det[~used]
         W, H = self.size
-        for row in novel:
+        for row in unmapped:
             cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
-            self.novel_seen[int(row[3])][cx, cy] += 1.0
+            self.unmapped_seen[int(row[3])][cx, cy] += 1.0
             self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
-        if len(novel) or not keep.all():
+        if len(unmapped) or not keep.all():
             changed = True
-        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), novel])
+        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
         if changed:
             self.version += 1
         return changed
@@ -242,31 +225,31 @@ class MapBelief:
                     rho = rng.beta(self.a[k], self.b[k], n_maps)
                     prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
         unseen = ~self.viewed
-        novel = {}
+        unmapped = {}
         for k in KINDS:
             shape, rate = self.rate(k)
             lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
             counts = np.zeros((n_maps, *self.size), np.int32)
             counts[:, unseen] = rng.poisson(lam)
-            novel[k] = counts
+            unmapped[k] = counts
         if self.out_of_date:
-            self._relocate(prior_in, novel, rng)
-        return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, novel, self.typical_r)
+            self._relocate(prior_in, unmapped, rng)
+        return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
     @property
     def out_of_date(self) -> bool:
         """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
         found that no map had."""
-        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.novel_seen.values())
+        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
 
-    def _relocate(self, prior_in: np.ndarray, novel: dict, rng: np.random.Generator) -> None:
+    def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
 
         A world whose map went out of date has seldom lost its hazards: they lie somewhere else
         (the paper's map-changing events move clusters). In sample m the missing hazards are the
         refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
         keeps its shape and moves so that its centroid lands on an unseen cell drawn near the goals as
-        the map's groups lie (`_placement`; a cluster by a goal no other cluster holds), or, with
+        the map's groups lie (`group_placement`; a cluster by a goal no other cluster holds), or, with
         `relocate_near = "sightings"`, by the unmapped-hazard rate; a hazard landing on a cell
         already seen is dropped (it would have been reported). Hazards the
         sensor found that no map had may be moved ones already, so each group moves with probability
@@ -300,7 +283,7 @@ class MapBelief:
         # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
         cdf_where = np.cumsum(where)
         cdf_anchor = np.cumsum(per_anchor, axis=1) if near_goals else None
-        sightings = float(sum(v.sum() for v in self.novel_seen.values()))
+        sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))
         # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
         # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
@@ -328,9 +311,9 @@ class MapBelief:
                         else np.arange(len(mass))
                     a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
                     held.add(int(a))
-                    target = unseen[_draw(cdf_anchor[a], rng)]
+                    target = unseen[draw(cdf_anchor[a], rng)]
                 else:
-                    target = unseen[_draw(cdf_where, rng)]
+                    target = unseen[draw(cdf_where, rng)]
                 shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
                 xy = np.rint(rows[:, :2] + shift).astype(int)
                 ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
@@ -338,49 +321,7 @@ class MapBelief:
                 ok = ~self.viewed[xy[:, 0], xy[:, 1]]
                 for k in KINDS:
                     sel = ok & (kinds == k)
-                    np.add.at(novel[k][m], (xy[sel, 0], xy[sel, 1]), 1)
-
-
-def _draw(cdf: np.ndarray, rng: np.random.Generator) -> int:
-    """An index drawn in proportion to the increments of a cumulative sum."""
-    return min(int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right")), len(cdf) - 1)
-
-
-def _placement(h: np.ndarray, group: np.ndarray, anchors: np.ndarray, cell_xy: np.ndarray):
-    """Where a group of hazards lies, learnt from the a-priori map: (per-anchor cell densities (A, C),
-    each group's anchor, each group's size), or None without hazards or goals.
-
-    The map is one draw of how this world places its hazards; what it shows of that placement is
-    how far its groups' centroids lie from the nearest goal. A moved group is taken to be placed
-    the same way: near a goal, at an isotropic Gaussian offset whose per-axis scale s matches the
-    map's groups, s^2 = mean(d^2) / 2 over the groups' centroid distances d, each group weighted by
-    its size (at least one cell). A map of scattered hazards (many small groups, far from goals)
-    gives a large s and so a nearly uniform placement; one whose clusters sit on the goals a tight one."""
-    if not len(h) or not len(anchors):
-        return None
-    ids, size = np.unique(group, return_counts=True)
-    centroids = np.array([h[group == g, :2].mean(axis=0) for g in ids])
-    d2_all = ((centroids[:, None, :] - anchors[None]) ** 2).sum(-1)
-    d2 = d2_all.min(axis=1)
-    # weighted by group size: a stray hazard or two far from the clusters says little of where clusters lie
-    s2 = max(float((size * d2).sum() / size.sum()) / 2.0, 1.0)
-    cd2 = ((cell_xy[None, :, :] - anchors[:, None, :]) ** 2).sum(-1)
-    w = np.exp(-cd2 / (2.0 * s2))
-    w += 1e-12 * w.max()  # never zero: a cell far from every goal stays possible
-    anchor_of = np.full(group.max() + 1, -1)
-    anchor_of[ids] = d2_all.argmin(axis=1)
-    size_of = np.zeros(group.max() + 1, int)
-    size_of[ids] = size
-    return w, anchor_of, size_of
-
-
-def _groups(h: np.ndarray, link: float) -> np.ndarray:
-    """Group label per hazard: connected components of hazards within `link` cells of each other."""
-    if not len(h):
-        return np.zeros(0, int)
-    pairs = cKDTree(h[:, :2]).query_pairs(link, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(h), len(h)))
-    return connected_components(graph, directed=False)[1]
+                    np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
 
 class _Pool:

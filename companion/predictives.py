@@ -1,0 +1,163 @@
+"""The experience buffer: what the last assessment's rollouts predicted the vehicle would report.
+
+Two predictives, [assessment] predictive, each scoring with the `SurpriseIndex` it was given:
+
+    marginal     `PredictionTables` (the paper's): the per-step marginals of the chosen goal's
+                 rollouts, tabulated when the assessment is made, so an observation is one lookup
+    conditioned  `ConditionedPredictions`: the rollouts as weighted particles, the prediction for
+                 the next step conditioned on what the vehicle just reported
+
+Only the second takes observations in, so only it is a `ConditionedPredictive`; the core asks the
+predictive which it is rather than the spec which it named. `predictive_for` is the one place
+that reads the spec's choice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from companion.surprise import ExactSI, SurpriseIndex, si_for
+
+
+class Predictive(Protocol):
+    """What the last assessment's rollouts predict the vehicle reports k steps on, per marginal."""
+
+    @property
+    def horizon(self) -> int: ...
+
+    def covers(self, k: int) -> bool:
+        """Whether there is a prediction for k steps after the assessment."""
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        """SI of an observed value k steps after the assessment (the caller checks covers(k))."""
+
+
+@runtime_checkable
+class ConditionedPredictive(Predictive, Protocol):
+    """A predictive that takes in what the vehicle reports, so its rollouts carry weights: the core
+    hands it each step after checking the step's surprise, and the outlook reads the weights."""
+
+    weights: np.ndarray  # (N,) one per rollout of the chosen goal
+
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        """Condition on the observation k steps after the assessment."""
+
+
+@dataclass
+class PredictionTables:
+    """The experience buffer: per-step predicted marginals of the chosen goal's rollouts.
+
+    Row k - 1 holds the prediction for k steps after the assessment. Only rollouts still
+    running at that step (not yet delivered or broken) contribute, since the vehicle is
+    observed only while it runs.
+    """
+
+    marginals: tuple[str, ...]
+    counts: dict[str, np.ndarray]  # marginal -> (T, V) rollout counts per value
+    mean: dict[str, np.ndarray]  # marginal -> (T,)
+    std: dict[str, np.ndarray]  # marginal -> (T,)
+    alive: np.ndarray  # (T,) rollouts contributing at each step
+    si: SurpriseIndex = ExactSI()
+    tables: dict[str, Any] = field(default_factory=dict)  # marginal -> what `si` tabulated of its counts
+
+    @classmethod
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI()):
+        """samples: marginal -> (T, N) observed values per step and rollout; alive (T, N) bool."""
+        counts, tables, mean, std = {}, {}, {}, {}
+        T = alive.shape[0]
+        n_alive = alive.sum(axis=1)
+        for m, s in samples.items():
+            V = int(s.max()) + 1 if s.size else 1
+            flat = (np.arange(T)[:, None] * V + s)[alive]
+            c = np.bincount(flat, minlength=T * V).reshape(T, V)
+            counts[m] = c
+            vals = np.arange(V)
+            nz = np.maximum(n_alive, 1)
+            mu = (c * vals).sum(axis=1) / nz
+            mean[m] = mu
+            std[m] = np.sqrt(np.maximum((c * vals**2).sum(axis=1) / nz - mu**2, 0.0))
+            tables[m] = si.tabulate(c, mean[m], std[m])
+        return cls(tuple(samples), counts, mean, std, n_alive, si, tables)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.alive.shape[0])
+
+    def covers(self, k: int) -> bool:
+        """Whether there is a prediction for k steps after the assessment."""
+        return 1 <= k <= self.horizon and self.alive[k - 1] > 0
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        """SI of an observed value k steps after the assessment (caller checks covers(k))."""
+        return self.si.lookup(self.tables[marginal], k, value)
+
+
+@dataclass
+class ConditionedPredictions:
+    """The experience buffer as weighted particles: the prediction at each step is conditioned on what
+    the vehicle has reported since the assessment.
+
+    Each of the chosen goal's rollouts is a particle with its predicted count per marginal and step.
+    After the observation e_k at step k, every particle is reweighted by how well it explained it,
+
+        w_i <- alive_i(k) prod_m exp(-|e_{k,m} - v_{i,m}(k)| / bandwidth)
+
+    so the prediction for step k+1 comes from the rollouts that agree with what was just seen. A
+    mismatch that the rollouts can explain is absorbed at once and does not fire again on the next
+    step; an observation that no particle explains (SI <= delta) still does. Only the last
+    observation weighs (w_i restarts from alive_i(k) each step): multiplying the weights over a whole
+    path leaves one or two rollouts standing within twenty steps, since rollouts drift apart in
+    position, and a predictive of two particles is surprised by everything. The per-step marginals
+    of `PredictionTables` are the special case of never reweighting (the paper's trigger).
+    """
+
+    values: dict[str, np.ndarray]  # marginal -> (T, N) predicted counts
+    alive: np.ndarray  # (T, N) bool: rollout i still running at step k
+    weights: np.ndarray  # (N,)
+    bandwidth: float = 1.0
+    si: SurpriseIndex = ExactSI()
+
+    @classmethod
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI(),
+                     bandwidth=1.0):
+        n = alive.shape[1]
+        return cls({m: np.asarray(v, np.int64) for m, v in samples.items()}, alive, np.full(n, 1.0 / max(n, 1)),
+                   bandwidth, si)
+
+    @property
+    def horizon(self) -> int:
+        return int(self.alive.shape[0])
+
+    def _w(self, k: int) -> np.ndarray:
+        return self.weights * self.alive[k - 1]
+
+    def covers(self, k: int) -> bool:
+        return 1 <= k <= self.horizon and self._w(k).sum() > 1e-300
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        return self.si.weighted(self.values[marginal][k - 1], self._w(k), value)
+
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        """Condition on the observation at step k (call after its surprise was checked)."""
+        if not self.covers(k):
+            return
+        w = self.alive[k - 1] / max(self.alive.shape[1], 1)  # the last step only: see the class doc
+        for m, e in observed.items():
+            w = w * np.exp(-np.abs(self.values[m][k - 1] - int(e)) / self.bandwidth)
+        total = w.sum()
+        # no particle explains it at all: keep the step's survivors rather than divide by zero
+        self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
+
+
+def predictive_for(assessment) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
+    """How each assessment's rollouts become the predictive the spec's [assessment] names (predictive,
+    si_method, gaussian_sigma_floor, bandwidth): a maker of one from (samples, alive)."""
+    si = si_for(assessment.si_method, assessment.gaussian_sigma_floor)
+    if assessment.predictive == "conditioned":
+        return partial(ConditionedPredictions.from_samples, si=si, bandwidth=assessment.bandwidth)
+    if assessment.predictive == "marginal":
+        return partial(PredictionTables.from_samples, si=si)
+    raise ValueError(f"unknown predictive {assessment.predictive!r}")
