@@ -98,7 +98,7 @@ def _assessed_core(belief: str = "certain", predictive: str = "marginal"):
 def bench_assessment(report: dict) -> None:
     # the probabilistic belief (the default): M sampled maps and motion models per assessment
     _, pobs, pcore = _assessed_core("probabilistic", "conditioned")
-    prob = _timeit(lambda: pcore._assess(pobs, "bench", pcore._no_si()), repeat=15)
+    prob = _timeit(lambda: pcore.assess_now(pobs, "bench"), repeat=15)
     # the same once a view has shown the map out of date: an a-priori cluster refuted where it
     # should be, hazards no map had found elsewhere, so every sample relocates missing groups
     _, dobs, dcore = _assessed_core("probabilistic", "conditioned")
@@ -107,9 +107,9 @@ def bench_assessment(report: dict) -> None:
     b.update(hx, hy, [])
     b.update(dobs.x, dobs.y, np.array([[dobs.x + 3.0, dobs.y, 2.0, 0.0], [dobs.x, dobs.y + 3.0, 2.0, 1.0]]))
     assert b.out_of_date and b.refuted_ids
-    stale = _timeit(lambda: dcore._assess(dobs, "bench", dcore._no_si()), repeat=15)
+    stale = _timeit(lambda: dcore.assess_now(dobs, "bench"), repeat=15)
     spec, obs, core = _assessed_core("certain")
-    full = _timeit(lambda: core._assess(obs, "bench", core._no_si()), repeat=15)
+    full = _timeit(lambda: core.assess_now(obs, "bench"), repeat=15)
     model = core.model
     cell = model.grid.cell(obs.x, obs.y)
     goals = np.arange(len(spec.goals))

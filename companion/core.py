@@ -198,6 +198,12 @@ class EtGoaCore:
         e = self.view.episode
         return max(e.delivery_budget - t, e.steps - t)
 
+    def assess_now(self, obs: Observation, trigger: str) -> AssessmentRecord:
+        """Assess at this observation whatever the trigger says, with no SI behind it (a question from
+        outside the mission: the in-mission calibration asks it, the benchmark times it). Like any
+        assessment it re-targets the core and starts a new experience buffer."""
+        return self._assess(obs, trigger, self._no_si())
+
     def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
         a = self.view.assessment
         t0 = time.perf_counter()

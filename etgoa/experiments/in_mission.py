@@ -46,11 +46,11 @@ def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k:
     if k == obs.step == core.history[-1].step and core.history[-1].trigger == "initial":
         rec = core.history[-1]  # at t = 0 the initial assessment is the answer
     else:
-        asked = copy.copy(core)  # _assess rebinds these, so shallow copies leave `core` untouched
+        asked = copy.copy(core)  # an assessment rebinds these, so shallow copies leave `core` untouched
         asked.rng = copy.deepcopy(core.rng)
         asked.model = copy.copy(core.model)
         asked.history = list(core.history)
-        rec = asked._assess(obs, "asked", asked._no_si())
+        rec = asked.assess_now(obs, "asked")
     goal = rec.chosen
     w = copy.deepcopy(world)
     o = obs
