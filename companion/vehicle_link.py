@@ -2,7 +2,7 @@
 pump, request/response transactions, and link health.
 
 The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system.
-One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.links), sends the 1 Hz heartbeat when due and keeps the
+One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.open_link), sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
 Liveness is any valid message from the vehicle (its sysid, component 1), not only heartbeats,
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink import signing
-from etgoa_msgs.mavlink.links import open_link
+from etgoa_msgs.mavlink.open_link import open_link
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
@@ -55,7 +55,7 @@ class VehicleLink:
                  link_timeout: float = LINK_TIMEOUT_S):
         self.clock = clock
         self.link_timeout = link_timeout
-        # any transport (UDP, TCP, serial): etgoa_msgs.mavlink.links; ValueError/LinkOpenError name the URL
+        # any transport (UDP, TCP, serial); ValueError/LinkOpenError name the URL
         self.link = open_link("vehicle", url, sysid or 1, COMPANION_COMPID, on_frame=on_frame)
         if signing_key:
             signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)

@@ -33,7 +33,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args) -> int:
     from etgoa_msgs.mavlink import signing
-    from etgoa_msgs.mavlink.links import open_link
+    from etgoa_msgs.mavlink.open_link import open_link
     from etgoa_msgs.mavlink.tlog import TlogWriter
     from mission_specs.model.policies import spec_policies
     from mission_specs import load_spec_or_report

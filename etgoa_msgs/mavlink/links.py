@@ -11,10 +11,11 @@ about what the messages mean. `parse_url` takes the spellings users already writ
     /dev/ttyX,BAUD   serial:/dev/ttyX:BAUD    serial:///dev/ttyX:BAUD     serial port (default 57600 baud)
 
 An empty listening host (`udp://:14540`) is every interface, as in MAVSDK; an empty
-connecting host is 127.0.0.1. `open_link` builds the link for an endpoint: `UdpLink` here,
-the stream links (TCP, serial) in `etgoa_msgs.mavlink.stream_links`. Every transport hands its
-frames to `Link._take`, so CRC checks, the signing verdict (etgoa_msgs.mavlink.signing: verified
-before any state changes) and the tlog hook are the same on all of them.
+connecting host is 127.0.0.1. `UdpLink` is here, the stream links (TCP, serial) in
+`etgoa_msgs.mavlink.stream_links`; `etgoa_msgs.mavlink.open_link` picks one for a URL. Every
+transport hands its frames to `Link._take`, so CRC checks, the signing verdict
+(etgoa_msgs.mavlink.signing: verified before any state changes) and the tlog hook are the same
+on all of them.
 
 UDP: each datagram is framed on its own (a MAVLink frame never spans UDP datagrams), so a
 truncated or garbled frame is dropped with its datagram and cannot swallow the start of the
@@ -312,15 +313,3 @@ def bind_error(ep: Endpoint, e: OSError) -> str:
     if e.errno == errno.EADDRINUSE:
         return f"{ep}: port {ep.port} is already in use (another program is bound there)"
     return f"{ep}: cannot bind {ep.host}:{ep.port}: {e.strerror or e}"
-
-
-def open_link(name: str, endpoint: Endpoint | str, sysid: int, compid: int = 1, on_frame=None) -> Link:
-    """The link for `endpoint` (an Endpoint or any URL spelling); LinkOpenError when it cannot be opened."""
-    ep = parse_url(endpoint) if isinstance(endpoint, str) else endpoint
-    if ep.mode in ("udpin", "udpout"):
-        return UdpLink(name, ep, sysid, compid, on_frame=on_frame)
-    from etgoa_msgs.mavlink import stream_links
-
-    cls = {"tcp": stream_links.TcpClientLink, "tcpin": stream_links.TcpServerLink,
-           "serial": stream_links.SerialLink}[ep.mode]
-    return cls(name, ep, sysid, compid, on_frame=on_frame)

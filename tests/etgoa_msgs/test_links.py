@@ -8,7 +8,8 @@ import pytest
 
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink import signing
-from etgoa_msgs.mavlink.links import Endpoint, LinkOpenError, open_link, parse_url
+from etgoa_msgs.mavlink.links import Endpoint, LinkOpenError, parse_url
+from etgoa_msgs.mavlink.open_link import open_link
 from etgoa_msgs.mavlink.stream_links import StreamFramer
 from etgoa_msgs.ports import free_port
 
