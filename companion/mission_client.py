@@ -69,7 +69,8 @@ def upload(link: VehicleLink, items: list[Waypoint]) -> None:
                 raise LinkError(f"mission upload to system {tgt[0]}: no request or ack after {RETRIES} retries")
             link.send(last_sent)
             deadline = link.clock() + TIMEOUT_S
-        for m in link.poll(0.02):
+        for rec in link.poll(0.02):
+            m = rec.msg
             t = m.get_type()
             if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and m.target_component == link.link.compid \
                     and getattr(m, "mission_type", 0) == mav.MAV_MISSION_TYPE_MISSION:
@@ -84,7 +85,7 @@ def upload(link: VehicleLink, items: list[Waypoint]) -> None:
                     return
                 raise LinkError(f"mission upload to system {tgt[0]} refused: MISSION_ACK type {m.type}")
             else:
-                link.backlog.append(m)
+                link.backlog.append(rec)
         link.check_alive(f"mission upload to system {tgt[0]}")
 
 

@@ -9,7 +9,8 @@ Liveness is any valid message from the vehicle (its sysid, component 1), not onl
 so a lossy link with lockstep frames at 5+ Hz does not cry wolf; the link is lost after
 `link_timeout` seconds without one. A transaction gives up as soon as the link is lost, so a
 vehicle that dies mid-transaction is noticed within 3 s (default), not after all retries.
-Each received message carries `_etgoa_rx`, the perf_counter when its datagram was read.
+What comes out (`poll`, `next_message`, the backlog) are the link's `Received` records: the
+message, whether the link could vouch for it, and the perf_counter when its bytes were read.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink import signing
 from etgoa_msgs.mavlink.open_link import open_link
+from etgoa_msgs.mavlink.received import Received
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
@@ -63,7 +65,7 @@ class VehicleLink:
         self.rejections = signing.Rejections([self.link], lambda total: None, lambda text: print(
             f"etgoa companion: {text}", file=sys.stderr, flush=True)) if signing_key else None
         self.vehicle = VehicleState(sysid=sysid)
-        self.backlog: deque = deque()
+        self.backlog: deque[Received] = deque()
         self._next_heartbeat = 0.0
 
     # -- basics
@@ -81,8 +83,8 @@ class VehicleLink:
         self.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                                 mav.MAV_STATE_ACTIVE, 3))
 
-    def poll(self, timeout: float = 0.05) -> list:
-        """Wait up to `timeout` for datagrams; returns new messages from our vehicle's system."""
+    def poll(self, timeout: float = 0.05) -> list[Received]:
+        """Wait up to `timeout` for datagrams; returns the records of new messages from our vehicle's system."""
         now = self.clock()
         if now >= self._next_heartbeat:
             self._heartbeat()
@@ -95,12 +97,11 @@ class VehicleLink:
         if not ready and self.link.connected:
             return []  # (a stream link that is not connected yet is kept up by receive() below)
         out = []
-        rx = time.perf_counter()
         received = self.link.receive()
         if self.rejections is not None:
             self.rejections.poll(now)
-        for m in received:
-            m._etgoa_rx = rx
+        for rec in received:
+            m = rec.msg
             src = m.get_srcSystem()
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
                     and m.type != mav.MAV_TYPE_GCS and (self.vehicle.sysid is None or src == self.vehicle.sysid):
@@ -115,7 +116,7 @@ class VehicleLink:
                 continue  # another vehicle's traffic on a shared port
             if self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
                 self.vehicle.last_seen = self.clock()  # any frame of the autopilot shows it alive
-            out.append(m)
+            out.append(rec)
         return out
 
     def silent_for(self) -> float:
@@ -136,8 +137,8 @@ class VehicleLink:
             raise LinkError(f"{what}: link to system {self.vehicle.sysid} lost "
                             f"(nothing heard for {self.silent_for():.1f} s)")
 
-    def next_message(self, timeout: float = 0.05):
-        """The next message: first from the backlog, then from the socket (None on timeout)."""
+    def next_message(self, timeout: float = 0.05) -> Received | None:
+        """The next message's record: first from the backlog, then from the socket (None on timeout)."""
         if not self.backlog:
             self.backlog.extend(self.poll(timeout))
         return self.backlog.popleft() if self.backlog else None
@@ -158,7 +159,7 @@ class VehicleLink:
                 retries: int, what: str):
         """Send, then pump until `match(msg)` returns a value (not None); resend on timeout.
 
-        Returns the match value. Messages that do not match go to the backlog in order.
+        Returns the match value. The records of messages that do not match go to the backlog in order.
         """
         for _attempt in range(retries + 1):
             send()
@@ -167,11 +168,11 @@ class VehicleLink:
                 left = deadline - self.clock()
                 if left <= 0:
                     break
-                for m in self.poll(min(left, 0.05)):
-                    r = match(m)
+                for rec in self.poll(min(left, 0.05)):
+                    r = match(rec.msg)
                     if r is not None:
                         return r
-                    self.backlog.append(m)
+                    self.backlog.append(rec)
                 self.check_alive(what)
         raise LinkError(f"{what}: no answer from system {self.vehicle.sysid} after {retries + 1} tries "
                         f"of {timeout * 1e3:.0f} ms")
@@ -189,12 +190,13 @@ class VehicleLink:
                 self.send(mav.MAVLink_param_request_read_message(*self.target, name.encode(), -1))
             deadline = self.clock() + timeout
             while want - got.keys() and self.clock() < deadline:
-                for m in self.poll(0.05):
+                for rec in self.poll(0.05):
+                    m = rec.msg
                     if m.get_type() == "PARAM_VALUE" and m.get_srcComponent() == AUTOPILOT_COMPID \
                             and m.param_id in want:
                         got[m.param_id] = m.param_value
                     else:
-                        self.backlog.append(m)
+                        self.backlog.append(rec)
                 self.check_alive("reading parameters")
             if not want - got.keys():
                 break

@@ -1,5 +1,10 @@
-"""Where a received message goes: on to other links as routing says, and, when it is for
+"""Where a received frame goes: on to other links as routing says, and, when it is for
 the vehicle, to the handler of the service that owns its type.
+
+Only an authentic record (etgoa_msgs.mavlink.received) teaches a route: a frame the link
+could not vouch for (an unsigned RADIO_STATUS on a signed link) must not steer replies to
+its claimed sender. It is still forwarded and handed to its service (none acts on
+RADIO_STATUS); signing refuses every other unsigned frame before it gets here.
 
 Handlers take (msg, peer) and return (msg, to) pairs to send, so one hostile field costs
 that message alone: whatever a handler raises is counted and logged, never raised into
@@ -7,6 +12,7 @@ the loop.
 """
 from __future__ import annotations
 
+from etgoa_msgs.mavlink.received import Received
 from sitl_sim.services.mission import Peer
 
 
@@ -19,8 +25,9 @@ class Dispatcher:
         self.own = own  # (sysid, compid): our own frames looped back are not commands to us
         self.fault = fault
 
-    def handle(self, msg, link) -> None:
-        if getattr(msg, "_etgoa_authentic", True):  # an unsigned frame on a signed link teaches no route
+    def handle(self, rec: Received, link) -> None:
+        msg = rec.msg
+        if rec.authentic:
             self.routes.learn(msg, link)
         local, forward = self.routes.decide(msg, link, self.links)
         if forward:

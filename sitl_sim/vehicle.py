@@ -24,6 +24,7 @@ import time
 from etgoa_msgs.mavlink import etgoa as dialect
 from etgoa_msgs.mavlink import signing
 from etgoa_msgs.mavlink.links import Link
+from etgoa_msgs.mavlink.received import Received
 from mission_specs.model.geo import GridFrame
 from sitl_sim import vehicle_params
 from sitl_sim.autopilot import Autopilot
@@ -100,8 +101,8 @@ class Vehicle:
         self.errors += 1
         self.log(text)
 
-    def handle(self, msg, link: Link) -> None:
-        self.dispatch.handle(msg, link)
+    def handle(self, rec: Received, link: Link) -> None:
+        self.dispatch.handle(rec, link)
 
     # ------------------------------------------------------------------ the loop
     def poll(self, now: float) -> float:
@@ -142,11 +143,11 @@ class Vehicle:
             except InterruptedError:
                 continue
             for link in ready:
-                for msg in link.receive():
+                for rec in link.receive():
                     try:
-                        self.handle(msg, link)
+                        self.handle(rec, link)
                     except Exception as e:  # routing a hostile frame must not end the loop either
-                        self._fault(f"error routing {msg.get_type()}: {e!r}")
+                        self._fault(f"error routing {rec.msg.get_type()}: {e!r}")
             if self.tlog is not None:
                 self.tlog.flush()
 

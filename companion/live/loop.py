@@ -294,7 +294,8 @@ class Companion:
         ep.frames.sensor(m, self.steps.frame_detections)
         return True
 
-    def _on_message(self, m) -> None:
+    def _on_message(self, rec) -> None:
+        m = rec.msg
         ep = self.ep
         t = m.get_type()
         if t == "ETGOA_SENSOR":
@@ -331,7 +332,7 @@ class Companion:
         else:
             return
         for fr in ep.frames.complete():
-            fr.arrived = getattr(m, "_etgoa_rx", 0.0)
+            fr.arrived = rec.arrived
             self._on_frame(fr)
             if self.ep.outcome:
                 return
@@ -387,27 +388,28 @@ class Companion:
             ep.resync_due = True  # again with the next frame
             ep.check_due = ep.check_due or realtime
 
-    def _handle(self, m) -> None:
+    def _handle(self, rec) -> None:
         try:
-            self._on_message(m)
+            self._on_message(rec)
         except LinkError as e:
             log.warning("%s", e)  # the vehicle went silent mid-transaction; link health takes over
         except DECODE_ERRORS as e:
             # a message that decoded but makes no sense: count it and go on, never crash
-            self._reject("malformed", m, f"{type(e).__name__}: {e}")
+            self._reject("malformed", rec.msg, f"{type(e).__name__}: {e}")
 
     def run(self, timeout_s: float = 30.0, linger_s: float = 0.5, stop=None) -> str:
         """Run until the episode is over (or `stop()`); returns the outcome."""
         self.link.wait_autopilot(timeout_s)
         self._was_healthy = True
         while self.ep.outcome is None and not (stop and stop()):
-            m = self.link.next_message(0.05)
+            rec = self.link.next_message(0.05)
             self._check_link()
-            if m is not None:
-                self._handle(m)
+            if rec is not None:
+                self._handle(rec)
         end = time.monotonic() + linger_s
         while time.monotonic() < end:  # let the last acks, texts and feed messages out
-            m = self.link.next_message(0.02)
+            rec = self.link.next_message(0.02)
+            m = rec.msg if rec is not None else None
             if m is not None and m.get_type() == "ETGOA_SENSOR" and m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP \
                     and m.get_srcComponent() == AUTOPILOT_COMPID:
                 self._ack(m.step)

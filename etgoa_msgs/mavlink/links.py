@@ -1,4 +1,4 @@
-"""MAVLink links: one transport each (UDP, TCP, serial); bytes in -> decoded messages, messages out -> bytes.
+"""MAVLink links: one transport each (UDP, TCP, serial); bytes in -> received records, messages out -> bytes.
 
 A link knows its transport, its peer and its own MAVLink encoder/decoder pair, nothing
 about what the messages mean. `parse_url` takes the spellings users already write:
@@ -15,7 +15,8 @@ connecting host is 127.0.0.1. `UdpLink` is here, the stream links (TCP, serial) 
 `etgoa_msgs.mavlink.stream_links`; `etgoa_msgs.mavlink.open_link` picks one for a URL. Every
 transport hands its frames to `Link._take`, so CRC checks, the signing verdict
 (etgoa_msgs.mavlink.signing: verified before any state changes) and the tlog hook are the same
-on all of them.
+on all of them; every transport yields `Received` records (etgoa_msgs.mavlink.received), the
+message beside the link's verdict on it, and writes nothing onto the pymavlink message.
 
 UDP: each datagram is framed on its own (a MAVLink frame never spans UDP datagrams), so a
 truncated or garbled frame is dropped with its datagram and cannot swallow the start of the
@@ -29,10 +30,12 @@ from __future__ import annotations
 import errno
 import re
 import socket
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from etgoa_msgs.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink.received import Received
 from etgoa_msgs.mavlink.signing import REJECTED, SIGNED
 
 V1_MAGIC, V2_MAGIC = 0xFE, 0xFD
@@ -180,7 +183,7 @@ class Link:
         """True when receive() needs no upkeep beyond a readable fileno (UDP: always)."""
         return True
 
-    def receive(self, budget: int = 256) -> list:
+    def receive(self, budget: int = 256) -> list[Received]:
         raise NotImplementedError
 
     def ready_to_send(self) -> bool:
@@ -196,8 +199,8 @@ class Link:
         except Exception:  # noqa: BLE001 - whatever pymavlink raises on junk means no
             return False
 
-    def _take(self, frame: bytearray):
-        """One candidate frame -> its message, False (a real frame, refused by signing) or None (not a frame)."""
+    def _take(self, frame: bytearray, arrived: float) -> Received | bool | None:
+        """One candidate frame -> its Received, False (a real frame, refused by signing) or None (not a frame)."""
         try:
             m = self.decoder.decode(frame)  # framing and CRC only: the decoder holds no key
         except Exception:  # noqa: BLE001 - MAVError, and anything pymavlink raises on hostile input
@@ -211,18 +214,17 @@ class Link:
             return None
         if self.on_frame:
             self.on_frame("in", bytes(frame))
-        m._etgoa_authentic = True
-        if self.signing is not None:
-            verdict = self.signing.admit(frame)
-            if verdict == REJECTED:
-                self.stats.rx_rejected += 1
-                return False
-            m._etgoa_authentic = verdict == SIGNED
-            m._signed = verdict == SIGNED
-            if m._signed:
-                m._link_id = frame[-13]
+        if self.signing is None:
+            self.stats.rx_messages += 1
+            return Received(m, authentic=True, arrived=arrived)  # unsigned traffic accepted by policy
+        verdict = self.signing.admit(frame)
+        if verdict == REJECTED:
+            self.stats.rx_rejected += 1
+            return False
         self.stats.rx_messages += 1
-        return m
+        if verdict != SIGNED:
+            return Received(m, authentic=False, arrived=arrived)  # allowed unsigned: proves nothing
+        return Received(m, authentic=True, signed=True, link_id=frame[-13], arrived=arrived)
 
     def send(self, msg) -> None:
         """Pack `msg` with this link's sequence (and signature) and send it to the peer."""
@@ -260,8 +262,8 @@ class UdpLink(Link):
     def close(self) -> None:
         self.sock.close()
 
-    def receive(self, budget: int = 256) -> list:
-        """Drain up to `budget` datagrams; return the decoded messages (in arrival order)."""
+    def receive(self, budget: int = 256) -> list[Received]:
+        """Drain up to `budget` datagrams; return their frames' records, in arrival order."""
         out = []
         for _ in range(budget):
             try:
@@ -273,28 +275,31 @@ class UdpLink(Link):
                     continue
                 break
             self.stats.rx_datagrams += 1
-            msgs = self.decode_datagram(data)
-            if any(m._etgoa_authentic for m in msgs):  # an unsigned RADIO_STATUS steers nothing
+            got = self.decode_datagram(data, time.perf_counter())
+            if any(r.authentic for r in got):  # an unsigned RADIO_STATUS steers nothing
                 self.peer = addr
-            out.extend(msgs)
+            out.extend(got)
         return out
 
-    def decode_datagram(self, data: bytes) -> list:
-        msgs = []
+    def decode_datagram(self, data: bytes, arrived: float | None = None) -> list[Received]:
+        """The records of the frames in one datagram; `arrived` is when it was read (now if not given)."""
+        if arrived is None:
+            arrived = time.perf_counter()
+        out = []
         pos = 0
         while pos < len(data):
             found = find_frame(data, pos)
             if found is None:
                 break
             start, size = found
-            m = self._take(bytearray(data[start:start + size]))
-            if m is None:
+            r = self._take(bytearray(data[start:start + size]), arrived)
+            if r is None:
                 pos = start + 1  # a false magic byte: resync on the next one
                 continue
             pos = start + size
-            if m is not False:
-                msgs.append(m)
-        return msgs
+            if r is not False:
+                out.append(r)
+        return out
 
     def send_frame(self, buf: bytes) -> None:
         if self.peer is None:

@@ -5,7 +5,8 @@ an incomplete frame until the rest arrives and resyncs one byte on after a frame
 its CRC. A false magic byte claiming a long frame would hold every real frame behind it
 until that many bytes came (a stalled lockstep): while a frame is incomplete, a complete
 frame that passes its CRC further on shows the first was junk. Every frame then goes
-through `Link._take` (CRC, signing verdict, tlog), as on UDP.
+through `Link._take` (CRC, signing verdict, tlog) and comes out as a `Received`, as on UDP;
+its arrival is the read that completed it.
 
 Writes never block the loop: bytes go to an out-buffer flushed as the transport accepts
 them; when OUT_MAX bytes are already waiting (a peer that stopped reading) whole frames are
@@ -38,6 +39,7 @@ from etgoa_msgs.mavlink.links import (
     LinkOpenError,
     bind_error,
 )
+from etgoa_msgs.mavlink.received import Received
 
 OUT_MAX = 256 * 1024  # bytes waiting for a slow peer before frames are dropped
 READ_CHUNK = 65536
@@ -48,7 +50,7 @@ class StreamFramer:
     """Bytes in, candidate frames to `take` out; an incomplete frame waits for its remaining bytes."""
 
     def __init__(self, take, valid):
-        self.take = take  # Link._take: message, False (refused) or None (not a frame)
+        self.take = take  # Link._take(frame, arrived): Received, False (refused) or None (not a frame)
         self.valid = valid  # frame -> passes CRC, with no side effects (Link.valid)
         self.buf = bytearray()
 
@@ -73,7 +75,8 @@ class StreamFramer:
             q = self._next_magic(q + 1)
         return None
 
-    def feed(self, data: bytes) -> list:
+    def feed(self, data: bytes, arrived: float) -> list[Received]:
+        """The records of the frames `data` completes; `arrived` is when it was read."""
         buf = self.buf
         buf += data
         out, pos, n = [], 0, len(buf)
@@ -89,13 +92,13 @@ class StreamFramer:
                     break  # the rest of this frame has not arrived yet
                 pos = later  # it was a false magic byte: a real frame follows
                 continue
-            m = self.take(bytearray(buf[pos:pos + size]))
-            if m is None:
+            r = self.take(bytearray(buf[pos:pos + size]), arrived)
+            if r is None:
                 pos += 1  # a false magic byte: resync on the next one
                 continue
             pos += size
-            if m is not False:
-                out.append(m)
+            if r is not False:
+                out.append(r)
         del buf[:pos]
         return out
 
@@ -150,7 +153,7 @@ class StreamLink(Link):
         self.out.clear()
         self._retry_at = time.monotonic() + RETRY_S
 
-    def receive(self, budget: int = 256) -> list:
+    def receive(self, budget: int = 256) -> list[Received]:
         self._upkeep()
         if not self.connected:
             return []
@@ -164,7 +167,7 @@ class StreamLink(Link):
             if not data:
                 break
             self.stats.rx_datagrams += 1
-            out.extend(self.framer.feed(data))
+            out.extend(self.framer.feed(data, time.perf_counter()))
         self._flush()
         return out
 

@@ -1,8 +1,9 @@
 """ArduPilot-style routing between the vehicle's links.
 
-Every received message teaches where its sender lives (system, component) -> link. A
-message is for the vehicle when it has no target (HEARTBEAT, STATUSTEXT, NAMED_VALUE_*),
-targets system 0, or targets this system with component 0 or ours. It is forwarded,
+Every authentic received message (the dispatcher teaches no others: sitl_sim/dispatch.py)
+teaches where its sender lives (system, component) -> link. A message is for the vehicle
+when it has no target (HEARTBEAT, STATUSTEXT, NAMED_VALUE_*), targets system 0, or targets
+this system with component 0 or ours. It is forwarded,
 unchanged, to every other link when it is untargeted or broadcast, and to the links where
 its target was seen when it is targeted elsewhere; never back where it came from.
 """

@@ -6,6 +6,7 @@ import pytest
 from companion.live import Companion, hazard as _hazard
 from companion.vehicle_link import VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink.received import Received
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.policies import spec_policies
 from mission_specs import load_spec
@@ -29,7 +30,7 @@ def sensor(step, x, y, n_detections=0, flags=0):
 
 @pytest.mark.parametrize("x, y", [(math.nan, 10.0), (10.0, math.inf), (-math.inf, math.nan)])
 def test_a_sensor_frame_with_a_non_finite_position_is_dropped_not_fatal(companion, x, y):
-    companion._on_message(sensor(0, x, y))
+    companion._on_message(Received(sensor(0, x, y), authentic=True))
     assert companion.malformed == 1
     assert companion.core is None and companion.ep.frames.by_step == {}  # nothing was decided on it
 

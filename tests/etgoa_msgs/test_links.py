@@ -1,5 +1,6 @@
-"""The link layer on its own: every URL spelling, stream framing across reads, TCP's one client at a time,
+"""The link layer on its own: every URL spelling, datagram and stream framing, TCP's one client at a time,
 reconnects, and signing verified on a TCP link exactly as on UDP (real sockets on 127.0.0.1)."""
+import itertools
 import select
 import socket
 import time
@@ -8,7 +9,7 @@ import pytest
 
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink import signing
-from etgoa_msgs.mavlink.links import Endpoint, LinkOpenError, parse_url
+from etgoa_msgs.mavlink.links import Endpoint, LinkOpenError, UdpLink, parse_url
 from etgoa_msgs.mavlink.open_link import open_link
 from etgoa_msgs.mavlink.stream_links import StreamFramer
 from etgoa_msgs.ports import free_port
@@ -46,33 +47,59 @@ def test_anything_else_is_a_value_error_naming_it(bad):
         parse_url(bad)
 
 
+def test_an_endpoint_prints_as_the_pymavlink_spelling():
+    assert str(parse_url("udpout://127.0.0.1:14550")) == "udpout:127.0.0.1:14550"
+    assert str(parse_url("tcp:1.2.3.4:5")) == "tcp:1.2.3.4:5"
+    assert str(parse_url("serial:///dev/ttyUSB0:921600")) == "/dev/ttyUSB0,921600"
+
+
+def test_datagram_decoding_skips_junk_false_magic_and_truncation():
+    m = mav.MAVLink(None, 255, 190)
+    a = mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(m)
+    b = mav.MAVLink_param_request_list_message(1, 1).pack(m)
+    unknown = bytes([0xFD, 2, 0, 0, 0, 255, 190, 0x10, 0x27, 0x00, 1, 2, 0, 0])  # id 10000: nobody knows it
+    link = UdpLink("t", parse_url("udpout:127.0.0.1:9"), 1)
+    try:
+        got = link.decode_datagram(b"\x00\xfd\x05" + a + b"junk" + b + unknown + a[:7], arrived=12.5)
+        assert [r.msg.get_type() for r in got] == ["HEARTBEAT", "PARAM_REQUEST_LIST"]
+        assert all(r.authentic and not r.signed and r.arrived == 12.5 for r in got)  # no signing: by policy
+        assert link.stats.rx_bad + link.stats.rx_unknown >= 2
+        assert link.decode_datagram(b"") == [] and link.decode_datagram(bytes([0xFD]) * 300) == []
+    finally:
+        link.close()
+
+
 def _frames(n, sysid=1):
     enc = mav.MAVLink(None, sysid, 1)
     return [mav.MAVLink_named_value_int_message(i, b"n", i).pack(enc) for i in range(n)]
 
 
 def test_stream_framing_survives_any_cut_junk_and_false_magic_bytes():
-    frames = _frames(20)
-    stream = b"\x00junk\xfd\x01" + b"".join(f if i % 3 else b"\xfe" + f for i, f in enumerate(frames))
+    pieces = [b"\x00junk\xfd\x01"] + [f if i % 3 else b"\xfe" + f for i, f in enumerate(_frames(20))]
+    stream = b"".join(pieces)
+    last_byte = [end - 1 for end in itertools.accumulate(len(p) for p in pieces)][1:]  # of each frame
     link = open_link("t", "udpout:127.0.0.1:9", 1)  # its _take: CRC, unknown ids, signing, as every link
     try:
         for cut in (1, 2, 7, 13, 64, len(stream)):
             framer, got = StreamFramer(link._take, link.valid), []
             for i in range(0, len(stream), cut):
-                got += framer.feed(stream[i:i + cut])
-            assert [m.value for m in got] == list(range(20)), cut
+                got += framer.feed(stream[i:i + cut], arrived=float(i))  # "read" at its offset
+            assert [r.msg.value for r in got] == list(range(20)), cut
+            # a frame arrives with the read that completed it, not with the one that started it
+            assert [r.arrived for r in got] == [float(b // cut * cut) for b in last_byte], cut
             assert not framer.buf  # nothing left waiting
     finally:
         link.close()
 
 
 def _pump(links, until, timeout=3.0):
+    """{link name: messages received} once `until` holds, or after `timeout`."""
     end = time.monotonic() + timeout
     got = {l.name: [] for l in links}
     while time.monotonic() < end and not until(got):
         select.select(links, [], [], 0.02)
         for l in links:
-            got[l.name] += l.receive()
+            got[l.name] += [r.msg for r in l.receive()]
     return got
 
 
@@ -150,8 +177,13 @@ def test_signing_on_a_tcp_link_admits_signed_frames_only():
         assert not got["srv"] and srv.stats.rx_rejected == 1
         signing.enable(good, signing.SigningState(key), link_id=3)
         good.send(_hb())
-        got = _pump([srv, good], lambda g: g["srv"])
-        assert [m.get_type() for m in got["srv"]] == ["HEARTBEAT"] and got["srv"][0]._signed
+        end, recs = time.monotonic() + 3, []
+        while time.monotonic() < end and not recs:
+            select.select([srv, good], [], [], 0.02)
+            recs += srv.receive()
+            good.receive()
+        assert [r.msg.get_type() for r in recs] == ["HEARTBEAT"]
+        assert (recs[0].authentic, recs[0].signed, recs[0].link_id) == (True, True, 3)
     finally:
         srv.close()
         good.close()

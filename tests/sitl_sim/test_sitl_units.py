@@ -1,13 +1,13 @@
-"""Small pure parts: geo frame, step clock, datagram framing, routing, statustext chunks, params."""
+"""Small pure parts: geo frame, step clock, routing and dispatch, params (the links' own: tests/etgoa_msgs)."""
 import math
 
 import pytest
 
-from etgoa_msgs.mavlink.links import UdpLink, parse_url
-from etgoa_msgs.mavlink.statustext import statustext
+from etgoa_msgs.mavlink.received import Received
 from mission_specs.model.geo import GridFrame
 from mission_specs import load_spec
 from sitl_sim.clock import IDLE_RESEND_S, RESEND_S, StepClock
+from sitl_sim.dispatch import Dispatcher
 from sitl_sim.services.params import INT, REAL, ParamDef, ParamTable
 from sitl_sim.services.routing import Routes
 from tests.support import STATIC
@@ -58,31 +58,6 @@ def test_clock_lockstep_waits_for_the_ack_of_the_published_step():
     assert c.next_publish_at() == pytest.approx(0.01 + IDLE_RESEND_S)
 
 
-def test_datagram_decoding_skips_junk_false_magic_and_truncation():
-    m = mav.MAVLink(None, 255, 190)
-    a = mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(m)
-    b = mav.MAVLink_param_request_list_message(1, 1).pack(m)
-    unknown = bytes([0xFD, 2, 0, 0, 0, 255, 190, 0x10, 0x27, 0x00, 1, 2, 0, 0])  # id 10000: nobody knows it
-    link = UdpLink("t", parse_url("udpout:127.0.0.1:9"), 1)
-    try:
-        msgs = link.decode_datagram(b"\x00\xfd\x05" + a + b"junk" + b + unknown + a[:7])
-        assert [x.get_type() for x in msgs] == ["HEARTBEAT", "PARAM_REQUEST_LIST"]
-        assert link.stats.rx_bad + link.stats.rx_unknown >= 2
-        assert link.decode_datagram(b"") == [] and link.decode_datagram(bytes([0xFD]) * 300) == []
-    finally:
-        link.close()
-
-
-def test_parse_url():
-    assert str(parse_url("udpout:127.0.0.1:14550")) == "udpout:127.0.0.1:14550"
-    assert parse_url("udpin://127.0.0.1:5").mode == "udpin"
-    assert parse_url("udp:127.0.0.1:5").mode == "udpin"
-    assert str(parse_url("tcp:1.2.3.4:5")) == "tcp:1.2.3.4:5"  # TCP and serial are links too (tests/companion/test_links.py)
-    for bad in ("ftp:1.2.3.4:5", "udpout:127.0.0.1", "udpout:127.0.0.1:99999", "udpin:h:x"):
-        with pytest.raises(ValueError):
-            parse_url(bad)
-
-
 def test_routing_rules():
     class L:  # a link stand-in
         pass
@@ -108,11 +83,33 @@ def test_routing_rules():
     assert r.decide(nobody, gcs, links) == (False, [])
 
 
-def test_statustext_chunks_long_texts():
-    short = statustext(6, "x" * 50, 7)
-    assert len(short) == 1 and short[0].id == 0
-    long = statustext(6, "y" * 120, 7)
-    assert [(m.id, m.chunk_seq, len(m.text)) for m in long] == [(7, 0, 50), (7, 1, 50), (7, 2, 20)]
+def test_dispatch_learns_routes_from_authentic_records_only():
+    class L:  # a link stand-in that keeps what is forwarded to it
+        def __init__(self):
+            self.sent = []
+
+        def send_frame(self, raw):
+            self.sent.append(raw)
+
+    class Outbox:
+        def send_all(self, pairs):
+            assert not pairs
+
+    gcs, comp = L(), L()
+    handled = []
+    d = Dispatcher(Routes(1, 1), [gcs, comp], {"HEARTBEAT": lambda m, peer: handled.append(peer) or []},
+                   Outbox(), own=(1, 1), fault=pytest.fail)
+    enc = mav.MAVLink(None, 42, 190)  # a sender claiming to be system 42, on the companion's link
+    hb = enc.decode(bytearray(mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(enc)))
+    to_42 = mav.MAVLink(None, 255, 190).decode(bytearray(
+        mav.MAVLink_command_long_message(42, 190, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav.MAVLink(None, 255, 190))))
+    d.handle(Received(hb, authentic=False), comp)
+    assert gcs.sent == [hb.get_msgbuf()] and len(handled) == 1  # forwarded and handled as ever ...
+    d.handle(Received(to_42, authentic=True), gcs)
+    assert comp.sent == []  # ... but it taught no route: nothing for system 42 goes its way
+    d.handle(Received(hb, authentic=True), comp)
+    d.handle(Received(to_42, authentic=True), gcs)
+    assert comp.sent == [to_42.get_msgbuf()]  # an authentic one does
 
 
 def test_param_table_types_ranges_readonly():
