@@ -5,7 +5,7 @@ The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's s
 One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.open_link), sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
-Liveness is any valid message from the vehicle (its sysid, component 1), not only heartbeats,
+Liveness is any authentic message from the vehicle (its sysid, component 1), not only heartbeats,
 so a lossy link with lockstep frames at 5+ Hz does not cry wolf; the link is lost after
 `link_timeout` seconds without one. A transaction gives up as soon as the link is lost, so a
 vehicle that dies mid-transaction is noticed within 3 s (default), not after all retries.
@@ -103,7 +103,9 @@ class VehicleLink:
         for rec in received:
             m = rec.msg
             src = m.get_srcSystem()
-            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
+            # only what the link vouches for tells who the vehicle is and that it lives: on a signed
+            # link an unsigned RADIO_STATUS can claim the autopilot's ids, and proves nothing
+            if rec.authentic and m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
                     and m.type != mav.MAV_TYPE_GCS and (self.vehicle.sysid is None or src == self.vehicle.sysid):
                 if self.vehicle.sysid is None:
                     self.vehicle.sysid = src
@@ -114,7 +116,7 @@ class VehicleLink:
                 self.vehicle.system_status = m.system_status
             if self.vehicle.sysid is not None and src != self.vehicle.sysid:
                 continue  # another vehicle's traffic on a shared port
-            if self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
+            if rec.authentic and self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
                 self.vehicle.last_seen = self.clock()  # any frame of the autopilot shows it alive
             out.append(rec)
         return out

@@ -1,4 +1,4 @@
-"""Link health counts any frame of the vehicle's autopilot, with a configurable timeout (fake clock, real socket)."""
+"""Link health counts any authentic frame of the vehicle's autopilot, with a configurable timeout (fake clock, real socket)."""
 import socket
 import subprocess
 
@@ -6,6 +6,7 @@ import pytest
 
 from companion.vehicle_link import VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
+from etgoa_msgs.mavlink import signing
 from etgoa_msgs.ports import free_port
 from tests.support import DEMO, PYTHON, ROOT
 
@@ -42,6 +43,33 @@ def heartbeat():
 
 def sensor():
     return mav.MAVLink_etgoa_sensor_message(5, 1, 1.0, 1.0, 0, 0, 0, 0, 0, 0)
+
+
+def test_an_unsigned_frame_in_the_autopilots_name_keeps_no_signed_link_alive():
+    key, clock, port = bytes(range(32)), Clock(), free_port()
+    link = VehicleLink(f"udpin:127.0.0.1:{port}", signing_key=key, clock=clock, link_timeout=2.0)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    signed, unsigned = mav.MAVLink(None, 1, 1), mav.MAVLink(None, 1, 1)
+    signed.signing.secret_key, signed.signing.sign_outgoing = key, True
+    signed.signing.timestamp = signing.timestamp_now() + 1000  # newer than the link's start
+
+    def send(msg, enc):
+        tx.sendto(msg.pack(enc), ("127.0.0.1", port))
+        for _ in range(20):
+            got = link.poll(0.05)
+            if got:
+                return got
+        raise AssertionError("datagram not received")
+    try:
+        assert [r.authentic for r in send(heartbeat(), signed)] == [True]
+        assert link.healthy()
+        clock.t += 2.1
+        radio = mav.MAVLink_radio_status_message(200, 190, 100, 10, 8, 0, 0)  # the one type allowed unsigned
+        assert [r.authentic for r in send(radio, unsigned)] == [False]
+        assert link.lost()  # it claims (1, 1) but proves nothing
+    finally:
+        tx.close()
+        link.close()
 
 
 def test_any_autopilot_frame_keeps_the_link_alive_not_only_heartbeats(rig):
