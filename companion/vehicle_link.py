@@ -2,14 +2,15 @@
 pump, request/response transactions, and link health.
 
 The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system.
-One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.links), sends the 1 Hz heartbeat when due and keeps the
+One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.open_link), sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
-Liveness is any valid message from the vehicle (its sysid, component 1), not only heartbeats,
+Liveness is any authentic message from the vehicle (its sysid, component 1), not only heartbeats,
 so a lossy link with lockstep frames at 5+ Hz does not cry wolf; the link is lost after
 `link_timeout` seconds without one. A transaction gives up as soon as the link is lost, so a
 vehicle that dies mid-transaction is noticed within 3 s (default), not after all retries.
-Each received message carries `_etgoa_rx`, the perf_counter when its datagram was read.
+What comes out (`poll`, `next_message`, the backlog) are the link's `Received` records: the
+message, whether the link could vouch for it, and the perf_counter when its bytes were read.
 """
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ from dataclasses import dataclass
 
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink import signing
-from etgoa_msgs.mavlink.links import open_link
+from etgoa_msgs.mavlink.open_link import open_link
+from etgoa_msgs.mavlink.received import Received
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
@@ -55,7 +57,7 @@ class VehicleLink:
                  link_timeout: float = LINK_TIMEOUT_S):
         self.clock = clock
         self.link_timeout = link_timeout
-        # any transport (UDP, TCP, serial): etgoa_msgs.mavlink.links; ValueError/LinkOpenError name the URL
+        # any transport (UDP, TCP, serial); ValueError/LinkOpenError name the URL
         self.link = open_link("vehicle", url, sysid or 1, COMPANION_COMPID, on_frame=on_frame)
         if signing_key:
             signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)
@@ -63,7 +65,7 @@ class VehicleLink:
         self.rejections = signing.Rejections([self.link], lambda total: None, lambda text: print(
             f"etgoa companion: {text}", file=sys.stderr, flush=True)) if signing_key else None
         self.vehicle = VehicleState(sysid=sysid)
-        self.backlog: deque = deque()
+        self.backlog: deque[Received] = deque()
         self._next_heartbeat = 0.0
 
     # -- basics
@@ -81,8 +83,8 @@ class VehicleLink:
         self.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                                 mav.MAV_STATE_ACTIVE, 3))
 
-    def poll(self, timeout: float = 0.05) -> list:
-        """Wait up to `timeout` for datagrams; returns new messages from our vehicle's system."""
+    def poll(self, timeout: float = 0.05) -> list[Received]:
+        """Wait up to `timeout` for datagrams; returns the records of new messages from our vehicle's system."""
         now = self.clock()
         if now >= self._next_heartbeat:
             self._heartbeat()
@@ -95,14 +97,15 @@ class VehicleLink:
         if not ready and self.link.connected:
             return []  # (a stream link that is not connected yet is kept up by receive() below)
         out = []
-        rx = time.perf_counter()
         received = self.link.receive()
         if self.rejections is not None:
             self.rejections.poll(now)
-        for m in received:
-            m._etgoa_rx = rx
+        for rec in received:
+            m = rec.msg
             src = m.get_srcSystem()
-            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
+            # only what the link vouches for tells who the vehicle is and that it lives: on a signed
+            # link an unsigned RADIO_STATUS can claim the autopilot's ids, and proves nothing
+            if rec.authentic and m.get_type() == "HEARTBEAT" and m.get_srcComponent() == AUTOPILOT_COMPID \
                     and m.type != mav.MAV_TYPE_GCS and (self.vehicle.sysid is None or src == self.vehicle.sysid):
                 if self.vehicle.sysid is None:
                     self.vehicle.sysid = src
@@ -113,9 +116,9 @@ class VehicleLink:
                 self.vehicle.system_status = m.system_status
             if self.vehicle.sysid is not None and src != self.vehicle.sysid:
                 continue  # another vehicle's traffic on a shared port
-            if self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
+            if rec.authentic and self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
                 self.vehicle.last_seen = self.clock()  # any frame of the autopilot shows it alive
-            out.append(m)
+            out.append(rec)
         return out
 
     def silent_for(self) -> float:
@@ -136,8 +139,8 @@ class VehicleLink:
             raise LinkError(f"{what}: link to system {self.vehicle.sysid} lost "
                             f"(nothing heard for {self.silent_for():.1f} s)")
 
-    def next_message(self, timeout: float = 0.05):
-        """The next message: first from the backlog, then from the socket (None on timeout)."""
+    def next_message(self, timeout: float = 0.05) -> Received | None:
+        """The next message's record: first from the backlog, then from the socket (None on timeout)."""
         if not self.backlog:
             self.backlog.extend(self.poll(timeout))
         return self.backlog.popleft() if self.backlog else None
@@ -158,7 +161,7 @@ class VehicleLink:
                 retries: int, what: str):
         """Send, then pump until `match(msg)` returns a value (not None); resend on timeout.
 
-        Returns the match value. Messages that do not match go to the backlog in order.
+        Returns the match value. The records of messages that do not match go to the backlog in order.
         """
         for _attempt in range(retries + 1):
             send()
@@ -167,11 +170,11 @@ class VehicleLink:
                 left = deadline - self.clock()
                 if left <= 0:
                     break
-                for m in self.poll(min(left, 0.05)):
-                    r = match(m)
+                for rec in self.poll(min(left, 0.05)):
+                    r = match(rec.msg)
                     if r is not None:
                         return r
-                    self.backlog.append(m)
+                    self.backlog.append(rec)
                 self.check_alive(what)
         raise LinkError(f"{what}: no answer from system {self.vehicle.sysid} after {retries + 1} tries "
                         f"of {timeout * 1e3:.0f} ms")
@@ -189,12 +192,13 @@ class VehicleLink:
                 self.send(mav.MAVLink_param_request_read_message(*self.target, name.encode(), -1))
             deadline = self.clock() + timeout
             while want - got.keys() and self.clock() < deadline:
-                for m in self.poll(0.05):
+                for rec in self.poll(0.05):
+                    m = rec.msg
                     if m.get_type() == "PARAM_VALUE" and m.get_srcComponent() == AUTOPILOT_COMPID \
                             and m.param_id in want:
                         got[m.param_id] = m.param_value
                     else:
-                        self.backlog.append(m)
+                        self.backlog.append(rec)
                 self.check_alive("reading parameters")
             if not want - got.keys():
                 break
