@@ -24,8 +24,9 @@ def test_upload_download_roundtrip_with_home_at_zero(sitl):
     home = got[0]
     assert (home.x, home.y) == goal_e7_start()
     assert got[1].current == 1  # the current item is flagged
-    cur = c.wait("MISSION_CURRENT")
-    assert (cur.seq, cur.total) == (1, 3)
+    # reports sent before the upload finished may still be pending: wait for one that knows the new mission
+    cur = c.wait("MISSION_CURRENT", lambda m: m.total == 3)
+    assert cur.seq == 1
 
 
 def goal_e7_start():
