@@ -58,6 +58,7 @@ def main(args) -> int:
     from etgoa_msgs.mavlink.signing import parse_key
     from mission_specs.model.agent_view import AgentView
 
+    view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
     key = None
     if args.signing_key:
         try:
@@ -83,7 +84,7 @@ def main(args) -> int:
         if args.sensing_map:
             from companion.sensing.virtual import load_map
 
-            load_map(args.sensing_map, AgentView.of(spec))  # a bad map file stops us before the vehicle
+            load_map(args.sensing_map, view)  # a bad map file stops us before the vehicle
     except ValueError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2
@@ -110,7 +111,7 @@ def main(args) -> int:
         from companion.world_check import WorldMismatch, check_world
 
         try:  # the same world on both sides (companion/world_check.py)
-            seed = check_world(link, AgentView.of(spec), args.seed,
+            seed = check_world(link, view, args.seed,
                                lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
         except WorldMismatch as e:
             print(f"etgoa companion: {e}", file=sys.stderr)
@@ -123,12 +124,12 @@ def main(args) -> int:
         from companion.sensing import make_sensing
 
         try:
-            sensing = make_sensing(args.sensing, AgentView.of(spec), seed, args.sensing_map, feed_config,
+            sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config,
                                    vehicle_id, args.prefix)
         except (ValueError, OSError) as e:
             print(f"etgoa companion: {e}", file=sys.stderr)
             return 2
-        agent = Companion(AgentView.of(spec), link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed,
+        agent = Companion(view, link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed,
                           log_path=args.log, sensing=sensing, goal_by=args.goal_by, step_timeout=args.step_timeout)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
