@@ -34,7 +34,7 @@ DEMO = ROOT / "mission_specs" / "demo.toml"
 
 
 def _episode(spec, policies, seed: int, sensing) -> StepTimer:
-    from companion.live import Companion
+    from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
     from mission_specs.model.agent_view import AgentView
@@ -42,7 +42,8 @@ def _episode(spec, policies, seed: int, sensing) -> StepTimer:
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     timer = StepTimer()
-    agent = Companion(AgentView.of(spec), link, "bench", seed=seed, policies=policies, sensing=sensing, hooks=timer)
+    agent = Companion(CompanionSettings.of(AgentView.of(spec), "bench", seed=seed, policies=policies), link,
+                      sensing=sensing, hooks=timer)
     proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed), env=dict(os.environ, MAVLINK20="1"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120

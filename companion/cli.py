@@ -53,7 +53,7 @@ def main(args) -> int:
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
-    from companion.live import Companion
+    from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import LINK_TIMEOUT_S, LinkError, VehicleLink
     from etgoa_msgs.mavlink.signing import parse_key
     from mission_specs.model.agent_view import AgentView
@@ -129,8 +129,9 @@ def main(args) -> int:
         except (ValueError, OSError) as e:
             print(f"etgoa companion: {e}", file=sys.stderr)
             return 2
-        agent = Companion(view, link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed,
-                          log_path=args.log, sensing=sensing, goal_by=args.goal_by, step_timeout=args.step_timeout)
+        settings = CompanionSettings.of(view, vehicle_id, seed=seed, strategy=args.strategy, log_path=args.log,
+                                        goal_by=args.goal_by, step_timeout=args.step_timeout)
+        agent = Companion(settings, link, feed=feed, sensing=sensing)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
               + f" after step {agent.last_step}, {len(agent.decisions)} assessment{'' if len(agent.decisions) == 1 else 's'}"

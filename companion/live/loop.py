@@ -31,11 +31,11 @@ from companion.live.frames import Frame, FrameKind, hazard
 from companion.live.intake import Intake
 from companion.live.mission import MissionSide
 from companion.live.reports import Reports
+from companion.live.settings import CompanionSettings
 from companion.live.steps import POSITION_TYPES, StepSource
 from companion.vehicle_link import AUTOPILOT_COMPID, LinkError, VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink.modes import RoverMode
-from mission_specs.model.agent_view import AgentView
 from mission_specs.model.goals import delivered
 from mission_specs.model.observation import Observation
 
@@ -55,24 +55,21 @@ def _mode_name(custom_mode) -> str:
 
 
 class Companion:
-    def __init__(self, view: AgentView, link: VehicleLink, vehicle_id: str, seed: int = 0,
-                 strategy: str | None = None, feed=None, log_path: str | None = None, policies=None, hooks=None,
-                 sensing=None, goal_by: str = "mission", step_timeout: float = 1.0):
+    def __init__(self, settings: CompanionSettings, link: VehicleLink, *, feed=None, sensing=None, hooks=None):
+        """`feed`, `sensing` and `hooks` have lives of their own; the companion closes `sensing`
+        (default: hazards from the vehicle's ETGOA frames)."""
         from companion.sensing.dialect import DialectSensing
-        from mission_specs.model.policies import spec_policies
 
-        self.view = view  # the agent's view of the mission: never the truth
+        self.settings = settings
+        view = self.view = settings.view
         self.link = link
-        self.vehicle_id = vehicle_id
-        self.seed = seed
-        self.policies = spec_policies(view) if policies is None else policies
-        self.strategy = strategy or view.assessment.strategy
+        self.seed, self.policies, self.strategy = settings.seed, settings.policies, settings.strategy
         self.names = list(view.goal_table.names)
         self.limits = pl.Limits.of(view)
-        self.mission = MissionSide(link, view, goal_by)
+        self.mission = MissionSide(link, view, settings.goal_by)
         self.sensing = sensing or DialectSensing()  # where hazards come from (companion.sensing)
-        self.steps = StepSource(view, self.mission.grid, self.sensing, step_timeout, link.clock)
-        self.reports = Reports(link.send, vehicle_id, self.names, feed, log_path)
+        self.steps = StepSource(view, self.mission.grid, self.sensing, settings.step_timeout, link.clock)
+        self.reports = Reports(link.send, settings.vehicle_id, self.names, feed, settings.log_path)
         self.hooks = hooks
         self.ep = Episode()
         self.intake = Intake(self.limits, link)

@@ -16,7 +16,7 @@ import sys
 import tempfile
 import time
 
-from companion.live import Companion
+from companion.live import Companion, CompanionSettings
 from companion.vehicle_link import VehicleLink
 from mission_specs.model.agent_view import AgentView
 from mission_specs import MissionSpec
@@ -55,8 +55,9 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     try:
-        agent = Companion(AgentView.of(spec), link, f"sysid{sysid}", seed=seed, strategy=strategy, policies=policies, feed=feed,
-                          hooks=hooks)
+        settings = CompanionSettings.of(AgentView.of(spec), f"sysid{sysid}", seed=seed, strategy=strategy,
+                                        policies=policies)
+        agent = Companion(settings, link, feed=feed, hooks=hooks)
     except BaseException:
         link.close()
         raise

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from companion.live import Companion, hazard as _hazard
+from companion.live import Companion, CompanionSettings, hazard as _hazard
 from companion.vehicle_link import VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 from mission_specs.model.agent_view import AgentView
@@ -17,7 +17,7 @@ from tests.support import DEMO
 def companion():
     spec = load_spec(DEMO)
     link = VehicleLink(f"udpin:127.0.0.1:{free_port()}")
-    agent = Companion(AgentView.of(spec), link, "rover1", policies=spec_policies(spec))
+    agent = Companion(CompanionSettings.of(AgentView.of(spec), "rover1", policies=spec_policies(spec)), link)
     yield agent
     agent.close()
     link.close()

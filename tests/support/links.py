@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from companion.live import Companion
+from companion.live import Companion, CompanionSettings
 from companion.vehicle_link import VehicleLink
 from mission_specs.model.agent_view import AgentView
 from etgoa.processes import stop
@@ -42,7 +42,8 @@ def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: 
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)
             time.sleep(1.0)  # its listening socket is up well before its first step
         link = VehicleLink(companion_url)
-        agent = Companion(AgentView.of(spec), link, "sysid1", seed=seed, strategy=strategy, policies=policies)
+        agent = Companion(CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy,
+                                               policies=policies), link)
         if proc is None:
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)
         deadline = time.monotonic() + timeout_s

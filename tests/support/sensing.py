@@ -40,7 +40,7 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
     import tempfile
     import time
 
-    from companion.live import Companion
+    from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
     from mission_specs.model.agent_view import AgentView
@@ -48,8 +48,9 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
 
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
-    agent = Companion(AgentView.of(spec), link, "sysid1", seed=seed, strategy=strategy, policies=policies,
-                      sensing=sensing, goal_by=goal_by)
+    settings = CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy, policies=policies,
+                                    goal_by=goal_by)
+    agent = Companion(settings, link, sensing=sensing)
     err = tempfile.TemporaryFile()
     proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed), env=dict(os.environ, MAVLINK20="1"),
                             stdout=subprocess.DEVNULL, stderr=err)

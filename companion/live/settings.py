@@ -1,0 +1,33 @@
+"""What the companion is told before it meets the vehicle: the mission as the agent sees it and how to run it.
+
+Settings are values fixed for the companion's life, so one frozen object carries them; the
+things with a lifetime of their own (the link, the feed, the sensing source, the bench's hooks)
+are handed to `Companion` beside it, because it uses and closes them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mission_specs.model.agent_view import AgentView
+
+
+# eq=False: the policies are an array, whose == is elementwise; two settings are the same only if identical
+@dataclass(frozen=True, eq=False)
+class CompanionSettings:
+    view: AgentView  # the agent's view of the mission: never the truth
+    vehicle_id: str  # its name on the zenoh feed
+    seed: int  # fixes the a-priori map and the rollouts; the vehicle's ETGOA_SEED
+    strategy: str
+    policies: object  # (G, C) greedy actions per goal (mission_specs.model.policies)
+    log_path: str | None = None  # the JSONL assessment log
+    goal_by: str = "mission"  # "mission" (upload, AUTO) or "reposition" (DO_REPOSITION, GUIDED)
+    step_timeout: float = 1.0  # own steps: a step after this many seconds in one cell (armed)
+
+    @classmethod
+    def of(cls, view: AgentView, vehicle_id: str, seed: int = 0, strategy: str | None = None, policies=None,
+           **rest) -> CompanionSettings:
+        """Settings with the spec's own strategy and greedy policies where none are given."""
+        from mission_specs.model.policies import spec_policies
+
+        return cls(view, vehicle_id, seed, strategy or view.assessment.strategy,
+                   spec_policies(view) if policies is None else policies, **rest)
