@@ -2,7 +2,11 @@
 
 Everything an episode knows lives in `Episode`; a restarted vehicle gets a fresh `Episode()`,
 so no field can be forgotten when resetting. What survives episodes (counters, the link's
-health, the STATUSTEXT id) belongs to the loop and the reports.
+health, the STATUSTEXT id) belongs to the episode run, the resync and the reports.
+
+An episode changes only through its methods below, grouped by the module that calls them, so
+who changes what is one search away (tests/companion/test_live_episode_state.py keeps field
+assignments out of every other module).
 """
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ from dataclasses import dataclass, field
 from companion.core import Decision
 from companion.live.frames import FrameBuffer
 from companion.live.plausibility import History
+from mission_specs.model.goals import delivered
 from mission_specs.model.observation import Observation
 
 
@@ -63,6 +68,110 @@ class Episode:
     final: Observation | None = None  # the observation that ended the episode
     decisions: list = field(default_factory=list)  # {step, goal, trigger} per assessment
     goals_per_step: list = field(default_factory=list)  # the decided goal at each step
+
+    # ---- intake.py: which frames are believed
+    def hold_first(self, m) -> None:
+        """`m` may start the episode, once a second frame bears it out."""
+        self.first = m
+
+    def bear_out(self) -> None:
+        self.witnessed = True
+
+    # ---- router.py: what the vehicle reports between frames
+    def note_clock(self, time_boot_ms: int) -> None:
+        self.vehicle_ms = time_boot_ms if self.vehicle_ms is None else max(self.vehicle_ms, time_boot_ms)
+
+    def note_mission_current(self, seq: int, state: int | None = None) -> None:
+        """MISSION_CURRENT, heard or asked for (mission.py too); no `state`: only the item is known."""
+        self.mission_item = seq
+        if state is not None:
+            self.mission_state = state
+
+    def note_goal_item_reached(self) -> None:
+        self.goal_item_reached = True
+
+    # ---- mission.py
+    def goal_sent(self) -> None:
+        """A new goal goes to the vehicle: a MISSION_ITEM_REACHED from before is not of it."""
+        self.goal_item_reached = False
+
+    # ---- steps.py
+    def position_estimator(self, make):
+        """The episode's position filter, made by `make()` on its first frame."""
+        if self.position is None:
+            self.position = make()
+        return self.position
+
+    # ---- episode_run.py: deciding on frames
+    def begin(self, core, goal: int | None) -> None:
+        """The first frame decided on: the core is made; `goal` is the mission found on the vehicle, if any."""
+        self.core, self.goal = core, goal
+
+    def decided(self, dec: Decision, names) -> None:
+        self.last_decision = dec
+        self.goals_per_step.append(dec.goal)
+        if dec.assessment is not None:
+            self.decisions.append({"step": dec.step, "goal": names[dec.goal], "trigger": dec.trigger})
+
+    def handled(self, s, lockstep: bool) -> None:
+        """Frame `s` was decided on: later frames are checked against it."""
+        self.last_step = s.step
+        self.history = History(s.step, s.x, s.y, s.hits, lockstep)
+
+    # ---- episode_run.py, actions.py, resync.py
+    def confirm_goal(self, goal: int | None) -> None:
+        """The vehicle's mission is known to drive to `goal` (sent and confirmed, or read back)."""
+        self.goal = goal
+
+    # ---- actions.py: carrying out a step's work
+    def working_on(self, w: StepWork) -> None:
+        self.work = w
+
+    def work_done(self) -> None:
+        self.work = None
+
+    def note_confidence(self, confidence: float) -> None:
+        self.last_confidence = confidence
+
+    def end(self, obs: Observation, recovered: bool, delivery_budget: int) -> str:
+        """The episode's outcome from its last observation (`recovered`: the vehicle's mission state
+        says delivered, in a frame we did not see)."""
+        self.final = obs
+        if recovered or delivered(obs.reached, obs.broken, obs.step, delivery_budget):
+            self.outcome = "delivered"
+        elif obs.broken:
+            self.outcome = "broken"
+        else:
+            self.outcome = "not_delivered"
+        return self.outcome
+
+    # ---- resync.py: frames missed, the link lost and back
+    def missed_frames(self) -> None:
+        """Ask the vehicle's mission state before the core acts again."""
+        self.check_due = True
+
+    def missed_checked(self, delivered_goal: int | None, step: int | None = None) -> None:
+        """The vehicle was asked: `delivered_goal` it completed meanwhile (None: not delivered);
+        `step`, the frame in hand, needs no second asking."""
+        self.delivered_goal = delivered_goal
+        self.check_due = False
+        if step is not None:
+            self.checked_step = step
+
+    def resync_needed(self) -> None:
+        self.resync_due = True
+
+    def resync_started(self) -> None:
+        self.resync_due = False
+
+    def resync_failed(self, realtime: bool) -> None:
+        """Again with the next frame; in real time frames go on meanwhile, so they count as missed."""
+        self.resync_due = True
+        self.check_due = self.check_due or realtime
+
+    def drop_work(self) -> None:
+        """The vehicle has finished: what the step in hand still asked is void."""
+        self.work = None
 
     def summary(self, seed: int, strategy: str, names, episodes: int, restarts: int, rejected: dict) -> dict:
         """As `EpisodeResult.summary()` reports it in-process, plus the companion's counts."""

@@ -10,9 +10,12 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
+from etgoa_msgs.mavlink import etgoa as mav
 from mission_specs.model.hazards import KIND_NAME
 from mission_specs import Hazard
 
+ENDED = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN  # frames that carry their outcome
+OVER = ENDED | mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER  # frames after which the vehicle drives no more
 REORDER_MS = 500  # a clock this far behind the newest one seen: a rebooted vehicle
 STALE_STEPS = 8  # incomplete frames this far behind the newest are leftovers of lost datagrams
 

@@ -41,9 +41,9 @@ class Intake:
             return None, False
         if not ep.witnessed:  # one frame never starts (or ends) an episode: a second must bear it out
             if ep.first is None or not pl.bears_out(m, ep.first, self.limits):
-                ep.first = m
+                ep.hold_first(m)
                 return None, False
-            ep.witnessed = True
+            ep.bear_out()
         kind = classify(m.step, m.time_boot_ms, ep.last_step, ep.vehicle_ms)
         if kind == FrameKind.LATE_DUPLICATE:
             return None, False

@@ -59,14 +59,14 @@ class MissionSide:
     def send_goal(self, ep: Episode, goal: int) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.view.goals[goal]
-        ep.goal_item_reached = False
+        ep.goal_sent()
         if self.goal_by == "reposition":
             mc.reposition(self.link, *self.grid.cell_to_latlon(g.x, g.y))
             self.guided_goal = goal
             return
         mc.upload(self.link, mc.goal_mission(self.home, self.grid.cell_to_latlon(g.x, g.y)))
         self._set_current(1)
-        ep.mission_item = 1
+        ep.note_mission_current(1)
 
     def _set_current(self, seq: int) -> None:
         if not self.legacy_current:
@@ -117,7 +117,7 @@ class MissionSide:
             log.warning("%s: judging the mission by MISSION_ITEM_REACHED from now on", e)
             self.no_state = True
             return ep.goal_item_reached
-        ep.mission_item, ep.mission_state = m.seq, getattr(m, "mission_state", 0)
+        ep.note_mission_current(m.seq, getattr(m, "mission_state", 0))
         if ep.mission_state == mav.MISSION_STATE_UNKNOWN:  # a vehicle that does not report it
             return ep.goal_item_reached
         return ep.mission_state == mav.MISSION_STATE_COMPLETE

@@ -57,10 +57,9 @@ class StepSource:
 
     def observation(self, fr, ep) -> Observation:
         s = fr.sensor
-        if ep.position is None:
-            ep.position = PositionEstimator.for_view(self.view, s.x, s.y)
+        position = ep.position_estimator(lambda: PositionEstimator.for_view(self.view, s.x, s.y))
         in_dust = bool(s.flags & F.ETGOA_SENSOR_FLAGS_IN_DUST)
-        x, y = ep.position.update(s.x, s.y, in_dust)
+        x, y = position.update(s.x, s.y, in_dust)
         reached, broken = bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED), bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN)
         if getattr(s, "own", False):
             r = s.reading  # read when the step was made, at its cell

@@ -5,7 +5,7 @@ received: the per-step ETGOA_SENSOR / ETGOA_DETECTIONS, the companion's STATUSTE
 missions), `assessments.jsonl` (the companion's log, companion/live/reports.py) and `run.json`
 (spec, seed, strategy). RECORD may also be a lone .tlog (then `--spec`, `--seed` say what the
 run was). The frames become Observations with the companion's own code (frames.hazard, the
-PositionEstimator, Companion._observation), and `companion.core.new_core` decides on them with
+PositionEstimator, StepSource.observation), and `companion.core.new_core` decides on them with
 the spec's AgentView, so with unchanged settings every decision must come out as recorded.
 """
 from __future__ import annotations
@@ -15,7 +15,6 @@ import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import SimpleNamespace
 
 from etgoa.commands.tlog import TlogError, read_tlog
 
@@ -161,15 +160,16 @@ def observations(rec: Record, view):
     """(Observation, sensor flags) per recorded step, built as the companion builds them."""
     import time
 
+    from companion.live.episode_state import Episode
     from companion.live.frames import Frame
     from companion.live.steps import StepSource
     from companion.sensing.dialect import DialectSensing
     from mission_specs.model.geo import GridFrame
 
     # the companion's own Observation builder (its dialect sensing and position filter), on an
-    # episode that holds only the position filter
+    # episode of which only the position filter is used
     steps = StepSource(view, GridFrame.from_spec(view), DialectSensing(), 1.0, time.monotonic)
-    ep = SimpleNamespace(position=None)
+    ep = Episode()
     for s, hazards in rec.frames:
         yield steps.observation(Frame(sensor=s, detections={0: hazards}), ep), s.flags
 

@@ -29,7 +29,7 @@ def sensor(step, x, y, n_detections=0, flags=0):
 
 @pytest.mark.parametrize("x, y", [(math.nan, 10.0), (10.0, math.inf), (-math.inf, math.nan)])
 def test_a_sensor_frame_with_a_non_finite_position_is_dropped_not_fatal(companion, x, y):
-    companion._on_message(sensor(0, x, y))
+    companion.router.on_message(sensor(0, x, y))
     assert companion.malformed == 1
     assert companion.core is None and companion.ep.frames.by_step == {}  # nothing was decided on it
 
