@@ -69,7 +69,7 @@ def _gcs_process(endpoint: str) -> subprocess.Popen:
 
 
 class StepTimer:
-    """Companion hooks (companion.live.loop) that time each step: the product keeps no figures.
+    """Companion hooks (companion.live.actions, episode_run) that time each step: the product keeps no figures.
 
     step_log: per step (step, wall s, wall s until the ack's sendto, CPU s of this thread,
     assessed, goal changed); mission_latency: (step, seconds from the frame's arrival to the
