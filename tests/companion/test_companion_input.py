@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from companion.live import Companion, hazard as _hazard
+from companion.live import Companion, CompanionSettings, hazard as _hazard
 from companion.vehicle_link import VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink.received import Received
@@ -18,7 +18,7 @@ from tests.support import DEMO
 def companion():
     spec = load_spec(DEMO)
     link = VehicleLink(f"udpin:127.0.0.1:{free_port()}")
-    agent = Companion(AgentView.of(spec), link, "rover1", policies=spec_policies(spec))
+    agent = Companion(CompanionSettings.of(AgentView.of(spec), "rover1", policies=spec_policies(spec)), link)
     yield agent
     agent.close()
     link.close()
@@ -30,7 +30,7 @@ def sensor(step, x, y, n_detections=0, flags=0):
 
 @pytest.mark.parametrize("x, y", [(math.nan, 10.0), (10.0, math.inf), (-math.inf, math.nan)])
 def test_a_sensor_frame_with_a_non_finite_position_is_dropped_not_fatal(companion, x, y):
-    companion._on_message(Received(sensor(0, x, y), authentic=True))
+    companion.router.on_message(Received(sensor(0, x, y), authentic=True))
     assert companion.malformed == 1
     assert companion.core is None and companion.ep.frames.by_step == {}  # nothing was decided on it
 
