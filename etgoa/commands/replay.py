@@ -301,5 +301,5 @@ def main(args) -> int:
         for d in diffs:
             print(f"{d['step']:>5}  {_fmt(d['recorded']):<{w}}  {_fmt(d['replayed'])}")
     print(f"{len(diffs)} differing decision{'s' if len(diffs) != 1 else ''} over {len(result['steps'])} steps "
-          f"({len(recorded)} recorded assessments, {len(result['decisions'])} replayed)")
+          f"({len(recorded)} recorded assessment{'s' if len(recorded) != 1 else ''}, {len(result['decisions'])} replayed)")
     return 0
