@@ -63,7 +63,7 @@ class ProbabilisticBelief:
 
     def load(self, model: Model, rng: np.random.Generator) -> None:
         M = self.n_maps
-        samples = self.map_belief.sample(M, rng)
+        samples = self.map_belief.sample(M, rng, compiled=model.compiled)
         if self.motion is not None:
             p_a, p_d = self.motion.sample(M, rng)
         else:

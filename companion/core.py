@@ -36,7 +36,8 @@ import numpy as np
 from companion.belief import Belief, belief_for
 from companion.goa import GoalAssessment, assess_goals, choose_goal
 from companion.predictives import ConditionedPredictive, Predictive, predictive_for
-from companion.rollouts import Model, simulate
+from companion.rollout_kernel import compiled_path, rollouts_for
+from companion.rollouts import Model
 from companion.triggers import trigger_for
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.observation import Observation
@@ -94,6 +95,9 @@ class EtGoaCore:
         self.new_belief = belief_for(self.view, self.model)
         self.new_predictive = predictive_for(a)
         self.trigger = trigger_for(a)
+        # compiled or numpy: the same rule and distributions (tests/companion/test_rollout_kernel.py)
+        self.model.compiled = compiled_path()
+        self.simulate = rollouts_for(self.model.compiled)
 
     # -- life cycle
     def reset(self, obs: Observation, known_hazards: np.ndarray, trigger: str = "initial",
@@ -212,7 +216,7 @@ class EtGoaCore:
         budget = self.view.episode.delivery_budget - obs.step
         cell = self.model.grid.cell(obs.x, obs.y)
         goals = np.arange(len(self.view.goals))
-        ro = simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
+        ro = self.simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
         results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
         chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
         # experience buffer: the chosen goal's predicted FOV counts, step by step

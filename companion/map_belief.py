@@ -200,7 +200,9 @@ class MapBelief:
         return changed
 
     # -- sampling maps for the rollouts
-    def sample(self, n_maps: int, rng: np.random.Generator) -> MapSamples:
+    def sample(self, n_maps: int, rng: np.random.Generator, compiled: bool = False) -> MapSamples:
+        """n_maps maps drawn from the belief (`compiled`: the unmapped hazards by `companion.map_kernel`, the
+        same distribution from other draws)."""
         P = len(self.prior_hazards)
         kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
         prior_in = np.zeros((n_maps, P), bool)
@@ -228,9 +230,13 @@ class MapBelief:
         unmapped = {}
         for k in KINDS:
             shape, rate = self.rate(k)
-            lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
             counts = np.zeros((n_maps, *self.size), np.int32)
-            counts[:, unseen] = rng.poisson(lam)
+            if compiled:
+                from companion.map_kernel import unmapped_counts
+                counts[:, unseen] = unmapped_counts(shape[unseen], rate[unseen], n_maps, rng)
+            else:
+                lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
+                counts[:, unseen] = rng.poisson(lam)
             unmapped[k] = counts
         if self.out_of_date:
             self._relocate(prior_in, unmapped, rng)

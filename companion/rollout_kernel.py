@@ -212,3 +212,35 @@ def simulate_compiled(model, cell: int, hits: int, goals, n: int, steps: int, bu
                                                                       seed, uniforms, parallel)
     map_off = None if map_off is None else map_off.astype(np.int32)
     return Rollouts(np.asarray(goals, np.int64), n, path.T, delivered, final_hits, reach_step, done_step, map_off)
+
+
+_announced: set = set()
+
+
+def compiled_path(choice: str | None = None) -> bool:
+    """Whether this process runs the compiled path: `ETGOA_ROLLOUTS` = auto (default: compiled when numba
+    loads), compiled, or numpy (the reference). One log line per process says which."""
+    import logging
+    import os
+
+    choice = (choice or os.environ.get("ETGOA_ROLLOUTS") or "auto").strip().lower()
+    if choice not in ("auto", "compiled", "numpy"):
+        raise ValueError(f"ETGOA_ROLLOUTS={choice!r}: expected auto, compiled or numpy")
+    compiled = choice != "numpy" and AVAILABLE
+    if choice not in _announced:
+        _announced.add(choice)
+        log = logging.getLogger("companion.rollouts")
+        if compiled:
+            log.info("rollouts: compiled path (numba %s, %d threads)", numba.__version__, threads())
+        elif choice == "compiled":
+            log.warning("rollouts: numpy path (numba cannot be imported: pip install 'etgoa[fast]')")
+        else:
+            log.info("rollouts: numpy path (%s)", "ETGOA_ROLLOUTS=numpy" if choice == "numpy" else "numba not installed")
+    return compiled
+
+
+def rollouts_for(compiled: bool):
+    """The rollout function of a path: `simulate_compiled`, or the reference `companion.rollouts.simulate`."""
+    from companion.rollouts import simulate
+
+    return simulate_compiled if compiled else simulate

@@ -34,6 +34,7 @@ class Model:
     # sampled motion noise: sampled tables (M * C,) and (p_a, p_d) per map; None with a certain map.
     sampled: SampledTables | None = field(default=None)
     noise: tuple[np.ndarray, np.ndarray] | None = field(default=None)
+    compiled: bool = False  # build sampled tables (and draw unmapped hazards) on the compiled path
 
     @classmethod
     def for_spec(cls, spec, policies) -> "Model":
@@ -50,7 +51,11 @@ class Model:
 
     def set_samples(self, samples: MapSamples, action_noise: np.ndarray, dust_slip: np.ndarray) -> None:
         """Drive the next rollouts through sampled maps, each with its own (p_a, p_d)."""
-        self.sampled = SampledTables.build(self.grid, samples, self.fov_radius)
+        if self.compiled:
+            from companion.map_kernel import sampled_tables
+            self.sampled = sampled_tables(self.grid, samples, self.fov_radius)
+        else:
+            self.sampled = SampledTables.build(self.grid, samples, self.fov_radius)
         self.noise = (np.asarray(action_noise, float), np.asarray(dust_slip, float))
 
 

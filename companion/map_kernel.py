@@ -1,0 +1,153 @@
+"""The compiled path of the map samples: their per-cell tables, and the unmapped hazards each sample draws.
+
+Tables. `SampledTables.build` convolves each sample's count grid with a hazard's stamp by FFT;
+here every hazard (with its multiplicity) is stamped row by row into a difference array, one
+span per grid row, and a cumulative sum along y turns the spans into counts. A span's ends are
+checked with the very predicate `MapTables` uses, sqrt((x - hx)^2 + (y - hy)^2) < r (inside)
+or <= r + fov (in view), so the tables are identical to the numpy path's, whatever the
+hazard's centre or radius (tests/companion/test_rollout_kernel.py compares them).
+
+Unmapped hazards. Per unseen cell the belief's count is Poisson(lambda), lambda ~ Gamma(shape,
+rate): a negative binomial, P(0) = (rate / (1 + rate))^shape and
+P(k + 1) = P(k) (shape + k) / (k + 1) / (1 + rate). Nearly every cell draws 0, so one uniform per
+cell and sample, inverted against that pmf, replaces a gamma and a Poisson draw: the same
+distribution, other draws.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mission_specs.model.hazards import CRATER, DUST
+
+from companion.rollout_kernel import AVAILABLE
+
+if AVAILABLE:
+    from numba import njit
+
+    _GAMMA = np.uint64(0x9E3779B97F4A7C15)
+    _F53 = 1.0 / 9007199254740992.0
+
+    @njit(cache=True, inline="always")
+    def _mix(z):
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return z ^ (z >> np.uint64(31))
+
+    @njit(cache=True, inline="always")
+    def _within(dx2, dy, R, strict):
+        d = np.sqrt(dx2 + dy * dy)
+        return d < R if strict else d <= R
+
+    @njit(cache=True)
+    def _stamp(diff, hx, hy, R, strict, mult):
+        """Add `mult` over the cells with distance to (hx, hy) below (strict) or at most R, as row spans."""
+        W, H = diff.shape[0], diff.shape[1] - 1
+        x0 = max(int(np.ceil(hx - R)) - 1, 0)
+        x1 = min(int(np.floor(hx + R)) + 1, W - 1)
+        for x in range(x0, x1 + 1):
+            dx = x - hx
+            dx2 = dx * dx
+            rem = R * R - dx2
+            s = np.sqrt(rem) if rem > 0.0 else 0.0
+            lo, hi = int(np.ceil(hy - s)), int(np.floor(hy + s))
+            # the square root above only guesses the ends; the predicate itself decides them
+            while _within(dx2, (lo - 1) - hy, R, strict):
+                lo -= 1
+            while lo <= hi and not _within(dx2, lo - hy, R, strict):
+                lo += 1
+            while lo <= hi and _within(dx2, (hi + 1) - hy, R, strict):
+                hi += 1
+            while hi >= lo and not _within(dx2, hi - hy, R, strict):
+                hi -= 1
+            lo, hi = max(lo, 0), min(hi, H - 1)
+            if lo <= hi:
+                diff[x, lo] += mult
+                diff[x, hi + 1] -= mult
+
+    @njit(cache=True)
+    def _kind_tables(rows, member, unmapped, unmapped_r, fov, W, H, inside_out, view_out):
+        """One kind's tables for every sample: rows (K, 4) present where member (M, K); unmapped (M, W, H)."""
+        M = member.shape[0]
+        d_in = np.zeros((W, H + 1), np.int32)
+        d_view = np.zeros((W, H + 1), np.int32)
+        for m in range(M):
+            d_in[:] = 0
+            d_view[:] = 0
+            for k in range(rows.shape[0]):
+                if member[m, k]:
+                    _stamp(d_in, rows[k, 0], rows[k, 1], rows[k, 2], True, 1)
+                    _stamp(d_view, rows[k, 0], rows[k, 1], rows[k, 2] + fov, False, 1)
+            for x in range(W):
+                for y in range(H):
+                    n = unmapped[m, x, y]
+                    if n:
+                        _stamp(d_in, float(x), float(y), unmapped_r, True, n)
+                        _stamp(d_view, float(x), float(y), unmapped_r + fov, False, n)
+            for x in range(W):
+                a, b = 0, 0
+                for y in range(H):
+                    a += d_in[x, y]
+                    b += d_view[x, y]
+                    inside_out[m, x * H + y] = a > 0
+                    view_out[m, x * H + y] = b
+
+    @njit(cache=True)
+    def _negative_binomial(shape, rate, n_maps, seed, out):
+        """out[m, j] ~ Poisson(Gamma(shape[j], rate[j])) for every sample m, by inversion of one uniform."""
+        U = shape.shape[0]
+        log_p0 = np.empty(U)
+        q = np.empty(U)
+        for j in range(U):
+            log_p0[j] = shape[j] * np.log(rate[j] / (1.0 + rate[j]))
+            q[j] = 1.0 / (1.0 + rate[j])
+        state = _mix(seed)
+        for m in range(n_maps):
+            for j in range(U):
+                state += _GAMMA
+                u = np.float64(_mix(state) >> np.uint64(11)) * _F53
+                pmf = np.exp(log_p0[j])
+                cdf = pmf
+                k = 0
+                while u >= cdf and pmf > 1e-300:  # the tail beyond 1e-300 is never drawn
+                    pmf *= (shape[j] + k) / (k + 1.0) * q[j]
+                    k += 1
+                    cdf += pmf
+                out[m, j] = k
+
+
+def unmapped_counts(shape: np.ndarray, rate: np.ndarray, n_maps: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_maps, U) unmapped hazards per sample and unseen cell, Gamma-Poisson as `MapBelief.sample` draws them."""
+    out = np.empty((n_maps, len(shape)), np.int32)
+    _negative_binomial(np.ascontiguousarray(shape, float), np.ascontiguousarray(rate, float), n_maps,
+                       np.uint64(int(rng.integers(0, 2 ** 63))), out)
+    return out
+
+
+def sampled_tables(grid, samples, fov_radius: float):
+    """`SampledTables.build` on the compiled path: the same four tables."""
+    from companion.sampled_tables import SampledTables
+
+    M, W, H = samples.n_maps, grid.width, grid.height
+    C = W * H
+    out = {}
+    for kind in (CRATER, DUST):
+        base = samples.base[samples.base[:, 3] == kind]
+        pcols = samples.prior[:, 3] == kind
+        rows = np.ascontiguousarray(np.vstack([base, samples.prior[pcols]]), float)
+        member = np.ascontiguousarray(np.hstack([np.ones((M, len(base)), bool), samples.prior_in[:, pcols]]))
+        unmapped = samples.unmapped.get(kind)
+        unmapped = np.zeros((M, W, H), np.int32) if unmapped is None else np.ascontiguousarray(unmapped, np.int32)
+        inside, view = np.empty((M, C), bool), np.empty((M, C), np.int32)
+        _kind_tables(rows, member, unmapped, float(samples.unmapped_r), float(fov_radius), W, H, inside, view)
+        out[kind] = (inside.reshape(-1), view.reshape(-1))
+    return SampledTables(M, C, out[CRATER][0], out[DUST][0], out[CRATER][1], out[DUST][1])
+
+
+def warm() -> None:
+    """Compile (or load from the cache) both kernels on a tiny map."""
+    if not AVAILABLE:
+        return
+    rows = np.array([[1.0, 1.0, 1.0, 0.0]])
+    inside, view = np.empty((1, 9), bool), np.empty((1, 9), np.int32)
+    _kind_tables(rows, np.ones((1, 1), bool), np.zeros((1, 3, 3), np.int32), 1.0, 1.0, 3, 3, inside, view)
+    _negative_binomial(np.ones(2), np.ones(2), 1, np.uint64(1), np.empty((1, 2), np.int32))
