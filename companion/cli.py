@@ -87,6 +87,12 @@ def main(args) -> int:
     except ValueError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2
+    from companion.warmup import warm
+    from mission_specs.model.policies import spec_policies
+
+    view = AgentView.of(spec)
+    policies = spec_policies(view)
+    warm(view, policies)  # compile the kernels and run a first pass before the vehicle is even looked for
     timeout = LINK_TIMEOUT_S if args.link_timeout is None else args.link_timeout
     if not 0.1 <= timeout <= 3600:  # NaN fails too
         print(f"etgoa companion: --link-timeout must be 0.1..3600 s, got {args.link_timeout}", file=sys.stderr)
@@ -128,7 +134,7 @@ def main(args) -> int:
         except (ValueError, OSError) as e:
             print(f"etgoa companion: {e}", file=sys.stderr)
             return 2
-        agent = Companion(AgentView.of(spec), link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed,
+        agent = Companion(view, link, vehicle_id, seed=seed, strategy=args.strategy, feed=feed, policies=policies,
                           log_path=args.log, sensing=sensing, goal_by=args.goal_by, step_timeout=args.step_timeout)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")

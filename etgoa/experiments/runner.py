@@ -61,9 +61,13 @@ _SPECS: Sequence[MissionSpec] = ()
 _RUN: Callable | None = None
 
 
-def _init_worker(specs: Sequence[MissionSpec], transport_name: str) -> None:
+def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
     global _SPECS, _RUN
     _SPECS, _RUN = specs, transport(transport_name)
+    if threads is not None:  # the pool already fills the cores: one rollout thread per worker
+        from companion.rollout_kernel import use_threads
+
+        use_threads(threads)
 
 
 def _run_task(job: tuple[int, Task]) -> tuple[int, dict]:
@@ -90,7 +94,7 @@ class EpisodeRunner:
     def __enter__(self) -> "EpisodeRunner":
         if self.jobs > 1:
             self.pool = mp.get_context("spawn").Pool(self.jobs, initializer=_init_worker,
-                                                      initargs=(self.specs, self.transport_name))
+                                                      initargs=(self.specs, self.transport_name, 1))
         else:
             _init_worker(self.specs, self.transport_name)
         return self
