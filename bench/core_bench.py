@@ -1,6 +1,8 @@
 """`scripts/bench`: speed figures, each beside a baseline measured in the same run.
 
 Sections (each can be skipped with --skip NAME):
+  paths       the whole 3-goal assessment on the compiled path beside the numpy path (1000 and 25
+              rollouts, probabilistic belief fresh and out of date, certain belief; 1 thread and all)
   assessment  3-goal GOA at 1000 rollouts x 250 steps; 25 rollouts vs a per-rollout,
               per-step Python loop over the same transition function (the baseline) and vs
               the authors' reported ~10 s
@@ -27,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from companion import map_kernel, rollout_kernel
 from companion.core import EtGoaCore
+from companion.rollout_kernel import rollouts_for
 from companion.rollouts import simulate
 from companion.surprise import si_exact
 from mission_specs.model.agent_view import AgentView
@@ -81,18 +85,69 @@ def baseline_rollouts(model, cell: int, hits: int, goals, n: int, steps: int, bu
     return np.array(delivered)
 
 
-def _assessed_core(belief: str = "certain", predictive: str = "marginal"):
-    """A core that has made its initial assessment on the benchmark spec, and its observation."""
+def _assessed_core(belief: str = "certain", predictive: str = "marginal", compiled: bool | None = None,
+                   rollouts: int | None = None):
+    """A core that has made its initial assessment on the benchmark spec, and its observation; `compiled`
+    picks the rollout path (None: as ETGOA_ROLLOUTS says)."""
     spec = _bench_spec()
-    spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief),
-                               assessment=dataclasses.replace(spec.assessment, predictive=predictive))
+    a = dataclasses.replace(spec.assessment, predictive=predictive, rollouts=rollouts or spec.assessment.rollouts)
+    spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief), assessment=a)
     policies = spec_policies(spec)
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
     view = AgentView.of(spec)
     core = EtGoaCore(view, policies, episode_streams(spec.seed, 0)[2], "etgoa")
+    if compiled is not None:
+        core.model.compiled = compiled
+        core.simulate = rollouts_for(compiled)
     core.reset(obs, view.known_map(0))
     return spec, obs, core
+
+
+def _make_stale(core, obs) -> None:
+    """A view that has shown the map out of date: an a-priori cluster refuted where it should be, hazards
+    no map had found elsewhere, so every sample relocates missing groups."""
+    b = core.belief.map_belief
+    hx, hy = b.prior_hazards[0, :2]
+    b.update(hx, hy, [])
+    b.update(obs.x, obs.y, np.array([[obs.x + 3.0, obs.y, 2.0, 0.0], [obs.x, obs.y + 3.0, 2.0, 1.0]]))
+    assert b.out_of_date and b.refuted_ids
+
+
+def bench_paths(report: dict) -> None:
+    """The whole 3-goal assessment (belief samples to confidences) on the compiled path beside the numpy
+    path, both measured here; the compiled one on one thread and on all."""
+    if not rollout_kernel.AVAILABLE:
+        report["paths"] = {"skipped": "numba not installed (pip install 'etgoa[fast]')"}
+        return
+    rollout_kernel.warm()
+    map_kernel.warm()
+    out = {"threads": rollout_kernel.threads()}
+    all_threads = rollout_kernel.threads()
+    for name, belief, predictive, rollouts, stale in (
+            ("probabilistic_1000", "probabilistic", "conditioned", 1000, False),
+            ("probabilistic_out_of_date_1000", "probabilistic", "conditioned", 1000, True),
+            ("certain_1000", "certain", "marginal", 1000, False),
+            ("probabilistic_25", "probabilistic", "conditioned", 25, False)):
+        ms = {}
+        for path in ("numpy", "compiled"):
+            _, obs, core = _assessed_core(belief, predictive, path == "compiled", rollouts)
+            if stale:
+                _make_stale(core, obs)
+            first = _timeit(lambda: core.assess_now(obs, "bench"), repeat=1, warmup=0)[0]
+            reps = 200 if rollouts <= 25 else 20
+            ms[path] = 1e3 * statistics.median(_timeit(lambda: core.assess_now(obs, "bench"), repeat=reps))
+            if path == "compiled":
+                out[f"{name}_compiled_first_ms"] = 1e3 * first
+                rollout_kernel.use_threads(1)
+                out[f"{name}_compiled_1_thread_ms"] = 1e3 * statistics.median(
+                    _timeit(lambda: core.assess_now(obs, "bench"), repeat=reps))
+                rollout_kernel.use_threads(all_threads)
+        out[f"{name}_numpy_ms"] = ms["numpy"]
+        out[f"{name}_compiled_ms"] = ms["compiled"]
+        out[f"{name}_speedup"] = ms["numpy"] / ms["compiled"]
+    out["target"] = "3 goals x 1000 x 250, probabilistic (also out of date): <= 5 ms; at 25 rollouts <= 0.3 ms"
+    report["paths"] = out
 
 
 def bench_assessment(report: dict) -> None:
@@ -102,11 +157,7 @@ def bench_assessment(report: dict) -> None:
     # the same once a view has shown the map out of date: an a-priori cluster refuted where it
     # should be, hazards no map had found elsewhere, so every sample relocates missing groups
     _, dobs, dcore = _assessed_core("probabilistic", "conditioned")
-    b = dcore.belief.map_belief
-    hx, hy = b.prior_hazards[0, :2]
-    b.update(hx, hy, [])
-    b.update(dobs.x, dobs.y, np.array([[dobs.x + 3.0, dobs.y, 2.0, 0.0], [dobs.x, dobs.y + 3.0, 2.0, 1.0]]))
-    assert b.out_of_date and b.refuted_ids
+    _make_stale(dcore, dobs)
     stale = _timeit(lambda: dcore.assess_now(dobs, "bench"), repeat=15)
     spec, obs, core = _assessed_core("certain")
     full = _timeit(lambda: core.assess_now(obs, "bench"), repeat=15)
@@ -170,21 +221,26 @@ def bench_si(report: dict) -> None:
 
 
 def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100) -> None:
-    out = ROOT / "out" / "bench-experiment"
-    cmd = [sys.executable, "-m", "etgoa.cli", "experiment", "performance", "--episodes", str(episodes),
-           "--jobs", str(jobs), "--seed", "101", "--out", str(out), "--calibration-episodes", "0"]
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    entry = {"command": " ".join(cmd[1:]), "wall_s": wall, "exit": proc.returncode,
-             "target": "under 120 s with --jobs 2",
+    """All of Experiment 1 on each rollout path, the numpy one as the baseline of the same run."""
+    entry = {"target": "under 120 s with --jobs 2; compiled >= 3x faster than numpy",
              "quoted_authors_equivalent_min": 97.0 * (2 * 4) / 6}  # 29 min per 180 episodes, scaled to 800
-    if proc.returncode == 0 and (out / "results.json").exists():
-        res = json.loads((out / "results.json").read_text())
-        entry["deliveries"] = {env: {s: v.get("deliveries") for s, v in strat.items()}
-                               for env, strat in res.get("environments", {}).items()}
-    else:
-        entry["stderr_tail"] = proc.stderr[-500:]
+    for path in ("numpy", "auto"):
+        out = ROOT / "out" / f"bench-experiment-{path}"
+        cmd = [sys.executable, "-m", "etgoa.cli", "experiment", "performance", "--episodes", str(episodes),
+               "--jobs", str(jobs), "--seed", "101", "--out", str(out), "--calibration-episodes", "0"]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env={**os.environ, "ETGOA_ROLLOUTS": path})
+        name = "numpy" if path == "numpy" else "compiled"
+        entry[f"{name}_wall_s"] = time.perf_counter() - t0
+        entry["command"] = " ".join(cmd[1:])
+        if proc.returncode == 0 and (out / "results.json").exists():
+            res = json.loads((out / "results.json").read_text())
+            entry[f"{name}_deliveries"] = {env: {s: v.get("deliveries") for s, v in strat.items()}
+                                           for env, strat in res.get("environments", {}).items()}
+        else:
+            entry[f"{name}_stderr_tail"] = proc.stderr[-500:]
+    if "compiled_wall_s" in entry:
+        entry["speedup"] = entry["numpy_wall_s"] / entry["compiled_wall_s"]
     report["experiment1"] = entry
 
 
@@ -199,6 +255,7 @@ def _plugin(report: dict, module: str, name: str) -> None:
 
 SECTIONS = {
     "assessment": bench_assessment,
+    "paths": bench_paths,
     "si": bench_si,
     "experiment": bench_experiment,
     "sitl": lambda r: _plugin(r, "bench.sitl_bench", "sitl"),
