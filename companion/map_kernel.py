@@ -2,7 +2,7 @@
 
 Tables. `SampledTables.build` convolves each sample's count grid with a hazard's stamp by FFT;
 here every hazard (with its multiplicity) is stamped row by row into a difference array, one
-span per grid row, and a cumulative sum along y turns the spans into counts. A span's ends are
+span per grid row (worked out once per call, not per sample), and a cumulative sum along y turns the spans into counts. A span's ends are
 checked with the very predicate `MapTables` uses, sqrt((x - hx)^2 + (y - hy)^2) < r (inside)
 or <= r + fov (in view), so the tables are identical to the numpy path's, whatever the
 hazard's centre or radius (tests/companion/test_rollout_kernel.py compares them).
@@ -39,11 +39,11 @@ if AVAILABLE:
         return d < R if strict else d <= R
 
     @njit(cache=True)
-    def _stamp(diff, hx, hy, R, strict, mult):
-        """Add `mult` over the cells with distance to (hx, hy) below (strict) or at most R, as row spans."""
-        W, H = diff.shape[0], diff.shape[1] - 1
+    def _spans(hx, hy, R, strict, W, H, xs, los, his):
+        """The row spans of the cells with distance to (hx, hy) below (strict) or at most R: their count."""
         x0 = max(int(np.ceil(hx - R)) - 1, 0)
         x1 = min(int(np.floor(hx + R)) + 1, W - 1)
+        n = 0
         for x in range(x0, x1 + 1):
             dx = x - hx
             dx2 = dx * dx
@@ -61,33 +61,64 @@ if AVAILABLE:
                 hi -= 1
             lo, hi = max(lo, 0), min(hi, H - 1)
             if lo <= hi:
-                diff[x, lo] += mult
-                diff[x, hi + 1] -= mult
+                xs[n], los[n], his[n] = x, lo, hi
+                n += 1
+        return n
+
+    @njit(cache=True)
+    def _all_spans(rows, extra, strict, W, H):
+        """Spans of every row (hazard k: entries start[k]..start[k + 1]), radius rows[k, 2] + extra."""
+        K = rows.shape[0]
+        cap = W + 3
+        xs, los, his = np.empty(K * cap, np.int64), np.empty(K * cap, np.int64), np.empty(K * cap, np.int64)
+        start = np.zeros(K + 1, np.int64)
+        for k in range(K):
+            b = start[k]
+            n = _spans(rows[k, 0], rows[k, 1], rows[k, 2] + extra, strict, W, H, xs[b:], los[b:], his[b:])
+            start[k + 1] = b + n
+        return xs, los, his, start
 
     @njit(cache=True)
     def _kind_tables(rows, member, unmapped, unmapped_r, fov, W, H, inside_out, view_out):
-        """One kind's tables for every sample: rows (K, 4) present where member (M, K); unmapped (M, W, H)."""
+        """One kind's tables for every sample: rows (K, 4) present where member (M, K); unmapped (M, W, H).
+
+        A hazard's spans are the same in every sample, and an unmapped hazard on cell (x, y) has the spans
+        of one on (0, 0) shifted (its distances are the same integers): both are worked out once."""
         M = member.shape[0]
-        d_in = np.zeros((W, H + 1), np.int32)
-        d_view = np.zeros((W, H + 1), np.int32)
+        span_sets = (_all_spans(rows, 0.0, True, W, H), _all_spans(rows, fov, False, W, H))
+        # the stamp of an unmapped hazard, relative to its cell, unclipped: centred on a big enough grid
+        k = int(np.ceil(unmapped_r + fov)) + 1
+        centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
+        stamps = (_all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1),
+                  _all_spans(centre, fov, False, 2 * k + 1, 2 * k + 1))
+        diffs = (np.zeros((W, H + 1), np.int32), np.zeros((W, H + 1), np.int32))
         for m in range(M):
-            d_in[:] = 0
-            d_view[:] = 0
-            for k in range(rows.shape[0]):
-                if member[m, k]:
-                    _stamp(d_in, rows[k, 0], rows[k, 1], rows[k, 2], True, 1)
-                    _stamp(d_view, rows[k, 0], rows[k, 1], rows[k, 2] + fov, False, 1)
-            for x in range(W):
-                for y in range(H):
-                    n = unmapped[m, x, y]
-                    if n:
-                        _stamp(d_in, float(x), float(y), unmapped_r, True, n)
-                        _stamp(d_view, float(x), float(y), unmapped_r + fov, False, n)
+            for t in range(2):
+                d = diffs[t]
+                d[:] = 0
+                xs, los, his, start = span_sets[t]
+                for j in range(rows.shape[0]):
+                    if member[m, j]:
+                        for e in range(start[j], start[j + 1]):
+                            d[xs[e], los[e]] += 1
+                            d[xs[e], his[e] + 1] -= 1
+                sx, slo, shi, sstart = stamps[t]
+                for x in range(W):
+                    for y in range(H):
+                        n = unmapped[m, x, y]
+                        if n:
+                            for e in range(sstart[0], sstart[1]):
+                                cx = x + sx[e] - k
+                                if 0 <= cx < W:
+                                    lo, hi = max(y + slo[e] - k, 0), min(y + shi[e] - k, H - 1)
+                                    if lo <= hi:
+                                        d[cx, lo] += n
+                                        d[cx, hi + 1] -= n
             for x in range(W):
                 a, b = 0, 0
                 for y in range(H):
-                    a += d_in[x, y]
-                    b += d_view[x, y]
+                    a += diffs[0][x, y]
+                    b += diffs[1][x, y]
                     inside_out[m, x * H + y] = a > 0
                     view_out[m, x * H + y] = b
 
@@ -95,17 +126,20 @@ if AVAILABLE:
     def _negative_binomial(shape, rate, n_maps, seed, out):
         """out[m, j] ~ Poisson(Gamma(shape[j], rate[j])) for every sample m, by inversion of one uniform."""
         U = shape.shape[0]
-        log_p0 = np.empty(U)
+        p0 = np.empty(U)
         q = np.empty(U)
         for j in range(U):
-            log_p0[j] = shape[j] * np.log(rate[j] / (1.0 + rate[j]))
+            p0[j] = np.exp(shape[j] * np.log(rate[j] / (1.0 + rate[j])))
             q[j] = 1.0 / (1.0 + rate[j])
         state = _mix(seed)
         for m in range(n_maps):
             for j in range(U):
                 state += _GAMMA
                 u = np.float64(_mix(state) >> np.uint64(11)) * _F53
-                pmf = np.exp(log_p0[j])
+                if u < p0[j]:  # nearly every cell
+                    out[m, j] = 0
+                    continue
+                pmf = p0[j]
                 cdf = pmf
                 k = 0
                 while u >= cdf and pmf > 1e-300:  # the tail beyond 1e-300 is never drawn
