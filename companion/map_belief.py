@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.signal import fftconvolve
 
 from mission_specs.model.hazards import CRATER, DUST, as_array, hazard_keys
 
@@ -120,8 +119,8 @@ class MapBelief:
             seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
             total = {k: self.unmapped_seen[k].sum() for k in KINDS}
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
-            n = np.maximum(np.rint(fftconvolve(seen, self.kernel, mode="same")), 0)
-            v = np.maximum(np.rint(fftconvolve(self.viewed.astype(float), self.kernel, mode="same")), 0)
+            n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0)
+            v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
             # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
@@ -328,6 +327,15 @@ class MapBelief:
                 for k in KINDS:
                     sel = ok & (kinds == k)
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+
+
+def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """a convolved with an odd kernel, cropped to a's shape (scipy's fftconvolve 'same', in numpy: the
+    onboard install has no scipy). The sums are counts, which the callers round."""
+    (W, H), (kw, kh) = a.shape, kernel.shape
+    s = (W + kw - 1, H + kh - 1)
+    full = np.fft.irfft2(np.fft.rfft2(a, s) * np.fft.rfft2(kernel, s), s)
+    return full[(kw - 1) // 2:(kw - 1) // 2 + W, (kh - 1) // 2:(kh - 1) // 2 + H]
 
 
 class _Pool:

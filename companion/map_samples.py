@@ -11,9 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -72,9 +69,22 @@ def group_placement(h: np.ndarray, group: np.ndarray, anchors: np.ndarray, cell_
 
 
 def hazard_groups(h: np.ndarray, link: float) -> np.ndarray:
-    """Group label per hazard: connected components of hazards within `link` cells of each other."""
+    """Group label per hazard: connected components of hazards within `link` cells of each other, labelled
+    in the order of each component's first hazard (as scipy's connected_components labels them)."""
     if not len(h):
         return np.zeros(0, int)
-    pairs = cKDTree(h[:, :2]).query_pairs(link, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(h), len(h)))
-    return connected_components(graph, directed=False)[1]
+    xy = h[:, :2]
+    near = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1) <= link * link  # (K, K): a map has hundreds at most
+    label = np.full(len(h), -1)
+    n = 0
+    for i in range(len(h)):
+        if label[i] >= 0:
+            continue
+        label[i], todo = n, [i]
+        while todo:
+            j = todo.pop()
+            new = np.flatnonzero(near[j] & (label < 0))
+            label[new] = n
+            todo.extend(new.tolist())
+        n += 1
+    return label

@@ -5,13 +5,41 @@ the prior is a random walk (F = I, Q = q I); the report's noise R is the sensor'
 inside dust and zero outside. With R = 0 the gain is I and the estimate is the report
 itself, so on the paper's specs (no position noise) decisions are exactly those of the
 in-process run.
+
+The filter is filterpy's `KalmanFilter` (predict; update with the Joseph form) written out with the
+same numpy operations in the same order, so its estimates are those filterpy gave, bit for bit
+(tests/companion/test_lean_install.py), without filterpy's scipy and matplotlib onboard.
 """
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 MOVE_VAR = 1.0  # cells^2 per step: one grid move
+
+
+class KalmanFilter:
+    """filterpy.kalman.KalmanFilter's predict and update for a 1-d state, as filterpy computes them."""
+
+    def __init__(self, dim_x: int, dim_z: int):
+        self.x = np.zeros(dim_x)
+        self.P = np.eye(dim_x)
+        self.F = np.eye(dim_x)
+        self.H = np.zeros((dim_z, dim_x))
+        self.Q = np.eye(dim_x)
+        self._I = np.eye(dim_x)
+
+    def predict(self) -> None:
+        self.x = np.dot(self.F, self.x)  # x = Fx
+        self.P = 1.0 * np.dot(np.dot(self.F, self.P), self.F.T) + self.Q  # P = FPF' + Q (filterpy's alpha^2 = 1)
+
+    def update(self, z: np.ndarray, R: np.ndarray) -> None:
+        y = z - np.dot(self.H, self.x)  # innovation
+        PHT = np.dot(self.P, self.H.T)
+        S = np.dot(self.H, PHT) + R  # S = HPH' + R
+        K = np.dot(PHT, np.linalg.inv(S))  # K = PH'S^-1
+        self.x = self.x + np.dot(K, y)
+        I_KH = self._I - np.dot(K, self.H)
+        self.P = np.dot(np.dot(I_KH, self.P), I_KH.T) + np.dot(np.dot(K, R), K.T)  # Joseph form
 
 
 class PositionEstimator:

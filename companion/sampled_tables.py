@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import fft
 
 from mission_specs.model.hazards import CRATER, DUST
 from mission_specs.model.kernel import Grid
@@ -94,11 +93,11 @@ def _convolve(counts: np.ndarray, stamps) -> list[np.ndarray]:
     """
     M, W, H = counts.shape
     k = stamps[0].shape[0] // 2
-    shape = (fft.next_fast_len(W + 2 * k, real=True), fft.next_fast_len(H + 2 * k, real=True))
-    F = fft.rfft2(counts, s=shape, axes=(1, 2))
+    shape = (W + 2 * k, H + 2 * k)  # numpy's FFT (no scipy onboard) takes any length
+    F = np.fft.rfft2(counts, s=shape, axes=(1, 2))
     res = []
     for s in stamps:
-        full = fft.irfft2(F * fft.rfft2(s, s=shape), s=shape, axes=(1, 2))
+        full = np.fft.irfft2(F * np.fft.rfft2(s, s=shape), s=shape, axes=(1, 2))
         res.append(full[:, k:k + W, k:k + H])
     return res
 

@@ -39,14 +39,25 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         parser.print_help()
         return 0
-    module = importlib.import_module(COMMANDS[argv[0]][0])
-    cmd_parser = argparse.ArgumentParser(prog=f"etgoa {argv[0]}", description=COMMANDS[argv[0]][1])
-    module.configure(cmd_parser)
-    args = cmd_parser.parse_args(argv[1:])
     try:
+        module = importlib.import_module(COMMANDS[argv[0]][0])
+        cmd_parser = argparse.ArgumentParser(prog=f"etgoa {argv[0]}", description=COMMANDS[argv[0]][1])
+        module.configure(cmd_parser)
+        args = cmd_parser.parse_args(argv[1:])
         return int(module.main(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except ModuleNotFoundError as e:  # the onboard install leaves the lab's packages out (pyproject.toml)
+        extra = LAB_ONLY.get((e.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"etgoa {argv[0]}: needs {e.name}, which the '{extra}' extra installs: pip install 'etgoa[{extra}]'",
+              file=sys.stderr)
+        return 2
+
+
+# packages only the experiments, figures and browser tests use: the extra that brings each
+LAB_ONLY = {"scipy": "lab", "matplotlib": "lab", "selenium": "test"}
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 # Sourced by scripts/*: make sure .venv exists and matches pyproject.toml, then activate it.
 # The venv is rebuilt when pyproject.toml changes (its hash is kept inside the venv);
-# a venv made with the test extra also serves the commands that need no extra.
+# a venv made with the test extra (which holds lab and fast) serves every other command too.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${ETGOA_VENV:-$ROOT/.venv}"
@@ -11,7 +11,7 @@ have_hash="" have_extras=""
 if [ -f "$VENV/.etgoa-installed" ]; then
   read -r have_hash have_extras < "$VENV/.etgoa-installed" || true
 fi
-if [ "$have_hash" != "$hash" ] || { [ -n "$EXTRAS" ] && [ "$have_extras" != "$EXTRAS" ]; }; then
+if [ "$have_hash" != "$hash" ] || { [ -n "$EXTRAS" ] && [ "$have_extras" != "$EXTRAS" ] && [ "$have_extras" != "test" ]; }; then
   echo "[etgoa] preparing the virtual environment in $VENV (the first run takes a few minutes)..." >&2
   python3 -m venv "$VENV"
   "$VENV/bin/python" -m pip install -q --upgrade pip >&2
