@@ -64,10 +64,13 @@ _RUN: Callable | None = None
 def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
     global _SPECS, _RUN
     _SPECS, _RUN = specs, transport(transport_name)
-    if threads is not None:  # the pool already fills the cores: one rollout thread per worker
-        from companion.rollout_kernel import use_threads
+    from companion import map_kernel, rollout_kernel
 
-        use_threads(threads)
+    if threads is not None:  # the pool already fills the cores: one rollout thread per worker
+        rollout_kernel.use_threads(threads)
+    if rollout_kernel.compiled_path():  # load the kernels now, not inside the first episode's compute time
+        rollout_kernel.warm()
+        map_kernel.warm()
 
 
 def _run_task(job: tuple[int, Task]) -> tuple[int, dict]:
