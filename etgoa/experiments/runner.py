@@ -61,9 +61,16 @@ _SPECS: Sequence[MissionSpec] = ()
 _RUN: Callable | None = None
 
 
-def _init_worker(specs: Sequence[MissionSpec], transport_name: str) -> None:
+def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
     global _SPECS, _RUN
     _SPECS, _RUN = specs, transport(transport_name)
+    from companion import map_kernel, rollout_kernel
+
+    if threads is not None:  # the pool already fills the cores: one rollout thread per worker
+        rollout_kernel.use_threads(threads)
+    if rollout_kernel.compiled_path():  # load the kernels now, not inside the first episode's compute time
+        rollout_kernel.warm()
+        map_kernel.warm()
 
 
 def _run_task(job: tuple[int, Task]) -> tuple[int, dict]:
@@ -90,7 +97,7 @@ class EpisodeRunner:
     def __enter__(self) -> "EpisodeRunner":
         if self.jobs > 1:
             self.pool = mp.get_context("spawn").Pool(self.jobs, initializer=_init_worker,
-                                                      initargs=(self.specs, self.transport_name))
+                                                      initargs=(self.specs, self.transport_name, 1))
         else:
             _init_worker(self.specs, self.transport_name)
         return self
