@@ -8,12 +8,14 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
 
 from etgoa.experiments import calibration_experiment, difficulty, in_mission, performance, report
 from etgoa.experiments.common import CSV_COLUMNS, load_specs
+from etgoa.experiments.executors import LOCAL_CLUSTER
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
@@ -49,7 +51,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="episodes per strategy and environment/arm (default: the specs' [experiment] episodes)")
     common.add_argument("--seed", type=int, default=0, help="run seed S; episode i uses seed S * 1000003 + i")
     common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
-    common.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
+    common.add_argument("--jobs", type=_positive, default=1,
+                        help="parallel worker processes (of the local pool, or of --scheduler local)")
+    common.add_argument("--scheduler", type=_scheduler, default=None, metavar="ADDRESS",
+                        help="run the episodes on Dask distributed: tcp://HOST:PORT of a running scheduler, "
+                             "or 'local' for a local cluster of --jobs workers (docs/scale.md)")
     common.add_argument("--rollouts", type=_positive, default=None, help="override the specs' rollouts per goal")
     common.add_argument("--si-method", choices=SI_METHODS, default=None,
                         help="override the specs' Surprise Index (gaussian: the authors' code)")
@@ -80,6 +86,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                          help="is the confidence asked mid-mission honest? forced assessments at steps --at, then commit")
     cal.add_argument("--at", type=_steps, default=list(in_mission.DEFAULT_AT),
                      help="steps at which the agent is asked, comma-separated (default: %(default)s)")
+
+
+def _scheduler(text: str) -> str:
+    if text == LOCAL_CLUSTER or re.fullmatch(r"(tcp|tls)://[^\s/:]+:\d{1,5}", text):
+        return text
+    raise argparse.ArgumentTypeError(f"expected tcp://HOST:PORT or '{LOCAL_CLUSTER}', got {text!r}")
 
 
 def _steps(text: str) -> list[int]:
@@ -120,7 +132,7 @@ def main(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     common = dict(episodes=episodes, seed=args.seed, jobs=args.jobs, transport=args.transport,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, scheduler=args.scheduler)
     try:
         if module is performance:
             results, rows = performance.run(specs, performance.Settings(
@@ -187,7 +199,7 @@ def _calibration(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results, rows = calibration_experiment.run(specs, args.episodes or 1000, args.seed, args.at, args.jobs,
-                                               not args.no_progress)
+                                               not args.no_progress, args.scheduler)
     results["figures"] = calibration_experiment.write_figures(results, out)
     results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
     write_json(out / "results.json", results)

@@ -33,13 +33,14 @@ def spec_name(spec: MissionSpec) -> str:
 
 
 def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int], jobs: int = 1,
-        progress: bool = True) -> tuple[dict, list[dict]]:
+        progress: bool = True, scheduler: str | None = None) -> tuple[dict, list[dict]]:
     seeds = episode_seeds(seed, episodes)
     names = [spec_name(s) for s in specs]
     tasks = tasks_for([(i, at_strategy(at)) for i in range(len(specs))], seeds)
     t0 = time.perf_counter()
-    with EpisodeRunner(specs, "in_mission", jobs, progress) as runner:
+    with EpisodeRunner(specs, "in_mission", jobs, progress, scheduler) as runner:
         recs = runner.run(tasks, "calibration")
+        ran_on = runner.describe()
     wall = time.perf_counter() - t0
     per_spec: dict[str, list[dict]] = {n: [] for n in names}
     rows = []
@@ -55,7 +56,7 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
                                               "dust_steps", "map_contradicted")} for r in rows],
         "summary": summarize(names, at, per_spec),
         "same_answer": same_answer.same_answer(rows),
-        "timing": {"experiment_s": round(wall, 3)},
+        "timing": {"executor": ran_on, "experiment_s": round(wall, 3)},
     }
     return results, rows
 

@@ -26,6 +26,7 @@ class RunSettings:
     jobs: int = 1
     transport: str = "inprocess"
     progress: bool = True
+    scheduler: str | None = None  # a Dask scheduler's address, or "local" (executors.py)
 
 
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,

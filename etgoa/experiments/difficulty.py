@@ -68,7 +68,8 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     names = point_names(len(events))
     seeds = episode_seeds(cfg.seed, cfg.episodes)
     groups = [(i, STRATEGY) for i in range(len(specs))]
-    with EpisodeRunner(specs, cfg.transport, cfg.jobs, cfg.progress) as runner:
+    with EpisodeRunner(specs, cfg.transport, cfg.jobs, cfg.progress, cfg.scheduler) as runner:
+        ran_on = runner.describe()
         recs = runner.run(tasks_for(groups, seeds), "experiment 2")
 
     out_arms, points, points_settled, phases, rows = {}, {}, {}, {}, []
@@ -110,7 +111,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
         "arms": out_arms,
         "stats": difficulty_stats(points, phases),
         "stats_settled": difficulty_stats(points_settled, phases),
-        "timing": {"experiment_s": round(time.perf_counter() - t0, 3)},
+        "timing": {"executor": ran_on, "experiment_s": round(time.perf_counter() - t0, 3)},
     }
     return results, rows
 

@@ -52,7 +52,8 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     reuse = (cal_spec, CALIBRATION_STRATEGY) in groups
     extra = cal_seeds[cfg.episodes:] if reuse else cal_seeds  # the first N are the main run's episodes
 
-    with EpisodeRunner(specs, cfg.transport, cfg.jobs, cfg.progress) as runner:
+    with EpisodeRunner(specs, cfg.transport, cfg.jobs, cfg.progress, cfg.scheduler) as runner:
+        ran_on = runner.describe()
         recs = runner.run(tasks_for(groups, seeds), "experiment 1")
         t_main = time.perf_counter() - t_start
         t1 = time.perf_counter()
@@ -102,7 +103,7 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
                          [bool(r["delivered"]) for r in by_s[CALIBRATION_STRATEGY]
                           if r["initial_success_probability"] is not None], cfg.bins)
         for env, by_s in by_group.items() if CALIBRATION_STRATEGY in by_s}
-    results["timing"] = {"experiment_s": round(t_main, 3), "calibration_s": round(t_cal, 3),
+    results["timing"] = {"executor": ran_on, "experiment_s": round(t_main, 3), "calibration_s": round(t_cal, 3),
                          "calibration_extra_episodes": len(cal_tasks)}
     return results, rows
 

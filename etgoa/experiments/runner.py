@@ -1,4 +1,4 @@
-"""Run many episodes on paired seeds, in parallel, through a pluggable transport.
+"""Run many episodes on paired seeds, in parallel (executors.py), through a pluggable transport.
 
 Paired design: episode i of a run with --seed S uses the episode seed `episode_seed(S, i)`
 for every strategy (and every spec), and the world draws its map, events and motion noise
@@ -11,11 +11,10 @@ only when used, so a MAVLink transport plugs in with one line and its own module
 from __future__ import annotations
 
 import importlib
-import multiprocessing as mp
-import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from etgoa.experiments.executors import executor_for
 from etgoa.experiments.progress import Progress
 from mission_specs import MissionSpec
 
@@ -56,72 +55,43 @@ def tasks_for(groups: Sequence[tuple[int, str]], seeds: Sequence[int]) -> list[T
     return [Task(s, strat, i, seed) for s, strat in groups for i, seed in enumerate(seeds)]
 
 
-# -- workers: the specs and the transport are sent once per worker, tasks are tiny
-_SPECS: Sequence[MissionSpec] = ()
-_RUN: Callable | None = None
-
-
-def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
-    global _SPECS, _RUN
-    _SPECS, _RUN = specs, transport(transport_name)
-    from companion import map_kernel, rollout_kernel
-
-    if threads is not None:  # the pool already fills the cores: one rollout thread per worker
-        rollout_kernel.use_threads(threads)
-    if rollout_kernel.compiled_path():  # load the kernels now, not inside the first episode's compute time
-        rollout_kernel.warm()
-        map_kernel.warm()
-
-
-def _run_task(job: tuple[int, Task]) -> tuple[int, dict]:
-    k, task = job
-    t0 = time.perf_counter()
-    rec = _RUN(_SPECS[task.spec], task.strategy, task.seed)
-    rec["wall_ms"] = round((time.perf_counter() - t0) * 1e3, 3)
-    return k, rec
-
-
 class EpisodeRunner:
-    """Runs batches of tasks on one pool; records come back in task order whatever `jobs` is.
+    """Runs batches of tasks on one executor; records come back in task order whatever ran them.
 
-    jobs <= 1 runs in this process. Otherwise a pool of `jobs` spawned workers (spawn, not
-    fork: a later transport may hold sockets or runtimes that do not survive a fork).
+    With no scheduler: jobs <= 1 runs in this process, otherwise a local pool of `jobs` processes.
+    With `scheduler` ("local", or the address of a running Dask scheduler) the episodes go to a Dask
+    distributed cluster (executors.py); the records are the same, timings aside.
     """
 
     def __init__(self, specs: Sequence[MissionSpec], transport_name: str = "inprocess", jobs: int = 1,
-                 progress: bool = True):
+                 progress: bool = True, scheduler: str | None = None):
         transport(transport_name)  # fail early on an unknown name
         self.specs, self.transport_name, self.jobs, self.progress = list(specs), transport_name, jobs, progress
-        self.pool = None
+        self.executor = executor_for(self.specs, transport_name, jobs, scheduler)
+
+    def describe(self) -> str:
+        """Where the episodes ran, for results.json's timing block."""
+        return self.executor.describe()
 
     def __enter__(self) -> "EpisodeRunner":
-        if self.jobs > 1:
-            self.pool = mp.get_context("spawn").Pool(self.jobs, initializer=_init_worker,
-                                                      initargs=(self.specs, self.transport_name, 1))
-        else:
-            _init_worker(self.specs, self.transport_name)
+        self.executor.__enter__()
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.pool is not None:
-            self.pool.close() if exc[0] is None else self.pool.terminate()
-            self.pool.join()
-            self.pool = None
+        self.executor.__exit__(*exc)
 
     def run(self, tasks: Sequence[Task], label: str = "episodes") -> list[dict]:
         results: list[dict | None] = [None] * len(tasks)
-        jobs_in = list(enumerate(tasks))
         with Progress(len(tasks), label, enabled=self.progress) as bar:
-            it = (self.pool.imap_unordered(_run_task, jobs_in, chunksize=1) if self.pool is not None
-                  else map(_run_task, jobs_in))
-            for k, rec in it:
+            for k, rec in self.executor.map_unordered(enumerate(tasks)):
                 results[k] = rec
                 bar.update()
         return results  # type: ignore[return-value]
 
 
 def run_tasks(specs: Sequence[MissionSpec], tasks: Sequence[Task], transport_name: str = "inprocess",
-              jobs: int = 1, label: str = "episodes", progress: bool = True) -> list[dict]:
-    """One batch on a pool of its own."""
-    with EpisodeRunner(specs, transport_name, jobs, progress) as runner:
+              jobs: int = 1, label: str = "episodes", progress: bool = True,
+              scheduler: str | None = None) -> list[dict]:
+    """One batch on an executor of its own."""
+    with EpisodeRunner(specs, transport_name, jobs, progress, scheduler) as runner:
         return runner.run(tasks, label)
