@@ -28,6 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument("--tlog", metavar="PATH", help="write every frame in and out to this .tlog")
+    parser.add_argument("--tlog-links", metavar="PATH",
+                        help="beside --tlog, which link and direction each of its frames crossed (etgoa_msgs/mavlink/tlog.py)")
     parser.add_argument("--quiet", action="store_true", help="do not echo status texts on stderr")
 
 
@@ -72,7 +74,10 @@ def main(args) -> int:
         print("etgoa sitl: no links (--gcs and --companion are 'none' and no --out)", file=sys.stderr)
         return 2
 
-    tlog = TlogWriter(args.tlog) if args.tlog else None
+    if args.tlog_links and not args.tlog:
+        print("etgoa sitl: --tlog-links needs --tlog", file=sys.stderr)
+        return 2
+    tlog = TlogWriter(args.tlog, args.tlog_links, [l.name for l in links]) if args.tlog else None
     log = (lambda text: None) if args.quiet else (lambda text: print(f"sitl[{args.sysid}]: {text}", file=sys.stderr, flush=True))
     vehicle = Vehicle(spec, spec_policies(spec), links, sysid=args.sysid, speedup=args.speedup,
                       lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log)

@@ -64,7 +64,7 @@ class Vehicle:
             if self.signing is not None:
                 signing.enable(link, self.signing, link_id=i)
             if tlog is not None:
-                link.on_frame = tlog.record
+                link.on_frame = tlog.on_link(i)
         self.errors = 0  # handler exceptions survived (should stay 0; counted so tests can tell)
         self.params = ParamTable(vehicle_params.definitions(spec, sysid, speedup, lockstep, seed),
                                  lambda name, value: vehicle_params.apply(self.params, name, self.world, self.clock))

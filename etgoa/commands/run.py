@@ -1,16 +1,19 @@
 """`etgoa run SPEC`: the main job — SITL rover, ET-GOA companion and a ground-station view, on loopback.
 
 Three real processes, wired as they would be on a vehicle: the SITL's onboard stream goes to
-the companion over UDP, the companion publishes on an embedded zenoh peer session (no router),
-and an `etgoa gcs` process connects to it, once it listens, and shows the live view. The SITL also sends its GCS stream to
+the companion over UDP, the companion publishes its feed as a zenoh client of a router this
+command hosts on loopback, and an `etgoa gcs` process, another client, shows the live view. The SITL also sends its GCS stream to
 `--gcs` (default: a free local port), so MAVProxy or QGroundControl can watch too.
+
+The router is this process's so that the record is complete: its recorder subscribes before the
+companion starts and writes the feed and every MAVLink frame into OUT/run.mcap as they come
+(etgoa/records/, docs/records.md).
 """
 from __future__ import annotations
 
 import json
 import os
 import re
-import socket
 import subprocess
 import sys
 import time
@@ -20,6 +23,8 @@ import mission_specs
 from mission_specs import STRATEGIES, load_spec_or_report
 from etgoa_msgs.ports import free_port
 from etgoa.processes import stop
+
+MCAP, TLOG_LINKS = "run.mcap", "sitl.tlog.links"
 
 
 def configure(p):
@@ -32,7 +37,7 @@ def configure(p):
     p.add_argument("--gcs", help="also send the SITL's GCS stream here, e.g. udpout:127.0.0.1:14550 for QGC")
     p.add_argument("--vehicle-id", default="rover1")
     p.add_argument("--out", default="out/run",
-                   help="folder for the record: assessments.jsonl, feed.jsonl, sitl.tlog (etgoa replay / plot read it)")
+                   help="folder for the record: run.mcap, assessments.jsonl, feed.jsonl, sitl.tlog (etgoa replay / plot read it)")
     p.add_argument("--no-view", action="store_true", help="no gcs view process")
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
 
@@ -45,29 +50,46 @@ def main(args) -> int:
         return 2
     from mission_specs.model.policies import spec_policies
 
+    try:
+        import mcap.writer  # noqa: F401 - refused here, in one line, rather than after the run
+    except ImportError:
+        from etgoa.records.mcap_format import MISSING
+
+        print(f"etgoa run: {MISSING}", file=sys.stderr)
+        return 2
     spec_policies(spec)  # train (or load) the goal policies once, before three processes want them
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     onboard = free_port()
     gcs_url = args.gcs or f"udpout:127.0.0.1:{free_port()}"
-    zenoh_ep = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    from etgoa_msgs.zenoh_config import embedded_router
+
+    router = embedded_router()
+    zenoh_ep = router.endpoint
     py = [sys.executable, "-m", "etgoa.cli"]
     env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
     strategy = ["--strategy", args.strategy] if args.strategy else []
     companion_cmd = py + ["companion", args.spec, "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(args.seed),
-                          "--vehicle-id", args.vehicle_id, "--zenoh-mode", "peer", "--zenoh-listen", zenoh_ep,
+                          "--vehicle-id", args.vehicle_id, "--zenoh-mode", "client", "--zenoh-connect", zenoh_ep,
                           "--log", str(out / "assessments.jsonl"), "--quiet"] + strategy
     sitl_cmd = py + ["sitl", args.spec, "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs", gcs_url,
                      "--seed", str(args.seed), "--speedup", str(args.speedup),
-                     "--tlog", str(out / "sitl.tlog")] + ([] if args.realtime else ["--lockstep"])
+                     "--tlog", str(out / "sitl.tlog"), "--tlog-links", str(out / TLOG_LINKS)] + ([] if args.realtime else ["--lockstep"])
     delta = ",".join(f"{m}={d:g}" for m, d in spec.assessment.delta.items())
     gcs_cmd = py + ["gcs", "--zenoh-connect", zenoh_ep, "--vehicle", args.vehicle_id,
                     "--record", str(out / "feed.jsonl"), "--si-threshold", delta]
     print(f"[etgoa run] {spec.name}: seed {args.seed}, speedup {args.speedup:g}, "
           f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
     # what etgoa replay / plot need to know of this run besides its frames
-    (out / "run.json").write_text(json.dumps({"spec": args.spec, "seed": args.seed, "strategy": args.strategy,
-                                              "vehicle_id": args.vehicle_id, "lockstep": not args.realtime}) + "\n")
+    meta = {"spec": args.spec, "seed": args.seed, "strategy": args.strategy,
+            "vehicle_id": args.vehicle_id, "lockstep": not args.realtime}
+    (out / "run.json").write_text(json.dumps(meta) + "\n")
+    from etgoa.records.recorder import RunRecorder, topics_summary
+
+    for stale in (out / "sitl.tlog", out / TLOG_LINKS):  # the tail must not read a previous run's frames
+        stale.unlink(missing_ok=True)
+    recorder = RunRecorder(out / MCAP, router.session, "etgoa", args.vehicle_id, tlog=out / "sitl.tlog",
+                           links=out / TLOG_LINKS, metadata=meta).start()
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
     sitl_log = open(out / "sitl.log", "w")
@@ -75,9 +97,7 @@ def main(args) -> int:
         procs["companion"] = subprocess.Popen(companion_cmd, env=env, stdout=subprocess.PIPE, text=True)
         procs["sitl"] = subprocess.Popen(sitl_cmd, env=env, stdout=subprocess.DEVNULL,
                                          stderr=sitl_log)
-        # the companion opens its zenoh session once it hears the vehicle: start the view after that,
-        # so it connects at once instead of reporting a refused connection
-        if not args.no_view and _listening(zenoh_ep, procs["companion"], timeout_s=30.0):
+        if not args.no_view:
             procs["gcs"] = subprocess.Popen(gcs_cmd, env=env)
         try:
             comp_out, _ = procs["companion"].communicate(timeout=args.timeout)
@@ -89,9 +109,13 @@ def main(args) -> int:
         for name in ("sitl", "gcs", "companion"):
             stop(procs.get(name), grace_s=3.0)
         sitl_log.close()
+        failed = recorder.stop()
+        router.close()
+    if failed:
+        print(f"[etgoa run] {out / MCAP}: recording stopped early ({failed})", file=sys.stderr)
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
     print(f"[etgoa run] {outcome_line(outcome, out / 'sitl.tlog', spec)} ({time.monotonic() - t0:.1f} s); "
-          f"record {out} (etgoa replay {out}; etgoa plot {out})")
+          f"record {out}: {MCAP} with {topics_summary(recorder.counts)} (etgoa replay {out}; etgoa plot {out})")
     return procs["companion"].returncode
 
 
@@ -134,17 +158,3 @@ def _last_frame(tlog: Path):
     except TlogError:
         return None
     return last
-
-
-def _listening(endpoint: str, proc: subprocess.Popen, timeout_s: float) -> bool:
-    """Wait until `tcp/HOST:PORT` accepts connections (False if `proc` ended or time ran out)."""
-    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and proc.poll() is None:
-        try:
-            with socket.create_connection((host, int(port)), timeout=0.2):
-                return True
-        except OSError:
-            time.sleep(0.05)
-    return False
-
