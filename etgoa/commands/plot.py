@@ -1,7 +1,7 @@
 """`etgoa plot RECORD --out DIR`: a recorded run's confidence timeline and its map, as PNG and SVG.
 
-From the same record `etgoa replay` reads (an `etgoa run --out` folder, or a .tlog with
---spec): `timeline.png/.svg`, each goal's reported confidence held between assessments, the
+From the same record `etgoa replay` reads (an `etgoa run --out` folder, its run.mcap, or a
+.tlog with --spec): `timeline.png/.svg`, each goal's reported confidence held between assessments, the
 assessments marked by trigger, and below it the Surprise Index of every step against its
 threshold (the replayed core's, which with unchanged settings is the recorded one); and
 `map.png/.svg`, the hazards the rover detected, its path, the goals and where it ended.
@@ -142,16 +142,19 @@ def end_of(rec, result) -> dict:
 
 
 def configure(p):
-    p.add_argument("record", help="an etgoa run --out folder, or a SITL .tlog (then --spec)")
+    p.add_argument("record", help="an etgoa run --out folder, its run.mcap, or a SITL .tlog (then --spec)")
     p.add_argument("--out", required=True, help="folder for timeline.png/.svg and map.png/.svg")
     p.add_argument("--spec", help="the mission spec that ran (default: the record's run.json)")
     p.add_argument("--seed", type=int, help="the episode seed (default: the record's, else 0)")
+    from etgoa.commands.replay import add_source_argument
+
+    add_source_argument(p)
 
 
 def main(args) -> int:
     from etgoa.commands.replay import open_record, replay, settings_view
 
-    loaded = open_record("plot", args.record, args.spec, args.seed, need_frames=False)
+    loaded = open_record("plot", args.record, args.spec, args.seed, need_frames=False, source=args.source)
     if loaded is None:
         return 2
     rec, spec = loaded

@@ -4,7 +4,8 @@ A record is what `etgoa run --out DIR` leaves: `sitl.tlog` (every frame the vehi
 received: the per-step ETGOA_SENSOR / ETGOA_DETECTIONS, the companion's STATUSTEXT and
 missions), `assessments.jsonl` (the companion's log, companion/live/reports.py) and `run.json`
 (spec, seed, strategy). RECORD may also be a lone .tlog (then `--spec`, `--seed` say what the
-run was). The frames become Observations with the companion's own code (frames.hazard, the
+run was), or its `run.mcap` (or any such .mcap file: etgoa/records/), which carries all three:
+a run folder is read from its run.mcap when it has one (`--source files` reads the others). The frames become Observations with the companion's own code (frames.hazard, the
 PositionEstimator, StepSource.observation), and `companion.core.new_core` decides on them with
 the spec's AgentView, so with unchanged settings every decision must come out as recorded.
 """
@@ -21,6 +22,8 @@ from etgoa.commands.tlog import TlogError, read_tlog
 RUN_JSON = "run.json"
 TLOG = "sitl.tlog"
 LOG = "assessments.jsonl"
+MCAP = "run.mcap"
+SOURCES = ("auto", "mcap", "files")
 AUTOPILOT, COMPANION = 1, 191
 _DETAIL = re.compile(r"^t=(\d+) (\w+):")
 _SHORT = re.compile(r"^ETGOA (\S+) conf ")
@@ -39,6 +42,7 @@ class Record:
     strategy: str | None = None
     tlog: Path | None = None
     log: Path | None = None
+    mcap: Path | None = None
     frames: list = field(default_factory=list)  # (sensor message, [Hazard...]) per step, in step order
     tlog_decisions: list = field(default_factory=list)  # {step, trigger, goal} from the companion's STATUSTEXT
     log_records: list = field(default_factory=list)  # the assessment log's records, as written
@@ -51,11 +55,19 @@ class Record:
 
 
 def load_record(path: str | Path, spec: str | None = None, seed: int | None = None,
-                strategy: str | None = None, need_frames: bool = True) -> Record:
-    """Read a record (a run folder, a .tlog, or an assessment log .jsonl); raises RecordError."""
+                strategy: str | None = None, need_frames: bool = True, source: str = "auto") -> Record:
+    """Read a record (a run folder, a .mcap, a .tlog, or an assessment log .jsonl); raises RecordError."""
     p = Path(path)
     rec = Record()
-    if p.is_dir():
+    if source not in SOURCES:
+        raise RecordError(f"record source must be one of {', '.join(SOURCES)}, not {source!r}")
+    if p.is_dir() and source != "files" and (p / MCAP).exists():
+        p = p / MCAP
+    elif p.is_dir() and source == "mcap":
+        raise RecordError(f"{p}: no {MCAP} (etgoa run --out {p} writes one)")
+    if p.suffix == ".mcap" and p.is_file():
+        _read_mcap(rec, p)
+    elif p.is_dir():
         meta = p / RUN_JSON
         if meta.exists():
             try:
@@ -79,7 +91,7 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
     if rec.spec is None:
         raise RecordError(f"{p}: which spec ran? no {RUN_JSON} beside it: pass --spec")
     if rec.tlog is not None:
-        _read_tlog(rec)
+        _read_frames(rec, _tlog_records(rec.tlog))
     if rec.log is not None:
         rec.log_records = read_log(rec.log)
     if need_frames and not rec.frames:
@@ -104,7 +116,34 @@ def read_log(path: Path) -> list[dict]:
     return out
 
 
-def _read_tlog(rec: Record) -> None:
+def _read_mcap(rec: Record, path: Path) -> None:
+    """The run's description, its frames and the feed's assessments, all from one MCAP file."""
+    from etgoa.records.mcap_reader import McapRecordError, read_record, tlog_records
+
+    try:
+        contents = read_record(path)
+    except McapRecordError as e:
+        raise RecordError(str(e)) from None
+    rec.mcap = path
+    run = contents.metadata.get("run", {})
+    rec.spec, rec.strategy = run.get("spec"), run.get("strategy")
+    rec.seed = int(run.get("seed") or 0)
+    assessments = {}
+    for _vehicle, channel, payload in contents.feed():
+        if channel == "assessment" and payload.get("step") is not None:
+            assessments.setdefault(payload.get("seq"), payload)  # one vehicle per run record
+    rec.log_records = [assessments[k] for k in sorted(assessments, key=lambda k: (k is None, k or 0))]
+    _read_frames(rec, tlog_records(contents))
+
+
+def _tlog_records(path: Path):
+    try:
+        yield from read_tlog(path)
+    except TlogError as e:
+        raise RecordError(str(e)) from None
+
+
+def _read_frames(rec: Record, records) -> None:
     """The vehicle's frames by step (the first complete copy of each) and the companion's reports."""
     from companion.live.frames import hazard
 
@@ -113,36 +152,33 @@ def _read_tlog(rec: Record) -> None:
     texts: dict[int, dict[int, str]] = {}  # STATUSTEXT id -> chunk_seq -> text
     last_short = None
     seen_texts = set()
-    try:
-        for r in read_tlog(rec.tlog):
-            m = r.msg
-            t, comp = m.get_type(), m.get_srcComponent()
-            if comp == AUTOPILOT and t == "ETGOA_SENSOR":
-                sensors.setdefault(m.step, m)  # a republished step is the same frame
-            elif comp == AUTOPILOT and t == "ETGOA_DETECTIONS":
-                detections.setdefault(m.step, {}).setdefault(
-                    m.first, [hazard(m.kind[i], m.x[i], m.y[i], m.radius[i]) for i in range(min(m.count, 16))])
-            elif comp == COMPANION and t == "STATUSTEXT":
-                text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
-                text = text.rstrip("\x00")
-                if m.id == 0:  # one-chunk texts: the short report precedes its detail
-                    short = _SHORT.match(text)
-                    if short:
-                        last_short = short.group(1)
-                    continue
-                key = (m.id, m.chunk_seq, text)
-                if key in seen_texts:  # each frame is in the log twice: from the companion, relayed to the GCS
-                    continue
-                seen_texts.add(key)
-                chunks = texts.setdefault(m.id, {})
-                chunks[m.chunk_seq] = text
-                if m.chunk_seq == 0:
-                    d = _DETAIL.match(text)
-                    if d:
-                        rec.tlog_decisions.append({"step": int(d.group(1)), "trigger": d.group(2),
-                                                   "goal": last_short})
-    except TlogError as e:
-        raise RecordError(str(e)) from None
+    for r in records:
+        m = r.msg
+        t, comp = m.get_type(), m.get_srcComponent()
+        if comp == AUTOPILOT and t == "ETGOA_SENSOR":
+            sensors.setdefault(m.step, m)  # a republished step is the same frame
+        elif comp == AUTOPILOT and t == "ETGOA_DETECTIONS":
+            detections.setdefault(m.step, {}).setdefault(
+                m.first, [hazard(m.kind[i], m.x[i], m.y[i], m.radius[i]) for i in range(min(m.count, 16))])
+        elif comp == COMPANION and t == "STATUSTEXT":
+            text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
+            text = text.rstrip("\x00")
+            if m.id == 0:  # one-chunk texts: the short report precedes its detail
+                short = _SHORT.match(text)
+                if short:
+                    last_short = short.group(1)
+                continue
+            key = (m.id, m.chunk_seq, text)
+            if key in seen_texts:  # each frame is in the log twice: from the companion, relayed to the GCS
+                continue
+            seen_texts.add(key)
+            chunks = texts.setdefault(m.id, {})
+            chunks[m.chunk_seq] = text
+            if m.chunk_seq == 0:
+                d = _DETAIL.match(text)
+                if d:
+                    rec.tlog_decisions.append({"step": int(d.group(1)), "trigger": d.group(2),
+                                               "goal": last_short})
     from etgoa_msgs.mavlink import etgoa as mav
 
     over = mav.ETGOA_SENSOR_FLAGS_REACHED | mav.ETGOA_SENSOR_FLAGS_BROKEN | mav.ETGOA_SENSOR_FLAGS_EPISODE_OVER
@@ -234,7 +270,7 @@ def compare(recorded: list[dict], replayed: list[dict]) -> list[dict]:
 
 
 def configure(p):
-    p.add_argument("record", help="an etgoa run --out folder, or a SITL .tlog (then --spec)")
+    p.add_argument("record", help="an etgoa run --out folder, its run.mcap, or a SITL .tlog (then --spec)")
     p.add_argument("--spec", help="the mission spec that ran (default: the record's run.json)")
     p.add_argument("--seed", type=int, help="the episode seed (default: the record's, else 0)")
     p.add_argument("--strategy", help="the companion's strategy (default: the record's, else the spec's)")
@@ -245,19 +281,26 @@ def configure(p):
     p.add_argument("--predictive", choices=("conditioned", "marginal"))
     p.add_argument("--trigger", choices=("evidence", "si"), help="when to re-assess (si: the paper's per-step threshold)")
     p.add_argument("--json", action="store_true", help="one JSON object: settings, recorded, replayed, differences")
+    add_source_argument(p)
+
+
+def add_source_argument(p):
+    p.add_argument("--source", choices=SOURCES, default="auto",
+                   help=f"for a run folder: its {MCAP} (mcap), its {TLOG} and {LOG} (files), or {MCAP} when there is one (auto)")
 
 
 def _fmt(d) -> str:
     return "-" if d is None else f"{d['trigger']} -> {d['goal']}"
 
 
-def open_record(command: str, path, spec=None, seed=None, strategy=None, need_frames: bool = True):
+def open_record(command: str, path, spec=None, seed=None, strategy=None, need_frames: bool = True,
+                source: str = "auto"):
     """(record, spec) for `etgoa <command>`, or None after printing one line saying why not."""
     import mission_specs
     from mission_specs import load_spec_or_report
 
     try:
-        rec = load_record(path, spec, seed, strategy, need_frames=need_frames)
+        rec = load_record(path, spec, seed, strategy, need_frames=need_frames, source=source)
         spec_path = str(mission_specs.resolve(rec.spec))
     except (RecordError, OSError) as e:
         print(f"etgoa {command}: {e}", file=sys.stderr)
@@ -274,7 +317,7 @@ def main(args) -> int:
     if args.rollouts is not None and not 1 <= args.rollouts <= 100_000:
         print(f"etgoa replay: --rollouts must be 1..100000, got {args.rollouts}", file=sys.stderr)
         return 2
-    loaded = open_record("replay", args.record, args.spec, args.seed, args.strategy)
+    loaded = open_record("replay", args.record, args.spec, args.seed, args.strategy, source=args.source)
     if loaded is None:
         return 2
     rec, spec = loaded
@@ -286,7 +329,10 @@ def main(args) -> int:
     settings = {"spec": spec.path, "seed": rec.seed, "strategy": result["strategy"], "delta": a.delta,
                 "rollouts": a.rollouts, "si_method": a.si_method, "predictive": a.predictive,
                 "trigger": a.trigger, "belief": view.belief.kind}
-    source = str(rec.log) if rec.log_records else f"{rec.tlog} (STATUSTEXT)"
+    if rec.mcap is not None:
+        source = f"{rec.mcap} (assessment channel)"
+    else:
+        source = str(rec.log) if rec.log_records else f"{rec.tlog} (STATUSTEXT)"
     if args.json:
         print(json.dumps({"settings": settings, "recorded_from": source, "steps": len(result["steps"]),
                           "recorded": recorded, "replayed": result["decisions"], "differences": diffs}))

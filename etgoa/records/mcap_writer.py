@@ -54,10 +54,9 @@ class McapRecordWriter:
                                                              {k: str(v) for k, v in metadata.items()})
         return self._channels[topic]
 
-    def _add(self, channel_id: int, topic: str, log_s: float, publish_s: float, data: bytes) -> None:
+    def _add(self, channel_id: int, topic: str, log_ns: int, publish_ns: int, data: bytes) -> None:
         seq = self._seq[channel_id] = self._seq.get(channel_id, 0) + 1
-        self._w.add_message(channel_id, log_time=int(log_s * 1e9), data=data,
-                            publish_time=int(publish_s * 1e9), sequence=seq)
+        self._w.add_message(channel_id, log_time=log_ns, data=data, publish_time=publish_ns, sequence=seq)
         self.counts[topic] = self.counts.get(topic, 0) + 1
         self.maybe_flush()
 
@@ -69,7 +68,7 @@ class McapRecordWriter:
         cid = self._channel(topic, channel, {"vehicle": vehicle, "channel": channel})
         sent = payload.get("time")
         sent = float(sent) if isinstance(sent, (int, float)) and not isinstance(sent, bool) else received
-        self._add(cid, topic, received, sent, fmt.encode(payload))
+        self._add(cid, topic, int(received * 1e9), int(sent * 1e9), fmt.encode(payload))
 
     def frame(self, t_us: int, link_id: int, link: str, direction: str, frame: bytes, msg=None,
               seen_by: str = "sitl") -> None:
@@ -85,7 +84,7 @@ class McapRecordWriter:
         if msg is not None:
             body.update(sys=msg.get_srcSystem(), comp=msg.get_srcComponent(), seq=msg.get_seq(),
                         msgid=msg.get_msgId(), type=msg.get_type(), fields=fields_of(msg))
-        self._add(cid, topic, t_us / 1e6, t_us / 1e6, fmt.encode(body))
+        self._add(cid, topic, t_us * 1000, t_us * 1000, fmt.encode(body))  # exact: the tlog's microseconds
 
     def maybe_flush(self, force: bool = False) -> None:
         now = self._clock()
