@@ -18,6 +18,7 @@ COMMANDS = {
     "companion": ("companion.cli", "run the onboard ET-GOA companion against a vehicle"),
     "gcs": ("etgoa.commands.gcs", "watch vehicles' confidence over zenoh"),
     "dashboard": ("etgoa.commands.dashboard", "a live web page of the vehicles on the zenoh feed"),
+    "foxglove": ("etgoa.commands.foxglove_bridge", "serve the zenoh feed of every vehicle to Foxglove over WebSocket"),
     "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
     "tlog": ("etgoa.commands.tlog", "print a telemetry log (.tlog) decoded with the etgoa dialect"),

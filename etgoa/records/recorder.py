@@ -13,9 +13,9 @@ import threading
 import time
 from pathlib import Path
 
-from etgoa_msgs import feed_schema as fs
 from etgoa_msgs.mavlink.tlog import DIRECTIONS, LINKS_MAGIC
 from etgoa.records import mcap_format as fmt
+from etgoa.records.feed_messages import FeedMessages
 from etgoa.records.mcap_writer import McapRecordWriter
 
 _TS = struct.Struct(">Q")
@@ -94,7 +94,7 @@ class RunRecorder:
         self.writer = McapRecordWriter(path, metadata, flush_s=flush_s)
         self.tail = TlogTail(tlog, links)
         self.station = GroundStation(session, prefix, vehicle, warn=lambda text: None)
-        self._seen: set[tuple[str, str, int]] = set()
+        self.feed = FeedMessages()
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name="etgoa-recorder", daemon=True)
@@ -121,28 +121,8 @@ class RunRecorder:
             self.error = f"{type(e).__name__}: {e}"
 
     def _message(self, message) -> None:
-        if message.payload is None:
-            return
-        if message.channel == fs.STATUS:
-            self._backfill(message.vehicle, message.payload, message.received)
-        else:
-            self._feed(message.vehicle, message.channel, message.payload, message.received)
-
-    def _feed(self, vehicle: str, channel: str, payload: dict, received: float) -> None:
-        seq = payload.get("seq")
-        if isinstance(seq, int):
-            if (vehicle, channel, seq) in self._seen:
-                return
-            self._seen.add((vehicle, channel, seq))
-        self.writer.feed(vehicle, channel, payload, received)
-
-    def _backfill(self, vehicle: str, status: dict, received: float) -> None:
-        embedded = [(c, status.get(c)) for c in ("mission", "belief", "assessment", "telemetry")]
-        embedded += [("event", e) for e in status.get("events") or ()]
-        for channel, payload in embedded:
-            if isinstance(payload, dict):
-                sent = payload.get("time")
-                self._feed(vehicle, channel, payload, sent if isinstance(sent, float) else received)
+        for vehicle, channel, payload, received in self.feed.of(message):
+            self.writer.feed(vehicle, channel, payload, received)
 
     def _frames(self) -> None:
         for t_us, link_id, name, direction, frame, msg in self.tail.read():
