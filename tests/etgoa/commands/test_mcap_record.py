@@ -169,3 +169,14 @@ def test_the_schemas_are_the_feed_types_and_refuse_what_the_feed_never_sends():
     assert errors(event, {k: v for k, v in good.items() if k != "kind"})
     assert errors(json_schema("assessment"), {**good, "goals": [{"name": "A1", "confidence": "high"}]})
     assert errors(fmt.FRAME_SCHEMA, {"link": "gcs", "link_id": 0, "direction": "sideways", "frame": ""})
+
+
+def test_the_shipped_foxglove_layout_is_the_generated_one_on_the_record_topics():
+    pytest.importorskip("foxglove")
+    from etgoa.records.foxglove_layout import layout
+    from tests.support import ROOT
+
+    shipped = (ROOT / "docs" / "foxglove-layout.json").read_text().strip()
+    assert shipped == layout()
+    for topic in ("/rover1/telemetry", "/rover1/assessment", "/rover1/belief", "/rover1/event"):
+        assert topic in shipped

@@ -83,7 +83,7 @@ def test_run_says_where_the_rover_ended(record):
 
 def test_replay_with_unchanged_settings_reproduces_every_decision(record):
     out, _ = record
-    res = etgoa("replay", out, "--json")
+    res = etgoa("replay", out, "--json", "--source", "files")  # a run folder's run.mcap is tested in test_mcap_record
     assert res.returncode == 0, res.stderr
     r = json.loads(res.stdout)
     assert r["recorded_from"].endswith("assessments.jsonl") and len(r["recorded"]) >= 2
