@@ -34,50 +34,58 @@ def assessment(step: int) -> dict:
                        "outcomes": {"delivered": {"p": 0.4}}}], "chosen": "A1", "goal_changed": False}
 
 
+async def _publish(feed: Feed, every_s: float = 0.05) -> None:
+    """Both channels at a steady pace (a vehicle's, not a flood) until cancelled."""
+    step = 0
+    while True:
+        step += 1
+        feed.publish_telemetry(telemetry(step))
+        feed.publish_assessment(assessment(step))
+        await asyncio.sleep(every_s)
+
+
 async def _client(port: int, feed: Feed, topics: set[str], want: int) -> tuple[dict, dict[str, list[dict]]]:
-    """Connect, wait for `topics` to be advertised (publishing meanwhile), subscribe, collect `want`
-    messages per topic while the feed publishes more."""
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS,
-                                  open_timeout=10, max_size=None) as ws:
-        assert ws.subprotocol in SUBPROTOCOLS
-        channels: dict[str, dict] = {}
-        got: dict[str, list[dict]] = {t: [] for t in topics}
-        step = 0
-        deadline = time.monotonic() + 20
-        while not topics <= set(channels) and time.monotonic() < deadline:
-            step += 1
-            feed.publish_telemetry(telemetry(step))
-            feed.publish_assessment(assessment(step))
+    """Connect, wait for `topics` to be advertised, subscribe, collect `want` messages per topic,
+    while the feed publishes (the bridge makes a channel when its first message arrives)."""
+    publisher = asyncio.get_running_loop().create_task(_publish(feed))
+    try:
+        async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS,
+                                      open_timeout=10, max_size=None) as ws:
+            assert ws.subprotocol in SUBPROTOCOLS
+            channels: dict[str, dict] = {}
+            got: dict[str, list[dict]] = {t: [] for t in topics}
+            ids: dict[int, str] = {}
+
+            async def receive() -> None:
+                while not ids or min(len(v) for v in got.values()) < want:
+                    raw = await ws.recv()
+                    if isinstance(raw, str):
+                        op = json.loads(raw)
+                        if op.get("op") == "advertise":
+                            channels.update({c["topic"]: c for c in op["channels"]})
+                        elif op.get("op") == "status" and "Unknown channel ID" in op.get("message", ""):
+                            # foxglove-sdk 0.30 may advertise a channel made while the client was
+                            # connecting before its session knows it: ask again, as an app would
+                            await asyncio.sleep(0.2)
+                            unknown = int(op["message"].rsplit(":", 1)[1])
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": i, "channelId": unknown} for i, t in ids.items()
+                                if channels[t]["id"] == unknown]}))
+                        if not ids and topics <= set(channels):
+                            ids.update(enumerate(sorted(topics), 1))
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": i, "channelId": channels[t]["id"]} for i, t in ids.items()]}))
+                    elif raw[0] == MESSAGE_DATA:
+                        sub, log_ns = struct.unpack_from("<IQ", raw, 1)
+                        assert log_ns > 1e18  # the unix time it was received, in ns
+                        got[ids[sub]].append(json.loads(raw[13:]))
             try:
-                raw = await asyncio.wait_for(ws.recv(), 0.2)
+                await asyncio.wait_for(receive(), 30)
             except asyncio.TimeoutError:
-                continue
-            if isinstance(raw, str):
-                op = json.loads(raw)
-                if op.get("op") == "advertise":
-                    channels.update({c["topic"]: c for c in op["channels"]})
-        assert topics <= set(channels), f"advertised only {sorted(channels)}"
-        ids = {i: t for i, t in enumerate(sorted(topics), 1)}
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": i, "channelId": channels[t]["id"]} for i, t in ids.items()]}))
-        while min(len(v) for v in got.values()) < want and time.monotonic() < deadline:
-            step += 1
-            feed.publish_telemetry(telemetry(step))
-            feed.publish_assessment(assessment(step))
-            try:
-                raw = await asyncio.wait_for(ws.recv(), 0.1)
-            except asyncio.TimeoutError:
-                continue
-            while True:
-                if isinstance(raw, bytes) and raw[0] == MESSAGE_DATA:
-                    sub, log_ns = struct.unpack_from("<IQ", raw, 1)
-                    assert log_ns > 1e18  # the unix time it was received, in ns
-                    got[ids[sub]].append(json.loads(raw[13:]))
-                try:
-                    raw = await asyncio.wait_for(ws.recv(), 0.01)
-                except asyncio.TimeoutError:
-                    break
-        return {t: channels[t] for t in topics}, got
+                pass
+            return {t: channels[t] for t in topics if t in channels}, got
+    finally:
+        publisher.cancel()
 
 
 def test_a_websocket_client_decodes_the_feed_as_published(endpoint, sessions):
@@ -103,6 +111,6 @@ def test_a_websocket_client_decodes_the_feed_as_published(endpoint, sessions):
         assert json.loads(channel["schema"]) == json_schema(topic.rsplit("/", 1)[1])
     published = {t: {m["seq"]: m for m in watch.json(f"etgoa{t}")} for t in topics}
     for topic, messages in got.items():
-        assert len(messages) >= 5
+        assert len(messages) >= 5, (topic, {t: len(v) for t, v in got.items()}, channels)
         for m in messages:  # equal, field for field, to what a zenoh subscriber decoded
             assert m == published[topic][m["seq"]]
