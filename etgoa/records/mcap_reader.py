@@ -34,7 +34,7 @@ class McapContents:
     path: Path
     messages: list[McapMessage] = field(default_factory=list)  # in file order
     schemas: dict[int, tuple[str, str, bytes]] = field(default_factory=dict)  # id -> name, encoding, data
-    channels: dict[int, tuple[str, int, str]] = field(default_factory=dict)  # id -> topic, schema id, encoding
+    channels: dict[int, tuple] = field(default_factory=dict)  # id -> topic, schema id, encoding, metadata
     metadata: dict[str, dict] = field(default_factory=dict)  # name -> {key: decoded JSON value}
     complete: bool = False  # the footer was read: nothing was cut off
     error: str | None = None  # why reading stopped early
