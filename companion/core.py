@@ -27,6 +27,7 @@ through its interface: the belief (`companion.belief`), the predictive an assess
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -201,6 +202,17 @@ class EtGoaCore:
     def _steps_left(self, t: int) -> int:
         e = self.view.episode
         return max(e.delivery_budget - t, e.steps - t)
+
+    def ask(self, obs: Observation, trigger: str = "asked") -> AssessmentRecord:
+        """What the agent would answer if asked now, leaving this core exactly as it was: the question
+        is put to a copy whose changing parts are its own (the generator, the model the belief loads
+        into, the trigger's accumulated evidence, the history), so asking cannot steer the mission."""
+        asked = copy.copy(self)
+        asked.rng = copy.deepcopy(self.rng)
+        asked.model = copy.copy(self.model)
+        asked.trigger = copy.deepcopy(self.trigger)
+        asked.history = list(self.history)
+        return asked.assess_now(obs, trigger)
 
     def assess_now(self, obs: Observation, trigger: str) -> AssessmentRecord:
         """Assess at this observation whatever the trigger says, with no SI behind it (a question from

@@ -2,7 +2,8 @@
 
 For each spec and episode, ET-GOA runs as usual; at each step k in `at` the agent is asked
 "how likely are you to deliver, now?": a copy of the agent makes a forced assessment at k
-(the running episode is not disturbed: the copy has its own random stream), records the
+(the running episode is not disturbed: `EtGoaCore.ask` puts the question to a copy with its own
+random stream, model and trigger state), records the
 chosen goal's predicted probability of delivery, and a copy of the world then drives that
 goal to the end with no further re-planning, recording whether it was delivered. k = 0 is
 the initial assessment itself. Episodes that ended before k are counted and skipped.
@@ -46,11 +47,7 @@ def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k:
     if k == obs.step == core.history[-1].step and core.history[-1].trigger == "initial":
         rec = core.history[-1]  # at t = 0 the initial assessment is the answer
     else:
-        asked = copy.copy(core)  # an assessment rebinds these, so shallow copies leave `core` untouched
-        asked.rng = copy.deepcopy(core.rng)
-        asked.model = copy.copy(core.model)
-        asked.history = list(core.history)
-        rec = asked.assess_now(obs, "asked")
+        rec = core.ask(obs)  # leaves `core` as it was: the episode goes on undisturbed
     goal = rec.chosen
     w = copy.deepcopy(world)
     o = obs
