@@ -1,11 +1,16 @@
 """`etgoa companion SPEC`: the onboard ET-GOA companion next to a MAVLink vehicle."""
 from __future__ import annotations
 
+import argparse
 import logging
 import signal
 import sys
 
+from companion.live.authority import AUTHORITIES, COMMAND
 from mission_specs import STRATEGIES, load_spec_or_report
+
+# the vehicle is someone else's unless it is the project's SITL (companion/world_check.py)
+FOREIGN_AUTHORITY = "advise"
 
 
 def configure(p):
@@ -39,6 +44,18 @@ def configure(p):
                    help="a vehicle without ETGOA frames: a step on each new grid cell, or after S s in one (armed)")
     p.add_argument("--goal-by", choices=("mission", "reposition"), default="mission",
                    help="change goals by mission upload (AUTO) or MAV_CMD_DO_REPOSITION (GUIDED)")
+    # how far it acts on the vehicle (companion/live/authority.py, docs/vehicles.md)
+    p.add_argument("--authority", choices=AUTHORITIES, default=None,
+                   help="advise: report only; propose: announce each goal and wait for the operator's MAV_CMD_USER_1; "
+                        "command: REPLACE the vehicle's mission with [home, goal] and drive it (default: command on "
+                        "the project's own SITL, advise on any other vehicle)")
+    p.add_argument("--arm", action=argparse.BooleanOptionalAction, default=None,
+                   help="may the companion arm the vehicle when it drives it (default: yes on the project's SITL, "
+                        "no elsewhere: the operator arms)")
+    p.add_argument("--component-id", type=int, default=191, metavar="ID",
+                   help="the companion's MAVLink component id, 191..194 (MAV_COMP_ID_ONBOARD_COMPUTER1..4)")
+    p.add_argument("--confidence-rate", type=float, default=1.0, metavar="HZ",
+                   help="NAMED_VALUE_FLOAT confidence rate for graphs (default 1; 0: only at assessments)")
     add_zenoh_arguments(p)
 
 
@@ -95,8 +112,15 @@ def main(args) -> int:
     if not 0.05 <= args.step_timeout <= 3600:  # NaN fails too
         print(f"etgoa companion: --step-timeout must be 0.05..3600 s, got {args.step_timeout}", file=sys.stderr)
         return 2
+    if not 191 <= args.component_id <= 194:
+        print(f"etgoa companion: --component-id must be 191..194 (an onboard computer), got {args.component_id}",
+              file=sys.stderr)
+        return 2
+    if not 0 <= args.confidence_rate <= 50:  # NaN fails too
+        print(f"etgoa companion: --confidence-rate must be 0..50 Hz, got {args.confidence_rate}", file=sys.stderr)
+        return 2
     try:
-        link = VehicleLink(args.connect, signing_key=key, link_timeout=timeout)
+        link = VehicleLink(args.connect, signing_key=key, link_timeout=timeout, compid=args.component_id)
     except (ValueError, OSError) as e:
         print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
         return 2
@@ -111,11 +135,19 @@ def main(args) -> int:
         from companion.world_check import WorldMismatch, check_world
 
         try:  # the same world on both sides (companion/world_check.py)
-            seed = check_world(link, view, args.seed,
-                               lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
+            world = check_world(link, view, args.seed,
+                                lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
         except WorldMismatch as e:
             print(f"etgoa companion: {e}", file=sys.stderr)
             return 2
+        seed = world.seed
+        authority = args.authority or (COMMAND if world.project_sitl else FOREIGN_AUTHORITY)
+        may_arm = world.project_sitl if args.arm is None else args.arm
+        logging.getLogger("etgoa.companion").info(
+            "authority %s (%s), arming %s%s", authority, "given" if args.authority else
+            ("the project's SITL" if world.project_sitl else "a vehicle that is not the project's SITL"),
+            "allowed" if may_arm else "left to the operator",
+            ": it REPLACES the vehicle's mission with [home, goal]" if authority != "advise" else "")
         vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
         if feed_config is not None:
             from companion.feed import Feed
@@ -130,7 +162,8 @@ def main(args) -> int:
             print(f"etgoa companion: {e}", file=sys.stderr)
             return 2
         settings = CompanionSettings.of(view, vehicle_id, seed=seed, strategy=args.strategy, log_path=args.log,
-                                        goal_by=args.goal_by, step_timeout=args.step_timeout)
+                                        goal_by=args.goal_by, step_timeout=args.step_timeout,
+                                        authority=authority, may_arm=may_arm, confidence_hz=args.confidence_rate)
         agent = Companion(settings, link, feed=feed, sensing=sensing)
         outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
         print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")

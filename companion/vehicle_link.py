@@ -1,7 +1,8 @@
 """The companion's MAVLink link to its vehicle: heartbeats as an onboard computer, a message
 pump, request/response transactions, and link health.
 
-The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system.
+The companion is component 191 (MAV_COMP_ID_ONBOARD_COMPUTER) of the vehicle's system, or
+192-194 (the other onboard-computer ids) when the vehicle has more than one.
 One thread: `poll()` drains the link (UDP, TCP or serial: etgoa_msgs.mavlink.open_link), sends the 1 Hz heartbeat when due and keeps the
 vehicle's last heartbeat. A transaction (`request`) pumps until its answer arrives; every
 other message it sees is kept in `backlog`, so telemetry that arrives meanwhile is not lost.
@@ -27,6 +28,7 @@ from etgoa_msgs.mavlink.open_link import open_link
 from etgoa_msgs.mavlink.received import Received
 
 COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+COMPANION_COMPIDS = range(mav.MAV_COMP_ID_ONBOARD_COMPUTER, mav.MAV_COMP_ID_ONBOARD_COMPUTER4 + 1)  # 191-194
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
 HEARTBEAT_PERIOD_S = 1.0
 LINK_TIMEOUT_S = 2.0  # silence (no message at all) this long is a lost link: declared within 3 s
@@ -54,13 +56,15 @@ class VehicleState:
 class VehicleLink:
     def __init__(self, url: str, signing_key: bytes | None = None, sysid: int | None = None,
                  on_frame: Callable[[str, bytes], None] | None = None, clock=time.monotonic,
-                 link_timeout: float = LINK_TIMEOUT_S):
+                 link_timeout: float = LINK_TIMEOUT_S, compid: int = COMPANION_COMPID):
+        if compid not in COMPANION_COMPIDS:
+            raise ValueError(f"component id {compid}: an onboard computer is 191..194")
         self.clock = clock
         self.link_timeout = link_timeout
         # any transport (UDP, TCP, serial); ValueError/LinkOpenError name the URL
-        self.link = open_link("vehicle", url, sysid or 1, COMPANION_COMPID, on_frame=on_frame)
+        self.link = open_link("vehicle", url, sysid or 1, compid, on_frame=on_frame)
         if signing_key:
-            signing.enable(self.link, signing.SigningState(signing_key), link_id=COMPANION_COMPID)
+            signing.enable(self.link, signing.SigningState(signing_key), link_id=compid)
         # forged or unsigned frames are dropped by the link; say so on stderr, at most every 5 s
         self.rejections = signing.Rejections([self.link], lambda total: None, lambda text: print(
             f"etgoa companion: {text}", file=sys.stderr, flush=True)) if signing_key else None
@@ -114,12 +118,18 @@ class VehicleLink:
                 self.vehicle.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
                 self.vehicle.custom_mode = m.custom_mode
                 self.vehicle.system_status = m.system_status
-            if self.vehicle.sysid is not None and src != self.vehicle.sysid:
+            if self.vehicle.sysid is not None and src != self.vehicle.sysid and not self._for_us(rec):
                 continue  # another vehicle's traffic on a shared port
             if rec.authentic and self.vehicle.last_heartbeat and m.get_srcComponent() == AUTOPILOT_COMPID:
                 self.vehicle.last_seen = self.clock()  # any frame of the autopilot shows it alive
             out.append(rec)
         return out
+
+    def _for_us(self, rec: Received) -> bool:
+        """A command a ground station (another system) sends to this component through the vehicle."""
+        m = rec.msg
+        return rec.authentic and m.get_type() == "COMMAND_LONG" and m.target_system == self.vehicle.sysid \
+            and m.target_component == self.link.compid
 
     def silent_for(self) -> float:
         """Seconds since the vehicle's latest message (0 before its first heartbeat)."""

@@ -25,7 +25,8 @@ SCHEMA = 1
 DEFAULT_PREFIX = "etgoa"
 CHANNELS = ("assessment", "telemetry", "event")
 STATUS, ALIVE = "status", "alive"
-EVENT_KINDS = ("started", "goal_changed", "delivered", "broken", "link_lost", "link_restored", "stopped")
+EVENT_KINDS = ("started", "goal_changed", "delivered", "broken", "link_lost", "link_restored", "stopped",
+               "advice", "proposal", "accepted", "stand_down", "resumed")  # the last five: authority (docs/vehicles.md)
 TRIGGERS = ("initial", "surprise", "outlook", "exhausted", "periodic", "resume")
 EVENT_FIELDS = ("schema", "vehicle", "time", "step", "kind", "detail")  # the rest goes into detail
 ENCODING = "application/json"

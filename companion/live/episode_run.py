@@ -51,6 +51,7 @@ class EpisodeRun:
                     kind.value, self.ep.last_step, m.step, self.ep.vehicle_ms, m.time_boot_ms)
         self.vehicle_restarts += 1
         self.ep = Episode(witnessed=True)  # proven by its frames; nothing to resync: it starts from scratch
+        self.actions.authority.new_episode()
         self.reports.text(mav.MAV_SEVERITY_NOTICE, "ETGOA vehicle restarted: new episode")
 
     def on_frame(self, fr: Frame) -> None:
@@ -95,6 +96,7 @@ class EpisodeRun:
         if w.dec is not None:
             ep.decided(w.dec, self.names)
         ep.handled(s, lockstep)
+        self.actions.operator.heed(ep, s.step, over or w.finish)  # before the step acts on the vehicle
         self.actions.act(ep, w)
         call_hook(self.hooks, "frame_done", s.step, bool(w.dec and w.dec.assessment), w.previous != ep.goal)
 

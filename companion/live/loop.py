@@ -17,9 +17,11 @@ import time
 
 from companion.live import plausibility as pl
 from companion.live.actions import Actions
+from companion.live.authority import Authority
 from companion.live.episode_run import EpisodeRun
 from companion.live.intake import Intake
 from companion.live.mission import MissionSide
+from companion.live.operator import Operator
 from companion.live.reports import Reports
 from companion.live.resync import Resync
 from companion.live.router import Router
@@ -50,12 +52,14 @@ class Companion:
         self.steps = StepSource(view, self.mission.grid, self.sensing, settings.step_timeout, link.clock)
         self.reports = Reports(link.send, settings.vehicle_id, self.names, feed, settings.log_path)
         self.intake = Intake(self.limits, link)
-        self.actions = Actions(view, link, self.mission, self.reports, self.intake.rejected, hooks)
-        self.resync = Resync(link, self.mission, self.actions, self.reports)
+        self.authority = Authority(settings.authority, settings.may_arm)
+        self.operator = Operator(self.authority, link, self.mission, self.reports, self.names)
+        self.actions = Actions(view, link, self.mission, self.reports, self.intake.rejected, self.operator, hooks)
+        self.resync = Resync(link, self.mission, self.actions, self.reports, self.operator)
         self.episode_run = EpisodeRun(settings, link, self.limits, self.intake, self.mission, self.steps, self.reports,
                                self.actions, self.resync, hooks)
         self.router = Router(self.episode_run, self.intake, self.steps, self.mission, self.actions, self.resync,
-                             self.limits, link)
+                             self.limits, link, self.operator)
 
     # the episode's figures, as callers read them
     ep = property(lambda self: self.episode_run.ep)  # the current episode (replaced when the vehicle restarts)

@@ -80,14 +80,28 @@ class MissionSide:
         if not mc.set_current_legacy(self.link, seq):
             log.info("mission current %d: sent (MISSION_SET_CURRENT), the vehicle does not echo it", seq)
 
-    def ensure_driving(self) -> None:
-        mode = "GUIDED" if self.goal_by == "reposition" else "AUTO"
+    @property
+    def driving_mode(self) -> str:
+        return "GUIDED" if self.goal_by == "reposition" else "AUTO"
+
+    def in_driving_mode(self, custom_mode: int | None) -> bool:
+        """Does a heartbeat's custom_mode say the vehicle drives as we make it drive?"""
+        mode = self.driving_mode
+        if self.ardupilot:
+            return custom_mode == MODE_NUMBER[mode]
+        if mode == "AUTO":
+            return mc.px4_mode(custom_mode) == mc.PX4_MODES[mode]
+        return mc.px4_mode(custom_mode)[0] == mc.PX4_MODES[mode][0]  # PX4's reposition picks its own sub-mode
+
+    def ensure_driving(self, may_arm: bool = True) -> None:
+        """The driving mode, then arming when the operator allows it (else the operator arms)."""
+        mode = self.driving_mode
         if self.ardupilot:
             if self.link.vehicle.custom_mode != MODE_NUMBER[mode]:
                 mc.set_mode(self.link, mode)
         elif mode == "AUTO" and mc.px4_mode(self.link.vehicle.custom_mode) != mc.PX4_MODES[mode]:
             mc.set_mode_px4(self.link, mode)  # PX4's reposition switches mode itself (CHANGE_MODE)
-        if not self.link.vehicle.armed:
+        if may_arm and not self.link.vehicle.armed:
             mc.arm(self.link)
 
     def goal_of_mission(self, items) -> int | None:

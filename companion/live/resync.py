@@ -21,8 +21,9 @@ F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 
 
 class Resync:
-    def __init__(self, link, mission, actions, reports):
+    def __init__(self, link, mission, actions, reports, operator):
         self.link = link
+        self.operator = operator
         self.mission = mission
         self.actions = actions
         self.reports = reports
@@ -55,7 +56,8 @@ class Resync:
         return True
 
     def with_frame(self, ep: Episode, m) -> None:
-        """After a link loss: the vehicle must drive our goal, in AUTO, armed; then finish the step in hand.
+        """After a link loss: the vehicle must drive our goal, in AUTO, armed (as far as the authority
+        allows, and unless the operator took it meanwhile); then finish the step in hand.
 
         `m` is the vehicle's first frame since. In real time the vehicle may have finished while we
         were cut off (its frame says over, or its mission is complete): then nothing is driven and
@@ -75,11 +77,17 @@ class Resync:
                                     ep.work.obs.step)
                         ep.drop_work()
                     return
+            # what the operator did meanwhile counts first: a vehicle taken out of our mode is not taken back
+            self.operator.heed(ep, m.step, bool(m.flags & OVER))
+            auth = self.operator.authority
             target = ep.core.goal  # the latest decision (confirmed or not)
-            if self.mission.vehicle_goal() != target:
-                self.actions.send_goal(ep, target)
-            ep.confirm_goal(target)
-            self.mission.ensure_driving()
+            if auth.may_send(target):
+                if self.mission.vehicle_goal() != target:
+                    self.actions.send_goal(ep, target)
+                ep.confirm_goal(target)
+                auth.sent(target)
+            if auth.may_drive():
+                self.mission.ensure_driving(auth.may_arm)
             if ep.work is not None:
                 self.actions.act(ep, ep.work)
         except LinkError as e:

@@ -9,7 +9,7 @@ companion knows of the vehicle. Everything else is ignored.
 """
 from __future__ import annotations
 
-from companion.live.frames import Frame, FrameKind, hazard
+from companion.live.frames import ENDED, Frame, FrameKind, hazard
 from companion.live.steps import POSITION_TYPES
 from companion.vehicle_link import AUTOPILOT_COMPID
 from etgoa_msgs.mavlink import etgoa as mav
@@ -19,7 +19,7 @@ F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 
 
 class Router:
-    def __init__(self, run, intake, steps, mission, actions, resync, limits, link):
+    def __init__(self, run, intake, steps, mission, actions, resync, limits, link, operator):
         self.run = run
         self.intake = intake
         self.steps = steps
@@ -28,10 +28,11 @@ class Router:
         self.resync = resync
         self.limits = limits
         self.link = link
+        self.operator = operator
         # each handler returns True when the message may have completed a frame
         self.handlers = {"ETGOA_SENSOR": self._sensor, "ETGOA_DETECTIONS": self._detections,
                          "HEARTBEAT": self._heartbeat, "MISSION_CURRENT": self._mission_current,
-                         "MISSION_ITEM_REACHED": self._item_reached,
+                         "MISSION_ITEM_REACHED": self._item_reached, "COMMAND_LONG": self._command,
                          **{t: self._position for t in POSITION_TYPES}}
 
     def on_message(self, rec: Received) -> None:
@@ -65,8 +66,13 @@ class Router:
                 self.run.on_frame(Frame(sensor=m))  # delivered meanwhile, says the vehicle: end with this frame
             elif ep.work is not None:
                 self.actions.act(ep, ep.work)  # finish what a link failure interrupted (it acks at the end)
-            elif m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
-                self.actions.ack(m.step)  # our ack was lost: the vehicle still waits
+            else:
+                # a disarmed vehicle takes no steps, but republishes: the operator's hand shows here too
+                self.operator.heed(ep, ep.last_step, bool(m.flags & ENDED))
+                if self.actions.authority.takeover_due and ep.core is not None:
+                    self.operator.take_over(ep, self.actions.send_goal)
+                if m.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP:
+                    self.actions.ack(m.step)  # our ack was lost: the vehicle still waits
             return False
         ep.frames.sensor(m, self.steps.frame_detections)
         return True
@@ -101,6 +107,17 @@ class Router:
     def _mission_current(self, ep, m) -> bool:
         if m.get_srcComponent() == AUTOPILOT_COMPID:
             ep.note_mission_current(m.seq, getattr(m, "mission_state", 0))
+        return False
+
+    def _command(self, ep, m) -> bool:
+        """A COMMAND_LONG to the companion (the operator's acknowledgement, authority.py): answered
+        with COMMAND_ACK; an accepted one makes the vehicle drive at once."""
+        if (m.target_system, m.target_component) != (self.link.target[0], self.link.link.compid):
+            return False
+        result = self.operator.on_command(ep, m)
+        self.operator.ack(m, result)
+        if result == mav.MAV_RESULT_ACCEPTED and self.actions.authority.takeover_due:
+            self.operator.take_over(ep, self.actions.send_goal)
         return False
 
     def _item_reached(self, ep, m) -> bool:

@@ -22,6 +22,11 @@ class CompanionSettings:
     log_path: str | None = None  # the JSONL assessment log
     goal_by: str = "mission"  # "mission" (upload, AUTO) or "reposition" (DO_REPOSITION, GUIDED)
     step_timeout: float = 1.0  # own steps: a step after this many seconds in one cell (armed)
+    # how far it may act on the vehicle (authority.py); the CLI picks the default from the vehicle
+    authority: str = "command"
+    may_arm: bool = True  # arm the vehicle itself when it drives (else the operator arms)
+    confidence_hz: float = 1.0  # NAMED_VALUE_FLOAT rate (0: only at assessments)
+    request_streams: bool = True  # SET_MESSAGE_INTERVAL for what it reads (companion/streams.py)
 
     @classmethod
     def of(cls, view: AgentView, vehicle_id: str, seed: int = 0, strategy: str | None = None, policies=None,
