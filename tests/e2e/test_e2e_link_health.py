@@ -175,7 +175,7 @@ def test_companion_killed_vehicle_keeps_its_mission_and_a_new_companion_resumes(
 def test_vehicle_dying_mid_upload_is_a_lost_link_within_3s(procs, tmp_path):
     onboard, ep = free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
-    companion = procs.companion(DEMO, onboard, "rover1", zenoh=peer_connect(ep))
+    companion = procs.companion(DEMO, onboard, "rover1", "--authority", "command", "--arm", zenoh=peer_connect(ep))
     vehicle = SilentOnUpload(onboard)
     try:
         wait_for(lambda: vehicle.silent_at, 30, "the companion's mission upload")

@@ -23,6 +23,8 @@ from tests.support.sensing import map_file, start_vehicle, wall
 pytestmark = pytest.mark.integration
 SEED = 5  # demo.toml seed 5 first chooses A2, at (14, 40) north of the start (10, 10)
 WALL_Y = 27  # the surprise: craters across the vehicle's route to A2 (it drives x first, then y)
+# not the project's SITL, so the companion would only advise: this test vehicle is ours to drive
+OWN_IT = ("--authority", "command", "--arm")
 
 
 def surprise_map(tmp_path):
@@ -48,7 +50,7 @@ def test_companion_retargets_and_delivers_on_a_mavsdk_autopilot(procs, feedwatch
     vehicle = start_vehicle(procs, DEMO, vurl, "--tick", "0.1")
     wait_for(lambda: "ready" in vehicle.output(), 20, "the MAVSDK vehicle")
     comp = procs.start("companion", "companion", DEMO, "--connect", curl, "--vehicle-id", "mav1", "--seed", SEED,
-                       "--sensing", "virtual", "--sensing-map", surprise_map(tmp_path), *peer_connect(endpoint))
+                       "--sensing", "virtual", "--sensing-map", surprise_map(tmp_path), *OWN_IT, *peer_connect(endpoint))
     assert comp.wait(90) == 0, comp.output()
     out = comp.output()
     assert "outcome: delivered at A1" in out, out
@@ -77,7 +79,7 @@ def test_companion_survives_a_restart_of_the_mavsdk_vehicle(procs, feedwatch, en
     vehicle = start_vehicle(procs, DEMO, vurl, "--tick", "0.15")
     wait_for(lambda: "ready" in vehicle.output(), 20, "the MAVSDK vehicle")
     comp = procs.start("companion", "companion", DEMO, "--connect", curl, "--vehicle-id", "mav2", "--seed", SEED,
-                       "--sensing", "virtual", "--link-timeout", "1", *peer_connect(endpoint))
+                       "--sensing", "virtual", "--link-timeout", "1", *OWN_IT, *peer_connect(endpoint))
     wait_for(lambda: "at 14 14" in vehicle.output(), 40, "the vehicle on its way")
     vehicle.kill()
     wait_for(lambda: watch.events("mav2", "link_lost"), 10, "link_lost on the feed")

@@ -1,0 +1,152 @@
+"""The operator outranks the companion: a real ground station (pymavlink, ardupilotmega dialect, on the
+SITL's GCS port over UDP) drives the vehicle beside a real companion process.
+
+- command (the default on the project's SITL): an operator HOLD mid-run makes the companion stand
+  down within one step (STATUSTEXT and a `stand_down` event), after which it uploads nothing and
+  sets no mode; AUTO from the operator resumes it.
+- advise and propose change nothing on the vehicle (mission, mode, arming) until told; the
+  operator's MAV_CMD_USER_1 accepts a proposal (a wrong goal is DENIED), and then it drives.
+- a vehicle that is not the project's SITL gets `advise` by default: no mission upload.
+"""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from etgoa_msgs.mavlink import etgoa as mav
+from tests.support.e2e import (
+    AUTO,
+    COMPANION_COMPID,
+    DEMO,
+    SilentOnUpload,
+    free_port,
+    free_tcp_endpoint,
+    peer_connect,
+    wait_for,
+    watch_listening,
+)
+
+pytestmark = pytest.mark.integration
+HOLD = 4
+SEED = 0
+
+
+def _texts(gcs, since: float = 0.0) -> list[str]:
+    return [t for _, t in gcs.texts(COMPANION_COMPID, since=since)]
+
+
+def _vehicle_beats(gcs, since: float) -> list:
+    return gcs.of("HEARTBEAT", since, compid=1)
+
+
+def _command(gcs, cmd: int, *params: float, target=(1, 1), timeout: float = 5.0):
+    """COMMAND_LONG from the GCS; its COMMAND_ACK from the target component."""
+    t = time.monotonic()
+    p = list(params) + [0.0] * (7 - len(params))
+    gcs.conn.mav.command_long_send(target[0], target[1], cmd, 0, *p)
+    return wait_for(lambda: next((m for m in gcs.of("COMMAND_ACK", t, compid=target[1]) if m.command == cmd), None),
+                    timeout, f"COMMAND_ACK of {cmd} from {target}")
+
+
+def _mission_count(gcs) -> int:
+    """The vehicle's mission item count, downloaded by the GCS (home counts: 1 = no mission)."""
+    t = time.monotonic()
+    gcs.conn.mav.mission_request_list_send(1, 1, 0)
+    m = wait_for(lambda: next(iter(gcs.of("MISSION_COUNT", t, compid=1)), None), 5, "MISSION_COUNT")
+    gcs.conn.mav.mission_ack_send(1, 1, 0, 0)
+    return m.count
+
+
+def _unchanged_for(gcs, seconds: float) -> None:
+    """The vehicle stays as the SITL starts: disarmed, HOLD, no mission."""
+    t = time.monotonic()
+    time.sleep(seconds)
+    beats = _vehicle_beats(gcs, t)
+    assert beats and all(b.custom_mode == HOLD and not b.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED for b in beats)
+    assert _mission_count(gcs) == 1
+
+
+def test_an_operator_hold_mid_run_stands_the_companion_down_until_auto_is_restored(procs, mavgcs):
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
+    watch = watch_listening(ep)
+    gcs = mavgcs(gcs_port)
+    try:
+        procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
+        procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 4, seed=SEED)
+        wait_for(lambda: any(t["step"] >= 4 and t["mode"] == "AUTO" for t in watch.of("rover1", "telemetry")),
+                 60, "the companion driving, step 4")
+        assert _command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, HOLD).result == mav.MAV_RESULT_ACCEPTED
+        t_hold = time.monotonic()
+        down = wait_for(lambda: watch.events("rover1", "stand_down"), 10, "stand_down")[0]
+        held = [t for t in watch.of("rover1", "telemetry") if t["mode"] == "HOLD"]
+        assert down["step"] <= held[0]["step"] + 1, (down, held[0])  # within one step of seeing HOLD
+        assert down["detail"]["reason"] == "mode HOLD set by the operator"
+        wait_for(lambda: "ETGOA standing down: mode HOLD set by the operator" in _texts(gcs, t_hold), 5,
+                 "the stand-down text")
+        count = _mission_count(gcs)
+        # it keeps assessing and reporting, but the vehicle stays held and its mission is not touched
+        wait_for(lambda: any(t["step"] >= down["step"] + 8 for t in watch.of("rover1", "telemetry")), 30,
+                 "eight more steps")
+        beats = _vehicle_beats(gcs, t_hold + 0.5)
+        assert beats and all(b.custom_mode == HOLD for b in beats)
+        assert _mission_count(gcs) == count
+        assert not [e for t, e in watch.arrivals("rover1", "event") if t >= t_hold and e["kind"] == "goal_changed"]
+
+        assert _command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, AUTO).result == mav.MAV_RESULT_ACCEPTED
+        resumed = wait_for(lambda: watch.events("rover1", "resumed"), 10, "resumed")[0]
+        assert resumed["detail"]["by"] == "mode"
+        assert "ETGOA resumed: operator set AUTO" in _texts(gcs, t_hold)
+        wait_for(lambda: any(t["step"] > resumed["step"] + 2 and t["mode"] == "AUTO"
+                             for t in watch.of("rover1", "telemetry")), 20, "driving again")
+    finally:
+        watch.close()
+
+
+def test_advise_changes_nothing_on_the_vehicle(procs, mavgcs):
+    onboard, gcs_port = free_port(), free_port()
+    gcs = mavgcs(gcs_port)
+    comp = procs.companion(DEMO, onboard, "rover1", "--no-feed", "--authority", "advise", seed=SEED)
+    procs.sitl(DEMO, onboard, gcs_port, "--lockstep", seed=SEED)
+    wait_for(lambda: [t for t in _texts(gcs) if t.startswith("ETGOA advises A")], 60, "the advice")
+    assert [t for t in _texts(gcs) if t.startswith("ETGOA A")]  # the assessment is reported as ever
+    _unchanged_for(gcs, 3.0)
+    assert "authority advise (given)" in comp.output()
+    # an acknowledgement cannot give an advisor the vehicle
+    assert _command(gcs, mav.MAV_CMD_USER_1, 0, target=(1, COMPANION_COMPID)).result == mav.MAV_RESULT_DENIED
+    _unchanged_for(gcs, 1.5)
+
+
+def test_propose_waits_for_the_operators_acknowledgement_then_drives(procs, mavgcs):
+    onboard, gcs_port = free_port(), free_port()
+    gcs = mavgcs(gcs_port)
+    procs.companion(DEMO, onboard, "rover1", "--no-feed", "--authority", "propose", "--arm", seed=SEED)
+    procs.sitl(DEMO, onboard, gcs_port, "--lockstep", seed=SEED)
+    text = wait_for(lambda: next((t for t in _texts(gcs) if t.startswith("ETGOA proposes A")), None), 60,
+                    "the proposal")
+    number = int(text.rsplit("p1=", 1)[1])
+    goal = text.split()[2]
+    assert goal == f"A{number}"  # demo.toml's goals are A1, A2, A3 in order
+    _unchanged_for(gcs, 3.0)
+    wrong = number % 3 + 1
+    assert _command(gcs, mav.MAV_CMD_USER_1, wrong, target=(1, COMPANION_COMPID)).result == mav.MAV_RESULT_DENIED
+    _unchanged_for(gcs, 1.0)
+    t_yes = time.monotonic()
+    assert _command(gcs, mav.MAV_CMD_USER_1, number, target=(1, COMPANION_COMPID)).result == mav.MAV_RESULT_ACCEPTED
+    wait_for(lambda: any(b.custom_mode == AUTO and b.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+                         for b in _vehicle_beats(gcs, t_yes)), 10, "AUTO, armed")
+    assert _mission_count(gcs) == 2
+    assert f"ETGOA driving to {goal}" in _texts(gcs, t_yes)
+
+
+def test_a_vehicle_that_is_not_the_projects_sitl_is_only_advised(procs):
+    port = free_port()
+    comp = procs.companion(DEMO, port, "rover1", "--no-feed", seed=SEED)
+    vehicle = SilentOnUpload(port)  # no ETGOA_* parameters: not the project's SITL
+    try:
+        wait_for(lambda: "event advice" in comp.output(), 60, "an assessment reported as advice")
+        time.sleep(1.0)
+        assert vehicle.silent_at is None  # it never began a mission upload
+        assert "authority advise (a vehicle that is not the project's SITL)" in comp.output()
+    finally:
+        vehicle.close()
