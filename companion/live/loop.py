@@ -27,6 +27,7 @@ from companion.live.resync import Resync
 from companion.live.router import Router
 from companion.live.settings import CompanionSettings
 from companion.live.steps import StepSource
+from companion.streams import StreamRequests
 from companion.vehicle_link import AUTOPILOT_COMPID, LinkError, VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 
@@ -50,7 +51,8 @@ class Companion:
         self.mission = MissionSide(link, view, settings.goal_by)
         self.sensing = sensing or DialectSensing()  # where hazards come from (companion.sensing)
         self.steps = StepSource(view, self.mission.grid, self.sensing, settings.step_timeout, link.clock)
-        self.reports = Reports(link.send, settings.vehicle_id, self.names, feed, settings.log_path)
+        self.reports = Reports(link.send, settings.vehicle_id, self.names, feed, settings.log_path,
+                               confidence_hz=settings.confidence_hz)
         self.intake = Intake(self.limits, link)
         self.authority = Authority(settings.authority, settings.may_arm)
         self.operator = Operator(self.authority, link, self.mission, self.reports, self.names)
@@ -58,8 +60,9 @@ class Companion:
         self.resync = Resync(link, self.mission, self.actions, self.reports, self.operator)
         self.episode_run = EpisodeRun(settings, link, self.limits, self.intake, self.mission, self.steps, self.reports,
                                self.actions, self.resync, hooks)
+        self.streams = StreamRequests(link) if settings.request_streams else None
         self.router = Router(self.episode_run, self.intake, self.steps, self.mission, self.actions, self.resync,
-                             self.limits, link, self.operator)
+                             self.limits, link, self.operator, self.streams)
 
     # the episode's figures, as callers read them
     ep = property(lambda self: self.episode_run.ep)  # the current episode (replaced when the vehicle restarts)
@@ -87,9 +90,14 @@ class Companion:
         """Run until the episode is over (or `stop()`); returns the outcome."""
         self.link.wait_autopilot(timeout_s)
         self.resync.was_healthy = True
+        if self.streams is not None:
+            self.streams.start(self.link.clock())
         while self.ep.outcome is None and not (stop and stop()):
             rec = self.link.next_message(0.05)
             self.resync.check_link(self.ep)
+            self.reports.tick()  # the confidence at its steady rate, between assessments too
+            if self.streams is not None:
+                self.streams.check(self.link.clock())
             if rec is not None:
                 self._handle(rec)
         end = time.monotonic() + linger_s

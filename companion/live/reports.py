@@ -3,7 +3,9 @@
 One STATUSTEXT id counter (chunks of one text share an id); every feed message is built by
 `feed_schema` (the envelope) and the log gets exactly what the feed publishes. Confidence also
 goes out as NAMED_VALUE_FLOAT (`conf_<goal>` per goal, `conf` for the chosen one), which any
-ground station can graph (MAVProxy `graph NAMED_VALUE_FLOAT[conf].value`, QGC's MAVLink Inspector).
+ground station can graph (MAVProxy `graph NAMED_VALUE_FLOAT[conf].value`, QGC's MAVLink Inspector):
+at each assessment, and the latest values again at a steady rate (`confidence_hz`, 1 Hz by
+default), because a graph of four points an episode shows nothing.
 """
 from __future__ import annotations
 
@@ -38,7 +40,8 @@ def assessment_payload(rec: AssessmentRecord, names, changed: bool) -> dict:
 
 
 class Reports:
-    def __init__(self, send, vehicle_id: str, names, feed=None, log_path: str | None = None):
+    def __init__(self, send, vehicle_id: str, names, feed=None, log_path: str | None = None,
+                 confidence_hz: float = 1.0):
         self.send = send  # VehicleLink.send: STATUSTEXT goes to the vehicle, which relays it
         self.vehicle_id = vehicle_id
         self.names = names
@@ -48,6 +51,9 @@ class Reports:
         self.text_id = 0
         self._belief_key = None
         self._t0 = time.monotonic()  # NAMED_VALUE_FLOAT.time_boot_ms: the companion's own uptime
+        self.confidence_period = 1.0 / confidence_hz if confidence_hz > 0 else None
+        self._values: list[tuple[str, float]] = []  # the latest assessment's NAMED_VALUE_FLOATs
+        self._next_values = 0.0
 
     def text(self, severity: int, text: str) -> None:
         self.text_id = self.text_id % 65535 + 1
@@ -56,11 +62,23 @@ class Reports:
 
     def confidence(self, rec: AssessmentRecord) -> None:
         """NAMED_VALUE_FLOAT per goal (`conf_A1`: name cut to MAVLink's 10 characters) and `conf` for the chosen goal."""
-        ms = int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
-        values = [(f"conf_{self.names[g.goal]}"[:10], g.confidence) for g in rec.goals]
-        values.append(("conf", rec.chosen_assessment.confidence))
-        for name, value in values:
-            self.send(mav.MAVLink_named_value_float_message(ms, name.encode(), float(value)))
+        values = [(f"conf_{self.names[g.goal]}"[:10], float(g.confidence)) for g in rec.goals]
+        values.append(("conf", float(rec.chosen_assessment.confidence)))
+        self._values = values
+        self._send_values(time.monotonic())
+
+    def tick(self) -> None:
+        """The latest confidence again when its period is due (`conf` last, one timestamp per batch)."""
+        now = time.monotonic()
+        if self.confidence_period is not None and self._values and now >= self._next_values:
+            self._send_values(now)
+
+    def _send_values(self, now: float) -> None:
+        ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
+        for name, value in self._values:
+            self.send(mav.MAVLink_named_value_float_message(ms, name.encode(), value))
+        if self.confidence_period is not None:
+            self._next_values = now + self.confidence_period
 
     def event(self, kind: str, step=None, **detail) -> None:
         log.info("event %s %s", kind, detail)

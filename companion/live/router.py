@@ -19,7 +19,7 @@ F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 
 
 class Router:
-    def __init__(self, run, intake, steps, mission, actions, resync, limits, link, operator):
+    def __init__(self, run, intake, steps, mission, actions, resync, limits, link, operator, streams=None):
         self.run = run
         self.intake = intake
         self.steps = steps
@@ -29,10 +29,12 @@ class Router:
         self.limits = limits
         self.link = link
         self.operator = operator
+        self.streams = streams  # which requested streams arrive (companion/streams.py)
         # each handler returns True when the message may have completed a frame
         self.handlers = {"ETGOA_SENSOR": self._sensor, "ETGOA_DETECTIONS": self._detections,
                          "HEARTBEAT": self._heartbeat, "MISSION_CURRENT": self._mission_current,
                          "MISSION_ITEM_REACHED": self._item_reached, "COMMAND_LONG": self._command,
+                         "COMMAND_ACK": self._command_ack,
                          **{t: self._position for t in POSITION_TYPES}}
 
     def on_message(self, rec: Received) -> None:
@@ -40,6 +42,8 @@ class Router:
         # new episode's first frame is handled with the vehicle's next message
         m = rec.msg
         ep = self.run.ep
+        if self.streams is not None and m.get_srcComponent() == AUTOPILOT_COMPID:
+            self.streams.note(m.get_type())
         handler = self.handlers.get(m.get_type())
         if handler is None or not handler(ep, m):
             return
@@ -118,6 +122,11 @@ class Router:
         self.operator.ack(m, result)
         if result == mav.MAV_RESULT_ACCEPTED and self.actions.authority.takeover_due:
             self.operator.take_over(ep, self.actions.send_goal)
+        return False
+
+    def _command_ack(self, ep, m) -> bool:
+        if self.streams is not None and m.get_srcComponent() == AUTOPILOT_COMPID:
+            self.streams.on_ack(m)  # the answers to our stream requests, which nobody waits for
         return False
 
     def _item_reached(self, ep, m) -> bool:
