@@ -16,6 +16,9 @@ from dataclasses import dataclass
 from etgoa_msgs.mavlink.world_id import FP_PARAM, SEED_PARAM, spec_fingerprint
 
 
+READ_TIMEOUT_S, READ_RETRIES = 0.25, 11  # 12 tries: at 30 % loss each way one fails 3 times in 10 000
+
+
 @dataclass(frozen=True)
 class World:
     seed: int  # the episode seed to assess with
@@ -32,7 +35,9 @@ def check_world(link, view, seed: int | None, say) -> World:
 
     `seed` None means `--seed auto`: adopt the vehicle's. `say(text)` gets the notices.
     """
-    got = link.read_params((SEED_PARAM, FP_PARAM))
+    # asked often and briefly: a lossy link must not make the project's SITL look like a stranger's
+    # vehicle (the authority would silently drop to advise); a vehicle without them costs 3 s once
+    got = link.read_params((SEED_PARAM, FP_PARAM), timeout=READ_TIMEOUT_S, retries=READ_RETRIES)
     fp = spec_fingerprint(view)
     if FP_PARAM in got and int(got[FP_PARAM]) != fp:
         raise WorldMismatch(f"the vehicle simulates another spec ({FP_PARAM} {int(got[FP_PARAM])}, "
