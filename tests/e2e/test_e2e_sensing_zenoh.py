@@ -51,7 +51,9 @@ def test_perception_over_zenoh_drives_the_companion_on_a_mavsdk_autopilot(procs,
     pub.start()
     try:
         comp = procs.start("companion", "companion", DEMO, "--connect", f"udpin:127.0.0.1:{port}", "--vehicle-id",
-                           "mav3", "--seed", SEED, "--sensing", "zenoh", *peer_connect(endpoint))
+                           "mav3", "--seed", SEED, "--sensing", "zenoh",
+                           "--authority", "command", "--arm",  # not the project's SITL: driven on purpose
+                           *peer_connect(endpoint))
         assert comp.wait(90) == 0, comp.output()
     finally:
         stop.set()
