@@ -108,8 +108,6 @@ def main(args) -> int:
     from companion.warmup import warm
     from mission_specs.model.policies import spec_policies
 
-    policies = spec_policies(view)
-    warm(view, policies)  # compile the kernels and run a first pass before the vehicle is even looked for
     timeout = LINK_TIMEOUT_S if args.link_timeout is None else args.link_timeout
     if not 0.1 <= timeout <= 3600:  # NaN fails too
         print(f"etgoa companion: --link-timeout must be 0.1..3600 s, got {args.link_timeout}", file=sys.stderr)
@@ -129,6 +127,10 @@ def main(args) -> int:
     except (ValueError, OSError) as e:
         print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
         return 2
+    # after the link is open, so a bad link is the only line printed; before the vehicle is heard, so
+    # no kernel compiles in flight (what arrives meanwhile waits in the socket)
+    policies = spec_policies(view)
+    warm(view, policies)
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     feed = None

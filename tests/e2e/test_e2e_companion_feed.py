@@ -72,7 +72,10 @@ def test_reports_reach_the_gcs_link_and_the_zenoh_feed(procs, mavgcs, tmp_path, 
             assert all(GOAL_FIELDS <= g.keys() and 0 <= g["success_probability"] <= 1 for g in a["goals"])
             assert a["rollouts"] == SPEC.assessment.rollouts and a["compute_ms"] > 0
             assert set(a["si"]) == {"craters", "dust"}
-        assert assessments[6]["previous"] == "A3" and assessments[6]["goal_changed"] is True
+        # every re-target is reported as one, with the goal it left (seed 8 re-targets at least once)
+        changes = [(a.step, SPEC.goals[a.previous].name) for a in reference.assessments
+                   if a.previous is not None and a.previous != a.chosen]
+        assert changes and [(a["step"], a["previous"]) for a in assessments if a["goal_changed"]] == changes
         assert watch.encodings("rover1", "assessment") == {"application/json"}
 
         telemetry = watch.of("rover1", "telemetry")

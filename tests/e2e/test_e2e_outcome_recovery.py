@@ -155,7 +155,7 @@ def test_companion_started_after_the_episode_ended_reports_it_delivered(procs, m
 def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(procs, mavgcs):
     # a BROKEN frame pair at an episode's start could be forged (test_e2e_hostile_link): the first
     # frames are believed only because the vehicle's heartbeat says CRITICAL as well
-    broken_seed = 30  # demo.toml, the default agent: broken on the way to A1 at step 46
+    broken_seed = 30  # demo.toml, the default agent: broken on the way (A1 at step 46 on the numpy rollout path)
 
     def critical(gcs):
         wait_for(lambda: any(b.system_status == mav.MAV_STATE_CRITICAL for b in gcs.of("HEARTBEAT", 0, compid=1)),
@@ -165,7 +165,7 @@ def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(
     gcs, watch = mavgcs(gcs_port), watch_listening(ep)
     try:
         out, t_second = _second_companion_after_the_end(procs, gcs, gcs_port, ep, broken_seed,
-                                                        "outcome: broken at A1 after step 46", critical)
+                                                        "outcome: broken at A", critical)
         assert "outcome: broken" in out, out
         assert [e["kind"] for t, e in watch.arrivals("rover1", "event") if t >= t_second][-1] == "broken"
     finally:
