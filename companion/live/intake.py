@@ -3,7 +3,7 @@
 No single frame decides: a frame out of the documented ranges is `malformed`; a frame from
 another component, an episode's first frame not yet borne out by a second, a restart claim
 without the vehicle's own evidence (RestartWitness) and a next step that contradicts the
-history are not acted on (the refused ones are counted as `implausible`). Every refusal is
+history, and counts that no field of view holds are not acted on (the refused ones are counted as `implausible`). Every refusal is
 counted in `rejected` and logged with its reason.
 """
 from __future__ import annotations
@@ -35,6 +35,10 @@ class Intake:
         why = pl.out_of_range(m, self.limits)
         if why:
             self.reject("malformed", m, why)  # never the process: drop the frame
+            return None, False
+        why = pl.counts_implausible(m)
+        if why:
+            self.reject("implausible", m, why)
             return None, False
         if m.get_srcComponent() != AUTOPILOT_COMPID:
             self.reject("implausible", m, f"component {m.get_srcComponent()} is not the autopilot")

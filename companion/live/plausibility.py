@@ -4,7 +4,8 @@ No single frame decides (docs/architecture.md, "What an unsigned link trusts"). 
 pure function of the view, the frame and the history the companion holds, and returns the
 reason a frame is not believed (None when it is). Ranges are the dialect's documented ones:
 positions on the grid (in dust the measured position is noisy, hence the margin), a step
-within the episode, hits below the breaking number plus one; history: a vehicle moves at most
+within the episode, hits below the breaking number plus one, hazard counts that one field of
+view can hold (`counts_implausible`); history: a vehicle moves at most
 one cell per step (kernel.step_cells), hits grow by at most one per step and never shrink,
 and a lockstep vehicle waits for our ack, so its steps advance by exactly one.
 """
@@ -18,7 +19,10 @@ from mission_specs.model.agent_view import AgentView
 
 F = mav
 NOISE_SIGMAS = 5.0  # a measured position in dust lies within this many sigmas of the true cell
-MAX_DETECTIONS = 1024  # per step; a real field of view sees 30-60 hazards near a cluster
+# Per step. The shipped specs' busiest field of view holds 62 hazards (experiment1_dynamic); four
+# times that leaves room for denser specs while a forged 65,535 or 1,024 cannot buy seconds of
+# belief updates per step; 256 is also 16 ETGOA_DETECTIONS messages.
+MAX_DETECTIONS = 256
 MAX_MOVE_CELLS = 1.0  # one action moves one cell (kernel.step_cells)
 
 
@@ -63,9 +67,32 @@ def out_of_range(s, lim: Limits) -> str | None:
         return f"step {s.step} outside 0..{lim.max_step}"
     if not 0 <= s.hits <= lim.breaking_hits:
         return f"hits {s.hits} outside 0..{lim.breaking_hits}"
-    if not 0 <= s.n_detections <= MAX_DETECTIONS:
-        return f"{s.n_detections} detections"
     return None
+
+
+def counts_implausible(s) -> str | None:
+    """Counts no sensor can report: more hazards than one field of view holds, or, in an
+    ETGOA_SENSOR, craters + dust other than n_detections (both count the hazards whose centre
+    lies within radius + FOV radius, docs/mavlink.md). An own step's counts come from the
+    companion's sensing, so only the cap applies there."""
+    if s.craters + s.dust > MAX_DETECTIONS:
+        return f"{s.craters} craters + {s.dust} dust zones in view > {MAX_DETECTIONS}"
+    if getattr(s, "own", False):
+        return None
+    if s.n_detections > MAX_DETECTIONS:
+        return f"{s.n_detections} detections > {MAX_DETECTIONS}"
+    if s.craters + s.dust != s.n_detections:
+        return f"{s.craters} craters + {s.dust} dust zones but {s.n_detections} detections"
+    return None
+
+
+def detections_disagree(s, hazards) -> str | None:
+    """A complete frame whose detections say other than its counts: as many crater entries as
+    `craters`. `hazards` holds only the well-formed entries, so a short list proves nothing."""
+    if getattr(s, "own", False) or len(hazards) != s.n_detections:
+        return None
+    n = sum(h.kind == "crater" for h in hazards)
+    return None if n == s.craters else f"{n} crater detections but craters = {s.craters}"
 
 
 def inconsistent(s, h: History, lim: Limits) -> str | None:

@@ -9,6 +9,7 @@ companion knows of the vehicle. Everything else is ignored.
 """
 from __future__ import annotations
 
+from companion.live import plausibility as pl
 from companion.live.frames import Frame, FrameKind, hazard
 from companion.live.steps import POSITION_TYPES
 from companion.vehicle_link import AUTOPILOT_COMPID
@@ -43,6 +44,10 @@ class Router:
         if handler is None or not handler(ep, m):
             return
         for fr in ep.frames.complete():
+            why = pl.detections_disagree(fr.sensor, fr.hazards()) if fr.needs_detections else None
+            if why:  # a lockstep vehicle republishes the step's bundle while it waits for our ack
+                self.intake.reject("implausible", fr.sensor, why)
+                continue
             fr.arrived = rec.arrived  # when the link read it: the latency figures start here
             self.run.on_frame(fr)
             if self.run.ep.outcome:

@@ -24,8 +24,8 @@ from mission_specs import Hazard
 log = logging.getLogger("etgoa.companion")
 SCHEMA = "etgoa.detections/1"
 LEAF = "detections"
-MAX_PAYLOAD = 256 * 1024  # bytes: 1024 hazards of ~60 bytes, with room
-MAX_HAZARDS = 1024  # as ETGOA frames (plausibility.MAX_DETECTIONS)
+MAX_PAYLOAD = 64 * 1024  # bytes: 256 hazards of ~60 bytes, with room
+MAX_HAZARDS = 256  # as ETGOA frames (companion.live.plausibility.MAX_DETECTIONS)
 
 
 def parse(payload: bytes, width: int, height: int) -> tuple[tuple[Hazard, ...], bool | None]:

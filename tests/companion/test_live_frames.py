@@ -37,12 +37,13 @@ VIEW = AgentView.of(load_spec(DEMO))
 LIM = pl.Limits.of(VIEW)
 
 
-def sensor(step=1, x=10.0, y=10.0, hits=0, flags=F.ETGOA_SENSOR_FLAGS_LOCKSTEP, n=0):
-    return mav.MAVLink_etgoa_sensor_message(1000 + step, step, x, y, 0, 0, hits, n, flags, 0)
+def sensor(step=1, x=10.0, y=10.0, hits=0, flags=F.ETGOA_SENSOR_FLAGS_LOCKSTEP, n=0, craters=None, dust=0):
+    craters = n - dust if craters is None else craters
+    return mav.MAVLink_etgoa_sensor_message(1000 + step, step, x, y, craters, dust, hits, n, flags, 0)
 
 
 @pytest.mark.parametrize("kw", [{"x": math.nan}, {"y": math.inf}, {"x": -50.0}, {"y": 1e9}, {"x": 3.4e38},
-                                {"step": 10 ** 6}, {"hits": VIEW.vehicle.breaking_hits + 1}, {"n": 60000}])
+                                {"step": 10 ** 6}, {"hits": VIEW.vehicle.breaking_hits + 1}])
 def test_values_out_of_the_documented_ranges_are_refused(kw):
     assert pl.out_of_range(sensor(**kw), LIM)
     assert pl.out_of_range(sensor(), LIM) is None
@@ -88,3 +89,19 @@ def test_a_restart_needs_a_second_frame_and_a_disarmed_heartbeat_after_the_claim
     assert not w.proven(last_heartbeat=9.0, armed=False)  # no heartbeat since the claim
     assert not w.proven(last_heartbeat=11.0, armed=True)  # the vehicle still drives: no restart
     assert w.proven(last_heartbeat=11.0, armed=False)
+
+
+@pytest.mark.parametrize("counts, why", [((65535, 65535, 0), "in view"), ((0, 0, 1024), "detections"),
+                                         ((200, 100, 256), "in view"), ((3, 1, 5), "but 5 detections")])
+def test_counts_no_field_of_view_holds_are_implausible(counts, why):
+    craters, dust, n = counts
+    assert why in pl.counts_implausible(sensor(craters=craters, dust=dust, n=n))
+    assert pl.counts_implausible(sensor(craters=200, dust=56, n=pl.MAX_DETECTIONS)) is None  # the cap itself
+
+
+def test_a_frame_whose_detections_contradict_its_counts_is_caught():
+    from mission_specs import Hazard
+    two = (Hazard("crater", 1.0, 1.0, 2.0), Hazard("dust", 2.0, 2.0, 2.0))
+    assert pl.detections_disagree(sensor(craters=1, dust=1, n=2), two) is None
+    assert "1 crater detections" in pl.detections_disagree(sensor(craters=2, dust=0, n=2), two)
+    assert pl.detections_disagree(sensor(craters=2, dust=0, n=2), two[:1]) is None  # a malformed entry: unknown

@@ -25,8 +25,8 @@ class FakeLink:
         return self.now
 
 
-def frame(step, ms, x=10.0, y=10.0, hits=0, flags=LOCK, comp=1):
-    m = mav.MAVLink_etgoa_sensor_message(ms, step, x, y, 0, 0, hits, 0, flags, 0)
+def frame(step, ms, x=10.0, y=10.0, hits=0, flags=LOCK, comp=1, craters=0, dust=0, n=0):
+    m = mav.MAVLink_etgoa_sensor_message(ms, step, x, y, craters, dust, hits, n, flags, 0)
     m.pack(mav.MAVLink(None, 1, comp))  # sets the header: system 1, component `comp`
     return m
 
@@ -73,3 +73,11 @@ def test_a_next_frame_that_contradicts_the_history_or_the_ranges_is_counted(inta
     assert intake.admit(ep, frame(21, 5100, x=3.4e38)) == (None, False)
     assert intake.admit(ep, frame(21, 5100, comp=191)) == (None, False)
     assert intake.rejected == {"implausible": 2, "malformed": 1}
+
+
+def test_forged_counts_are_counted_implausible_and_never_reach_the_episode(intake):
+    ep = running()
+    assert intake.admit(ep, frame(21, 5100, craters=65535, dust=65535)) == (None, False)  # a MITM on an unsigned link
+    assert intake.admit(ep, frame(21, 5100, n=1024, craters=1024)) == (None, False)
+    assert intake.rejected == {"implausible": 2}
+    assert intake.admit(ep, frame(21, 5100, craters=2, dust=1, n=3)) == (FrameKind.NEXT, False)

@@ -15,7 +15,7 @@ from etgoa.experiments.inprocess_episode import run_episode
 from mission_specs.model.policies import spec_policies
 from mission_specs import load_spec
 from tests.support.e2e import DEMO, free_port
-from tests.support.hostile import Hostile
+from tests.support.hostile import CountForger, Hostile
 from tests.support.udp_proxy import Faults, UdpProxy
 
 pytestmark = pytest.mark.integration
@@ -36,11 +36,11 @@ def reference():
 NO_FAULTS = Faults()
 
 
-def _episode(procs, tmp_path, faults=NO_FAULTS, hostile=None, seed=0, speedup=0):
+def _episode(procs, tmp_path, faults=NO_FAULTS, hostile=None, seed=0, speedup=0, rewrite=None):
     """One lockstep episode SITL -> proxy -> companion; returns (companion output, logged triples, proxy)."""
     onboard = free_port()
     attacker = Hostile(onboard, seed=seed, goals=SPEC.goal_table.xy) if hostile else None
-    proxy = UdpProxy(onboard, faults, seed=seed, tap=attacker.observe if attacker else None)
+    proxy = UdpProxy(onboard, faults, seed=seed, tap=attacker.observe if attacker else None, rewrite=rewrite)
     log = tmp_path / "assessments.jsonl"
     try:
         companion = procs.companion(DEMO, onboard, "rover1", "--no-feed", seed=SEED, log=log)
@@ -90,3 +90,15 @@ def test_thirty_percent_loss_gives_no_link_lost_and_the_in_process_decisions(pro
     _check_same_episode(out, triples, reference)
     print(f"\ncampaign: 30 % loss proxy: {proxy.counts['lost']} of {proxy.counts['in']} datagrams dropped, "
           "0 link_lost, the in-process decisions")
+
+
+def test_forged_hazard_counts_are_refused_and_change_no_decision(procs, tmp_path, reference):
+    # before the counts had ranges, 65,535 craters and dust zones in every third frame made the
+    # companion re-assess at them: 13 assessments instead of 2 on this episode, delivered instead of broken
+    forger = CountForger()
+    out, triples, _, _ = _episode(procs, tmp_path, rewrite=forger)
+    assert forger.forged > 10
+    print(f"\ncampaign: {forger.forged} of {forger.seen} sensor frames forged to 65,535 craters + dust: "
+          f"{len(triples)} assessments (in-process {len(reference['triples'])})")
+    _check_same_episode(out, triples, reference)
+    assert "dust zones in view" in out

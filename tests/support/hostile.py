@@ -142,3 +142,32 @@ class Hostile:
         self._stop.set()
         self.join(2)
         self.sock.close()
+
+
+class CountForger:
+    """A man in the middle on an unsigned link: every `every`-th ETGOA_SENSOR it passes on claims
+    `craters` craters and `dust` dust zones in view, re-packed under the vehicle's own header."""
+
+    def __init__(self, craters: int = 65535, dust: int = 65535, every: int = 3):
+        self.craters, self.dust, self.every = craters, dust, every
+        self.parser = mav.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.seen = self.forged = 0
+
+    def __call__(self, data: bytes) -> bytes:
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001  (not ours to judge: pass it on as it came)
+            return data
+        if len(msgs) != 1 or msgs[0].get_type() != "ETGOA_SENSOR":
+            return data
+        s = msgs[0]
+        self.seen += 1
+        if self.seen % self.every:
+            return data
+        self.forged += 1
+        out = mav.MAVLink_etgoa_sensor_message(s.time_boot_ms, s.step, s.x, s.y, self.craters, self.dust, s.hits,
+                                               s.n_detections, s.flags, s.goal)
+        m = mav.MAVLink(None, s.get_srcSystem(), s.get_srcComponent())
+        m.seq = s.get_seq()
+        return out.pack(m)

@@ -3,7 +3,8 @@
 Datagrams either way may be lost, duplicated, delayed and reordered, each by its own seeded
 draw, so a run is reproducible in what the proxy decides (not in the kernel's timing). `tap`
 sees every datagram the vehicle sends (before the faults), e.g. for a hostile sender that
-needs the vehicle's current step.
+needs the vehicle's current step; `rewrite` may replace it (a man in the middle on an unsigned
+link), after the tap.
 """
 from __future__ import annotations
 
@@ -26,8 +27,8 @@ class Faults:
 
 
 class UdpProxy:
-    def __init__(self, companion_port: int, faults: Faults, seed: int = 0, tap=None):
-        self.faults, self.tap = faults, tap
+    def __init__(self, companion_port: int, faults: Faults, seed: int = 0, tap=None, rewrite=None):
+        self.faults, self.tap, self.rewrite = faults, tap, rewrite
         self.rng = random.Random(seed)
         self.vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vehicle_side.bind(("127.0.0.1", 0))
@@ -74,6 +75,8 @@ class UdpProxy:
                     self.vehicle = addr
                     if self.tap:
                         self.tap(data)
+                    if self.rewrite:
+                        data = self.rewrite(data)
                     self._schedule(self.companion_side, data, self.companion)
                 elif self.vehicle is not None:
                     self._schedule(self.vehicle_side, data, self.vehicle)
