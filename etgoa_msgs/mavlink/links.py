@@ -147,6 +147,7 @@ class LinkStats:
     tx_messages: int = 0
     tx_errors: int = 0
     connects: int = 0  # stream links: connections made (accepted or established)
+    silent_drops: int = 0  # TCP server: clients hung up on for sending no accepted frame in time
 
 
 @dataclass(eq=False)  # links are compared and hashed by identity (routing tables, peers)

@@ -18,7 +18,10 @@ kernels that miss a baud change). TCP uses plain non-blocking sockets because py
 and its `mavtcpin` never notices a client's EOF (a closed socket then reads as ready forever).
 The TCP client reconnects every RETRY_S while the server is away; the TCP server takes one
 client at a time (the next waits in the listen backlog until the first hangs up), so a second
-program cannot silently take the link, as ArduPilot's SITL serves its TCP ports.
+program cannot silently take the link, as ArduPilot's SITL serves its TCP ports. A client that
+sends no frame the link accepts within HELLO_S of being accepted is hung up on: every MAVLink
+peer sends HEARTBEAT at 1 Hz, and a silent socket (or one speaking junk, or unsigned frames to a
+signed link) must not hold the one slot while the real vehicle waits in the backlog behind it.
 """
 from __future__ import annotations
 
@@ -44,6 +47,7 @@ from etgoa_msgs.mavlink.received import Received
 OUT_MAX = 256 * 1024  # bytes waiting for a slow peer before frames are dropped
 READ_CHUNK = 65536
 RETRY_S = 0.5  # TCP client reconnect / serial reopen period
+HELLO_S = 3.0  # a TCP server's client must send an accepted frame this soon: three heartbeats
 
 
 class StreamFramer:
@@ -276,7 +280,9 @@ class TcpClientLink(_TcpStream):
 
 
 class TcpServerLink(_TcpStream):
-    """`tcpin:H:P`: listen; serve one client at a time, the next one once it hangs up."""
+    """`tcpin:H:P`: listen; serve one client at a time, the next one once it hangs up (or HELLO_S passes in silence)."""
+
+    hello_by: float | None = None  # monotonic deadline for the first accepted frame of the client
 
     def _open(self) -> None:
         ep = self.endpoint
@@ -295,9 +301,20 @@ class TcpServerLink(_TcpStream):
     def _fd(self):
         return self.listener.fileno() if self.sock is None else self.sock.fileno()
 
+    def receive(self, budget: int = 256) -> list[Received]:
+        out = super().receive(budget)
+        if out:
+            self.hello_by = None
+        return out
+
     def _upkeep(self) -> None:
+        # called by every receive and send: a silent client never makes the socket readable, but
+        # the programs serving it send heartbeats and telemetry, so its deadline is still seen
         if self.sock is not None:
-            return
+            if self.hello_by is None or time.monotonic() < self.hello_by:
+                return
+            self.stats.silent_drops += 1
+            self._lost()  # and take the next client waiting in the backlog now
         try:
             s, addr = self.listener.accept()
         except (BlockingIOError, InterruptedError):
@@ -307,6 +324,7 @@ class TcpServerLink(_TcpStream):
         s.setblocking(False)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock, self.peer = s, addr
+        self.hello_by = time.monotonic() + HELLO_S
         self.stats.connects += 1
 
     def close(self) -> None:
