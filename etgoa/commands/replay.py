@@ -17,7 +17,8 @@ import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from etgoa.commands.tlog import TlogError, read_tlog
+from etgoa.commands.tlog import TlogError, TlogStats, read_tlog
+from etgoa.records import record_files as rf
 
 RUN_JSON = "run.json"
 TLOG = "sitl.tlog"
@@ -29,7 +30,7 @@ _DETAIL = re.compile(r"^t=(\d+) (\w+):")
 _SHORT = re.compile(r"^ETGOA (\S+) conf ")
 
 
-class RecordError(ValueError):
+class RecordError(rf.RecordFileError):
     """A record that cannot be replayed (the message names the file and what is missing)."""
 
 
@@ -46,6 +47,7 @@ class Record:
     frames: list = field(default_factory=list)  # (sensor message, [Hazard...]) per step, in step order
     tlog_decisions: list = field(default_factory=list)  # {step, trigger, goal} from the companion's STATUSTEXT
     log_records: list = field(default_factory=list)  # the assessment log's records, as written
+    warnings: list = field(default_factory=list)  # what was skipped (a cut last line or frame)
 
     def decisions(self) -> list[dict]:
         """The recorded decisions: the assessment log's when there is one, else the STATUSTEXT's."""
@@ -70,11 +72,8 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
     elif p.is_dir():
         meta = p / RUN_JSON
         if meta.exists():
-            try:
-                m = json.loads(meta.read_text())
-                rec.spec, rec.seed, rec.strategy = m["spec"], int(m["seed"]), m.get("strategy")
-            except (ValueError, KeyError, TypeError) as e:
-                raise RecordError(f"{meta}: not a run description ({type(e).__name__}: {e})") from None
+            m = rf.json_object(rf.read_regular(meta, rf.MAX_RUN_JSON), str(meta))
+            rec.spec, rec.seed, rec.strategy = rf.run_description(m, str(meta))
         rec.tlog = p / TLOG if (p / TLOG).exists() else None
         rec.log = p / LOG if (p / LOG).exists() else None
         if rec.tlog is None and rec.log is None:
@@ -91,29 +90,29 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
     if rec.spec is None:
         raise RecordError(f"{p}: which spec ran? no {RUN_JSON} beside it: pass --spec")
     if rec.tlog is not None:
-        _read_frames(rec, _tlog_records(rec.tlog))
+        _read_frames(rec, _tlog_records(rec, rec.tlog))
     if rec.log is not None:
-        rec.log_records = read_log(rec.log)
+        rec.log_records, cut = read_log(rec.log, with_warnings=True)
+        rec.warnings += cut
     if need_frames and not rec.frames:
         raise RecordError(f"{rec.tlog or p}: no ETGOA_SENSOR frames to replay (a SITL tlog is needed: "
                           f"etgoa sitl --tlog FILE, or etgoa run --out DIR)")
     return rec
 
 
-def read_log(path: Path) -> list[dict]:
-    """The companion's assessment log: one strict-JSON record per line."""
-    out = []
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                r = json.loads(line)
-                int(r["step"]), str(r["trigger"]), str(r["chosen"])
-            except (ValueError, KeyError, TypeError) as e:
-                raise RecordError(f"{path}: line {n}: not an assessment record ({type(e).__name__}: {e})") from None
-            out.append(r)
-    return out
+def read_log(path: Path, with_warnings: bool = False):
+    """The companion's assessment log: one strict-JSON record per line (a cut last line skipped)."""
+    out, warnings = rf.json_lines(path, rf.MAX_LOG_BYTES, _assessment)
+    return (out, warnings) if with_warnings else out
+
+
+def _assessment(r, where: str) -> None:
+    if not isinstance(r, dict):
+        raise rf.RecordFileError(f"{where}: not an assessment record (a JSON object)")
+    rf.whole_number(r.get("step"), "`step`", where, rf.MAX_STEP)
+    for k in ("trigger", "chosen"):
+        if not isinstance(r.get(k), str):
+            raise rf.RecordFileError(f"{where}: not an assessment record (`{k}` must be a name)")
 
 
 def _read_mcap(rec: Record, path: Path) -> None:
@@ -125,22 +124,30 @@ def _read_mcap(rec: Record, path: Path) -> None:
     except McapRecordError as e:
         raise RecordError(str(e)) from None
     rec.mcap = path
-    run = contents.metadata.get("run", {})
-    rec.spec, rec.strategy = run.get("spec"), run.get("strategy")
-    rec.seed = int(run.get("seed") or 0)
+    if contents.error:
+        rec.warnings.append(f"{path}: cut short or damaged after {len(contents.messages)} messages "
+                            f"({contents.error}); the rest used")
+    rec.spec, rec.seed, rec.strategy = rf.run_description(contents.metadata.get("run", {}), f"{path}: run metadata")
     assessments = {}
     for _vehicle, channel, payload in contents.feed():
-        if channel == "assessment" and payload.get("step") is not None:
+        if channel == "assessment" and isinstance(payload, dict) and payload.get("step") is not None:
+            try:
+                _assessment(payload, f"{path}: assessment {payload.get('seq')!r:.20}")
+            except rf.RecordFileError as e:
+                raise RecordError(str(e)) from None
             assessments.setdefault(payload.get("seq"), payload)  # one vehicle per run record
     rec.log_records = [assessments[k] for k in sorted(assessments, key=lambda k: (k is None, k or 0))]
     _read_frames(rec, tlog_records(contents))
 
 
-def _tlog_records(path: Path):
+def _tlog_records(rec: Record, path: Path):
+    stats = TlogStats()
     try:
-        yield from read_tlog(path)
+        yield from read_tlog(path, stats)
     except TlogError as e:
         raise RecordError(str(e)) from None
+    if stats.cut:
+        rec.warnings.append(stats.cut)
 
 
 def _read_frames(rec: Record, records) -> None:
@@ -302,9 +309,11 @@ def open_record(command: str, path, spec=None, seed=None, strategy=None, need_fr
     try:
         rec = load_record(path, spec, seed, strategy, need_frames=need_frames, source=source)
         spec_path = str(mission_specs.resolve(rec.spec))
-    except (RecordError, OSError) as e:
+    except (rf.RecordFileError, OSError) as e:
         print(f"etgoa {command}: {e}", file=sys.stderr)
         return None
+    for w in rec.warnings:
+        print(f"etgoa {command}: warning: {w}", file=sys.stderr)
     loaded = load_spec_or_report(spec_path)
     return None if loaded is None else (rec, loaded)
 

@@ -27,6 +27,10 @@ from etgoa.processes import stop
 MCAP, TLOG_LINKS = "run.mcap", "sitl.tlog.links"
 
 
+DEFAULT_OUT = "out/run"
+RECORD_FILES = ("run.json", "sitl.tlog", "assessments.jsonl", "run.mcap", "feed.jsonl")
+
+
 def configure(p):
     p.add_argument("spec", help="mission-spec file (TOML), or the name of a shipped spec (demo, experiment1_static, ...)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (the world instance and the rollouts)")
@@ -36,7 +40,7 @@ def configure(p):
     p.add_argument("--strategy", choices=STRATEGIES)
     p.add_argument("--gcs", help="also send the SITL's GCS stream here, e.g. udpout:127.0.0.1:14550 for QGC")
     p.add_argument("--vehicle-id", default="rover1")
-    p.add_argument("--out", default="out/run",
+    p.add_argument("--out", default=DEFAULT_OUT,
                    help="folder for the record: run.mcap, assessments.jsonl, feed.jsonl, sitl.tlog (etgoa replay / plot read it)")
     p.add_argument("--no-view", action="store_true", help="no gcs view process")
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
@@ -59,6 +63,16 @@ def main(args) -> int:
         return 2
     spec_policies(spec)  # train (or load) the goal policies once, before three processes want them
     out = Path(args.out)
+    if args.out == DEFAULT_OUT:  # the default: each run gets a fresh record beside the last one
+        n = 1
+        while any((out / f).exists() for f in RECORD_FILES):
+            n += 1
+            out = Path(f"{DEFAULT_OUT}-{n}")
+    used = [n for n in RECORD_FILES if (out / n).exists()]
+    if used:  # appending one run's log to another's beside a new tlog made replay report false differences
+        print(f"etgoa run: {out} already holds a record ({', '.join(used)}): give a new --out, or remove it",
+              file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     onboard = free_port()
     gcs_url = args.gcs or f"udpout:127.0.0.1:{free_port()}"

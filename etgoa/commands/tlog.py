@@ -33,6 +33,7 @@ class TlogRecord:
 class TlogStats:
     records: int = 0
     undecoded: int = 0  # frames our dialect could not decode (unknown id, bad CRC)
+    cut: str = ""  # why the last record was skipped: the recorder was stopped mid-record
 
 
 def _frame_length(buf: bytes, pos: int) -> int:
@@ -50,24 +51,29 @@ def read_tlog(path: str | Path, stats: TlogStats | None = None):
     """Yield the records of a tlog in file order; raises TlogError on a file that is not one."""
     from etgoa_msgs.mavlink import etgoa as mav
 
+    from etgoa.records.record_files import MAX_TLOG_BYTES, RecordFileError, read_regular
+
     stats = stats if stats is not None else TlogStats()
     try:
-        buf = Path(path).read_bytes()
-    except OSError as e:
-        raise TlogError(f"{path}: cannot read: {e.strerror or e}") from None
+        buf = read_regular(path, MAX_TLOG_BYTES)
+    except RecordFileError as e:
+        raise TlogError(str(e)) from None
     parser = mav.MAVLink(None)
     parser.robust_parsing = True
     pos = 0
     while pos < len(buf):
         if pos + _TS.size > len(buf):
-            raise TlogError(f"{path}: truncated record at byte {pos} (a timestamp needs 8 bytes)")
+            stats.cut = f"{path}: last record cut short at byte {pos} (a timestamp needs 8 bytes); skipped"
+            return
         (t_us,) = _TS.unpack_from(buf, pos)
         size = _frame_length(buf, pos + _TS.size)
         if size == 0:
             raise TlogError(f"{path}: no MAVLink frame at byte {pos + _TS.size} (not a tlog, or a corrupt one)")
         frame = buf[pos + _TS.size: pos + _TS.size + size]
         if len(frame) < size:
-            raise TlogError(f"{path}: truncated frame at byte {pos + _TS.size} ({len(frame)} of {size} bytes)")
+            stats.cut = (f"{path}: last frame cut short at byte {pos + _TS.size} ({len(frame)} of {size} bytes); "
+                         "skipped, the rest used")
+            return
         pos += _TS.size + size
         stats.records += 1
         try:
@@ -126,6 +132,8 @@ def main(args) -> int:
     except BrokenPipeError:  # `etgoa tlog FILE | head`
         sys.stderr.close()
         return 0
+    if stats.cut:
+        print(f"etgoa tlog: warning: {stats.cut}", file=sys.stderr)
     if stats.undecoded:
         print(f"etgoa tlog: {args.file}: {stats.undecoded} of {stats.records} frames not decodable with the "
               f"etgoa dialect (skipped)", file=sys.stderr)

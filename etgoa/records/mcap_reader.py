@@ -13,8 +13,10 @@ from pathlib import Path
 
 from etgoa.records import mcap_format as fmt
 
+from etgoa.records.record_files import RecordFileError
 
-class McapRecordError(ValueError):
+
+class McapRecordError(RecordFileError):
     """A file that is not an MCAP record at all (the message names it)."""
 
 
@@ -25,8 +27,13 @@ class McapMessage:
     data: bytes
     channel_metadata: dict
 
-    def json(self) -> dict:
-        return json.loads(self.data)
+    def json(self, path="") -> dict:
+        from etgoa.records.record_files import RecordFileError, json_object
+
+        try:
+            return json_object(self.data, f"{path}: {self.topic} message at log time {self.log_time_ns} ns")
+        except RecordFileError as e:
+            raise McapRecordError(str(e)) from None
 
 
 @dataclass
@@ -45,12 +52,12 @@ class McapContents:
         for m in self.messages:
             parts = fmt.feed_channel(m.topic)
             if parts is not None:
-                out.append((parts[0], parts[1], m.json()))
+                out.append((parts[0], parts[1], m.json(self.path)))
         return out
 
     def frames(self) -> list[tuple[int, dict]]:
         """(t_us, body) of every MAVLink frame (body as mcap_format.FRAME_SCHEMA), in file order."""
-        return [(m.log_time_ns // 1000, m.json()) for m in self.messages if m.topic.startswith("/mavlink/")]
+        return [(m.log_time_ns // 1000, m.json(self.path)) for m in self.messages if m.topic.startswith("/mavlink/")]
 
 
 def read_record(path: str | Path, validate_crcs: bool = True) -> McapContents:
@@ -62,12 +69,14 @@ def read_record(path: str | Path, validate_crcs: bool = True) -> McapContents:
     except ImportError:
         raise RuntimeError(fmt.MISSING) from None
     out = McapContents(Path(path))
+    from etgoa.records.record_files import MAX_MCAP_BYTES, RecordFileError, open_regular
+
     try:
-        f = open(path, "rb")
-    except OSError as e:
-        raise McapRecordError(f"{path}: cannot read: {e.strerror or e}") from None
+        f = open_regular(path, MAX_MCAP_BYTES)
+    except RecordFileError as e:
+        raise McapRecordError(str(e)) from None
     with f:
-        reader = StreamReader(f, validate_crcs=validate_crcs, record_size_limit=1 << 30)
+        reader = StreamReader(f, validate_crcs=validate_crcs, record_size_limit=MAX_MCAP_BYTES)
         try:
             for r in reader.records:
                 if isinstance(r, Schema):
@@ -86,7 +95,7 @@ def read_record(path: str | Path, validate_crcs: bool = True) -> McapContents:
             if not out.schemas and not out.messages and type(e).__name__ == "InvalidMagic":
                 raise McapRecordError(f"{path}: not an MCAP file") from None
             out.error = f"{type(e).__name__}: {e}"
-        except (ValueError, EOFError, OSError) as e:  # a chunk cut short decompresses to garbage
+        except (ValueError, EOFError, OSError, RecursionError) as e:  # a chunk cut short decompresses to garbage
             out.error = f"{type(e).__name__}: {e}"
     return out
 
@@ -94,7 +103,7 @@ def read_record(path: str | Path, validate_crcs: bool = True) -> McapContents:
 def _json(text: str):
     try:
         return json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):
         return text
 
 
@@ -107,7 +116,7 @@ def tlog_records(contents: McapContents, links: tuple[str, ...] | None = None):
     parser = mav.MAVLink(None)
     parser.robust_parsing = True
     for t_us, body in contents.frames():
-        if links is not None and body.get("link") not in links:
+        if not isinstance(body, dict) or (links is not None and body.get("link") not in links):
             continue
         try:
             m = parser.decode(bytearray(base64.b64decode(body["frame"])))

@@ -17,7 +17,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from etgoa.commands.tlog import TlogError, read_tlog  # noqa: E402
+from etgoa.commands.tlog import TlogError, TlogStats, read_tlog  # noqa: E402
 from etgoa_msgs.mavlink import etgoa as mav  # noqa: E402
 
 ETGOA = [sys.executable, "-m", "etgoa.cli"]
@@ -54,11 +54,15 @@ def test_read_tlog_decodes_our_dialect_and_refuses_a_truncated_file(tmp_path):
     assert [r.msg.get_type() for r in recs] == ["ETGOA_SENSOR", "STATUSTEXT"]
     assert recs[0].t_us == 1_000_000 and recs[0].msg.step == 3 and recs[0].msg.x == 11.0
     bad = tmp_path / "cut.tlog"
-    bad.write_bytes(data[:-5])
-    with pytest.raises(TlogError, match="cut.tlog: truncated frame"):
-        list(read_tlog(bad))
+    bad.write_bytes(data[:-5])  # the recorder stopped mid-frame: the frames before it are used
+    stats = TlogStats()
+    assert [r.msg.get_type() for r in read_tlog(bad, stats)] == ["ETGOA_SENSOR"]
+    assert "cut.tlog: last frame cut short" in stats.cut
     res = etgoa("tlog", bad)
-    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "cut.tlog" in res.stderr
+    assert res.returncode == 0 and res.stderr.count("\n") == 1 and "cut.tlog" in res.stderr
+    (tmp_path / "junk.tlog").write_bytes(data[:8] + b"no frame here")
+    with pytest.raises(TlogError, match="junk.tlog: no MAVLink frame"):
+        list(read_tlog(tmp_path / "junk.tlog"))
 
 
 def test_tlog_command_lines_types_and_json(record):
