@@ -94,3 +94,25 @@ def test_a_cut_last_line_and_a_cut_last_frame_are_skipped_and_the_rest_used(tmp_
     assert len(rec.frames) == STEPS - 1 and len(rec.log_records) == 1
     assert len(rec.warnings) == 2 and any("line 2: cut short" in w for w in rec.warnings)
     assert any("last frame cut short" in w for w in rec.warnings)
+
+
+def test_a_corrupt_run_mcap_is_one_error_naming_the_file(tmp_path):
+    pytest.importorskip("mcap")
+
+    bad = tmp_path / "run.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"[" * 200_000)
+    with pytest.raises(RecordFileError) as e:
+        load_record(bad)
+    assert "run.mcap" in str(e.value)
+    os.unlink(bad)
+    os.mkfifo(bad)
+    with pytest.raises(RecordFileError, match="run.mcap: not a regular file"):
+        load_record(bad, spec="demo")
+
+
+def test_a_second_run_into_a_used_out_is_refused(tmp_path):
+    d = _run(tmp_path, log=GOOD)
+    res = subprocess.run([sys.executable, "-m", "etgoa.cli", "run", "demo", "--out", str(d), "--no-view"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "already holds a record" in res.stderr, res.stderr[-2000:]
+    assert (d / "assessments.jsonl").read_bytes() == GOOD  # nothing appended
