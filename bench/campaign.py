@@ -29,6 +29,9 @@ GROUPS = [
     ("feed: secured router (TLS, users, per-vehicle ACL)", ["tests/companion/test_feed_secure.py"]),
     ("specs: >= 500 generated and mutated specs, clean error or bounded run",
      ["tests/mission_specs/model/test_spec_fuzz.py", "tests/mission_specs/model/test_spec_limits.py"]),
+    ("links and records: silent TCP clients, forged counts, corrupt and cut records",
+     ["tests/etgoa_msgs/test_tcp_silent_client.py", "tests/companion/test_live_intake.py",
+      "tests/etgoa/commands/test_record_corrupt.py"]),
     ("lossy links: identical lockstep episodes under loss, duplication, reordering",
      ["tests/e2e/test_e2e_transport_equivalence.py", "tests/e2e/test_e2e_link_health.py"]),
 ]
