@@ -23,6 +23,7 @@ from typing import Any, Mapping
 
 from etgoa_msgs import feed_schema as fs
 from etgoa import feed_layout
+from etgoa.feed_order import mark, stale
 from etgoa.feed_values import (
     MAX_GOALS_SHOWN,
     MAX_TEXT,
@@ -84,6 +85,8 @@ class VehicleState:
     telemetry: dict | None = None
     events: collections.deque = field(default_factory=lambda: collections.deque(maxlen=20))
     received: collections.Counter = field(default_factory=collections.Counter)
+    marks: dict = field(default_factory=dict)  # channel -> feed_order.Mark of the message held
+    stale: int = 0  # telemetry and assessments dropped as older copies of what is held
 
 
 class FleetView:
@@ -97,6 +100,7 @@ class FleetView:
         self.version = 0
         self.errors = 0  # messages a fold could not take (a bug, or input nobody foresaw)
         self.evicted = 0
+        self._received = 0.0  # the receiver's clock for the message being folded (feed_order)
 
     # ---- folding -----------------------------------------------------------------------------
 
@@ -112,7 +116,8 @@ class FleetView:
         if not isinstance(message.vehicle, str) or not 0 < len(message.vehicle) <= MAX_ID_LEN:
             return False
         received = read_number(message.received)
-        state = self._vehicle(message.vehicle, received if received is not None else time.time())
+        received = self._received = received if received is not None else time.time()
+        state = self._vehicle(message.vehicle, received)
         state.received[message.channel if message.channel in KNOWN_CHANNELS else "other"] += 1
         if message.channel == fs.ALIVE:
             changed = state.alive != message.alive
@@ -151,8 +156,16 @@ class FleetView:
         del self.vehicles[victim.vehicle]
         self.evicted += 1
 
+    def _newer(self, state: VehicleState, channel: str, msg: Mapping) -> bool:
+        new = mark(msg, self._received)
+        if stale(new, state.marks.get(channel)):
+            state.stale += 1
+            return False
+        state.marks[channel] = new
+        return True
+
     def _assessment(self, state: VehicleState, msg: Mapping) -> bool:
-        if _older(msg, state.assessment):
+        if not self._newer(state, "assessment", msg):
             return False
         state.assessment = dict(msg)
         si = msg.get("si")
@@ -162,7 +175,7 @@ class FleetView:
         return True
 
     def _telemetry(self, state: VehicleState, msg: Mapping) -> bool:
-        if _older(msg, state.telemetry):
+        if not self._newer(state, "telemetry", msg):
             return False
         state.telemetry = dict(msg)
         state.step = msg.get("step", state.step)
@@ -243,10 +256,3 @@ class FleetView:
         """One row per vehicle under a header, its details wrapped beneath; `width` columns at most."""
         return feed_layout.table(self, width)
 
-
-def _older(msg: Mapping, current: Mapping | None) -> bool:
-    """True when `msg` is older than what we hold (a status reply racing live messages)."""
-    if not current:
-        return False
-    new, old = read_number(msg.get("time")), read_number(current.get("time"))
-    return new is not None and old is not None and new < old

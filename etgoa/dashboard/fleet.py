@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 from etgoa_msgs import feed_schema as fs
 from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_number, read_trigger
+from etgoa.feed_order import mark, stale
 from etgoa.feed_view import Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
@@ -75,12 +76,23 @@ class Vehicle:
         self.summary = {"goal": None, "confidence": None, "label": None}
         self.feed_time: float | None = None  # `time` of the newest message folded (latency)
         self.received: float | None = None
+        self.now: float | None = None  # the receiver's clock for the message being folded (feed_order)
+        self.marks: dict = {}  # channel -> feed_order.Mark of the message held
+        self.stale = 0  # telemetry and assessments dropped as older copies of what is held
+
+    def _newer(self, channel: str, msg: Mapping) -> bool:
+        new = mark(msg, self.now if self.now is not None else time.time())
+        if stale(new, self.marks.get(channel)):
+            self.stale += 1
+            return False
+        self.marks[channel] = new
+        return True
 
     # ---- folds: each returns True when something the page shows changed -------------------
 
     def telemetry_fold(self, msg: Mapping) -> bool:
         t = read_number(msg.get("time"))
-        if t is not None and self.telemetry_time is not None and t < self.telemetry_time:
+        if not self._newer("telemetry", msg):
             return False  # a status reply racing the live feed
         step, x, y = _int(msg.get("step")), read_number(msg.get("x")), read_number(msg.get("y"))
         last = self.path[-1] if self.path else None
@@ -104,7 +116,7 @@ class Vehicle:
         step, when = _int(msg.get("step")), read_number(msg.get("time"))
         if when is not None and any(h["time"] == when for h in self.history):
             return False  # the status reply repeats the assessment we already have
-        if when is not None and self.assessment.get("time") is not None and when < self.assessment["time"]:
+        if not self._newer("assessment", msg):
             return False
         goals = []
         for entry in msg.get("goals") if isinstance(msg.get("goals"), list) else ():
@@ -221,6 +233,7 @@ class Fleet:
             if new:
                 vehicle = self.vehicles[message.vehicle] = Vehicle(
                     message.vehicle, self.default_mission, "spec" if self.default_mission else None)
+            vehicle.now = read_number(message.received)
             if message.channel == fs.ALIVE:
                 changed = vehicle.alive != bool(message.alive)
                 vehicle.alive = bool(message.alive)
