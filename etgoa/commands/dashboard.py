@@ -55,6 +55,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"serve the page here (default {DEFAULT_HTTP}; port 0 picks a free one)")
     parser.add_argument("--allow-remote", action="store_true",
                         help="allow a non-loopback --http address (the page has no login)")
+    parser.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                        help="a host name the page may be requested by (besides IP addresses and localhost; "
+                             "others get 421, against DNS rebinding); repeatable")
     parser.add_argument("--spec", metavar="FILE.toml",
                         help="mission spec for the map (grid, goals, FOV, SI threshold) of vehicles whose feed "
                              "does not publish its `mission`")
@@ -75,7 +78,8 @@ def main(args: argparse.Namespace) -> int:
     about = {"zenoh": settings.describe(), "keys": f"{prefix}/{vehicle}/", "spec": args.spec,
              "started": time.time()}
     try:
-        server = serve(host, port, hub, fleet.snapshot, lambda: about)
+        server = serve(host, port, hub, fleet.snapshot, lambda: about,
+                       hosts=frozenset(name.lower() for name in args.allow_host))
     except OSError as exc:
         print(f"etgoa dashboard: cannot serve on {host}:{port}: {exc}", file=sys.stderr)
         return 1

@@ -7,7 +7,11 @@ page only renders these dicts: this module is the one place the feed is interpre
 late-joining browser (which gets `snapshot()`) and a live one see the same thing.
 
 Every fold tolerates missing keys and wrong types (a field it cannot read stays as it was),
-so a malformed payload never raises.
+so a malformed payload never raises. Everything kept is bounded, because each change is sent
+whole to every page: at most MAX_VEHICLES vehicles (as the gcs), MAX_GOALS_SHOWN goals per
+assessment, MAX_HAZARDS hazards, PATH_KEPT / HISTORY_KEPT / EVENTS_KEPT entries, a grid of at
+most MAX_GRID cells a side (a larger `size` is not drawn as one: the page would build millions
+of SVG lines); the server refuses to send a state over its MAX_EVENT_BYTES all the same.
 
 What re-assesses depends on the mission's `trigger` (`si`: an SI at or below its threshold
 delta, the paper's rule and what a mission that names none means; `evidence`: the telemetry's
@@ -23,11 +27,14 @@ from typing import Any, Mapping
 from etgoa_msgs import feed_schema as fs
 from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_number, read_trigger
 from etgoa.feed_order import mark, stale
-from etgoa.feed_view import Message
+from etgoa.feed_view import MAX_ID_LEN, MAX_VEHICLES, Message
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
 HISTORY_KEPT = 500  # assessments kept for the confidence chart
 EVENTS_KEPT = 50
+MAX_HAZARDS = 500  # believed or seen hazards drawn (a spec has tens)
+MAX_GRID = 1000  # cells a side; the shipped specs are 50
+MAX_DETAIL = 16  # keys of an event's detail
 
 
 def _int(value: Any) -> int | None:
@@ -55,6 +62,25 @@ def _plain(value: Any) -> Any:
 
 def _text(value: Any) -> str | None:
     return None if value is None else str(value)[:200]
+
+
+def _items(value: Any, limit: int) -> list:
+    return value[:limit] if isinstance(value, list) else []
+
+
+def _hazards(value: Any) -> list[dict]:
+    return fs.hazard_list(_items(value, MAX_HAZARDS))
+
+
+def _size(value: Any) -> list | None:
+    """The grid's [width, height]: whole cells in 1..MAX_GRID, else None (no map geometry)."""
+    size = [_int(v) for v in _items(value, 2)]
+    return size if len(size) == 2 and all(v is not None and 1 <= v <= MAX_GRID for v in size) else None
+
+
+def _point(value: Any) -> list | None:
+    point = [read_number(v) for v in _items(value, 2)]
+    return point if len(point) == 2 and all(v is not None and abs(v) <= 10 * MAX_GRID for v in point) else None
 
 
 class Vehicle:
@@ -99,7 +125,7 @@ class Vehicle:
         if step is not None and last is not None and last[0] is not None and step < last[0]:
             self.path.clear()  # a new episode (or a restarted vehicle) counts from 0 again
             self.history.clear()
-        if x is not None and y is not None and (last is None or last[0] != step or last[1:] != [x, y]):
+        if _point([x, y]) and (last is None or last[0] != step or last[1:] != [x, y]):
             self.path.append([step, x, y])
         keep = ("step", "x", "y", "lat", "lon", "craters", "dust", "hits", "mode", "mission_item", "goal")
         self.telemetry = {k: _plain(msg.get(k)) for k in keep}
@@ -107,7 +133,7 @@ class Vehicle:
         self.telemetry["evidence"] = evidence_levels(msg.get("evidence"))
         self.telemetry["confidence"] = read_number(msg.get("confidence"))
         seen = msg.get("seen")  # the detections in view this step, when the companion sends them
-        self.telemetry["seen"] = fs.hazard_list(seen) if isinstance(seen, list) else None
+        self.telemetry["seen"] = _hazards(seen) if isinstance(seen, list) else None
         self.telemetry_time = t if t is not None else self.telemetry_time
         self._summarize()
         return True
@@ -119,9 +145,9 @@ class Vehicle:
         if not self._newer("assessment", msg):
             return False
         goals = []
-        for entry in msg.get("goals") if isinstance(msg.get("goals"), list) else ():
+        for entry in _items(msg.get("goals"), MAX_GOALS_SHOWN):
             if isinstance(entry, Mapping) and entry.get("name") is not None:
-                goals.append({"name": str(entry["name"]), "confidence": read_number(entry.get("confidence")),
+                goals.append({"name": str(entry["name"])[:MAX_TEXT], "confidence": read_number(entry.get("confidence")),
                               "label": _text(entry.get("label")),
                               "success_probability": read_number(entry.get("success_probability"))})
         self.goals = goals
@@ -140,7 +166,7 @@ class Vehicle:
             return False
         detail = msg.get("detail") if isinstance(msg.get("detail"), Mapping) else {}
         self.events.append({"time": ident[0], "kind": ident[1], "step": ident[2],
-                            "detail": {str(k)[:50]: _plain(v) for k, v in detail.items()}})
+                            "detail": {str(k)[:50]: _plain(v) for k, v in list(detail.items())[:MAX_DETAIL]}})
         if len(self.events) > 1 and (self.events[-2]["time"] or 0) > (ident[0] or 0):
             ordered = sorted(self.events, key=lambda e: e["time"] or 0.0)  # status replies come late
             self.events.clear()
@@ -152,13 +178,10 @@ class Vehicle:
         return True
 
     def mission_fold(self, msg: Mapping) -> bool:
-        size, start = msg.get("size"), msg.get("start")
-        goals = [{"name": str(g.get("name")), "x": read_number(g.get("x")), "y": read_number(g.get("y"))}
-                 for g in (msg.get("goals") if isinstance(msg.get("goals"), list) else ()) if isinstance(g, Mapping)]
-        mission = {"name": _text(msg.get("name")),
-                   "size": [read_number(v) for v in size][:2] if isinstance(size, list) else None,
-                   "start": [read_number(v) for v in start][:2] if isinstance(start, list) else None,
-                   "goals": [g for g in goals if g["x"] is not None and g["y"] is not None],
+        goals = [{"name": str(g.get("name"))[:MAX_TEXT], "point": _point([g.get("x"), g.get("y")])}
+                 for g in _items(msg.get("goals"), MAX_GOALS_SHOWN) if isinstance(g, Mapping)]
+        mission = {"name": _text(msg.get("name")), "size": _size(msg.get("size")), "start": _point(msg.get("start")),
+                   "goals": [{"name": g["name"], "x": g["point"][0], "y": g["point"][1]} for g in goals if g["point"]],
                    "fov_radius": read_number(msg.get("fov_radius")),
                    "reach_radius": read_number(msg.get("reach_radius")),
                    "breaking_hits": _int(msg.get("breaking_hits")), "si_threshold": _si(msg.get("si_threshold")),
@@ -173,7 +196,7 @@ class Vehicle:
         if not isinstance(hazards, list):
             return False
         self.belief = {"step": _int(msg.get("step")), "time": read_number(msg.get("time")),
-                       "hazards": fs.hazard_list(hazards)}
+                       "hazards": _hazards(hazards)}
         return True
 
     def status_fold(self, msg: Mapping) -> bool:
@@ -220,17 +243,30 @@ class Fleet:
     FOLDS = {"telemetry": "telemetry_fold", "assessment": "assessment_fold", "event": "event_fold",
              "mission": "mission_fold", "belief": "belief_fold", fs.STATUS: "status_fold"}
 
-    def __init__(self, default_mission: dict | None = None):
+    def __init__(self, default_mission: dict | None = None, max_vehicles: int = MAX_VEHICLES):
         self.default_mission = default_mission
+        self.max_vehicles = max_vehicles
         self.vehicles: dict[str, Vehicle] = {}
+        self.evicted = 0  # vehicles forgotten to make room (the gone first, else the longest silent)
+        self.refused = 0  # messages not taken: a vehicle id empty or over MAX_ID_LEN
         self._lock = threading.Lock()
+
+    def _evict(self) -> None:
+        victim = min(self.vehicles.values(), key=lambda v: (v.alive is not False, v.received or 0.0))
+        del self.vehicles[victim.name]
+        self.evicted += 1
 
     def fold(self, message: Message) -> dict | None:
         """Fold one message; the vehicle's new state when the page should redraw it, else None."""
+        if not isinstance(message.vehicle, str) or not 0 < len(message.vehicle) <= MAX_ID_LEN:
+            self.refused += 1
+            return None
         with self._lock:
             vehicle = self.vehicles.get(message.vehicle)
             new = vehicle is None
             if new:
+                while len(self.vehicles) >= self.max_vehicles:
+                    self._evict()
                 vehicle = self.vehicles[message.vehicle] = Vehicle(
                     message.vehicle, self.default_mission, "spec" if self.default_mission else None)
             vehicle.now = read_number(message.received)
@@ -248,7 +284,9 @@ class Fleet:
             else:
                 changed = False
             vehicle.received = message.received
-            return vehicle.to_json() if changed or new else None
+            if not (changed or new):
+                return None
+            return vehicle.to_json()
 
     def snapshot(self) -> list[dict]:
         with self._lock:

@@ -8,6 +8,7 @@ const TRIGGER_COLOURS = {initial: "#6b7686", surprise: "#b03a2e", outlook: "#1b8
                          exhausted: "#d4880f",
                          periodic: "#2f6fb0", resume: "#7b4bb0"};
 const SERIES = ["#2f6fb0", "#d4880f", "#7b4bb0", "#1b8a7a", "#c2417a", "#5d6b1f", "#8c564b"];
+const MAX_GRID = 1000;  // cells a side drawn at most (etgoa/dashboard/fleet.py MAX_GRID)
 const SI_MIN = 0.001;  // the SI bar is log-scaled from here to 1
 // feed put -> drawn, seconds, per event (clocks of one host): read by the benchmark and tests
 const latency = window.etgoaLatency = [];
@@ -45,11 +46,13 @@ function goalConf(st, name) {
 function mapSvg(st) {
   const m = st.mission || {};
   const path = st.path || [];
-  let w = m.size && num(m.size[0]), h = m.size && num(m.size[1]);
+  // a grid of millions of lines would hang every new tab: the server bounds it, and so does the page
+  const side = v => { const n = num(v); return n !== null && n >= 1 && n <= MAX_GRID ? Math.round(n) : null; };
+  let w = m.size && side(m.size[0]), h = m.size && side(m.size[1]);
   if (!w || !h) {  // no mission yet: a grid that holds the path so far
     let hi = 20;
-    for (const [, x, y] of path) hi = Math.max(hi, x + 2, y + 2);
-    w = h = Math.ceil(hi / 10) * 10;
+    for (const [, x, y] of path) hi = Math.max(hi, (num(x) || 0) + 2, (num(y) || 0) + 2);
+    w = h = Math.min(MAX_GRID, Math.ceil(hi / 10) * 10);
   }
   const Y = y => h - y;  // grid y grows north, SVG y grows down
   const out = [`<svg class="map" viewBox="-3 -1.5 ${w + 4.5} ${h + 4}" data-size="${w}x${h}">`,
@@ -303,19 +306,32 @@ function accept(st) {
   render(st);
 }
 
+function acceptSafely(st) {  // one vehicle the page cannot draw must not stop the others
+  try { accept(st); } catch (e) { console.error("etgoa: cannot draw", st && st.vehicle, e); }
+}
+
 function connect() {
   const conn = document.getElementById("conn");
   const source = new EventSource("/events");
-  source.addEventListener("fleet", ev => {
+  source.addEventListener("fleet", ev => {  // every (re)connection starts from a fresh snapshot
     const data = JSON.parse(ev.data);
     const about = data.about || {};
     document.getElementById("about").textContent = `zenoh ${about.zenoh || "?"} · keys ${about.keys || "?"}` +
       (about.spec ? ` · map from ${about.spec}` : "");
-    for (const st of data.vehicles || []) accept(st);
+    const names = new Set((data.vehicles || []).map(st => st && st.vehicle));
+    for (const card of document.querySelectorAll("#fleet .card")) {  // forgotten by the server meanwhile
+      if (!names.has(card.dataset.vehicle)) { vehicles.delete(card.dataset.vehicle); card.remove(); }
+    }
+    for (const st of data.vehicles || []) acceptSafely(st);
   });
-  source.addEventListener("vehicle", ev => accept(JSON.parse(ev.data)));
+  source.addEventListener("vehicle", ev => acceptSafely(JSON.parse(ev.data)));
   source.onopen = () => { conn.textContent = "live"; conn.className = "badge ok"; };
-  source.onerror = () => { conn.textContent = "reconnecting…"; conn.className = "badge off"; };
+  source.onerror = () => {
+    conn.textContent = "reconnecting…"; conn.className = "badge off";
+    // a closed stream (the server dropped a page that fell behind) reconnects by itself; a refused
+    // one (503: too many pages) does not, so try again
+    if (source.readyState === EventSource.CLOSED) setTimeout(connect, 2000 + Math.random() * 1000);
+  };
 }
 
 setInterval(ages, 1000);
