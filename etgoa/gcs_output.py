@@ -6,6 +6,7 @@ the whole view every `refresh` s; a terminal only the redrawn table, which alrea
 """
 from __future__ import annotations
 
+import os
 import shutil
 import time
 from typing import TextIO
@@ -15,17 +16,51 @@ from etgoa.feed_text import event_text
 from etgoa.feed_view import FleetView, Message
 
 
+class Record:
+    """`--record`: appended line by line, and rotated once it passes `max_bytes` (FILE -> FILE.1 ->
+    ... -> FILE.<keep>, the oldest deleted), so a flood fills at most (keep + 1) * max_bytes of disk."""
+
+    def __init__(self, path: str, max_bytes: int | None = 100 * 2**20, keep: int = 2):
+        self.path, self.max_bytes, self.keep = path, max_bytes, max(0, keep)
+        self.rotations = 0
+        self._file = open(path, "a", encoding="utf-8")
+        self._size = self._file.tell()
+
+    def write(self, line: str) -> None:
+        data = line + "\n"
+        if self.max_bytes is not None and self._size and self._size + len(data.encode()) > self.max_bytes:
+            self._rotate()
+        self._file.write(data)
+        self._file.flush()
+        self._size += len(data.encode())
+
+    def _rotate(self) -> None:
+        self._file.close()
+        if self.keep == 0:
+            os.remove(self.path)
+        for n in range(self.keep, 0, -1):
+            older = self.path if n == 1 else f"{self.path}.{n - 1}"
+            if os.path.exists(older):
+                os.replace(older, f"{self.path}.{n}")
+        self._file = open(self.path, "a", encoding="utf-8")
+        self._size = 0
+        self.rotations += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+
 class Output:
     """Where the messages and the view go: --json lines, a terminal table or plain lines, --record."""
 
     def __init__(self, stream: TextIO, *, as_json: bool, record: str | None, refresh: float | None,
-                 describe: str = ""):
+                 describe: str = "", record_max_bytes: int | None = 100 * 2**20, record_keep: int = 2):
         self.stream = stream
         self.as_json = as_json
         self.tty = stream.isatty() and not as_json
         self.refresh = refresh if refresh is not None else (0.5 if self.tty else 2.0)
         self.describe = describe
-        self.record = open(record, "a", encoding="utf-8") if record else None
+        self.record = Record(record, record_max_bytes, record_keep) if record else None
         self._shown_version = -1
         self._next_draw = 0.0
 
@@ -34,8 +69,7 @@ class Output:
         if self.as_json or self.record:
             line = fs.encode(message.to_json())  # strict JSON: non-finite numbers become null
         if self.record:
-            self.record.write(line + "\n")
-            self.record.flush()
+            self.record.write(line)
         if self.as_json:
             self.stream.write(line + "\n")
             self.stream.flush()

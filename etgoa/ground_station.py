@@ -54,6 +54,11 @@ class GroundStation:
     skipped; `warn` is called once per key that carried one (`skipped` counts them, for at
     most TRACKED keys; the per-vehicle tables are bounded the same way).
 
+    The queue between zenoh's threads and `get` is bounded (MAX_QUEUED messages, MAX_QUEUED_BYTES
+    of payload): a flood faster than the consumer folds is dropped on arrival, counted in
+    `dropped` and warned about once, rather than growing memory until the process dies; a
+    vehicle's next telemetry, or its status (asked again on the seq gap), repairs the view.
+
     Call `close()` (or use it as a context manager) before the interpreter exits: zenoh runs
     the callbacks on non-daemon threads that live until the subscribers are undeclared.
     """
@@ -62,6 +67,8 @@ class GroundStation:
     STATUS_ATTEMPTS = 3
     STATUS_RETRY_S = 0.5
     GAP_QUERY_EVERY_S = 1.0
+    MAX_QUEUED = 4096  # messages waiting for `get`: seconds of a busy fleet
+    MAX_QUEUED_BYTES = 16 * 1024 * 1024  # of their payloads (a decoded one is several times larger)
 
     def __init__(self, session: zenoh.Session, prefix: str = fs.DEFAULT_PREFIX, vehicle: str = "*",
                  *, status_timeout: float = 3.0, warn: Callable[[str], None] | None = None):
@@ -72,7 +79,9 @@ class GroundStation:
         self.warn = warn or (lambda text: print(text, file=sys.stderr, flush=True))
         self.skipped: dict[str, int] = {}
         self.gaps = 0  # event/assessment messages known lost (seq jumps)
-        self._queue: queue.Queue[Message | tuple] = queue.Queue()
+        self._queue: queue.Queue[tuple[int, Message | tuple]] = queue.Queue(self.MAX_QUEUED)
+        self._queued_bytes = 0
+        self.dropped = 0  # messages refused because the queue was full
         self._entities: list = []
         self._lock = threading.Lock()
         self._alive: dict[str, bool] = {}
@@ -100,11 +109,13 @@ class GroundStation:
             self._due_retries()
             wait = deadline - time.monotonic()
             try:
-                item = self._queue.get(timeout=min(wait, 0.1)) if wait > 0 else self._queue.get_nowait()
+                size, item = self._queue.get(timeout=min(wait, 0.1)) if wait > 0 else self._queue.get_nowait()
             except queue.Empty:
                 if time.monotonic() >= deadline:
                     return None
                 continue
+            with self._lock:
+                self._queued_bytes -= size
             if isinstance(item, tuple):  # ("no status", vehicle, attempt) from a finished query
                 _, vehicle, attempt = item
                 if attempt < self.STATUS_ATTEMPTS and self._alive.get(vehicle):
@@ -126,7 +137,7 @@ class GroundStation:
 
         def on_done() -> None:
             if not answered:
-                self._queue.put(("no status", vehicle, attempt))
+                self._offer(("no status", vehicle, attempt))
         try:
             self.session.get(fs.key(self.prefix, vehicle, fs.STATUS), zenoh.handlers.Callback(on_reply, on_done),
                              timeout=self.status_timeout)
@@ -206,7 +217,7 @@ class GroundStation:
             if self._alive.get(parts[0]) == alive:
                 return
             _remember(self._alive, parts[0], alive, self.TRACKED)
-            self._queue.put(Message(key, parts[0], fs.ALIVE, alive=alive))
+        self._offer(Message(key, parts[0], fs.ALIVE, alive=alive))
 
     def _accept(self, key: str, vehicle: str, channel: str, data: bytes) -> bool:
         try:
@@ -223,8 +234,26 @@ class GroundStation:
                 self.warn(f"etgoa gcs: skipping a payload {why} on {key[:120]} "
                           f"({len(data)} bytes; further ones on this key are skipped silently)")
             return False
-        self._queue.put(Message(key, vehicle, channel, payload))
-        return True
+        return self._offer(Message(key, vehicle, channel, payload), len(data))
+
+    def _offer(self, item, size: int = 0) -> bool:
+        """Queue `item` unless the queue is full (zenoh's thread must never block); counted."""
+        with self._lock:
+            full = self._queued_bytes + size > self.MAX_QUEUED_BYTES
+            if not full:
+                try:
+                    self._queue.put_nowait((size, item))
+                    self._queued_bytes += size
+                except queue.Full:
+                    full = True
+            if full:
+                self.dropped += 1
+                first = self.dropped == 1
+        if full and first:
+            self.warn(f"etgoa gcs: messages arrive faster than they are shown; dropping what does not fit "
+                      f"in the queue ({self.MAX_QUEUED} messages, {self.MAX_QUEUED_BYTES // 2**20} MiB), "
+                      "counted as dropped")
+        return not full
 
 
 def feed_target(args: argparse.Namespace):

@@ -3,7 +3,8 @@
 Finds vehicles by their liveliness tokens (those already present are reported at start), asks
 each new one's `status` queryable for its latest state, then folds the live feed into a
 per-vehicle view: a refreshing table on a terminal, plain text lines otherwise, or with
-`--json` one JSON object per message for piping. `--record FILE.jsonl` appends every message.
+`--json` one JSON object per message for piping. `--record FILE.jsonl` appends every message,
+rotated past `--record-max-mb` (a flood must not fill the disk).
 Stops cleanly on Ctrl-C, SIGTERM or after `--duration` seconds.
 
 The zenoh side is `etgoa.ground_station`, the view `etgoa.feed_view`, the writing
@@ -30,6 +31,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prefix", default=fs.DEFAULT_PREFIX, help="root key prefix (default: etgoa)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per message instead of the view")
     parser.add_argument("--record", metavar="FILE.jsonl", help="append every message to this JSONL file")
+    parser.add_argument("--record-max-mb", type=_positive, default=100.0, metavar="MB",
+                        help="rotate the record past this size: FILE -> FILE.1 -> FILE.2 (default 100)")
+    parser.add_argument("--record-keep", type=int, default=2, metavar="N",
+                        help="rotated records kept besides FILE (default 2; the oldest is deleted)")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     parser.add_argument("--refresh", type=float, metavar="S",
                         help="redraw the view at most every S seconds (default 0.5 on a terminal, 2 otherwise)")
@@ -37,6 +42,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--si-threshold", type=_thresholds, metavar="D|NAME=D,...",
                         help="the SI threshold to show for vehicles whose feed does not announce one "
                              "(e.g. 0.05, or craters=0.05,dust=0.05)")
+
+
+def _positive(text: str) -> float:
+    try:
+        number = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not number > 0 or number == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive size in MB, got {text}")
+    return number
 
 
 def _thresholds(text: str) -> dict:
@@ -69,7 +84,8 @@ def main(args: argparse.Namespace) -> int:
         if session is None:
             return 0 if stop.is_set() else 1
         output = Output(sys.stdout, as_json=args.json, record=args.record, refresh=args.refresh,
-                        describe=f"zenoh {settings.describe()}  keys {prefix}/{vehicle}/")
+                        describe=f"zenoh {settings.describe()}  keys {prefix}/{vehicle}/",
+                        record_max_bytes=int(args.record_max_mb * 2**20), record_keep=max(0, args.record_keep))
         station = GroundStation(session, prefix, vehicle).start()
         view = FleetView(events_shown=args.events, si_threshold=args.si_threshold)
         for message in messages(station, stop, deadline):
