@@ -27,6 +27,10 @@ GROUPS = [
     ("gcs: hostile zenoh payloads (1000), bounded tables, strict JSON out",
      ["tests/etgoa/commands/test_gcs_hostile.py", "tests/companion/test_feed_decode_bounds.py"]),
     ("feed: secured router (TLS, users, per-vehicle ACL)", ["tests/companion/test_feed_secure.py"]),
+    ("ground side: 2000 streams of forged/stepped-back times, a page behind, 1000 idle sockets, rebinding Host, "
+     "20k ids, 62 kB assessments, a 3e7 grid, 20k 60 KiB floods into gcs and --record",
+     ["tests/etgoa/test_feed_order.py", "tests/etgoa/dashboard/test_dashboard_limits.py",
+      "tests/etgoa/commands/test_gcs_flood.py"]),
     ("specs: >= 500 generated and mutated specs, clean error or bounded run",
      ["tests/mission_specs/model/test_spec_fuzz.py", "tests/mission_specs/model/test_spec_limits.py"]),
     ("lossy links: identical lockstep episodes under loss, duplication, reordering",
