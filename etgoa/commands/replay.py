@@ -84,6 +84,7 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
         rec.tlog = p
     else:
         raise RecordError(f"{p}: no such file or folder")
+    rec.warnings += _partial(p.parent / RUN_JSON if p.suffix == ".mcap" else p / RUN_JSON)
     rec.spec = spec or rec.spec
     rec.seed = rec.seed if seed is None else seed
     rec.strategy = strategy or rec.strategy
@@ -98,6 +99,20 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
         raise RecordError(f"{rec.tlog or p}: no ETGOA_SENSOR frames to replay (a SITL tlog is needed: "
                           f"etgoa sitl --tlog FILE, or etgoa run --out DIR)")
     return rec
+
+
+def _partial(meta: Path) -> list[str]:
+    """A warning when etgoa run was stopped by a signal: the record ends before the episode did."""
+    if not meta.is_file():
+        return []
+    try:
+        m = rf.json_object(rf.read_regular(meta, rf.MAX_RUN_JSON), str(meta))
+    except rf.RecordFileError:
+        return []  # a damaged run.json is reported where it is read for the spec
+    if not isinstance(m, dict) or m.get("partial") is not True:
+        return []
+    return [f"{meta.parent}: partial record: etgoa run was stopped by {m.get('stopped_by', 'a signal')} "
+            f"after {m.get('after_s', '?')} s, before the episode ended"]
 
 
 def read_log(path: Path, with_warnings: bool = False):

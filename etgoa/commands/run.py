@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -28,6 +29,21 @@ MCAP, TLOG_LINKS = "run.mcap", "sitl.tlog.links"
 
 
 DEFAULT_OUT = "out/run"
+# SIGINT arrives as KeyboardInterrupt; these two killed the parent alone and orphaned its children
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+class Stopped(Exception):
+    """A stop signal reached `etgoa run`: the children are stopped and the record marked partial."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_stopped(signum, _frame):
+    raise Stopped(signum)
+
 RECORD_FILES = ("run.json", "sitl.tlog", "assessments.jsonl", "run.mcap", "feed.jsonl")
 
 
@@ -107,6 +123,8 @@ def main(args) -> int:
     procs: dict[str, subprocess.Popen] = {}
     t0 = time.monotonic()
     sitl_log = open(out / "sitl.log", "w")
+    previous = {s: signal.signal(s, _raise_stopped) for s in STOP_SIGNALS}
+    stopped_by = None
     try:
         procs["companion"] = subprocess.Popen(companion_cmd, env=env, stdout=subprocess.PIPE, text=True)
         procs["sitl"] = subprocess.Popen(sitl_cmd, env=env, stdout=subprocess.DEVNULL,
@@ -119,12 +137,26 @@ def main(args) -> int:
             print(f"[etgoa run] no outcome after {args.timeout:.0f} s; stopping", file=sys.stderr)
             return 1
         time.sleep(0.5)  # let the view show the last messages
+    except (Stopped, KeyboardInterrupt) as e:
+        stopped_by = e.args[0] if isinstance(e, Stopped) else "SIGINT"
     finally:
+        # a second signal must not cut the cleanup short and orphan what is left; it is bounded (3 s each)
+        for s in (*STOP_SIGNALS, signal.SIGINT):
+            signal.signal(s, signal.SIG_IGN)
         for name in ("sitl", "gcs", "companion"):
             stop(procs.get(name), grace_s=3.0)
         sitl_log.close()
         failed = recorder.stop()
         router.close()
+        for s, h in previous.items():
+            signal.signal(s, h)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if stopped_by is not None:
+        meta.update(partial=True, stopped_by=stopped_by, after_s=round(time.monotonic() - t0, 1))
+        (out / "run.json").write_text(json.dumps(meta) + "\n")
+        print(f"[etgoa run] stopped by {stopped_by} after {time.monotonic() - t0:.1f} s; every child stopped; "
+              f"record {out} is partial", file=sys.stderr)
+        return 128 + int(getattr(signal, stopped_by, signal.SIGINT))
     if failed:
         print(f"[etgoa run] {out / MCAP}: recording stopped early ({failed})", file=sys.stderr)
     outcome = next((line for line in comp_out.splitlines() if line.startswith("outcome:")), "outcome: unknown")
