@@ -7,6 +7,6 @@ from companion import cli
 parser = argparse.ArgumentParser(prog="python -m companion", description=cli.__doc__.splitlines()[0])
 cli.configure(parser)
 try:
-    sys.exit(cli.main(parser.parse_args()))
+    sys.exit(cli.main(cli.parse(parser, sys.argv[1:])))
 except KeyboardInterrupt:
     sys.exit(130)

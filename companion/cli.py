@@ -7,6 +7,7 @@ import signal
 import sys
 
 from companion.live.authority import AUTHORITIES, COMMAND
+from companion.live.stopping import ON_STOP
 from mission_specs import STRATEGIES, load_spec_or_report
 
 # the vehicle is someone else's unless it is the project's SITL (companion/world_check.py)
@@ -56,7 +57,24 @@ def configure(p):
                    help="the companion's MAVLink component id, 191..194 (MAV_COMP_ID_ONBOARD_COMPUTER1..4)")
     p.add_argument("--confidence-rate", type=float, default=1.0, metavar="HZ",
                    help="NAMED_VALUE_FLOAT confidence rate for graphs (default 1; 0: only at assessments)")
+    # an always-on companion (companion/service.py, companion/config_file.py, docs/vehicles.md)
+    p.add_argument("--on-stop", choices=ON_STOP, default="auto",
+                   help="on SIGINT/SIGTERM: hold the vehicle, leave it as it is, or auto (default): hold it only "
+                        "if this companion armed it")
+    p.add_argument("--service", action="store_true",
+                   help="stay up: after an episode wait for the next, after a failed link reconnect with backoff")
+    p.add_argument("--max-restarts", type=int, default=None, metavar="N",
+                   help="--service: give up (exit 1) after N reconnects (default: never)")
+    p.add_argument("--config", metavar="FILE", help="TOML file of flags (keys: the long flag names); flags override it")
+    p.add_argument("--log-file", metavar="FILE", help="also log to FILE, rotated at --log-max-mb (5 old files kept)")
+    p.add_argument("--log-max-mb", type=float, default=10.0, metavar="N", help="rotate --log-file at N MB (default 10)")
     add_zenoh_arguments(p)
+
+
+def parse(parser, argv):
+    from companion.config_file import parse as parse_with_config
+
+    return parse_with_config(parser, argv)
 
 
 def _seed(text: str):
@@ -64,13 +82,32 @@ def _seed(text: str):
     return None if text.strip().lower() == "auto" else int(text)
 
 
+def _logging(args) -> None:
+    fmt = "%(asctime)s companion %(levelname)s %(message)s"
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format=fmt, stream=sys.stderr)
+    if args.log_file:  # a service's own log: journald may be absent, and a disk must not fill up
+        from logging.handlers import RotatingFileHandler
+
+        h = RotatingFileHandler(args.log_file, maxBytes=int(args.log_max_mb * 1e6), backupCount=5)
+        h.setFormatter(logging.Formatter(fmt))
+        logging.getLogger().addHandler(h)
+
+
 def main(args) -> int:
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
-                        format="%(asctime)s companion %(levelname)s %(message)s", stream=sys.stderr)
+    if not 0.01 <= args.log_max_mb <= 1e5:  # NaN fails too
+        print(f"etgoa companion: --log-max-mb must be 0.01..100000, got {args.log_max_mb}", file=sys.stderr)
+        return 2
+    if args.max_restarts is not None and args.max_restarts < 0:
+        print(f"etgoa companion: --max-restarts must be 0 or more, got {args.max_restarts}", file=sys.stderr)
+        return 2
+    try:
+        _logging(args)
+    except OSError as e:
+        print(f"etgoa companion: --log-file {args.log_file}: {e.strerror or e}", file=sys.stderr)
+        return 2
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
-    from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import LINK_TIMEOUT_S, LinkError, VehicleLink
     from etgoa_msgs.mavlink.signing import parse_key
     from mission_specs.model.agent_view import AgentView
@@ -122,8 +159,11 @@ def main(args) -> int:
     if not 0 <= args.confidence_rate <= 50:  # NaN fails too
         print(f"etgoa companion: --confidence-rate must be 0..50 Hz, got {args.confidence_rate}", file=sys.stderr)
         return 2
+    def open_link():
+        return VehicleLink(args.connect, signing_key=key, link_timeout=timeout, compid=args.component_id)
+
     try:
-        link = VehicleLink(args.connect, signing_key=key, link_timeout=timeout, compid=args.component_id)
+        link = open_link()
     except (ValueError, OSError) as e:
         print(f"etgoa companion: --connect {args.connect}: {e}", file=sys.stderr)
         return 2
@@ -131,58 +171,83 @@ def main(args) -> int:
     # no kernel compiles in flight (what arrives meanwhile waits in the socket)
     policies = spec_policies(view)
     warm(view, policies)
-    stopping = []
-    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
-    feed = None
-    agent = None
+    stopping = []  # the signal's name: a stop is a clean exit with a summary, whichever of the two
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda n, _f: stopping.append(signal.Signals(n).name))
+    feed = []  # one feed for the process's life, opened when the first vehicle is known
+    stop = lambda: bool(stopping)  # noqa: E731
+
+    def episode(link):
+        return _episode(args, link, view, policies, feed_config, feed, stopping)
+
     try:
-        if link.wait_autopilot(args.wait, stop=lambda: bool(stopping)) is None:
-            print("outcome: stopped before the vehicle appeared")
-            return 0
-        from companion.world_check import WorldMismatch, check_world
+        if args.service:
+            from companion.service import serve
 
-        try:  # the same world on both sides (companion/world_check.py)
-            world = check_world(link, view, args.seed,
-                                lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
-        except WorldMismatch as e:
-            print(f"etgoa companion: {e}", file=sys.stderr)
-            return 2
-        seed = world.seed
-        authority = args.authority or (COMMAND if world.project_sitl else FOREIGN_AUTHORITY)
-        may_arm = world.project_sitl if args.arm is None else args.arm
-        logging.getLogger("etgoa.companion").info(
-            "authority %s (%s), arming %s%s", authority, "given" if args.authority else
-            ("the project's SITL" if world.project_sitl else "a vehicle that is not the project's SITL"),
-            "allowed" if may_arm else "left to the operator",
-            ": it REPLACES the vehicle's mission with [home, goal]" if authority != "advise" else "")
-        vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
-        if feed_config is not None:
-            from companion.feed import Feed
-
-            feed = Feed(feed_config, vehicle_id, prefix=args.prefix)
-        from companion.sensing import make_sensing
-
-        try:
-            sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config,
-                                   vehicle_id, args.prefix)
-        except (ValueError, OSError) as e:
-            print(f"etgoa companion: {e}", file=sys.stderr)
-            return 2
-        settings = CompanionSettings.of(view, vehicle_id, seed=seed, strategy=args.strategy, policies=policies,
-                                        log_path=args.log, goal_by=args.goal_by, step_timeout=args.step_timeout,
-                                        authority=authority, may_arm=may_arm, confidence_hz=args.confidence_rate)
-        agent = Companion(settings, link, feed=feed, sensing=sensing)
-        outcome = agent.run(timeout_s=args.wait, stop=lambda: bool(stopping))
-        print(f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
-              + f" after step {agent.last_step}, {len(agent.decisions)} assessment{'' if len(agent.decisions) == 1 else 's'}"
-              + f"; not believed: {agent.malformed} malformed, {agent.implausible} implausible")
-        return 0
+            return serve(link, open_link, episode, stop, args.max_restarts)
+        return episode(link)[0]
     except LinkError as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 1
     finally:
-        if agent:
-            agent.close()
-        if feed:
-            feed.close()
+        for f in feed:
+            f.close()
         link.close()
+
+
+def _episode(args, link, view, policies, feed_config, feed: list, stopping: list):
+    """One episode against the vehicle on `link`: (exit code, (last step, boot ms) or None)."""
+    from companion.live import Companion, CompanionSettings
+    from companion.live.stopping import leave_vehicle
+
+    stop = lambda: bool(stopping)  # noqa: E731
+    if link.wait_autopilot(args.wait, stop=stop) is None:
+        print("outcome: stopped before the vehicle appeared", flush=True)
+        return 0, None
+    from companion.world_check import WorldMismatch, check_world
+
+    try:  # the same world on both sides (companion/world_check.py)
+        world = check_world(link, view, args.seed,
+                            lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
+    except WorldMismatch as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 2, None
+    seed = world.seed
+    authority = args.authority or (COMMAND if world.project_sitl else FOREIGN_AUTHORITY)
+    may_arm = world.project_sitl if args.arm is None else args.arm
+    log = logging.getLogger("etgoa.companion")
+    log.info("authority %s (%s), arming %s%s", authority, "given" if args.authority else
+             ("the project's SITL" if world.project_sitl else "a vehicle that is not the project's SITL"),
+             "allowed" if may_arm else "left to the operator",
+             ": it REPLACES the vehicle's mission with [home, goal]" if authority != "advise" else "")
+    vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
+    if feed_config is not None and not feed:
+        from companion.feed import Feed
+
+        feed.append(Feed(feed_config, vehicle_id, prefix=args.prefix))
+    from companion.sensing import make_sensing
+
+    try:
+        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix)
+    except (ValueError, OSError) as e:
+        print(f"etgoa companion: {e}", file=sys.stderr)
+        return 2, None
+    settings = CompanionSettings.of(view, vehicle_id, seed=seed, strategy=args.strategy, policies=policies,
+                                    log_path=args.log, goal_by=args.goal_by, step_timeout=args.step_timeout,
+                                    authority=authority, may_arm=may_arm, confidence_hz=args.confidence_rate)
+    agent = Companion(settings, link, feed=feed[0] if feed else None, sensing=sensing)
+    try:
+        outcome = agent.run(timeout_s=args.wait, stop=stop)
+        tail = ""
+        if stopping:  # told to stop mid-episode: say so to the vehicle, and leave it as the policy says
+            tail = f"; stopped by {stopping[0]}, vehicle {leave_vehicle(agent, args.on_stop, stopping[0])}"
+        line = (f"outcome: {outcome}" + (f" at {agent.names[agent.goal]}" if agent.goal is not None else "")
+                + f" after step {agent.last_step}, {len(agent.decisions)} assessment"
+                + f"{'' if len(agent.decisions) == 1 else 's'}"
+                + f"; not believed: {agent.malformed} malformed, {agent.implausible} implausible" + tail)
+        print(line, flush=True)
+        if args.service:
+            log.warning("%s", line)  # into the rotated log file too, even with --quiet
+        return 0, (agent.last_step, agent.ep.vehicle_ms or 0)
+    finally:
+        agent.close()

@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
         module = importlib.import_module(COMMANDS[argv[0]][0])
         cmd_parser = argparse.ArgumentParser(prog=f"etgoa {argv[0]}", description=COMMANDS[argv[0]][1])
         module.configure(cmd_parser)
-        args = cmd_parser.parse_args(argv[1:])
+        # a command with a config file parses for itself (companion/config_file.py)
+        args = module.parse(cmd_parser, argv[1:]) if hasattr(module, "parse") else cmd_parser.parse_args(argv[1:])
         return int(module.main(args) or 0)
     except KeyboardInterrupt:
         return 130

@@ -45,6 +45,7 @@ class MissionSide:
         self.no_state = False  # learnt: MISSION_CURRENT is not sent on request
         self.guided_goal: int | None = None  # reposition: the goal of the target last accepted
         self.mode_set = False  # non-ArduPilot: our mode command was accepted since the last goal
+        self.armed_it = False  # this companion armed the vehicle (not the operator)
 
     def note_autopilot(self, autopilot: int) -> None:
         """The autopilot's first heartbeat fixes how its modes are spelled; later ones cannot change
@@ -103,6 +104,14 @@ class MissionSide:
             mc.set_mode_px4(self.link, mode)  # PX4's reposition switches mode itself (CHANGE_MODE)
         if may_arm and not self.link.vehicle.armed:
             mc.arm(self.link)
+            self.armed_it = True  # the stop policy's default: who armed it answers for leaving it driving
+
+    def hold(self) -> None:
+        """Stop the vehicle where it is (HOLD), as the operator's stop policy asks."""
+        if self.ardupilot:
+            mc.set_mode(self.link, "HOLD")
+        else:
+            mc.set_mode_px4(self.link, "HOLD")
 
     def goal_of_mission(self, items) -> int | None:
         """The spec goal a mission drives to (item 1 within reach of a goal), if any."""
