@@ -39,7 +39,7 @@ def _value(a, value, where: str):
         raise ConfigError(f"{where}: must be a string or a number, not {value!r:.40}")
     if a.type is not None:
         try:
-            value = a.type(value if isinstance(value, str) or a.type is not str else str(value))
+            value = a.type(value if isinstance(value, str) else str(value))  # argparse types read text
         except (ValueError, TypeError) as e:
             raise ConfigError(f"{where}: {e}") from None
     elif not isinstance(value, str):
