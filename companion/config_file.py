@@ -23,7 +23,7 @@ def _actions(parser) -> dict:
     """{dest-like key: action} of the long flags a file may set."""
     out = {}
     for a in parser._actions:  # argparse has no public list of its options
-        longs = [o for o in a.option_strings if o.startswith("--") and not o.startswith("--no-")]
+        longs = [o for o in a.option_strings if o.startswith("--")]  # --arm before --no-arm
         if longs and longs[0][2:] not in NOT_IN_FILE:
             out[longs[0][2:]] = a
     return out

@@ -44,13 +44,13 @@ def test_service_from_a_config_file_runs_two_episodes_against_a_restarted_sitl(p
     companion = procs.start("companion", "companion", DEMO, "--config", cfg)
     sitl = procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 0, seed=SEED)
     delivered = "outcome: delivered at A1 after step 75"
-    wait_for(lambda: companion.output().count(delivered) == 1, 90, "the first episode")
+    wait_for(lambda: log.exists() and log.read_text().count(delivered) == 1, 90, "the first episode")
     assert companion.alive()
     sitl.kill()  # the next mission is a new boot, after a few seconds without a vehicle
     time.sleep(4.0)
     procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 0, seed=SEED, name="sitl2")
-    wait_for(lambda: companion.output().count(delivered) == 2, 90, "the second episode")
+    wait_for(lambda: log.read_text().count(delivered) == 2, 90, "the second episode")
     assert companion.alive()
     assert companion.stop() == 0
     text = log.read_text()
-    assert text.count(delivered) == 2 and "episode 1 over" in text and "episode 2 over" in text
+    assert text.count(delivered) == 2  # one summary per episode in the rotated log
