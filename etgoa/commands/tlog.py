@@ -1,4 +1,7 @@
-"""`etgoa tlog FILE`: print a telemetry log (.tlog) decoded with our dialect, one line per message.
+"""`etgoa tlog FILE`: print a telemetry log (.tlog) decoded with our dialect, one line per frame.
+
+With the SITL's FILE.links beside it each line says the direction (in: the vehicle received it, out:
+it sent it) and the links; a frame sent on several links at once is one line naming them all.
 
 A record is an 8-byte big-endian microsecond timestamp followed by one raw MAVLink frame
 (etgoa_msgs/mavlink/tlog.py). The frame's length is read from its own header, so a record whose
@@ -27,6 +30,7 @@ class TlogError(ValueError):
 class TlogRecord:
     t_us: int  # the recorder's wall clock, microseconds since the Unix epoch
     msg: object  # the decoded message (pymavlink MAVLink_message of etgoa_msgs.mavlink.etgoa)
+    index: int = -1  # the record's place in the file, undecodable ones counted (what the .links file follows)
 
 
 @dataclass
@@ -83,7 +87,7 @@ def read_tlog(path: str | Path, stats: TlogStats | None = None):
         if m is None or m.get_type() == "BAD_DATA":
             stats.undecoded += 1
             continue
-        yield TlogRecord(t_us, m)
+        yield TlogRecord(t_us, m, stats.records - 1)
 
 
 def fields_of(m) -> dict:
@@ -101,11 +105,68 @@ def fields_of(m) -> dict:
     return out
 
 
+def read_links(path: Path) -> tuple[list[str], bytes] | None:
+    """The link names and the (link, direction) byte pairs of a tlog's `.links` file, or None without
+    one (etgoa_msgs/mavlink/tlog.py; only the SITL writes it). A damaged one is a TlogError."""
+    from etgoa.records.record_files import MAX_TLOG_BYTES, RecordFileError, read_regular
+    from etgoa_msgs.mavlink.tlog import LINKS_MAGIC
+
+    if not path.exists():
+        return None
+    try:
+        buf = read_regular(path, MAX_TLOG_BYTES)
+    except RecordFileError as e:
+        raise TlogError(str(e)) from None
+    head, _, pairs = buf.partition(b"\n")
+    if not head.startswith(LINKS_MAGIC):
+        raise TlogError(f"{path}: line 1: not an ETGOA-LINKS file")
+    return head[len(LINKS_MAGIC):].decode("utf-8", "replace").split(","), pairs
+
+
+def _link_of(links, index: int) -> tuple[str, str]:
+    from etgoa_msgs.mavlink.tlog import DIRECTIONS
+
+    if links is None or index < 0 or 2 * index + 1 >= len(links[1]):
+        return "?", "?"
+    names, pairs = links
+    link, direction = pairs[2 * index], pairs[2 * index + 1]
+    return (names[link] if link < len(names) else str(link)), (DIRECTIONS[direction] if direction < 2 else "?")
+
+
+SAME_SEND_US = 5_000
+
+
+def _content(m) -> tuple:
+    return m.get_msgId(), m.get_srcSystem(), m.get_srcComponent(), bytes(m.get_payload())
+
+
+def lines_once(records, links):
+    """Records as (record, direction, [links]): a message the vehicle sent on several links at once is
+    one entry naming them all. The tlog holds what crossed each wire, one record per link, one after
+    the other within a few milliseconds; each link numbers its frames itself, so the copies differ in
+    their sequence byte (and CRC) but not in sender, id and payload. A link already named, or a record
+    farther apart, starts a new entry: a heartbeat repeated on one link is two."""
+    held, held_dir, held_links = None, None, []
+    for rec in records:
+        name, direction = _link_of(links, rec.index)
+        if (held is not None and direction == held_dir and name not in held_links
+                and rec.t_us - held.t_us <= SAME_SEND_US and _content(rec.msg) == _content(held.msg)):
+            held_links.append(name)
+            continue
+        if held is not None:
+            yield held, held_dir, held_links
+        held, held_dir, held_links = rec, direction, [name]
+    if held is not None:
+        yield held, held_dir, held_links
+
+
 def configure(p):
     p.add_argument("file", help="a .tlog (etgoa sitl --tlog PATH; etgoa run writes OUT/sitl.tlog)")
     p.add_argument("--types", help="only these messages, e.g. ETGOA_SENSOR,STATUSTEXT (comma-separated)")
     p.add_argument("--json", action="store_true",
-                   help="one JSON object per line: t (s since the Unix epoch), sys, comp, type, fields")
+                   help="one JSON object per line: t (s since the Unix epoch), direction, links, sys, comp, type, fields")
+    p.add_argument("--links", type=Path, default=None,
+                   help="the tlog's link and direction file (default: FILE.links when it exists)")
 
 
 def main(args) -> int:
@@ -113,7 +174,8 @@ def main(args) -> int:
     stats = TlogStats()
     t0 = None
     try:
-        for rec in read_tlog(args.file, stats):
+        links = read_links(args.links or Path(f"{args.file}.links"))
+        for rec, direction, on in lines_once(read_tlog(args.file, stats), links):
             m = rec.msg
             t0 = rec.t_us if t0 is None else t0  # times are from the log's first record, filtered or not
             name = m.get_type()
@@ -121,11 +183,12 @@ def main(args) -> int:
                 continue
             fields = fields_of(m)
             if args.json:
-                print(json.dumps({"t": rec.t_us / 1e6, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
-                                  "type": name, "fields": fields}, separators=(",", ":")))
+                print(json.dumps({"t": rec.t_us / 1e6, "direction": direction, "links": on, "sys": m.get_srcSystem(),
+                                  "comp": m.get_srcComponent(), "type": name, "fields": fields}, separators=(",", ":")))
             else:
                 text = " ".join(f"{k}={v}" for k, v in fields.items())
-                print(f"{(rec.t_us - t0) / 1e6:9.3f} {m.get_srcSystem():3d}/{m.get_srcComponent():<3d} {name} {text}")
+                where = f" {direction:<3} {'+'.join(on):<14}" if links is not None else ""  # no .links: as recorded
+                print(f"{(rec.t_us - t0) / 1e6:9.3f}{where} {m.get_srcSystem():3d}/{m.get_srcComponent():<3d} {name} {text}")
     except TlogError as e:
         print(f"etgoa tlog: {e}", file=sys.stderr)
         return 2

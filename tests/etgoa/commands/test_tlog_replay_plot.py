@@ -65,17 +65,27 @@ def test_read_tlog_decodes_our_dialect_and_refuses_a_truncated_file(tmp_path):
         list(read_tlog(tmp_path / "junk.tlog"))
 
 
-def test_tlog_command_lines_types_and_json(record):
+def test_tlog_command_lines_types_and_json(record, tmp_path):
     out, _ = record
     res = etgoa("tlog", out / "sitl.tlog", "--types", "etgoa_sensor,STATUSTEXT")
     assert res.returncode == 0, res.stderr
-    names = {line.split()[2] for line in res.stdout.splitlines()}
+    names = {line.split()[4] for line in res.stdout.splitlines()}
     assert names == {"ETGOA_SENSOR", "STATUSTEXT"}
-    assert "UNKNOWN" not in res.stdout and " 1/191 STATUSTEXT" in res.stdout  # the companion's reports
+    assert "UNKNOWN" not in res.stdout
+    assert " in  companion        1/191 STATUSTEXT" in res.stdout  # the companion's reports, as the vehicle got them
     js = [json.loads(line) for line in etgoa("tlog", out / "sitl.tlog", "--json", "--types", "ETGOA_SENSOR")
           .stdout.splitlines()]
     assert js and all(j["type"] == "ETGOA_SENSOR" and j["comp"] == 1 for j in js)
     assert js[0]["fields"]["step"] == 0 and js[0]["fields"]["x"] == 10.0
+    # the vehicle sends each frame on both links: the tlog holds it twice, the listing once, naming both
+    assert all(j["direction"] == "out" and j["links"] == ["gcs", "companion"] for j in js)
+    raw = [r for r in read_tlog(out / "sitl.tlog") if r.msg.get_type() == "ETGOA_SENSOR"]
+    assert len(raw) == 2 * len(js)
+    # without the .links file: every record as recorded, in the old columns
+    plain = tmp_path / "plain.tlog"
+    plain.write_bytes((out / "sitl.tlog").read_bytes())
+    lines = etgoa("tlog", plain, "--types", "ETGOA_SENSOR").stdout.splitlines()
+    assert len(lines) == len(raw) and all(line.split()[2] == "ETGOA_SENSOR" for line in lines)
 
 
 def test_run_says_where_the_rover_ended(record):
