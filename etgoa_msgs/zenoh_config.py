@@ -23,6 +23,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Iterable
 
 import zenoh
@@ -70,6 +71,8 @@ def make_config(
         config = zenoh.Config.from_file(base_file) if base_file else zenoh.Config()
     except Exception as exc:
         raise ValueError(f"cannot read zenoh config {base_file}: {_first_line(exc)}") from None
+    if base_file:
+        _files_beside(config, Path(base_file))
     if mode is not None:
         _insert(config, "mode", mode)
     if listen is not None:
@@ -82,6 +85,32 @@ def make_config(
     if lease_ms is not None:
         _insert(config, "transport/link/tx/lease", int(lease_ms))
     return config
+
+
+FILE_KEYS = (  # settings that name a file: certificates, keys, the password dictionary
+    "transport/link/tls/root_ca_certificate", "transport/link/tls/listen_certificate",
+    "transport/link/tls/listen_private_key", "transport/link/tls/connect_certificate",
+    "transport/link/tls/connect_private_key", "transport/auth/usrpwd/dictionary_file",
+)
+
+
+def _files_beside(config: zenoh.Config, path: Path) -> None:
+    """Resolve the file names a config file gives against that file's folder, as one would read them,
+    not against wherever the command was started; a file that is not there is named now, with its
+    key, instead of surfacing later as a router that never answers."""
+    for key in FILE_KEYS:
+        try:
+            value = json.loads(config.get_json(key))
+        except Exception:  # noqa: BLE001 - a key this zenoh version does not know
+            continue
+        if not isinstance(value, str) or not value:
+            continue
+        target = Path(value).expanduser()
+        if not target.is_absolute():
+            target = (path.parent / target).resolve()
+        if not target.is_file():
+            raise ValueError(f"zenoh config {path}: {key}: no such file {target}")
+        _insert(config, key, str(target))
 
 
 def _insert(config: zenoh.Config, key: str, value) -> None:

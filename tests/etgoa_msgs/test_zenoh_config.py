@@ -110,3 +110,25 @@ def test_embedded_router_relays_between_clients(sessions):
             a.put("t/x", "hello")
             time.sleep(0.05)
         assert "hello" in got
+
+
+def test_file_names_in_a_config_file_are_read_beside_it_not_in_the_working_folder(tmp_path, monkeypatch):
+    """docs/feed.md's secured setup names "ca.pem" etc. in its JSON5 files: they are the files next to
+    the config, wherever the command runs; a missing one is named with its key at start."""
+    conf_dir = tmp_path / "site"
+    conf_dir.mkdir()
+    (conf_dir / "ca.pem").write_text("not checked here")
+    (conf_dir / "rover1.json5").write_text(
+        '{ mode: "client", connect: { endpoints: ["tls/127.0.0.1:7447"] },\n'
+        '  transport: { link: { tls: { root_ca_certificate: "ca.pem" } } } }\n')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    config = zc.make_config(None, None, None, base_file=str(conf_dir / "rover1.json5"))
+    assert json.loads(config.get_json("transport/link/tls/root_ca_certificate")) == str(conf_dir / "ca.pem")
+
+    (conf_dir / "ca.pem").unlink()
+    with pytest.raises(ValueError) as e:
+        zc.make_config(None, None, None, base_file=str(conf_dir / "rover1.json5"))
+    assert str(e.value) == (f"zenoh config {conf_dir / 'rover1.json5'}: transport/link/tls/root_ca_certificate: "
+                            f"no such file {conf_dir / 'ca.pem'}")
