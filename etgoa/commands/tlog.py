@@ -133,7 +133,8 @@ def _link_of(links, index: int) -> tuple[str, str]:
     return (names[link] if link < len(names) else str(link)), (DIRECTIONS[direction] if direction < 2 else "?")
 
 
-SAME_SEND_US = 5_000
+SAME_SEND_WINDOW = 8  # records: the copies of one send sit together, with at most a few frames between them
+SAME_SEND_US = 250_000  # far below the 1 s between two identical heartbeats, far above a busy loop's delay
 
 
 def _content(m) -> tuple:
@@ -142,22 +143,28 @@ def _content(m) -> tuple:
 
 def lines_once(records, links):
     """Records as (record, direction, [links]): a message the vehicle sent on several links at once is
-    one entry naming them all. The tlog holds what crossed each wire, one record per link, one after
-    the other within a few milliseconds; each link numbers its frames itself, so the copies differ in
-    their sequence byte (and CRC) but not in sender, id and payload. A link already named, or a record
-    farther apart, starts a new entry: a heartbeat repeated on one link is two."""
-    held, held_dir, held_links = None, None, []
+    one entry naming them all. The tlog holds what crossed each wire, one record per link, close
+    together (another frame may come between them on a busy machine); each link numbers its frames
+    itself, so the copies differ in their sequence byte (and CRC) but not in sender, id and payload.
+    A copy joins an entry still open (among the last SAME_SEND_WINDOW, within SAME_SEND_US) that has
+    the same content and direction and does not name its link yet: a heartbeat repeated on one link
+    stays two entries."""
+    open_entries: list[list] = []  # [record, direction, links], oldest first, not yet printed
     for rec in records:
         name, direction = _link_of(links, rec.index)
-        if (held is not None and direction == held_dir and name not in held_links
-                and rec.t_us - held.t_us <= SAME_SEND_US and _content(rec.msg) == _content(held.msg)):
-            held_links.append(name)
-            continue
-        if held is not None:
-            yield held, held_dir, held_links
-        held, held_dir, held_links = rec, direction, [name]
-    if held is not None:
-        yield held, held_dir, held_links
+        key = _content(rec.msg)
+        for entry in open_entries:
+            held, held_dir, held_links = entry
+            if (held_dir == direction and name not in held_links and name != "?"
+                    and rec.t_us - held.t_us <= SAME_SEND_US and _content(held.msg) == key):
+                held_links.append(name)
+                break
+        else:
+            open_entries.append([rec, direction, [name]])
+        while len(open_entries) > SAME_SEND_WINDOW:
+            yield tuple(open_entries.pop(0))
+    for entry in open_entries:
+        yield tuple(entry)
 
 
 def configure(p):

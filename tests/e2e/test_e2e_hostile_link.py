@@ -43,7 +43,10 @@ def _episode(procs, tmp_path, faults=NO_FAULTS, hostile=None, seed=0, speedup=0,
     proxy = UdpProxy(onboard, faults, seed=seed, tap=attacker.observe if attacker else None, rewrite=rewrite)
     log = tmp_path / "assessments.jsonl"
     try:
-        companion = procs.companion(DEMO, onboard, "rover1", "--no-feed", seed=SEED, log=log)
+        # command authority said outright: under forged traffic the spec handshake that grants it to the
+        # project's SITL by default can fail (seen in CI), and who may drive is not what this file tests
+        companion = procs.companion(DEMO, onboard, "rover1", "--no-feed", "--authority", "command", "--arm",
+                                    seed=SEED, log=log)
         procs.start("sitl", "sitl", DEMO, "--companion", f"udpout:127.0.0.1:{proxy.port}", "--gcs",
                     f"udpout:127.0.0.1:{free_port()}", "--seed", SEED, "--lockstep", "--speedup", speedup)
         if attacker:
