@@ -24,14 +24,9 @@ from companion.rollout_kernel import AVAILABLE
 if AVAILABLE:
     from numba import njit
 
-    _GAMMA = np.uint64(0x9E3779B97F4A7C15)
-    _F53 = 1.0 / 9007199254740992.0
+    from companion.rollout_kernel import _GAMMA, _mix  # one SplitMix64 for both kernels
 
-    @njit(cache=True, inline="always")
-    def _mix(z):
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        return z ^ (z >> np.uint64(31))
+    _F53 = 1.0 / 9007199254740992.0
 
     @njit(cache=True, inline="always")
     def _within(dx2, dy, R, strict):
