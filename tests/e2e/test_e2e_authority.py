@@ -109,7 +109,8 @@ def test_advise_changes_nothing_on_the_vehicle(procs, mavgcs):
     comp = procs.companion(DEMO, onboard, "rover1", "--no-feed", "--authority", "advise", seed=SEED)
     procs.sitl(DEMO, onboard, gcs_port, "--lockstep", seed=SEED)
     wait_for(lambda: [t for t in _texts(gcs) if t.startswith("ETGOA advises A")], 60, "the advice")
-    assert [t for t in _texts(gcs) if t.startswith("ETGOA A")]  # the assessment is reported as ever
+    # the assessment is reported as ever (its text may follow the advice's NOTICE by a moment)
+    wait_for(lambda: [t for t in _texts(gcs) if t.startswith("ETGOA A")], 10, "the confidence report")
     _unchanged_for(gcs, 3.0)
     assert "authority advise (given)" in comp.output()
     # an acknowledgement cannot give an advisor the vehicle
