@@ -38,6 +38,8 @@ GROUPS = [
       "tests/etgoa/commands/test_record_corrupt.py"]),
     ("lossy links: identical lockstep episodes under loss, duplication, reordering",
      ["tests/e2e/test_e2e_transport_equivalence.py", "tests/e2e/test_e2e_link_health.py"]),
+    ("service: one companion through 3 missions and 10 radio cuts of 5-60 s; --max-restarts and its backoff",
+     ["tests/e2e/test_e2e_companion_soak.py"]),
 ]
 
 

@@ -4,7 +4,7 @@ Datagrams either way may be lost, duplicated, delayed and reordered, each by its
 draw, so a run is reproducible in what the proxy decides (not in the kernel's timing). `tap`
 sees every datagram the vehicle sends (before the faults), e.g. for a hostile sender that
 needs the vehicle's current step; `rewrite` may replace it (a man in the middle on an unsigned
-link), after the tap.
+link), after the tap. `cut` set is the radio out of range: nothing passes either way (counted).
 """
 from __future__ import annotations
 
@@ -37,7 +37,8 @@ class UdpProxy:
         self.companion_side.bind(("127.0.0.1", 0))
         self.companion = ("127.0.0.1", companion_port)
         self.vehicle: tuple | None = None
-        self.counts = {"in": 0, "lost": 0, "duplicated": 0, "reordered": 0}
+        self.counts = {"in": 0, "lost": 0, "duplicated": 0, "reordered": 0, "cut": 0}
+        self.cut = threading.Event()
         self._queue: list = []  # (release time, n, socket, data, address)
         self._n = 0
         self._stop = threading.Event()
@@ -47,6 +48,9 @@ class UdpProxy:
     def _schedule(self, sock, data: bytes, addr) -> None:
         f = self.faults
         self.counts["in"] += 1
+        if self.cut.is_set():
+            self.counts["cut"] += 1
+            return
         if self.rng.random() < f.loss:
             self.counts["lost"] += 1
             return
