@@ -11,14 +11,24 @@ reading at a step is the latest accepted message: its hazards are the view, what
 the perception process saw them from (it is the sensor). A payload that is not this schema, too
 large, or has a bad entry is dropped whole and counted (`dropped`); nothing raises into zenoh.
 Before the first message the reading is empty (counted in `empty_reads`).
+
+A client of a router checks at start that detections can reach it at all: a second session
+opened from the same config (the same user) puts a probe on the key, and the companion waits
+for it to come back through the router. An access-control config that does not let this user
+subscribe to the key, or have puts on it sent to it, stops the probe as it would stop every
+detection: that is logged at start as one ERROR line (docs/feed.md "Security"), where it would
+otherwise only show as a mission that is never surprised.
 """
 from __future__ import annotations
 
 import json
 import logging
+import secrets
 import threading
+import time
 
 from companion.sensing import Reading, Sensing, counts, hazard_entry
+from etgoa_msgs.zenoh_config import open_session
 from mission_specs import Hazard
 
 log = logging.getLogger("etgoa.companion")
@@ -26,6 +36,8 @@ SCHEMA = "etgoa.detections/1"
 LEAF = "detections"
 MAX_PAYLOAD = 64 * 1024  # bytes: 256 hazards of ~60 bytes, with room
 MAX_HAZARDS = 256  # as ETGOA frames (companion.live.plausibility.MAX_DETECTIONS)
+PROBE_SCHEMA = "etgoa.probe/1"  # not detections: any other reader of the key drops it
+PROBE_WAIT_S = 3.0  # a router answers in milliseconds; the subscription needs a moment to reach it
 
 
 def parse(payload: bytes, width: int, height: int) -> tuple[tuple[Hazard, ...], bool | None]:
@@ -53,19 +65,53 @@ class PerceptionSensing(Sensing):
 
     def __init__(self, config, view, vehicle_id: str, prefix: str = "etgoa"):
         from etgoa_msgs.feed_schema import key
-        from etgoa_msgs.zenoh_config import open_session
-
         self.width, self.height = view.world.width, view.world.height
         self.key = key(prefix, vehicle_id, LEAF)
         self._lock = threading.Lock()
         self._latest: tuple[tuple[Hazard, ...], bool | None] | None = None
         self.received = self.dropped = self.empty_reads = 0
+        self._probe = json.dumps({"schema": PROBE_SCHEMA, "nonce": secrets.token_hex(8)}).encode()
+        self._probe_back = threading.Event()
         self._session = open_session(config)
         self._sub = self._session.declare_subscriber(self.key, self._on_sample)
+        self.reachable = self._probe_through_router(config)
+
+    def _probe_through_router(self, config) -> bool | None:
+        """True/False: a put on the key from this user came back through the router, or not; None:
+        not a client of a router (a peer's second session would compete for its endpoints)."""
+        try:
+            mode = json.loads(config.get_json("mode"))
+        except Exception:  # noqa: BLE001  (a config that does not say: zenoh's default is a peer)
+            mode = "peer"
+        if mode != "client":
+            return None
+        try:
+            prober = open_session(config)
+        except RuntimeError as e:
+            log.warning("%s: no probe of the router (%s)", self.key, e)
+            return None
+        try:
+            end = time.monotonic() + PROBE_WAIT_S
+            while not self._probe_back.is_set() and time.monotonic() < end:
+                prober.put(self.key, self._probe)
+                self._probe_back.wait(0.25)
+        finally:
+            prober.close()
+        if not self._probe_back.is_set():
+            log.error("--sensing zenoh: a detection put on %s by this user does not come back through the "
+                      "router within %.0f s: its access control must let this user declare a subscriber "
+                      "(ingress) and receive put (egress) on that key, or no detection will ever arrive "
+                      "(docs/feed.md, Security)", self.key, PROBE_WAIT_S)
+            return False
+        return True
 
     def _on_sample(self, sample) -> None:
+        data = bytes(sample.payload.to_bytes())
+        if data == self._probe:  # our start-up probe, back through the router
+            self._probe_back.set()
+            return
         try:
-            got = parse(bytes(sample.payload.to_bytes()), self.width, self.height)
+            got = parse(data, self.width, self.height)
         except Exception as e:  # noqa: BLE001  (a zenoh callback must never raise: count and go on)
             with self._lock:
                 self.dropped += 1

@@ -36,7 +36,7 @@ def make_certificates(d: Path) -> dict:
     return {"ca": str(d / "ca.pem"), "router_cert": str(d / "router.pem"), "router_key": str(d / "router.key")}
 
 
-def acl(vehicles: list[str], prefix: str = "etgoa") -> dict:
+def acl(vehicles: list[str], prefix: str = "etgoa", sensing: bool = True) -> dict:
     rules, subjects, policies = [], [{"id": GCS_USER, "usernames": [GCS_USER]}], []
     for v in vehicles:
         rules += [{"id": f"{v} publishes", "permission": "allow", "flows": ["ingress"], "messages": VEHICLE_IN,
@@ -45,8 +45,12 @@ def acl(vehicles: list[str], prefix: str = "etgoa") -> dict:
                   # `etgoa/*/**`, which `etgoa/V/**` does not include, so this rule names the whole tree
                   {"id": f"{v} is asked", "permission": "allow", "flows": ["egress"], "messages": VEHICLE_OUT,
                    "key_exprs": [f"{prefix}/**"]}]
+        if sensing:  # --sensing zenoh: the companion subscribes to its detections and is sent them
+            rules.append({"id": f"{v} senses", "permission": "allow", "flows": ["ingress", "egress"],
+                          "messages": ["declare_subscriber", "put"], "key_exprs": [f"{prefix}/{v}/detections"]})
         subjects.append({"id": v, "usernames": [v]})
-        policies.append({"rules": [f"{v} publishes", f"{v} is asked"], "subjects": [v]})
+        policies.append({"rules": [f"{v} publishes", f"{v} is asked"] + ([f"{v} senses"] if sensing else []),
+                         "subjects": [v]})
     rules += [{"id": "gcs reads", "permission": "allow", "flows": ["ingress"], "messages": GCS_IN,
                "key_exprs": [f"{prefix}/**"]},
               {"id": "gcs is told", "permission": "allow", "flows": ["egress"], "messages": GCS_OUT,
