@@ -1,6 +1,7 @@
 """Links as users write them: a lockstep episode over UDP (either side listening), TCP (either side the
 server) and a serial line (a socat pty pair) equals the in-process episode; a taken port is refused."""
 import socket
+import time
 import subprocess
 import sys
 
@@ -53,6 +54,43 @@ def test_a_lockstep_episode_over_each_transport_equals_the_in_process_one(demo, 
         got = run_linked_episode(spec, pol, "etgoa", seed, comp_url, ["--companion", sitl_url, "--gcs", "none"],
                                  companion_first=first)
         _same(got, ref[seed])
+
+
+@pytest.mark.parametrize("case", ["tcp-sitl-server", "tcp-companion-server"])
+def test_a_silent_client_on_the_tcp_server_first_does_not_keep_the_episode_from_its_vehicle(demo, case):
+    """Whichever end is the `tcpin` server (the SITL process, or the companion), a client that connected
+    first and never speaks is dropped after HELLO_S and the real peer gets the episode, unchanged."""
+    spec, pol, ref = demo
+    comp_url, sitl_url, _ = _both_ways(free_port(TCP))[case]
+    port = int(comp_url.rsplit(":", 1)[1])
+    squatters = []
+
+    def squat():
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                squatters.append(socket.create_connection(("127.0.0.1", port), timeout=1))
+                return
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+    try:
+        got = run_linked_episode(spec, pol, "etgoa", 8, comp_url, ["--companion", sitl_url, "--gcs", "none"],
+                                 companion_first=case == "tcp-companion-server", between=squat)
+        _same(got, ref[8])
+        assert len(squatters) == 1
+        squatters[0].settimeout(2)
+        try:  # what the server sent it before hanging up is still buffered: read to the end
+            while squatters[0].recv(65536):
+                pass
+            hung_up = True
+        except OSError:  # a reset is a hang-up too; a timeout is not
+            hung_up = not isinstance(sys.exc_info()[1], socket.timeout)
+        assert hung_up, "the server still holds the silent client's connection"
+    finally:
+        for s in squatters:
+            s.close()
 
 
 def test_a_serial_line_carries_heartbeats_missions_and_the_episode(demo, tmp_path):

@@ -31,9 +31,10 @@ def sitl_process(spec_path, *args, stdout=subprocess.DEVNULL, stderr=None) -> su
 
 
 def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: str, sitl_args: list,
-                       timeout_s: float = 90.0, companion_first: bool = True) -> dict:
+                       timeout_s: float = 90.0, companion_first: bool = True, between=None) -> dict:
     """One lockstep episode; the companion's summary. `companion_first`: open its link before the SITL starts
-    (it must, when it is the server); otherwise the SITL starts first and the companion connects to it."""
+    (it must, when it is the server); otherwise the SITL starts first and the companion connects to it.
+    `between()` runs once the first side is up, before the other starts (e.g. a client squatting its port)."""
     err = tempfile.TemporaryFile()  # noqa: SIM115 - closed in the finally below, after the SITL stopped
     proc = None
     link = None
@@ -41,10 +42,14 @@ def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: 
         if not companion_first:
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)
             time.sleep(1.0)  # its listening socket is up well before its first step
+            if between:
+                between()
         link = VehicleLink(companion_url)
         agent = Companion(CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy,
                                                policies=policies), link)
         if proc is None:
+            if between:
+                between()
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)
         deadline = time.monotonic() + timeout_s
         try:
