@@ -8,6 +8,11 @@
                   source's payload parse for a 40-hazard message; baseline: the dialect source.
   own_step        one own step made from a GLOBAL_POSITION_INT (companion/live/own_steps.py), with the
                   virtual read inside it.
+  many_detections `core.update` per step when every frame carries MAX_DETECTIONS (256, the most a frame
+                  may carry: companion/live/plausibility.py) hazards in view, as a cluttered scene or a
+                  forger on an unsigned link would send; baseline: the same in-process episodes with the
+                  world's own detections. Steps with and without an assessment apart (256 hazards no
+                  map had are a surprise: most steps re-assess).
 
     python -m bench.sensing_bench [--episodes N]
 """
@@ -124,8 +129,57 @@ def bench_steps(report: dict, episodes: int) -> None:
     }
 
 
+def _cluttered(obs, rng, n: int):
+    """`obs` with n hazards in its field of view, counts to match (what the intake would let through)."""
+    import dataclasses
+
+    from mission_specs import Hazard
+
+    ang, dist = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 4.0, n)
+    kinds = rng.random(n) < 0.5
+    dets = tuple(Hazard("crater" if k else "dust", float(obs.x + d * np.cos(a)), float(obs.y + d * np.sin(a)), 1.0)
+                 for k, a, d in zip(kinds, ang, dist))
+    return dataclasses.replace(obs, detections=dets, craters=int(kinds.sum()), dust=int(n - kinds.sum()))
+
+
+def bench_many_detections(report: dict, episodes: int = 5) -> None:
+    from companion.core import new_core
+    from companion.live.plausibility import MAX_DETECTIONS
+    from mission_specs.model.policies import spec_policies
+    from mission_specs import load_spec
+    from sitl_sim.world import DeliveryWorld
+
+    spec = load_spec(DEMO)
+    policies = spec_policies(spec)
+    times = {"world": ([], []), "cluttered": ([], [])}  # (plain steps, assessed steps) in seconds
+    for seed in range(episodes):
+        for case, (plain, assessed) in times.items():
+            rng = np.random.default_rng(seed)
+            world = DeliveryWorld(spec, policies)
+            obs = world.reset(seed)
+            core = new_core(spec, policies, "etgoa", seed)
+            dec = core.reset(obs, world.initial_hazards)
+            for _ in range(spec.episode.steps):
+                obs = world.step(dec.goal)
+                if obs.reached or obs.broken:
+                    break
+                if case == "cluttered":
+                    obs = _cluttered(obs, rng, MAX_DETECTIONS)
+                t0 = time.perf_counter()
+                dec = core.update(obs)
+                (assessed if dec.assessment is not None else plain).append(time.perf_counter() - t0)
+    report["many_detections"] = {
+        "spec": DEMO.name, "episodes": episodes, "detections_per_step": MAX_DETECTIONS,
+        "per_step_no_assessment": latency_summary(times["cluttered"][0]),
+        "per_step_with_assessment": latency_summary(times["cluttered"][1]),
+        "baseline_world_no_assessment": latency_summary(times["world"][0]),
+        "baseline_world_with_assessment": latency_summary(times["world"][1]),
+    }
+
+
 def run(report: dict, episodes: int = 10) -> None:
     bench_reads(report)
+    bench_many_detections(report)
     bench_steps(report, episodes)
 
 

@@ -81,6 +81,9 @@ class MapBelief:
         anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
         self._placement = group_placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
+        # a bound no world reaches (hazards are at least a cell wide) but a sensor reporting hazards that
+        # are not there would pass by thousands: past it the oldest sightings are forgotten, counted
+        self.max_seen, self.forgotten = 2 * W * H, 0
         # a hazard centred on a cell is "in view" within r + fov; the radius of the hazards we
         # know stands for the radius of those we do not
         self.typical_r = float(np.median(h[:, 2])) if len(h) else 2.0
@@ -187,13 +190,22 @@ class MapBelief:
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         unmapped = det[~used]
         W, H = self.size
-        for row in unmapped:
-            cx, cy = int(np.clip(round(row[0]), 0, W - 1)), int(np.clip(round(row[1]), 0, H - 1))
-            self.unmapped_seen[int(row[3])][cx, cy] += 1.0
-            self.b[int(row[3])] += 1.0  # a hazard the map lacks shows it out of date as one it wrongly has
+        if len(unmapped):  # rint rounds half to even, as round() did per row
+            cx = np.clip(np.rint(unmapped[:, 0]), 0, W - 1).astype(int)
+            cy = np.clip(np.rint(unmapped[:, 1]), 0, H - 1).astype(int)
+            kinds = unmapped[:, 3].astype(int)
+            for k in KINDS:
+                of_k = kinds == k
+                if of_k.any():
+                    np.add.at(self.unmapped_seen[k], (cx[of_k], cy[of_k]), 1.0)
+                    # a hazard the map lacks shows it out of date as one it wrongly has
+                    self.b[k] += float(of_k.sum())
         if len(unmapped) or not keep.all():
             changed = True
         self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
+        if len(self.seen) > self.max_seen:
+            self.forgotten += len(self.seen) - self.max_seen
+            self.seen = self.seen[-self.max_seen:]
         if changed:
             self.version += 1
         return changed

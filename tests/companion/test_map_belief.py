@@ -239,3 +239,19 @@ def test_a_moved_cluster_lands_by_a_goal_no_other_cluster_holds():
         assert d.argmin() != 1  # never by the goal FAR holds
     share_free = np.mean([np.hypot(*(np.argwhere(moved[m]).mean(axis=0) - GOALS[2])) < 8 for m in landed])
     assert share_free > 0.8  # by the free goal (its own goal's cells have been seen)
+
+
+def test_a_sensor_reporting_hazards_that_are_not_there_cannot_grow_the_belief_without_bound():
+    """256 fresh detections a step (the most a frame may carry) from a forger: the sightings kept stay
+    within the belief's bound, the oldest forgotten and counted; each counts once against the map."""
+    b = belief([hz(5, 5)], size=(20, 20))
+    rng = np.random.default_rng(0)
+    steps, n = 30, 256
+    for step in range(steps):
+        x, y = 10 + step % 3, 10  # anywhere on the grid: those out of view are never refuted
+        dets = np.column_stack([rng.uniform(0, 19, n), rng.uniform(0, 19, n), np.ones(n), rng.integers(0, 2, n)])
+        b.update(x, y, dets)
+        assert len(b.seen) <= b.max_seen == 2 * 20 * 20
+    assert b.forgotten > 0 and len(b.seen) == b.max_seen
+    # every sighting no map had counted in its cell, by kind, however many were forgotten since
+    assert sum(b.unmapped_seen[k].sum() for k in (CRATER, DUST)) >= steps * n - len(b.seen)

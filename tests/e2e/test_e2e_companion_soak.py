@@ -20,12 +20,12 @@ from etgoa_msgs.mavlink import etgoa as mav
 from tests.support.e2e import free_port, paper_demo, wait_for
 from tests.support.udp_proxy import Faults, UdpProxy
 
-pytestmark = pytest.mark.integration
+FULL = bool(os.environ.get("ETGOA_CAMPAIGN"))
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(1800 if FULL else 300)]  # full: ~10 min of cuts
 DEMO = paper_demo()
 SEED = 8  # demo.toml: delivered at A1 after step 75
 DELIVERED = "outcome: delivered at A1 after step 75"
 MISSIONS = 3
-FULL = bool(os.environ.get("ETGOA_CAMPAIGN"))
 
 
 def _cut_plan() -> list[list[tuple[int, float]]]:
