@@ -108,6 +108,7 @@ class EtGoaCore:
         self.last_obs = obs
         self.goal = goal
         self.predictions: Predictive | None = None
+        self._conditioned = False  # whether `predictions` absorbs steps (a Protocol isinstance is slow per step)
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
@@ -135,7 +136,7 @@ class EtGoaCore:
         elif self.strategy == "periodic" and k >= self.view.assessment.period:
             trigger = "periodic"
         if trigger is None and self._steps_left(obs.step) > 0:
-            if isinstance(self.predictions, ConditionedPredictive):  # its next prediction weighs this step in
+            if self._conditioned:  # its next prediction weighs this step in
                 self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
             if self.strategy == "etgoa" and self._outlook_fell(k):
                 trigger = "outlook"
@@ -171,7 +172,7 @@ class EtGoaCore:
         if self.view.assessment.outlook != "choice" or self._alternative is None:
             return False
         p = self.predictions
-        if not isinstance(p, ConditionedPredictive) or not p.covers(k + 1):
+        if not self._conditioned or not p.covers(k + 1):
             return False
         w = p.weights
         total = float(w.sum())
@@ -248,6 +249,7 @@ class EtGoaCore:
             keep = np.where(tables.in_dust[P], 1.0 - q, 1.0)
             samples = {m: self.rng.binomial(v, keep) for m, v in samples.items()}
         self.predictions = self.new_predictive(samples, alive)
+        self._conditioned = isinstance(self.predictions, ConditionedPredictive)
         self._delivered = ro.delivered[cols].astype(float)
         others = [g.success_probability for g in results if g.goal != chosen]
         self._alternative = max(others) if others else None
