@@ -250,7 +250,7 @@ class MapBelief:
                 counts[:, unseen] = rng.poisson(lam)
             unmapped[k] = counts
         if self.out_of_date:
-            self._relocate(prior_in, unmapped, rng)
+            self._relocate(prior_in, unmapped, rng, compiled)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
     @property
@@ -259,7 +259,7 @@ class MapBelief:
         found that no map had."""
         return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
 
-    def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator) -> None:
+    def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator, compiled: bool = False) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
 
         A world whose map went out of date has seldom lost its hazards: they lie somewhere else
@@ -310,6 +310,11 @@ class MapBelief:
         U = len(unseen) / (W * H)
         moved = r * U / (r * U + 1.0 - r) if r < 1.0 else 1.0
         refuted = np.array(self.refuted_ids, int)
+        if compiled:
+            self._relocate_compiled(prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive,
+                                    cdf_where, cdf_anchor, mass if near_goals else None,
+                                    anchor_of if near_goals else None, big if near_goals else None)
+            return
         for m in range(prior_in.shape[0]):
             missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
             if not len(missing):
@@ -339,6 +344,27 @@ class MapBelief:
                 for k in KINDS:
                     sel = ok & (kinds == k)
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
+
+
+    def _relocate_compiled(self, prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive, cdf_where,
+                           cdf_anchor, mass, anchor_of, big) -> None:
+        """The per-sample loop of `_relocate` by `companion.map_kernel.relocate`: its inputs as masks."""
+        from companion.map_kernel import relocate
+
+        M, N = prior_in.shape[0], len(self.origin)
+        G = int(self.group.max()) + 1 if N else 1
+        miss = np.zeros((M, N), bool)
+        miss[:, refuted] = True
+        miss[:, self.prior_ids] |= ~prior_in
+        present = np.zeros((M, G), bool)  # groups with an a-priori hazard the sample keeps
+        kept_m, kept_col = np.nonzero(prior_in)
+        present[kept_m, self.group[self.prior_ids[kept_col]]] = True
+        confirmed = np.zeros(G, bool)
+        confirmed[self.group[np.array(self.confirmed_ids, int)]] = True
+        if mass is None:  # placement by the sightings: no goals, no exclusive clusters
+            mass, anchor_of, big, cdf_anchor = np.ones(1), np.zeros(G, int), np.zeros(G, bool), np.ones((1, 1))
+        relocate(miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_where,
+                 unseen, self.viewed, self.size, moved, sightings, exclusive, rng, unmapped)
 
 
 def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:

@@ -12,6 +12,13 @@ rate): a negative binomial, P(0) = (rate / (1 + rate))^shape and
 P(k + 1) = P(k) (shape + k) / (k + 1) / (1 + rate). Nearly every cell draws 0, so one uniform per
 cell and sample, inverted against that pmf, replaces a gamma and a Poisson draw: the same
 distribution, other draws.
+
+Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
+loop over samples and groups; `relocate` here is that loop compiled, with the same rule (a group
+moves with probability p_move, lands its centroid on an unseen cell drawn from the placement's
+cumulative sums, a large group by a goal no other large group holds, hazards landing on seen cells
+dropped) and its own SplitMix64 stream: the same distribution, other draws
+(tests/companion/test_relocation_kernel.py).
 """
 from __future__ import annotations
 
@@ -144,6 +151,110 @@ if AVAILABLE:
                 out[m, j] = k
 
 
+    @njit(cache=True, inline="always")
+    def _uniform(state):
+        return np.float64(_mix(state) >> np.uint64(11)) * _F53
+
+    @njit(cache=True, inline="always")
+    def _pick(cdf, u):
+        """The index np.searchsorted(cdf, u * cdf[-1], side="right") gives, capped at the last."""
+        x = u * cdf[cdf.shape[0] - 1]
+        lo, hi = 0, cdf.shape[0]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cdf[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        return min(lo, cdf.shape[0] - 1)
+
+    @njit(cache=True)
+    def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
+                  viewed, W, H, moved, sightings, exclusive, seed, out_crater, out_dust):
+        """miss (M, N): origin hazards missing in each sample; present (M, G): groups with a hazard the
+        sample keeps; confirmed (G,): groups a view confirmed. Adds the moved hazards to out_* (M, W, H)."""
+        M, N = miss.shape
+        G = present.shape[1]
+        A = mass.shape[0]
+        state = _mix(seed)
+        gmiss = np.zeros(G, np.bool_)
+        held = np.zeros(max(A, 1), np.bool_)
+        for m in range(M):
+            n_missing = 0
+            gmiss[:] = False
+            for i in range(N):
+                if miss[m, i]:
+                    n_missing += 1
+                    gmiss[group[i]] = True
+            if n_missing == 0:
+                continue
+            p_move = moved * max(0.0, 1.0 - sightings / n_missing)
+            n_held = 0
+            if exclusive:
+                held[:] = False
+                for g in range(G):
+                    if big[g] and ((present[m, g] and not gmiss[g]) or confirmed[g]) and not held[anchor_of[g]]:
+                        held[anchor_of[g]] = True
+                        n_held += 1
+            for g in range(G):  # ascending, as np.unique orders them
+                if not gmiss[g]:
+                    continue
+                state += _GAMMA
+                if _uniform(state) >= p_move:
+                    continue
+                sx, sy, c = 0.0, 0.0, 0
+                for i in range(N):
+                    if miss[m, i] and group[i] == g:
+                        sx += origin[i, 0]
+                        sy += origin[i, 1]
+                        c += 1
+                state += _GAMMA
+                u = _uniform(state)
+                if exclusive and big[g]:
+                    every = n_held >= A  # every goal held: any may take it
+                    total = 0.0
+                    for a in range(A):
+                        if every or not held[a]:
+                            total += mass[a]
+                    x, acc, a_pick = u * total, 0.0, -1
+                    for a in range(A):
+                        if every or not held[a]:
+                            a_pick = a
+                            acc += mass[a]
+                            if x < acc:
+                                break
+                    if not held[a_pick]:
+                        held[a_pick] = True
+                        n_held += 1
+                    state += _GAMMA
+                    t = unseen[_pick(cdf_anchor[a_pick], _uniform(state))]
+                else:
+                    t = unseen[_pick(cdf_where, u)]
+                shift_x, shift_y = t // H - sx / c, t % H - sy / c
+                for i in range(N):
+                    if miss[m, i] and group[i] == g:
+                        x = int(np.rint(origin[i, 0] + shift_x))
+                        y = int(np.rint(origin[i, 1] + shift_y))
+                        if 0 <= x < W and 0 <= y < H and not viewed[x * H + y]:
+                            if int(origin[i, 3]) == CRATER:
+                                out_crater[m, x, y] += 1
+                            else:
+                                out_dust[m, x, y] += 1
+
+
+def relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
+             viewed, size, moved: float, sightings: float, exclusive: bool, rng, unmapped: dict) -> None:
+    """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out); adds in place."""
+    W, H = size
+    _relocate(np.ascontiguousarray(miss), np.ascontiguousarray(group, np.int64), np.ascontiguousarray(present),
+              np.ascontiguousarray(confirmed), np.ascontiguousarray(origin, float), np.ascontiguousarray(big),
+              np.ascontiguousarray(anchor_of, np.int64), np.ascontiguousarray(mass, float),
+              np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_where, float),
+              np.ascontiguousarray(unseen, np.int64), np.ascontiguousarray(viewed.reshape(-1)), W, H, float(moved),
+              float(sightings), bool(exclusive), np.uint64(int(rng.integers(0, 2 ** 63))),
+              unmapped[CRATER], unmapped[DUST])
+
+
 def unmapped_counts(shape: np.ndarray, rate: np.ndarray, n_maps: int, rng: np.random.Generator) -> np.ndarray:
     """(n_maps, U) unmapped hazards per sample and unseen cell, Gamma-Poisson as `MapBelief.sample` draws them."""
     out = np.empty((n_maps, len(shape)), np.int32)
@@ -180,3 +291,8 @@ def warm() -> None:
     inside, view = np.empty((1, 9), bool), np.empty((1, 9), np.int32)
     _kind_tables(rows, np.ones((1, 1), bool), np.zeros((1, 3, 3), np.int32), 1.0, 1.0, 3, 3, inside, view)
     _negative_binomial(np.ones(2), np.ones(2), 1, np.uint64(1), np.empty((1, 2), np.int32))
+    one = np.ones((1, 1), np.bool_)
+    _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
+              np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.arange(9, dtype=np.int64),
+              np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, np.uint64(1), np.zeros((1, 3, 3), np.int32),
+              np.zeros((1, 3, 3), np.int32))

@@ -1,0 +1,94 @@
+"""The compiled relocation (companion.map_kernel.relocate) moves the same groups to the same places, in
+distribution, as MapBelief._relocate's numpy loop: many samples of one out-of-date belief, both paths
+on the same kept/missing draws, their moved-hazard counts and where they land compared. The same
+comparison tells the goals placement from the sightings one, so it would see a changed rule."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from companion import rollout_kernel
+from companion.map_belief import MapBelief, MapPrior
+from mission_specs import load_spec
+from mission_specs.model.agent_view import AgentView
+from tests.support import ROOT
+
+pytestmark = pytest.mark.skipif(not rollout_kernel.AVAILABLE, reason="numba not installed")
+M = 12000  # samples per path
+BLOCK = 10  # cells a side of the blocks where landings are counted
+Z_MAX = 4.5  # equal distributions: P(any of 26 |z| > 4.5) < 1e-3; the draws are seeded, so no flake
+
+
+def _stale_belief(relocate_near: str) -> MapBelief:
+    """experiment1_dynamic's map for one seed, a cluster refuted where it should be and a hazard no map
+    had found elsewhere: every sample has groups to move."""
+    view = AgentView.of(load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml"))
+    spec_belief = dataclasses.replace(view.belief, relocate_near=relocate_near)
+    b = MapBelief(view.known_map(3), view.vehicle.fov_radius, (view.world.width, view.world.height),
+                  MapPrior.of(spec_belief), view.goal_table.xy)
+    hx, hy = b.prior_hazards[0, :2]
+    b.update(hx, hy, [])
+    b.update(5.0, 5.0, np.array([[6.0, 5.0, 2.0, 0.0]]))
+    assert b.out_of_date and b.refuted_ids
+    return b
+
+
+def _landings(b: MapBelief, compiled: bool, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(moved hazards per sample (M,), landings per sample and block (M, blocks)) over M samples of one
+    set of kept/missing draws. Hazards move a group at a time, so the sample, not the hazard, is the
+    independent unit every comparison below counts in."""
+    prior_in = np.random.default_rng(11).random((M, len(b.prior_hazards))) < 0.5
+    W, H = b.size
+    unmapped = {k: np.zeros((M, W, H), np.int32) for k in (0, 1)}
+    b._relocate(prior_in, unmapped, np.random.default_rng(seed), compiled)
+    total = unmapped[0] + unmapped[1]
+    blocks = total.reshape(M, W // BLOCK, BLOCK, H // BLOCK, BLOCK).sum(axis=(2, 4)).reshape(M, -1)
+    return total.sum(axis=(1, 2)), blocks
+
+
+def _z(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per column, the two-sample z of the means (samples independent); 0 where neither varies."""
+    se = np.sqrt(a.var(axis=0) / len(a) + b.var(axis=0) / len(b))
+    return np.where(se > 0, (a.mean(axis=0) - b.mean(axis=0)) / np.where(se > 0, se, 1.0), 0.0)
+
+
+@pytest.mark.parametrize("near", ["goals", "sightings"])
+def test_compiled_relocation_moves_as_many_to_the_same_places(near):
+    b = _stale_belief(near)
+    n_np, where_np = _landings(b, False, 1)
+    n_c, where_c = _landings(b, True, 2)
+    assert n_np.mean() > 0.5 and (n_np > 0).mean() > 0.1  # there is something to compare
+    assert abs(_z(n_np[:, None], n_c[:, None])[0]) < Z_MAX
+    z = _z(where_np, where_c)  # per block of the grid
+    assert np.abs(z).max() < Z_MAX, np.round(z.reshape(5, 5), 1)
+
+
+def _reversed_placement(args):
+    for i in (8, 9):  # cdf_anchor (per goal) and cdf_where: the unseen cells' weights in reverse order
+        inc = np.diff(np.asarray(args[i], float), prepend=0.0, axis=-1)
+        args[i] = np.cumsum(inc[..., ::-1], axis=-1)
+
+
+def _moves_more_often(args):
+    args[13] = min(1.0, 1.5 * args[13])  # P(moved | not found yet)
+
+
+@pytest.mark.parametrize("near, alter", [("goals", _reversed_placement), ("goals", _moves_more_often),
+                                         ("sightings", _moves_more_often)])
+def test_the_comparison_fails_when_the_compiled_rule_is_altered(near, alter, monkeypatch):
+    """The compiled kernel fed a placement turned around, or moving groups half again as often: the
+    same comparisons must see it (the sightings placement is too even for reversing to show)."""
+    from companion import map_kernel
+
+    real = map_kernel.relocate
+
+    def altered(*args):
+        args = list(args)
+        alter(args)
+        return real(*args)
+    b = _stale_belief(near)
+    n_np, where_np = _landings(b, False, 1)
+    monkeypatch.setattr(map_kernel, "relocate", altered)
+    n_c, where_c = _landings(b, True, 2)
+    # the test above would fail
+    assert max(abs(_z(n_np[:, None], n_c[:, None])[0]), np.abs(_z(where_np, where_c)).max()) > Z_MAX
