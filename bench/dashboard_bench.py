@@ -10,7 +10,10 @@ one core, and the host's busy share (/proc/stat, all cores) with minus without. 
 SSE client's arrival time minus the `time` the publisher put in the message (one host, one
 clock), so it covers zenoh, the fold, the encode and the HTTP stream.
 
-    python -m bench.dashboard_bench [--seconds 15] [--rounds 2] [--browser] [--out out/dashboard_bench.json]
+    python -m bench.dashboard_bench [--seconds 15] [--rounds 2] [--pages 1] [--browser] [--out out/dashboard_bench.json]
+
+`--pages N` opens N - 1 more pages (raw sockets reading /events, drained by one thread) beside
+the measuring one: the server's cost of many readers, and how many it refuses past its limit.
 
 `--browser` adds a last window, after the CPU ones (a browser's CPU is not the server's), with
 headless Chromium on the page: its `window.etgoaLatency` (feed put -> event handled in the page).
@@ -142,6 +145,51 @@ class SseClient:
         self._conn.close()
 
 
+class Drainers:
+    """`n` more pages on /events: sockets that read and discard, all from one thread (cheap here, so
+    the figures are the server's). Counts the pages the server answered with its event stream."""
+
+    def __init__(self, host: str, port: int, n: int):
+        import selectors
+        import socket
+
+        self.sel = selectors.DefaultSelector()
+        self.socks, self.opened, self.streaming, self.closed = [], 0, set(), 0
+        for _ in range(n):
+            try:
+                s = socket.create_connection((host, port), timeout=5)
+            except OSError:
+                continue
+            s.sendall(f"GET /events HTTP/1.1\r\nHost: {host}:{port}\r\n\r\n".encode())
+            s.setblocking(False)
+            self.sel.register(s, selectors.EVENT_READ)
+            self.socks.append(s)
+            self.opened += 1
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            for key, _ in self.sel.select(0.2):
+                try:
+                    data = key.fileobj.recv(65536)
+                except OSError:
+                    data = b""
+                if data:
+                    if b"text/event-stream" in data:
+                        self.streaming.add(key.fileobj.fileno())
+                else:  # refused (closed at once) or dropped later
+                    self.sel.unregister(key.fileobj)
+                    self.closed += 1
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        for s in self.socks:
+            s.close()
+
+
 def window(seconds: float, pid: int | None = None) -> dict:
     busy0, total0 = host_busy()
     cpu0 = proc_cpu(pid) if pid else 0.0
@@ -185,7 +233,8 @@ def browser_lags(url: str, seconds: float) -> list[float]:
         driver.quit()
 
 
-def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser: bool = False) -> dict:
+def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser: bool = False,
+        pages: int = 1) -> dict:
     from etgoa_msgs.ports import free_tcp_endpoint
 
     tmp = tmp or ROOT / "out" / "dashboard_bench"
@@ -194,7 +243,7 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser
     router = start(["-c", ROUTER, endpoint], tmp / "router.out")
     time.sleep(1.0)
     publisher = start(["-c", PUBLISHER, endpoint, str(RATE_HZ)], tmp / "publisher.out")
-    baselines, withs, lags, events, in_browser = [], [], [], 0, []
+    baselines, withs, lags, events, in_browser, crowd = [], [], [], 0, [], []
     try:
         time.sleep(3.0)  # the publisher's imports and session
         for round_ in range(rounds):
@@ -212,12 +261,17 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser
                 if url is None:
                     raise RuntimeError("the dashboard did not start: " + (tmp / "dashboard.out").read_text())
                 client = SseClient("127.0.0.1", url)
+                others = Drainers("127.0.0.1", url, pages - 1) if pages > 1 else None
                 time.sleep(3.0)  # startup, status query, first events: not the steady state
                 skip = len(client.lags)
                 withs.append(window(seconds, dash.pid))
                 lags.extend(client.lags[skip:])
                 events += client.events
                 client.close()
+                if others is not None:
+                    crowd.append({"opened": others.opened, "streaming": len(others.streaming),
+                                  "closed_by_server": others.closed})
+                    others.close()
                 if browser and round_ == rounds - 1:
                     in_browser = browser_lags(f"http://127.0.0.1:{url}/", seconds)
             finally:
@@ -242,6 +296,7 @@ def run(seconds: float = 15.0, rounds: int = 2, tmp: Path | None = None, browser
                 "n": len(in_browser), "p50": percentile(in_browser, 0.5), "p95": percentile(in_browser, 0.95),
                 "p99": percentile(in_browser, 0.99), "max": max(in_browser) if in_browser else None},
             "sse_events": events, "load_average": os.getloadavg(),
+            "pages": pages, "other_pages": crowd,
             "windows": {"baseline": baselines, "with": withs}}
 
 
@@ -250,13 +305,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=15.0, help="length of each measuring window")
     parser.add_argument("--rounds", type=int, default=2, help="baseline/with pairs")
     parser.add_argument("--browser", action="store_true", help="also measure in headless Chromium")
+    parser.add_argument("--pages", type=int, default=1, help="pages reading the event stream (one measures)")
     parser.add_argument("--out", default=str(ROOT / "out" / "dashboard_bench.json"))
     args = parser.parse_args(argv)
-    result = run(args.seconds, args.rounds, browser=args.browser)
+    result = run(args.seconds, args.rounds, browser=args.browser, pages=args.pages)
     lat = result["latency_s"]
     ms = lambda v: "-" if v is None else f"{v * 1000:.1f} ms"  # noqa: E731
     print(f"dashboard at {result['rate_hz']:.0f} steps/s ({result['rounds']} x {result['seconds_per_window']:.0f} s "
-          f"windows, load average {result['load_average'][0]:.2f})")
+          f"windows, load average {result['load_average'][0]:.2f}, {result['pages']} pages)")
+    for c in result["other_pages"]:
+        print(f"  other pages: {c['opened']} opened, {c['streaming']} served the event stream, "
+              f"{c['closed_by_server']} closed by the server")
     print(f"  dashboard process CPU {result['dashboard_cpu_core'] * 100:.2f} % of one core "
           f"(target {TARGET_CPU * 100:.0f} %, ratio {result['cpu_ratio_to_target']:.2f})")
     print(f"  host busy {result['baseline_host_busy'] * 100:.1f} % without, {result['with_dashboard_host_busy'] * 100:.1f} % "
