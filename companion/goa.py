@@ -82,6 +82,7 @@ class GoalAssessment:
     name: str
     success_probability: float  # P(delivered), reported beside the mapped confidence
     outcomes: tuple[OutcomeAssessment, ...]
+    forecast: dict | None = None  # the rollouts' spread, for a fan chart (`rollout_forecast`)
 
     @property
     def confidence(self) -> float:
@@ -94,7 +95,8 @@ class GoalAssessment:
     def as_dict(self) -> dict:
         return {"name": self.name, "confidence": self.confidence, "label": self.label,
                 "success_probability": self.success_probability,
-                "outcomes": {o.name: o.as_dict() for o in self.outcomes}}
+                "outcomes": {o.name: o.as_dict() for o in self.outcomes},
+                **({"forecast": self.forecast} if self.forecast is not None else {})}
 
 
 def outcome_classes(outcome: Outcome, delivered, final_hits, reach_step, breaking_hits: int):
@@ -113,6 +115,21 @@ def outcome_classes(outcome: Outcome, delivered, final_hits, reach_step, breakin
     return np.clip(ranks, 0, E).astype(np.int64), E + 1, max(z, 1)
 
 
+FORECAST_QUANTILES = (0.1, 0.5, 0.9)
+
+
+def rollout_forecast(delivered, final_hits, reach_step) -> dict:
+    """What the rollouts toward one goal predict, as quantiles a ground station can draw against
+    what happens: crater hits at the end of the rollout, and steps from now to the goal among the
+    rollouts that deliver (None when none does). The outcomes' pmfs say how the confidence was
+    made; these say when and how badly, which the pmfs bin away."""
+    q = FORECAST_QUANTILES
+    hits = np.quantile(final_hits, q, method="inverted_cdf").tolist() if len(final_hits) else None
+    arrived = reach_step[delivered.astype(bool)]
+    steps = np.quantile(arrived, q, method="inverted_cdf").tolist() if len(arrived) else None
+    return {"quantiles": list(q), "hits": hits, "steps_to_goal": steps, "rollouts": int(len(final_hits))}
+
+
 def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:
     out = []
     for j, g in enumerate(ro.goals):
@@ -125,7 +142,8 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
             upm, lpm = partial_moments(pmf, z)
             conf = map_confidence(upm, lpm, mapping)
             results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(float(p) for p in pmf), z, upm, lpm))
-        out.append(GoalAssessment(int(g), names[int(g)], float(d.mean()) if len(d) else 0.0, tuple(results)))
+        out.append(GoalAssessment(int(g), names[int(g)], float(d.mean()) if len(d) else 0.0, tuple(results),
+                                  rollout_forecast(d, h, r)))
     return out
 
 

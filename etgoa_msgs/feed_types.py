@@ -29,12 +29,21 @@ class Hazard:
 
 
 @dataclass
+class Forecast:
+    quantiles: list[Number]  # the levels of the two lists below, e.g. 0.1, 0.5, 0.9
+    hits: list[Number]  # crater hits at the end of the rollout
+    steps_to_goal: list[Number]  # steps from the assessment to the goal, of the rollouts that deliver
+    rollouts: Optional[int]
+
+
+@dataclass
 class GoalAssessment:
     name: Optional[str]
     confidence: Number
     label: Optional[str]
     success_probability: Number
     outcomes: dict[str, dict[str, Any]]  # shape set by the companion
+    forecast: Forecast
 
 
 @dataclass
@@ -84,6 +93,7 @@ class Telemetry(Envelope):
     si: Marginals
     evidence: Marginals
     mode: Optional[str]
+    armed: Optional[bool]
     mission_item: Optional[int]
     goal: Optional[str]
     confidence: Number

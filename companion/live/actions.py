@@ -142,8 +142,8 @@ class Actions:
             "step": obs.step, "x": obs.x, "y": obs.y, "lat": lat, "lon": lon, "craters": obs.craters, "dust": obs.dust,
             "hits": obs.hits, "si": ep.last_decision.si if ep.last_decision else {},
             "evidence": ep.core.trigger.levels() if ep.core is not None else {},
-            "mode": mode_name(self.link.vehicle.custom_mode), "mission_item": ep.mission_item,
-            "goal": None if ep.goal is None else self.names[ep.goal], "confidence": ep.last_confidence,
+            "mode": mode_name(self.link.vehicle.custom_mode), "armed": bool(self.link.vehicle.armed),
+            "mission_item": ep.mission_item, "goal": None if ep.goal is None else self.names[ep.goal], "confidence": ep.last_confidence,
             "rejected": {"malformed": self.rejected["malformed"], "implausible": self.rejected["implausible"]},
             "seen": fs.hazard_list(obs.detections)})
         if ep.core is not None:

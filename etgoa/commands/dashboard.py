@@ -64,6 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", default="*", metavar="ID|*", help="show one vehicle (default: all)")
     parser.add_argument("--prefix", default=fs.DEFAULT_PREFIX, help="root key prefix (default: etgoa)")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.add_argument("--replay", metavar="RUN.mcap",
+                        help="show a recorded run (etgoa run's DIR/run.mcap, or DIR) with a step slider "
+                             "instead of the live feed (no zenoh)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -74,6 +77,8 @@ def main(args: argparse.Namespace) -> int:
     except Exception as exc:  # bad flags, an unreadable spec (SpecError, OSError)
         print(f"etgoa dashboard: {exc}", file=sys.stderr)
         return 2
+    if args.replay:
+        return replay_main(args, host, port, default_mission)
     fleet, hub = Fleet(default_mission), Hub()
     about = {"zenoh": settings.describe(), "keys": f"{prefix}/{vehicle}/", "spec": args.spec,
              "started": time.time()}
@@ -110,4 +115,46 @@ def main(args: argparse.Namespace) -> int:
             station.close()
         if session is not None:
             session.close()  # before the interpreter exits (zenoh threads must not outlive it)
+        restore()
+
+
+def replay_main(args: argparse.Namespace, host: str, port: int, default_mission: dict | None) -> int:
+    """Serve a recorded run: the page scrubs it through /api/replay (etgoa/dashboard/replay.py)."""
+    from pathlib import Path
+
+    from etgoa.dashboard.replay import Replay
+
+    path = Path(args.replay)
+    if path.is_dir():
+        path = path / "run.mcap"
+    try:
+        replay = Replay(path, default_mission)
+    except RuntimeError as exc:  # the records extra is not installed
+        print(f"etgoa dashboard: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # not MCAP, no telemetry: the message names the file
+        print(f"etgoa dashboard: {exc}", file=sys.stderr)
+        return 2
+    hub = Hub()
+    about = {"replay": replay.describe(), "keys": ", ".join(replay.vehicles), "started": time.time()}
+    try:
+        server = serve(host, port, hub, lambda: replay.at(replay.last_step), lambda: about,
+                       hosts=frozenset(name.lower() for name in args.allow_host),
+                       routes={"/api/replay": replay.route})
+    except OSError as exc:
+        print(f"etgoa dashboard: cannot serve on {host}:{port}: {exc}", file=sys.stderr)
+        return 1
+    url_host = f"[{host}]" if ":" in host else host
+    print(f"etgoa dashboard: http://{url_host}:{server.server_address[1]}/ (replay of {path}: "
+          f"steps {replay.first_step}-{replay.last_step}, {len(replay.messages)} feed messages"
+          f"{'' if replay.complete else ', cut short'})", flush=True)
+    stop = threading.Event()
+    restore = install_signal_handlers(stop)
+    try:
+        stop.wait(args.duration)
+        return 0
+    finally:
+        hub.close()
+        server.shutdown()
+        server.server_close()
         restore()

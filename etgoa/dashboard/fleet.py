@@ -28,6 +28,7 @@ from etgoa_msgs import feed_schema as fs
 from etgoa.feed_values import MAX_GOALS_SHOWN, MAX_TEXT, evidence_levels, read_number, read_trigger
 from etgoa.feed_order import mark, stale
 from etgoa.feed_view import MAX_ID_LEN, MAX_VEHICLES, Message
+from etgoa.dashboard.story import Story
 
 PATH_KEPT = 5000  # points of the path so far (an episode is a few hundred steps)
 HISTORY_KEPT = 500  # assessments kept for the confidence chart
@@ -99,6 +100,7 @@ class Vehicle:
         self.history: collections.deque = collections.deque(maxlen=HISTORY_KEPT)
         self.events: collections.deque = collections.deque(maxlen=EVENTS_KEPT)
         self.belief: dict | None = None
+        self.story = Story()  # the timelines: what was chosen when, predicted, happened (story.py)
         self.summary = {"goal": None, "confidence": None, "label": None}
         self.feed_time: float | None = None  # `time` of the newest message folded (latency)
         self.received: float | None = None
@@ -125,6 +127,7 @@ class Vehicle:
         if step is not None and last is not None and last[0] is not None and step < last[0]:
             self.path.clear()  # a new episode (or a restarted vehicle) counts from 0 again
             self.history.clear()
+            self.story.clear()
         if _point([x, y]) and (last is None or last[0] != step or last[1:] != [x, y]):
             self.path.append([step, x, y])
         keep = ("step", "x", "y", "lat", "lon", "craters", "dust", "hits", "mode", "mission_item", "goal")
@@ -135,6 +138,7 @@ class Vehicle:
         seen = msg.get("seen")  # the detections in view this step, when the companion sends them
         self.telemetry["seen"] = _hazards(seen) if isinstance(seen, list) else None
         self.telemetry_time = t if t is not None else self.telemetry_time
+        self.story.telemetry(msg)
         self._summarize()
         return True
 
@@ -157,6 +161,7 @@ class Vehicle:
         self.history.append({"step": step, "time": when, "trigger": self.assessment["trigger"],
                              "chosen": self.assessment["chosen"],
                              "confidence": {g["name"]: g["confidence"] for g in goals}})
+        self.story.assessment(step, msg, goals)
         self._summarize()
         return True
 
@@ -171,6 +176,7 @@ class Vehicle:
             ordered = sorted(self.events, key=lambda e: e["time"] or 0.0)  # status replies come late
             self.events.clear()
             self.events.extend(ordered)
+        self.story.event(ident[1], ident[2], detail)
         if ident[1] == "link_lost":
             self.link = "lost"
         elif ident[1] in ("link_restored", "started"):
@@ -232,7 +238,7 @@ class Vehicle:
                 "threshold": mission.get("si_threshold") or None, "trigger": self.trigger(),
                 "telemetry": self.telemetry, "path": list(self.path), "goals": self.goals,
                 "assessment": self.assessment, "history": list(self.history), "events": list(self.events),
-                "belief": self.belief, **self.summary,
+                "belief": self.belief, "story": self.story.to_json(), **self.summary,
                 "feed_time": self.feed_time, "received": self.received, "sent": time.time()}
 
 

@@ -23,6 +23,7 @@ import ipaddress
 import mimetypes
 import queue
 import threading
+import urllib.parse
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -173,8 +174,14 @@ def host_allowed(header: str | None, names: frozenset = frozenset()) -> bool:
     return True
 
 
+# a GET route beside the fixed ones: query parameters -> (status, body, content type)
+Route = Callable[[dict], "tuple[HTTPStatus, bytes, str]"]
+
+
 def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], dict],
-                 hosts: frozenset = frozenset()):
+                 hosts: frozenset = frozenset(), routes: dict[str, Route] | None = None):
+    routes = dict(routes or {})
+
     class Handler(BaseHTTPRequestHandler):
         server_version = "etgoa-dashboard"
         protocol_version = "HTTP/1.1"
@@ -204,6 +211,13 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
                 self._send(HTTPStatus.OK, body.encode(), "application/json")
             elif path == "/events":
                 self._events()
+            elif path in routes:  # e.g. /api/replay (replay.py)
+                try:
+                    query = urllib.parse.parse_qs(self.path.partition("?")[2], max_num_fields=16)
+                except ValueError:
+                    self._send(HTTPStatus.BAD_REQUEST, b"too many query fields\n", "text/plain")
+                    return
+                self._send(*routes[path]({k: v[-1] for k, v in query.items()}))
             else:
                 self._send(HTTPStatus.NOT_FOUND, b"not found\n", "text/plain")
 
@@ -297,10 +311,12 @@ class DashboardServer(ThreadingHTTPServer):
 
 
 def serve(host: str, port: int, hub: Hub, snapshot: Callable[[], list],
-          describe: Callable[[], dict], hosts: frozenset = frozenset()) -> DashboardServer:
+          describe: Callable[[], dict], hosts: frozenset = frozenset(),
+          routes: dict[str, Route] | None = None) -> DashboardServer:
     """Bind (OSError when the port is taken) and serve on a background thread; `shutdown()` stops it.
-    `hosts`: names besides IP addresses and localhost that a request's Host may give."""
-    server = DashboardServer((host, port), make_handler(hub, snapshot, describe, frozenset(hosts)))
+    `hosts`: names besides IP addresses and localhost that a request's Host may give; `routes`:
+    more GET paths (the replay's)."""
+    server = DashboardServer((host, port), make_handler(hub, snapshot, describe, frozenset(hosts), routes))
     threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2}, name="dashboard-http",
                      daemon=True).start()
     return server

@@ -107,57 +107,6 @@ function mapSvg(st) {
   return out.join("") + `<div class="legend">${legend.join(" ")}</div>${note}`;
 }
 
-// ---- confidence over time ---------------------------------------------------------------------
-function chartSvg(st) {
-  const W = 560, H = 200, L = 34, R = 10, T = 20, B = 24;  // T: room for the trigger names
-  const hist = st.history || [];
-  const step = num(st.telemetry && st.telemetry.step);
-  let maxStep = Math.max(10, step || 0, ...hist.map(a => num(a.step) || 0));
-  maxStep = Math.ceil(maxStep / 10) * 10;
-  const X = s => L + (W - L - R) * s / maxStep, Yc = c => T + (H - T - B) * (1 - c);
-  const out = [`<svg viewBox="0 0 ${W} ${H}" class="chart">`];
-  for (const c of [0, 0.25, 0.5, 0.75, 1]) {
-    out.push(`<line x1="${L}" x2="${W - R}" y1="${Yc(c)}" y2="${Yc(c)}" stroke="#e3e7ee"/>` +
-             `<text x="${L - 4}" y="${Yc(c) + 4}" font-size="10" text-anchor="end" fill="#8a93a0">${c}</text>`);
-  }
-  for (let s = 0; s <= maxStep; s += maxStep / 5) {
-    out.push(`<text x="${X(s)}" y="${H - 8}" font-size="10" text-anchor="middle" fill="#8a93a0">${s}</text>`);
-  }
-  let labelled = -Infinity;  // x of the last trigger named: close assessments share one label
-  for (const a of hist) {  // each assessment, coloured by its trigger
-    const s = num(a.step);
-    if (s === null) continue;
-    const colour = TRIGGER_COLOURS[a.trigger] || "#6b7686";
-    out.push(`<line x1="${X(s)}" x2="${X(s)}" y1="${T - 4}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" class="assess" data-trigger="${esc(a.trigger)}"/>`);
-    if (X(s) - labelled >= 56 && X(s) + 50 <= W) {
-      out.push(`<text x="${X(s) + 2}" y="${T - 7}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
-      labelled = X(s);
-    }
-  }
-  // the chosen goal last, so its line stays on top where goals' confidences coincide
-  const order = goalNames(st).sort((a, b) => (a === st.goal) - (b === st.goal));
-  for (const name of order) {  // confidence holds until the next assessment
-    const pts = [];
-    for (const a of hist) {
-      const c = num(a.confidence && a.confidence[name]), s = num(a.step);
-      if (c === null || s === null) continue;
-      if (pts.length) pts.push([s, pts[pts.length - 1][1]]);
-      pts.push([s, c]);
-    }
-    if (!pts.length) continue;
-    if (step !== null && step > pts[pts.length - 1][0]) pts.push([step, pts[pts.length - 1][1]]);
-    const colour = seriesColour(st, name);
-    const width = st.goal === name ? 3 : 1.6;
-    out.push(`<polyline points="${pts.map(([s, c]) => `${X(s)},${Yc(c)}`).join(" ")}" fill="none" stroke="${colour}" stroke-width="${width}"/>`);
-    for (const a of hist) {
-      const c = num(a.confidence && a.confidence[name]);
-      if (c !== null && num(a.step) !== null) out.push(`<circle cx="${X(a.step)}" cy="${Yc(c)}" r="3" fill="${colour}"/>`);
-    }
-  }
-  out.push("</svg>");
-  return out.join("");
-}
-
 // ---- the Surprise Index beside its threshold ---------------------------------------------------
 // What re-assesses is the mission's trigger (st.trigger, from fleet.py): "si", an SI at or below
 // δ (the paper's rule), or "evidence", a marginal's evidence since the last assessment reaching 1/δ.
@@ -246,8 +195,7 @@ function eventsList(st) {
 }
 
 function badges(st) {
-  const alive = st.alive === true ? `<span class="badge ok">online</span>` :
-    st.alive === false ? `<span class="badge off">gone</span>` : `<span class="badge">?</span>`;
+  const alive = aliveBadge(st);  // story.js: after the mission's end a closed feed is no alarm
   const link = st.link === "lost" ? `<span class="badge off">MAVLink lost</span>` :
     st.link === "ok" ? `<span class="badge ok">MAVLink ok</span>` : "";
   return alive + link + `<span class="badge age" data-received="${num(st.received) || ""}"></span>`;
@@ -275,13 +223,13 @@ function render(st) {
     `<span>confidence <b data-field="confidence"><span class="conf" style="background:${confColour(st.confidence)}">${fmt(st.confidence)}</span></b> ${esc(st.label)}</span>` +
     `<span>mode <b>${esc(t.mode)}</b> item <b>${esc(t.mission_item)}</b></span>` +
     `<span>hits <b>${esc(t.hits)}</b>${st.mission && st.mission.breaking_hits ? ` / ${st.mission.breaking_hits}` : ""}</span>` +
-    `<span>in view: craters <b>${esc(t.craters)}</b> dust <b>${esc(t.dust)}</b></span></div>` +
-    `<div class="body"><div class="panel">${mapSvg(st)}</div><div>` +
-    `<div class="panel"><h3>Confidence per goal over steps <small>(dashed: assessments, by trigger)</small></h3>${chartSvg(st)}` +
-    `<div class="legend">${Object.entries(TRIGGER_COLOURS).map(([k, c]) => `<i style="background:${c}"></i>${k}`).join(" ")}</div></div>` +
+    `<span>in view: craters <b>${esc(t.craters)}</b> dust <b>${esc(t.dust)}</b></span></div>` + endBanner(st) +
+    `<div class="body"><div><div class="panel">${mapSvg(st)}</div>` +
     `<div class="panel"><h3>Goals</h3>${goalsTable(st)}</div>` +
     `<div class="panel si" data-trigger="${esc(st.trigger)}"><h3>${siHeading(st)}</h3>${siRows(st)}</div>` +
-    `<div class="panel"><h3>Events</h3>${eventsList(st)}</div></div></div>`;
+    `<div class="panel"><h3>Events</h3>${eventsList(st)}</div></div>` +
+    // story.js: confidence with the choices and goal changes, the timeline, the forecast, SI history
+    `<div>${storyPanels(st)}</div></div>`;
   ages();
 }
 
@@ -290,6 +238,7 @@ function ages() {  // "last message n s ago", so a silent vehicle is visible as 
   for (const el of document.querySelectorAll(".badge.age")) {
     const t = parseFloat(el.dataset.received);
     if (!isFinite(t)) { el.textContent = ""; continue; }
+    if (document.body.dataset.mode === "replay") { el.textContent = `recorded ${clock(t)}`; el.className = "badge age"; continue; }
     const age = Math.max(0, now - t);
     el.textContent = age < 2 ? "live" : `last message ${age.toFixed(0)} s ago`;
     el.className = "badge age " + (age < 2 ? "ok" : age < 10 ? "warn" : "off");
@@ -316,6 +265,7 @@ function connect() {
   source.addEventListener("fleet", ev => {  // every (re)connection starts from a fresh snapshot
     const data = JSON.parse(ev.data);
     const about = data.about || {};
+    if (about.replay) { source.close(); startReplay(about.replay); return; }  // replay.js: a record, not the feed
     document.getElementById("about").textContent = `zenoh ${about.zenoh || "?"} · keys ${about.keys || "?"}` +
       (about.spec ? ` · map from ${about.spec}` : "");
     const names = new Set((data.vehicles || []).map(st => st && st.vehicle));
