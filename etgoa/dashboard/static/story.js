@@ -4,7 +4,7 @@
 // a forecast line up vertically across the panels.
 "use strict";
 
-const STORY_W = 560, STORY_L = 40, STORY_R = 12;
+const STORY_W = 560, STORY_L = 46, STORY_R = 12;
 const MODE_COLOURS = {AUTO: "#2e8b57", HOLD: "#9aa3b0", MANUAL: "#2f6fb0", GUIDED: "#7b4bb0", LOITER: "#d4880f"};
 const END_TEXT = {delivered: "delivered", broken: "broken", stopped: "stopped, not delivered"};
 
@@ -71,15 +71,27 @@ function confidenceChart(st, ax) {
              `<text x="${STORY_L - 4}" y="${Yc(c) + 4}" font-size="10" text-anchor="end" fill="#8a93a0">${c}</text>`);
   }
   out.push(stepTicks(ax, H, B));
-  let labelled = -Infinity;  // close assessments share one trigger label
+  // above the plot, one label per assessment (close ones share the first): its trigger, and the
+  // change of goal it made, if any, in bold (the change's line and ▼ are drawn below)
+  const changed = new Map((story.changes || []).filter(ch => num(ch.step) !== null).map(ch => [ch.step, ch]));
+  let free = -Infinity;  // x where the next label may start
   for (const a of hist) {
-    const colour = TRIGGER_COLOURS[a.trigger] || "#6b7686", x = ax.X(a.step);
+    const colour = TRIGGER_COLOURS[a.trigger] || "#6b7686", x = ax.X(a.step), ch = changed.get(a.step);
     out.push(`<line x1="${x}" x2="${x}" y1="${T - 4}" y2="${H - B}" stroke="${colour}" stroke-dasharray="3 3" ` +
              `class="assess" data-step="${a.step}" data-trigger="${esc(a.trigger)}"/>`);
-    if (x - labelled >= 56 && x + 50 <= STORY_W) {
-      out.push(`<text x="${x + 2}" y="${T - 8}" font-size="9" fill="${colour}">${esc(a.trigger)}</text>`);
-      labelled = x;
+    const text = esc(a.trigger) + (ch ? `: <tspan font-weight="700" fill="#1d2430">${esc(ch.from)} → ${esc(ch.to)}</tspan>` : "");
+    const width = 5.2 * (String(a.trigger).length + (ch ? String(ch.from).length + String(ch.to).length + 5 : 0));
+    if (x >= free && x + width <= STORY_W || ch) {
+      const left = x + width > STORY_W;  // a change late in the chart is named leftwards of its line
+      out.push(`<text x="${left ? x - 3 : x + 2}" y="${T - 8}" font-size="${ch ? 10 : 9}" fill="${colour}" ` +
+               `text-anchor="${left ? "end" : "start"}">${text}</text>`);
+      free = x + width + 6;
     }
+    if (ch) changed.delete(a.step);
+  }
+  for (const ch of changed.values()) {  // a change known from its event only (an assessment missed)
+    const x = ax.X(ch.step);
+    out.push(`<text x="${x + 2}" y="${T - 8}" font-size="10" font-weight="700" fill="#1d2430">${esc(ch.from)} → ${esc(ch.to)}</text>`);
   }
   const end = now === null ? null : now;
   for (const name of goalNames(st)) {  // every goal thin, held between assessments
@@ -126,10 +138,7 @@ function confidenceChart(st, ax) {
     const x = ax.X(ch.step);
     out.push(`<g class="goal-change" data-step="${ch.step}" data-from="${esc(ch.from)}" data-to="${esc(ch.to)}">` +
              `<line x1="${x}" x2="${x}" y1="${T}" y2="${H - B}" stroke="#1d2430" stroke-width="1.6"/>` +
-             `<path d="M${x - 5},${T} L${x + 5},${T} L${x},${T + 7} Z" fill="#1d2430"/>` +
-             `<text x="${x + (x > STORY_W - 90 ? -4 : 4)}" y="${T + 17}" font-size="11" font-weight="700" ` +
-             `text-anchor="${x > STORY_W - 90 ? "end" : "start"}" fill="#1d2430" paint-order="stroke" stroke="#fff" ` +
-             `stroke-width="3">${esc(ch.from)} → ${esc(ch.to)}</text></g>`);
+             `<path d="M${x - 5},${T - 4} L${x + 5},${T - 4} L${x},${T + 4} Z" fill="#1d2430"/></g>`);
   }
   out.push(endMark(st, ax, T, H - B));
   out.push("</svg>");
