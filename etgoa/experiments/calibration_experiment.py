@@ -14,18 +14,17 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
-from etgoa.experiments import same_answer
+from etgoa.experiments import same_answer, verdicts
 from etgoa.experiments.common import assessment_settings
-from etgoa.experiments.figures import new_figure, wilson
+from etgoa.experiments.figures import reliability_by_k_figure, save_figure
 from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
 
 CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered"]
-TARGET_ECE = 0.05
-TARGET_Z = 3.0
+TARGET_ECE = verdicts.TARGET_ECE
+TARGET_Z = verdicts.TARGET_Z
 
 
 def spec_name(spec: MissionSpec) -> str:
@@ -62,36 +61,9 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
 
 
 def reliability_figure(name: str, by_k: dict, path_stem: Path) -> list[str]:
-    """One reliability diagram per spec: observed against predicted per bin, one curve per k."""
-    fig = new_figure(5.6, 5.2)
-    ax = fig.add_subplot()
-    ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1, label="perfect calibration")
-    colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
-    for j, (k, s) in enumerate(by_k.items()):
-        rows = [r for r in s["table"] if r["n"]]
-        if not rows:
-            continue
-        xs = np.array([r["predicted"] for r in rows])
-        ys = np.array([r["observed"] for r in rows])
-        ci = np.array([wilson(round(r["observed"] * r["n"]), r["n"]) for r in rows]).reshape(-1, 2)
-        yerr = np.clip(np.vstack([ys - ci[:, 0], ci[:, 1] - ys]), 0, None)
-        ece = "n/a" if s["ece"] is None or math.isnan(s["ece"]) else f"{s['ece']:.3f}"
-        ax.errorbar(xs + 0.006 * (j - 1.5), ys, yerr=yerr, fmt="o-", ms=4, capsize=2, color=colors[j % len(colors)],
-                    label=f"k = {k}: ECE {ece}, n {s['n']}")
-    ax.set_xlim(-0.02, 1.02)
-    ax.set_ylim(-0.02, 1.08)
-    ax.set_aspect("equal")
-    ax.set_xlabel("predicted probability of delivery (bin mean)")
-    ax.set_ylabel("delivered (fraction, 95 % Wilson interval)")
-    ax.set_title(f"{name}: asked at step k, then committed", fontsize=9)
-    ax.legend(loc="upper left", fontsize=7, frameon=True)
-    fig.tight_layout()
-    made = []
-    for ext in ("png", "svg"):
-        p = path_stem.with_suffix(f".{ext}")
-        fig.savefig(p)
-        made.append(p.name)
-    return made
+    """One reliability diagram per spec, a panel per k (figures.reliability_by_k_figure)."""
+    save_figure(reliability_by_k_figure(name, by_k), path_stem.with_suffix(".png"))
+    return [path_stem.with_suffix(".png").name, path_stem.with_suffix(".svg").name]
 
 
 def write_figures(results: dict, out: Path) -> list[str]:
@@ -105,8 +77,21 @@ def _f(x, fmt="{:.3f}") -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else fmt.format(x)
 
 
+def report_summary(results: dict) -> list[str]:
+    """The report's first section: per spec, where the targets held and each miss with its noise."""
+    found = verdicts.calibration_experiment_verdicts(results)
+    held, missed = sum(v.held for v in found), [v for v in found if not v.held]
+    noise = sum(v.within_noise is True for v in missed)
+    head = f"Targets ECE <= {TARGET_ECE} and |z| < {TARGET_Z:g} per spec and k: {held} of {len(found)} held."
+    if missed:
+        head += " " + verdicts.missed_count(len(missed), noise, f"|z| < {verdicts.NOISE_Z:g} and an ECE that a "
+                                            "perfectly calibrated agent shows at that n in 95 % of runs")
+    return ["## Summary", "", head, "", *verdicts.grouped_lines(found, lambda v: v.name.split(" k = ")[0]), ""]
+
+
 def report(results: dict) -> str:
     lines = [f"# Calibration in mission: seed {results['seed']}, {results['episodes']} episodes per spec", "",
+             *report_summary(results), "## Setup", "",
              f"Settings: {results['settings']}.", "",
              "At each step k the agent (a copy, so the episode runs on undisturbed) makes a forced assessment; its",
              "chosen goal's predicted probability of delivery is recorded, then the world drives that goal to the end",
@@ -114,13 +99,12 @@ def report(results: dict) -> str:
              f"targets ECE <= {TARGET_ECE} and |z| < {TARGET_Z:g}. Episodes that ended before k are not counted.", "",
              "| spec | k | n | ended before | mean predicted | observed | ECE | Brier | z | target |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    found = {v.name: v for v in verdicts.calibration_experiment_verdicts(results)}
     for name, by_k in results["summary"].items():
         for k, s in by_k.items():
-            ok = (s["ece"] is not None and s["ece"] <= TARGET_ECE and s["spiegelhalter_z"] is not None
-                  and abs(s["spiegelhalter_z"]) < TARGET_Z)
             lines.append(f"| {name} | {k} | {s['n']} | {s['ended_before']} | {_f(s['mean_predicted'])} | "
                          f"{_f(s['observed'])} | {_f(s['ece'])} | {_f(s['brier'])} | "
-                         f"{_f(s['spiegelhalter_z'], '{:+.2f}')} | {'met' if ok else 'MISSED'} |")
+                         f"{_f(s['spiegelhalter_z'], '{:+.2f}')} | {verdicts.noise_word(found[f'{name} k = {k}'])} |")
     lines += ["", "## What the agent had seen when asked", "",
               "The same records split by whether the sensor had contradicted the a-priori map by k (a refuted "
               "or vanished hazard, or one no map had) and whether the rover had spent a step in dust: where it "

@@ -229,7 +229,8 @@ def reliability_figure(table: Sequence[dict], ece: float, title: str) -> Figure:
     ax.set_ylim(-0.04, 1.04)  # points at 0 and 1 whole, not halved by the frame
     ax.set_ylabel("delivered (fraction)")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="lower right", fontsize=8)  # the corner a calibrated model leaves empty
+    # above the axes, not in a corner: an overconfident model's points fill the lower right
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.08), fontsize=8, ncols=2, frameon=False)
     width = min(0.08, 0.9 / max(len(table), 1))
     bars = axn.bar(xs, [r["n"] for r in rows], width=width, color="#d62728", alpha=0.6)
     axn.bar_label(bars, padding=1, fontsize=7)
@@ -241,4 +242,51 @@ def reliability_figure(table: Sequence[dict], ece: float, title: str) -> Figure:
     for a in (ax, axn):
         a.spines[["top", "right"]].set_visible(False)
     fig.tight_layout()
+    return fig
+
+
+K_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+
+
+def reliability_by_k_figure(name: str, by_k: Mapping[str, dict]) -> Figure:
+    """Calibration in mission, one spec: a small reliability diagram per k (asked at step k, then
+    committed), side by side on the same axes, rather than one tangle of curves; the marker area is
+    the bin's episodes; the legend is below the panels, on none of them."""
+    ks = [k for k, s in by_k.items() if any(r["n"] for r in s["table"])] or list(by_k)[:1]
+    cols = min(len(ks), 4)
+    rows_n = -(-len(ks) // cols)
+    fig = new_figure(2.5 * cols + 0.4, 2.6 * rows_n + 0.7)
+    axes = np.atleast_1d(fig.subplots(rows_n, cols, sharex=True, sharey=True, squeeze=False)).ravel()
+    for j, (ax, k) in enumerate(zip(axes, ks)):
+        s = by_k[k]
+        ax.plot([0, 1], [0, 1], color="k", ls="--", lw=1)
+        rows = [r for r in s["table"] if r["n"]]
+        color = K_COLORS[j % len(K_COLORS)]
+        if rows:
+            xs = np.array([r["predicted"] for r in rows])
+            ys = np.array([r["observed"] for r in rows])
+            n = np.array([r["n"] for r in rows])
+            ci = np.array([wilson(round(r["observed"] * r["n"]), r["n"]) for r in rows]).reshape(-1, 2)
+            yerr = np.clip(np.vstack([ys - ci[:, 0], ci[:, 1] - ys]), 0, None)
+            ax.errorbar(xs, ys, yerr=yerr, fmt="-", lw=1, color=color, capsize=2, alpha=0.8)
+            ax.scatter(xs, ys, s=8 + 60 * np.sqrt(n / n.max()), color=color, zorder=3, edgecolors="white", linewidths=0.5)
+        ece = "n/a" if s["ece"] is None or not np.isfinite(s["ece"]) else f"{s['ece']:.3f}"
+        ax.set_title(f"k = {k}: ECE {ece}, n {s['n']}", fontsize=8.5)
+        ax.set_xlim(-0.03, 1.03)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7.5)
+        ax.spines[["top", "right"]].set_visible(False)
+    for ax in axes[len(ks):]:
+        ax.set_visible(False)
+    for ax in axes[::cols]:
+        ax.set_ylabel("delivered (fraction)", fontsize=8)
+    for ax in axes[(rows_n - 1) * cols:]:
+        ax.set_xlabel("predicted (bin mean)", fontsize=8)
+    fig.suptitle(f"{name}: asked at step k, then committed", fontsize=9.5)
+    handles = [Line2D([], [], color="k", ls="--", lw=1, label="perfect calibration"),
+               Line2D([], [], color="#555", marker="o", lw=1, label="observed per bin, 95 % Wilson interval "
+                      "(marker area: episodes in the bin)")]
+    fig.tight_layout()
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncols=2, fontsize=7.5, frameon=False)
     return fig

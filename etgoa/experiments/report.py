@@ -1,6 +1,7 @@
 """report.md for each experiment: tables, statistics, hypothesis verdicts, calibration, compute."""
 from __future__ import annotations
 
+from etgoa.experiments import verdicts
 from etgoa.experiments.figures import STRATEGY_LABELS
 
 NOISE_NOTE = (
@@ -75,7 +76,10 @@ def _calibration(cal: dict) -> list[str]:
 def performance(res: dict) -> str:
     st, envs = res["stats"], res["environments"]
     strategies = list(dict.fromkeys(s for e in envs.values() for s in e))
-    L = ["# Experiment 1: improvements to performance", "",
+    found = verdicts.performance_verdicts(res)
+    by_name = {v.name: v for v in found}
+    L = ["# Experiment 1: improvements to performance", "", *verdicts.summary(found),
+         "## Setup", "",
          f"{res['episodes']} episodes per strategy and environment, seed {res['seed']} (episode i uses seed "
          f"{res['seed']} * 1000003 + i for every strategy and environment: the paired design), transport "
          f"`{res['transport']}`, rollouts {', '.join(f'{k} {v}' for k, v in res['rollouts'].items())} "
@@ -121,10 +125,9 @@ def performance(res: dict) -> str:
               "assessments / episode ET-GOA / periodic | ratio | target |", "|---|---|---|---|---|---|---|"]
         for env, c in res["against_periodic"].items():
             m = c["mcnemar"]
-            ok = c["not_fewer"] and c["at_most_half"]
             L.append(f"| {env} | {c['deliveries'][0]} / {c['deliveries'][1]} | {m['only_a']} / {m['only_b']} | "
                      f"{fp(m['p'])} | {fx(c['assessments'][0], 2)} / {fx(c['assessments'][1], 2)} | "
-                     f"{fx(c['ratio'], 2)} | {'met' if ok else 'missed'} |")
+                     f"{fx(c['ratio'], 2)} | {verdicts.noise_word(by_name[f'ET-GOA vs periodic, {env}'])} |")
     L += ["", "## Calibration", ""]
     L += _calibration(res["calibration"]) if res.get("calibration") else ["Not run (--calibration-episodes 0)."]
     if res.get("calibration_main"):
@@ -142,7 +145,8 @@ def difficulty(res: dict) -> str:
     st = res["stats"]
     a, b = st["arms"]
     arms = res["arms"]
-    L = ["# Experiment 2: detecting changes in difficulty", "",
+    L = ["# Experiment 2: detecting changes in difficulty", "", *verdicts.summary(verdicts.difficulty_verdicts(res)),
+         "## Setup", "",
          f"{res['episodes']} episodes per arm, seed {res['seed']} (episode i uses seed {res['seed']} * 1000003 + i in "
          f"both arms), strategy {strategy_label(res['strategy'])}, transport `{res['transport']}`, rollouts "
          f"{', '.join(f'{k} {v}' for k, v in res['rollouts'].items())} ({res.get('assessment_settings', '')}), "

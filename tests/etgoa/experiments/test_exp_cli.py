@@ -67,6 +67,13 @@ def test_performance_writes_documented_results(performance):
         assert c["ratio"] == pytest.approx(e["assessments_mean"] / q["assessments_mean"])
     report = (out / "report.md").read_text()
     assert "ECE" in report and "H1" in report and "Tukey" in report and "McNemar" in report
+    # the report starts with its summary: one verdict per hypothesis and target, each miss with its noise
+    head, _, rest = report.partition("## Setup")
+    assert head.startswith("# Experiment 1: improvements to performance\n\n## Summary\n\n") and rest
+    verdict_lines = [line for line in head.splitlines() if line.startswith("- **")]
+    names = ["H1", "H2", "ET-GOA vs periodic, static", "ET-GOA vs periodic, dynamic", "calibration (GOA, static, t = 0)"]
+    assert [line[4:].split(" held")[0].split(" missed")[0].split(" MISSED")[0] for line in verdict_lines] == names
+    assert all((" held" in line) or ("noise" in line) or ("not testable" in line) for line in verdict_lines)
 
 
 @pytest.fixture(scope="module")
@@ -113,6 +120,10 @@ def test_difficulty_writes_documented_results(difficulty):
     st = res["stats"]
     points = st["points"]
     assert st["hypotheses"]["H3"]["checks"] == {p: points[p]["holds"] for p in points}
+    report = (out / "report.md").read_text()
+    assert report.startswith("# Experiment 2: detecting changes in difficulty\n\n## Summary\n\n")
+    h3 = next(line for line in report.splitlines() if line.startswith("- **H3"))
+    assert all(f"{p}: " in h3 for p in points) and report.index(h3) < report.index("## Setup")
     assert st["hypotheses"]["H3"]["holds"] is all(points[p]["holds"] for p in points)
     for p, v in points.items():
         if v["p"] is not None:
@@ -158,4 +169,7 @@ def test_calibration_writes_documented_results_with_what_the_agent_had_seen(tmp_
         assert ev["dust seen"]["n"] + ev["no dust yet"]["n"] == s["n"]
         assert ev["map contradicted"]["n"] == sum(r["map_contradicted"] for r in mine)
     assert (out / "reliability-experiment1_dynamic.png").stat().st_size > 0
-    assert "What the agent had seen when asked" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "What the agent had seen when asked" in report
+    assert report.startswith("# Calibration in mission: seed 3, 6 episodes per spec\n\n## Summary\n\n")
+    assert "- **experiment1_dynamic**: " in report.split("## Setup")[0]

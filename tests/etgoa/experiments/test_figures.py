@@ -91,3 +91,37 @@ def test_every_figure_is_written_as_png_and_svg(tmp_path):
     for p in made:
         assert p.suffix == ".png" and p.read_bytes()[:4] == b"\x89PNG"
         assert "<svg" in p.with_suffix(".svg").read_text()
+
+
+def test_the_reliability_legend_covers_no_point_interval_or_diagonal():
+    # an overconfident model puts points in the lower right, where the legend used to be
+    over = TABLE + [{"predicted": 0.92, "observed": 0.1, "n": 40}]
+    fig = figures.reliability_figure(over, 0.2, "overconfident")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = extents(fig, [ax.get_legend()])[0]
+    data = extents(fig, ax.lines) + extents(fig, ax.collections) + [ax.get_window_extent(fig.canvas.get_renderer())]
+    assert data and not any(overlaps(legend, d) for d in data)
+
+
+def by_k(tables):
+    return {str(k): {"n": sum(r["n"] for r in t), "ece": 0.1, "table": t} for k, t in tables.items()}
+
+
+def test_the_in_mission_reliability_has_a_panel_per_k_and_its_legend_on_none():
+    corners = [{"predicted": p, "observed": o, "n": 5} for p, o in ((0.02, 0.98), (0.98, 0.02), (0.02, 0.02), (0.98, 0.98))]
+    fig = figures.reliability_by_k_figure("spec", by_k({0: TABLE, 15: corners, 25: TABLE, 35: corners}))
+    fig.canvas.draw()
+    panels = [a for a in fig.axes if a.get_visible()]
+    assert [a.get_title() for a in panels] == [f"k = {k}: ECE 0.100, n {n}" for k, n in
+                                              ((0, 200), (15, 20), (25, 200), (35, 20))]
+    legend = extents(fig, fig.legends)[0]
+    r = fig.canvas.get_renderer()
+    for a in panels:  # the whole panel: its axes, points, intervals, titles and tick labels
+        assert not overlaps(legend, a.get_tightbbox(r))
+
+
+def test_the_in_mission_reliability_wraps_past_four_panels(tmp_path):
+    fig = figures.reliability_by_k_figure("spec", by_k({k: TABLE for k in range(6)}))
+    visible = [a for a in fig.axes if a.get_visible()]
+    assert len(visible) == 6 and len(fig.axes) == 8  # two rows of four, the last two hidden
