@@ -14,6 +14,7 @@ import time
 
 from etgoa_msgs import feed_schema as fs
 from etgoa_msgs.zenoh_config import add_zenoh_arguments
+from etgoa.records import event_log
 from etgoa.records import mcap_format as fmt
 from etgoa.records.feed_messages import FeedMessages
 
@@ -41,8 +42,12 @@ class FoxgloveBridge:
     def _channel(self, vehicle: str, channel: str):
         topic = fmt.feed_topic(vehicle, channel)
         if topic not in self._channels:
-            schema = self._fg.Schema(name=fmt.json_schema(channel)["$id"], encoding=fmt.SCHEMA_ENCODING,
-                                     data=fmt.schema_bytes(channel))
+            if channel == event_log.LOG_CHANNEL:  # the events again, as foxglove.Log, for the Log panel
+                schema = self._fg.Schema(name=event_log.SCHEMA_NAME, encoding=fmt.SCHEMA_ENCODING,
+                                         data=event_log.schema_bytes())
+            else:
+                schema = self._fg.Schema(name=fmt.json_schema(channel)["$id"], encoding=fmt.SCHEMA_ENCODING,
+                                         data=fmt.schema_bytes(channel))
             self._channels[topic] = self._fg.Channel(topic, schema=schema, message_encoding=fmt.MESSAGE_ENCODING,
                                                      context=self.context,
                                                      metadata={"vehicle": vehicle, "channel": channel})
@@ -56,6 +61,9 @@ class FoxgloveBridge:
             topic = fmt.feed_topic(vehicle, channel)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             n += 1
+            if channel == "event":
+                self._channel(vehicle, event_log.LOG_CHANNEL).log(
+                    fmt.encode(event_log.event_log(vehicle, payload, received)), log_time=int(received * 1e9))
         return n
 
     def close(self) -> None:

@@ -25,7 +25,7 @@ from mission_specs import STRATEGIES, load_spec_or_report
 from etgoa_msgs.ports import free_port
 from etgoa.processes import stop
 
-MCAP, TLOG_LINKS = "run.mcap", "sitl.tlog.links"
+MCAP, TLOG_LINKS, LAYOUT = "run.mcap", "sitl.tlog.links", "foxglove-layout.json"
 
 
 DEFAULT_OUT = "out/run"
@@ -151,6 +151,7 @@ def main(args) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    write_layout(out)  # a partial record opens in Foxglove too
     if stopped_by is not None:
         meta.update(partial=True, stopped_by=stopped_by, after_s=round(time.monotonic() - t0, 1))
         (out / "run.json").write_text(json.dumps(meta) + "\n")
@@ -163,6 +164,16 @@ def main(args) -> int:
     print(f"[etgoa run] {outcome_line(outcome, out / 'sitl.tlog', spec)} ({time.monotonic() - t0:.1f} s); "
           f"record {out}: {MCAP} with {topics_summary(recorder.counts)} (etgoa replay {out}; etgoa plot {out})")
     return procs["companion"].returncode
+
+
+def write_layout(out: Path) -> None:
+    """OUT/foxglove-layout.json for this record's vehicle, goals and marginals (docs/records.md)."""
+    from etgoa.records.foxglove_layout import record_layout
+
+    try:
+        (out / LAYOUT).write_text(record_layout(out / MCAP) + "\n")
+    except Exception as exc:  # noqa: BLE001 - a layout is a convenience: the run is recorded all the same
+        print(f"[etgoa run] {out / LAYOUT} not written: {exc}", file=sys.stderr)
 
 
 _OUTCOME = re.compile(r"^outcome: (\w+)(?: at (\S+))? after step (\d+), (\d+) assessments?(.*)$")

@@ -11,6 +11,7 @@ import json
 import time
 from pathlib import Path
 
+from etgoa.records import event_log
 from etgoa.records import mcap_format as fmt
 
 
@@ -44,8 +45,12 @@ class McapRecordWriter:
 
     def _schema(self, channel: str | None) -> int:
         if channel not in self._schemas:
-            name = fmt.FRAME_SCHEMA_NAME if channel is None else fmt.json_schema(channel)["$id"]
-            self._schemas[channel] = self._w.register_schema(name, fmt.SCHEMA_ENCODING, fmt.schema_bytes(channel))
+            if channel == event_log.LOG_CHANNEL:  # the events again, as foxglove.Log (event_log.py)
+                name, data = event_log.SCHEMA_NAME, event_log.schema_bytes()
+            else:
+                name = fmt.FRAME_SCHEMA_NAME if channel is None else fmt.json_schema(channel)["$id"]
+                data = fmt.schema_bytes(channel)
+            self._schemas[channel] = self._w.register_schema(name, fmt.SCHEMA_ENCODING, data)
         return self._schemas[channel]
 
     def _channel(self, topic: str, schema_of: str | None, metadata: dict) -> int:
@@ -69,6 +74,11 @@ class McapRecordWriter:
         sent = payload.get("time")
         sent = float(sent) if isinstance(sent, (int, float)) and not isinstance(sent, bool) else received
         self._add(cid, topic, int(received * 1e9), int(sent * 1e9), fmt.encode(payload))
+        if channel == "event":
+            topic = event_log.log_topic(vehicle)
+            cid = self._channel(topic, event_log.LOG_CHANNEL, {"vehicle": vehicle, "channel": event_log.LOG_CHANNEL})
+            self._add(cid, topic, int(received * 1e9), int(sent * 1e9),
+                      fmt.encode(event_log.event_log(vehicle, payload, received)))
 
     def frame(self, t_us: int, link_id: int, link: str, direction: str, frame: bytes, msg=None,
               seen_by: str = "sitl") -> None:

@@ -18,6 +18,7 @@ pytest.importorskip("foxglove")
 websockets = pytest.importorskip("websockets")
 
 from companion.feed import Feed  # noqa: E402
+from etgoa.records import event_log  # noqa: E402
 from etgoa_msgs.feed_types import json_schema  # noqa: E402
 from etgoa_msgs.ports import free_port  # noqa: E402
 from tests.support import ROOT  # noqa: E402
@@ -41,6 +42,7 @@ async def _publish(feed: Feed, every_s: float = 0.05) -> None:
         step += 1
         feed.publish_telemetry(telemetry(step))
         feed.publish_assessment(assessment(step))
+        feed.publish_event("advice", {"step": step, "detail": {"goal": "A1"}})
         await asyncio.sleep(every_s)
 
 
@@ -100,7 +102,7 @@ def test_a_websocket_client_decodes_the_feed_as_published(endpoint, sessions):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             assert f"ws://127.0.0.1:{port}" in proc.stdout.readline()
-            topics = {"/rover1/telemetry", "/rover1/assessment"}
+            topics = {"/rover1/telemetry", "/rover1/assessment", "/rover1/log"}
             channels, got = asyncio.run(_client(port, feed, topics, want=5))
         finally:
             proc.terminate()
@@ -108,8 +110,17 @@ def test_a_websocket_client_decodes_the_feed_as_published(endpoint, sessions):
     assert proc.returncode == 0, err
     for topic, channel in channels.items():
         assert channel["encoding"] == "json" and channel["schemaEncoding"] == "jsonschema"
-        assert json.loads(channel["schema"]) == json_schema(topic.rsplit("/", 1)[1])
-    published = {t: {m["seq"]: m for m in watch.json(f"etgoa{t}")} for t in topics}
+        if topic.endswith("/log"):  # the events again, as foxglove.Log for the Log panel
+            assert channel["schemaName"] == "foxglove.Log" and json.loads(channel["schema"]) == event_log.SCHEMA
+        else:
+            assert json.loads(channel["schema"]) == json_schema(topic.rsplit("/", 1)[1])
+    logs = got.pop("/rover1/log")
+    events = {e["step"]: e for e in watch.json("etgoa/rover1/event")}
+    assert len(logs) >= 5
+    for m in logs:
+        step = int(m["message"].split()[1])
+        assert m == event_log.event_log("rover1", events[step], 0.0) and m["message"] == f"step {step} advice goal=A1"
+    published = {t: {m["seq"]: m for m in watch.json(f"etgoa{t}")} for t in topics - {"/rover1/log"}}
     for topic, messages in got.items():
         assert len(messages) >= 5, (topic, {t: len(v) for t, v in got.items()}, channels)
         for m in messages:  # equal, field for field, to what a zenoh subscriber decoded

@@ -59,6 +59,20 @@ def test_every_channel_has_a_schema_and_every_message_validates(run):
     assert {"/mavlink/companion/in", "/mavlink/companion/out", "/mavlink/gcs/out"} <= topics
     assert sum(summary.statistics.channel_message_counts.values()) == sum(per_topic.values())
     assert json.loads(reader_metadata(run)["seed"]) == 6
+    # every event again as a foxglove.Log, for the Log panel (etgoa/records/event_log.py)
+    log_schema = next(s for s in summary.schemas.values() if s.name == "foxglove.Log")
+    assert per_topic["/rover1/log"] == per_topic["/rover1/event"] > 0 and log_schema.encoding == "jsonschema"
+
+
+def test_the_run_has_a_foxglove_layout_for_its_own_topics_and_goals(run):
+    layout = json.loads((run / "foxglove-layout.json").read_text())
+    text = json.dumps(layout)
+    mission = next(p for _, c, p in read_record(run / "run.mcap").feed() if c == "mission")
+    for goal in (g["name"] for g in mission["goals"]):
+        assert f'/rover1/assessment.goals[:]{{name==\\"{goal}\\"}}.confidence' in text
+    for m in mission["si_threshold"]:
+        assert f"/rover1/telemetry.si.{m}" in text
+    assert '"panelType": "Log"' in text and '"topicToRender": "/rover1/log"' in text
 
 
 def reader_metadata(run) -> dict:
@@ -178,5 +192,31 @@ def test_the_shipped_foxglove_layout_is_the_generated_one_on_the_record_topics()
 
     shipped = (ROOT / "docs" / "foxglove-layout.json").read_text().strip()
     assert shipped == layout()
-    for topic in ("/rover1/telemetry", "/rover1/assessment", "/rover1/belief", "/rover1/event"):
+    for topic in ("/rover1/telemetry", "/rover1/assessment", "/rover1/belief", "/rover1/event", "/rover1/log"):
         assert topic in shipped
+
+
+def test_a_layout_for_a_record_of_several_vehicles_has_a_tab_each(tmp_path):
+    pytest.importorskip("foxglove")
+    from etgoa.records.foxglove_layout import main, record_vehicles
+    from etgoa.records.mcap_writer import McapRecordWriter
+
+    writer = McapRecordWriter(tmp_path / "two.mcap")
+    envelope = {"schema": 1, "time": 1.0}
+    writer.feed("r1", "mission", {**envelope, "vehicle": "r1", "goals": [{"name": "G1"}, {"name": "G2"}],
+                                  "si_threshold": {"rocks": 0.1}}, 1.0)
+    writer.feed("r2", "assessment", {**envelope, "vehicle": "r2", "goals": [{"name": "H1"}]}, 1.0)
+    writer.feed("r2", "telemetry", {**envelope, "vehicle": "r2", "si": {"dust": 0.5}}, 1.0)
+    writer.feed("r2", "event", {**envelope, "vehicle": "r2", "kind": "broken", "step": 7, "detail": {"hits": 5}}, 1.0)
+    writer.close()
+    contents = read_record(tmp_path / "two.mcap")
+    assert record_vehicles(contents.feed()) == {"r1": (["G1", "G2"], ["rocks"]), "r2": (["H1"], ["dust"])}
+    (log,) = [m.json() for m in contents.messages if m.topic == "/r2/log"]
+    assert log == {"timestamp": {"sec": 1, "nsec": 0}, "level": 4, "message": "step 7 broken hits=5", "name": "r2",
+                   "file": "", "line": 0}
+    assert main(["--record", str(tmp_path / "two.mcap"), str(tmp_path / "layout.json")]) == 0
+    layout = json.loads((tmp_path / "layout.json").read_text())
+    assert layout["content"]["type"] == "tabs" and [t["title"] for t in layout["content"]["tabs"]] == ["r1", "r2"]
+    text = json.dumps(layout)
+    assert "/r1/log" in text and "/r2/log" in text and "G2" in text and "/r2/telemetry.si.dust" in text
+    assert main(["--record", str(tmp_path / "layout.json")]) == 2  # not a record: one line, exit 2
