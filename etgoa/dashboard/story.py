@@ -47,6 +47,12 @@ def _marginals(value: Any) -> dict:
     return {str(k)[:MAX_TEXT]: read_number(v) for k, v in list(value.items())[:MAX_GOALS_SHOWN]}
 
 
+def _drawn(value: float | None) -> float | None:
+    """A series value as drawn: 4 significant digits (the feed has the exact one). Every state is
+    encoded whole on every change, and the shortest repr of a full float is most of that cost."""
+    return None if value is None else float(f"{value:.4g}")
+
+
 def _triple(value: Any) -> list | None:
     """Three quantiles, finite and non-decreasing, else None."""
     if not isinstance(value, list) or len(value) != 3:
@@ -95,7 +101,11 @@ class Story:
 
     def clear(self) -> None:
         """A new episode (steps counting from 0 again)."""
-        self.rows: list[tuple] = []  # (step, hits, si, evidence)
+        # the series as columns, kept as they will be sent (to_json runs on every change: no rebuild)
+        self.steps: list[int] = []
+        self.hits: list[int | None] = []
+        self.si: dict[str, list] = {}
+        self.evidence: dict[str, list] = {}
         self.stride = 1
         self.chosen: collections.deque = collections.deque(maxlen=STORY_KEPT)  # [step, goal]
         self.changes: dict[int, dict] = {}  # step -> {step, from, to, trigger}
@@ -110,13 +120,15 @@ class Story:
         step = _int(msg.get("step"))
         if step is None:
             return
-        row = (step, _int(msg.get("hits")), _marginals(msg.get("si")), evidence_levels(msg.get("evidence")))
-        if self.rows and self.rows[-1][0] == step:
-            self.rows[-1] = row  # the same step again (a status reply): the newer reading
-        elif not self.rows or step - self.rows[-1][0] >= self.stride:
-            self.rows.append(row)
-            if len(self.rows) > SERIES_KEPT:
-                self.rows = self.rows[::2]
+        if self.steps and self.steps[-1] == step:
+            self._put(-1, step, msg)  # the same step again (a status reply): the newer reading
+        elif not self.steps or step - self.steps[-1] >= self.stride:
+            self._put(None, step, msg)
+            if len(self.steps) > SERIES_KEPT:
+                self.steps, self.hits = self.steps[::2], self.hits[::2]
+                for columns in (self.si, self.evidence):
+                    for name in columns:
+                        columns[name] = columns[name][::2]
                 self.stride *= 2
         mode, armed = _text(msg.get("mode")), msg.get("armed") if isinstance(msg.get("armed"), bool) else None
         if not self.modes or self.modes[-1][1:] != [mode, armed]:
@@ -124,6 +136,25 @@ class Story:
         item = _int(msg.get("mission_item"))
         if not self.items or self.items[-1][1] != item:
             self.items.append([step, item])
+
+    def _put(self, at: int | None, step: int, msg: Mapping) -> None:
+        """Write one step's values at index `at` (None: append), a column per marginal."""
+        values = {"si": _marginals(msg.get("si")), "evidence": evidence_levels(msg.get("evidence"))}
+        if at is None:
+            self.steps.append(step)
+            self.hits.append(_int(msg.get("hits")))
+            for columns in (self.si, self.evidence):
+                for column in columns.values():
+                    column.append(None)
+        else:
+            self.hits[at] = _int(msg.get("hits"))
+        for key, columns in (("si", self.si), ("evidence", self.evidence)):
+            for name, value in values[key].items():
+                if name not in columns:
+                    if len(columns) >= MAX_GOALS_SHOWN:
+                        continue
+                    columns[name] = [None] * len(self.steps)
+                columns[name][-1 if at is None else at] = _drawn(value)
 
     def assessment(self, step: int | None, msg: Mapping, goals: list) -> None:
         chosen = _text(msg.get("chosen"))
@@ -162,15 +193,9 @@ class Story:
     # ---- what the page gets ------------------------------------------------------------------
 
     def to_json(self) -> dict:
-        names = []
-        for _, _, si, ev in self.rows:
-            names.extend(n for n in (*si, *ev) if n not in names)
-        names = names[:MAX_GOALS_SHOWN]
-        return {"series": {"step": [r[0] for r in self.rows], "hits": [r[1] for r in self.rows],
-                           "si": {n: [r[2].get(n) for r in self.rows] for n in names if any(n in r[2] for r in self.rows)},
-                           "evidence": {n: [r[3].get(n) for r in self.rows] for n in names
-                                        if any(n in r[3] for r in self.rows)},
-                           "stride": self.stride},
+        return {"series": {"step": list(self.steps), "hits": list(self.hits),
+                           "si": {n: list(v) for n, v in self.si.items()},
+                           "evidence": {n: list(v) for n, v in self.evidence.items()}, "stride": self.stride},
                 "chosen": list(self.chosen), "changes": [self.changes[s] for s in sorted(self.changes)],
                 "forecasts": list(self.forecasts), "modes": list(self.modes), "items": list(self.items),
                 "ended": self.ended}

@@ -35,7 +35,7 @@ function stepTicks(ax, H, B) {
 }
 
 // the chosen goal's runs: [{goal, from, to}] from the assessments' choices, to now (or the end)
-function chosenRuns(st, ax) {
+function chosenRuns(st) {
   const chosen = storyOf(st).chosen || [], runs = [];
   const now = Math.max(num(st.telemetry && st.telemetry.step) || 0, ...chosen.map(c => num(c[0]) || 0));
   for (const [s, goal] of chosen) {
@@ -93,7 +93,6 @@ function confidenceChart(st, ax) {
     const x = ax.X(ch.step);
     out.push(`<text x="${x + 2}" y="${T - 8}" font-size="10" font-weight="700" fill="#1d2430">${esc(ch.from)} → ${esc(ch.to)}</text>`);
   }
-  const end = now === null ? null : now;
   for (const name of goalNames(st)) {  // every goal thin, held between assessments
     const pts = [];
     for (const a of hist) {
@@ -103,7 +102,7 @@ function confidenceChart(st, ax) {
       pts.push([a.step, c]);
     }
     if (!pts.length) continue;
-    if (end !== null && end > pts[pts.length - 1][0]) pts.push([end, pts[pts.length - 1][1]]);
+    if (now !== null && now > pts[pts.length - 1][0]) pts.push([now, pts[pts.length - 1][1]]);
     const colour = seriesColour(st, name);
     out.push(`<polyline points="${pts.map(([s, c]) => `${ax.X(s)},${Yc(c)}`).join(" ")}" fill="none" stroke="${colour}" ` +
              `stroke-width="1.3" stroke-opacity="0.75" class="goal-line" data-goal="${esc(name)}"/>`);
@@ -113,7 +112,7 @@ function confidenceChart(st, ax) {
     }
   }
   // the goal chosen at each step, thick: one run per choice, from the assessment that made it
-  for (const run of chosenRuns(st, ax)) {
+  for (const run of chosenRuns(st)) {
     const pts = [];
     for (const a of hist) {
       if (a.step < run.from || a.step > run.to) continue;
@@ -166,7 +165,7 @@ function timelineSvg(st, ax) {
            `<rect x="${x1}" y="${y + 1}" width="${x2 - x1}" height="${RH - 3}" fill="${fill}" rx="2"/>` +
            (x2 - x1 > 8 * String(text).length ? `<text x="${x1 + 3}" y="${y + 11}" font-size="9.5" fill="#fff">${esc(text)}</text>` : "") + `</g>`;
   };
-  for (const run of chosenRuns(st, ax)) out.push(band(0, run.from, Math.max(run.to, now), seriesColour(st, run.goal), run.goal, "tl-goal"));
+  for (const run of chosenRuns(st)) out.push(band(0, run.from, Math.max(run.to, now), seriesColour(st, run.goal), run.goal, "tl-goal"));
   const modes = story.modes || [];
   modes.forEach(([s, mode, armed], i) => {
     const to = i + 1 < modes.length ? modes[i + 1][0] : now;
