@@ -95,6 +95,7 @@ function mapSvg(st) {
                       `stroke="#2f6fb0" stroke-width="0.12" stroke-dasharray="0.6 0.4" class="fov"/>`);
     out.push(`<circle cx="${x}" cy="${Y(y)}" r="0.9" fill="#2f6fb0" stroke="#fff" stroke-width="0.25" class="rover"/>`);
   }
+  out.push(storyMapMarks(st, Y));  // story.js: where the goal changed on the path, the leg to the goal
   out.push(`<style>.axis{font-size:1.4px;fill:#8a93a0;text-anchor:middle}.lbl{font-size:1.2px;fill:#1d2430}` +
            `.glbl{font-size:1.5px;font-weight:700;fill:#1d2430;text-anchor:middle;paint-order:stroke;stroke:#fff;stroke-width:0.35px}</style>`);
   out.push("</svg>");

@@ -366,6 +366,31 @@ function fanCaption(st) {
          `arrival, dashed the median; black: the hits that happened; green: the end`;
 }
 
+// ---- on the map: where each goal change happened, and the leg being driven --------------------
+function storyMapMarks(st, Y) {
+  const path = st.path || [], goals = (st.mission && st.mission.goals) || [], out = [];
+  const at = s => {  // the last path point at or before step s
+    let p = null;
+    for (const q of path) { if (num(q[0]) !== null && q[0] <= s) p = q; else if (num(q[0]) !== null) break; }
+    return p;
+  };
+  const e = storyOf(st).ended, goal = goals.find(g => g.name === st.goal);
+  if (path.length && goal && !e) {
+    const [, x, y] = path[path.length - 1];
+    out.push(`<line x1="${x}" y1="${Y(y)}" x2="${goal.x}" y2="${Y(goal.y)}" stroke="#1d2430" stroke-width="0.15" ` +
+             `stroke-dasharray="0.8 0.6" class="leg"/>`);
+  }
+  for (const ch of storyOf(st).changes || []) {
+    const p = num(ch.step) === null ? null : at(ch.step);
+    if (!p) continue;
+    const x = p[1], y = Y(p[2]);
+    out.push(`<g class="map-change" data-step="${ch.step}"><path d="M${x},${y - 1.1} L${x + 1.1},${y} L${x},${y + 1.1} ` +
+             `L${x - 1.1},${y} Z" fill="#1d2430" stroke="#fff" stroke-width="0.2"/><text x="${x + 1.5}" y="${y + 0.5}" ` +
+             `class="glbl" style="text-anchor:start;font-size:1.3px">${esc(ch.from)}→${esc(ch.to)} @${ch.step}</text></g>`);
+  }
+  return out.join("");
+}
+
 // ---- the card's pieces app.js places -----------------------------------------------------------
 function storyPanels(st) {
   const ax = storyAxis(st);
