@@ -15,6 +15,7 @@ messages and one fleet, whatever the length of the run.
 from __future__ import annotations
 
 import bisect
+import json
 import threading
 from pathlib import Path
 
@@ -22,11 +23,13 @@ from http import HTTPStatus
 
 from etgoa_msgs import feed_schema as fs
 from etgoa.dashboard.fleet import Fleet
+from etgoa.dashboard.server import MAX_EVENT_BYTES, QUEUE_BYTES
 from etgoa.feed_view import Message
 from etgoa.records import mcap_format as fmt
 from etgoa.records.mcap_reader import read_record
 
 MAX_MESSAGES = 1_000_000  # feed messages of one record taken (a demo run has a few hundred)
+MAX_REPLY_BYTES = QUEUE_BYTES  # one /api/replay answer: what one page's live queue may hold
 
 
 class ReplayError(ValueError):
@@ -37,8 +40,12 @@ class Replay:
     def __init__(self, path: str | Path, default_mission: dict | None = None):
         self.path = Path(path)
         contents = read_record(self.path)  # McapRecordError (one line naming the file) if it is not MCAP
-        self.messages: list[Message] = []
+        self.complete, self.error = contents.complete, contents.error
+        # the feed messages as recorded bytes, decoded again when folded: a long record's dicts
+        # would take several times the memory of its JSON
+        self.messages: list[tuple[str, str, str, bytes, float]] = []  # topic, vehicle, channel, data, log s
         self.bad = 0  # messages that are not JSON objects: skipped, as the live fold skips them
+        steps: list[tuple[int, str, object]] = []  # (index, channel, step) of the messages that have one
         for m in contents.messages:
             parts = fmt.feed_channel(m.topic)
             if parts is None:
@@ -50,12 +57,16 @@ class Replay:
             if not isinstance(payload, dict):
                 self.bad += 1
                 continue
-            self.messages.append(Message(m.topic, parts[0], parts[1], payload, m.log_time_ns / 1e9))
+            if isinstance(payload.get("step"), int) and not isinstance(payload["step"], bool) \
+                    and 0 <= payload["step"] < 10 ** 9:
+                steps.append((len(self.messages), parts[1], payload["step"]))
+            self.messages.append((m.topic, parts[0], parts[1], m.data, m.log_time_ns / 1e9))
             if len(self.messages) >= MAX_MESSAGES:
                 break
+        del contents
+
         def steps_of(channels):
-            steps = [(i, m.payload.get("step")) for i, m in enumerate(self.messages) if m.channel in channels]
-            return [(i, s) for i, s in steps if isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 10 ** 9]
+            return [(i, s) for i, channel, s in steps if channel in channels]
 
         shown = steps_of(("telemetry",))
         if not shown:
@@ -71,8 +82,7 @@ class Replay:
                 high = s
         self._keys = [s for s, _ in self._passed]
         self.default_mission = default_mission
-        self.complete, self.error = contents.complete, contents.error
-        self.vehicles = sorted({m.vehicle for m in self.messages})
+        self.vehicles = sorted({m[1] for m in self.messages})
         self._lock = threading.Lock()
         self._fleet, self._folded = Fleet(default_mission), 0
 
@@ -88,8 +98,8 @@ class Replay:
         with self._lock:
             if end < self._folded:
                 self._fleet, self._folded = Fleet(self.default_mission), 0
-            for message in self.messages[self._folded:end]:
-                self._fleet.fold(message)
+            for topic, vehicle, channel, data, t in self.messages[self._folded:end]:
+                self._fleet.fold(Message(topic, vehicle, channel, json.loads(data), t))
             self._folded = end
             return self._fleet.snapshot()
 
@@ -107,5 +117,13 @@ class Replay:
             step = max(self.first_step, min(self.last_step, int(text)))
         else:
             return HTTPStatus.BAD_REQUEST, b"step must be an integer\n", "text/plain"
-        body = fs.encode({"step": step, "replay": self.describe(), "vehicles": self.at(step)})
+        shown, total, omitted = [], 0, 0
+        for state in self.at(step):  # bounded as the live stream is: per vehicle, and in all
+            size = len(fs.encode(state))
+            if size > MAX_EVENT_BYTES or total + size > MAX_REPLY_BYTES:
+                omitted += 1
+                continue
+            shown.append(state)
+            total += size
+        body = fs.encode({"step": step, "replay": self.describe(), "vehicles": shown, "omitted": omitted})
         return HTTPStatus.OK, body.encode(), "application/json"

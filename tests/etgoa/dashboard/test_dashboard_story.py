@@ -163,3 +163,19 @@ def test_replay_of_a_file_that_is_not_a_record_is_one_line(tmp_path):
                               "127.0.0.1:0", "--duration", "1"], capture_output=True, text=True, cwd=ROOT, timeout=60)
         assert out.returncode == 2, out.stderr
         assert out.stderr.count("\n") == 1 and says in out.stderr and str(path) in out.stderr, out.stderr
+
+
+def test_a_replay_answer_is_bounded_like_the_live_stream(tmp_path, monkeypatch):
+    from etgoa.dashboard import replay as replay_module
+    from etgoa.records.mcap_writer import McapRecordWriter
+
+    writer = McapRecordWriter(tmp_path / "fleet.mcap")
+    for v in range(5):
+        for i, (channel, payload) in enumerate(script(3)):
+            writer.feed(f"r{v}", channel, msg(channel, payload, vehicle=f"r{v}", t=1000.0 + i).payload, 1000.0 + i)
+    writer.close()
+    replay = replay_module.Replay(tmp_path / "fleet.mcap")
+    one = len(fs.encode(replay.at(3)[0]))
+    monkeypatch.setattr(replay_module, "MAX_REPLY_BYTES", int(2.5 * one))
+    got = json.loads(replay.route({"step": "3"})[1])
+    assert [s["vehicle"] for s in got["vehicles"]] == ["r0", "r1"] and got["omitted"] == 3
