@@ -8,6 +8,7 @@ import sys
 
 from companion.live.authority import AUTHORITIES, COMMAND
 from companion.live.stopping import ON_STOP
+from companion.sensing import SOURCES
 from mission_specs import STRATEGIES, load_spec_or_report
 
 # the vehicle is someone else's unless it is the project's SITL (companion/world_check.py)
@@ -36,9 +37,10 @@ def configure(p):
                         "frames at 5+ Hz and 1 Hz heartbeats survive 30 %% loss; lost within 3 s)")
     p.add_argument("--quiet", action="store_true")
     # where hazards come from and who makes the steps (companion/sensing, companion/live/steps.py)
-    p.add_argument("--sensing", choices=("etgoa", "virtual", "zenoh"), default="etgoa",
+    p.add_argument("--sensing", choices=SOURCES, default="etgoa",
                    help="detections: the vehicle's ETGOA frames (default), a hazard map at the reported position "
-                        "(virtual), or a perception process on zenoh key PREFIX/<vehicle-id>/detections")
+                        "(virtual), a perception process on zenoh key PREFIX/<vehicle-id>/detections, or the "
+                        "vehicle's standard OBSTACLE_DISTANCE / DISTANCE_SENSOR ranges (obstacle)")
     p.add_argument("--sensing-map", metavar="FILE", help="--sensing virtual: hazard map file (JSON/TOML, "
                    "docs/vehicles.md); default: the spec's a-priori map for --seed")
     p.add_argument("--step-timeout", type=float, default=1.0, metavar="S",

@@ -25,6 +25,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"steps per second = {BASE_RATE_HZ:g} x X; 0 = as fast as possible (default 1)")
     parser.add_argument("--lockstep", action="store_true",
                         help="take each step only after the companion's ETGOA_STEP_ACK for the previous one")
+    parser.add_argument("--obstacle-distance", action="store_true",
+                        help="also send ATTITUDE + OBSTACLE_DISTANCE (a 360-degree lidar over the truth's craters) "
+                             "with every step's sensing bundle (docs/mavlink.md, Sensing)")
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument("--tlog", metavar="PATH", help="write every frame in and out to this .tlog")
@@ -80,7 +83,8 @@ def main(args) -> int:
     tlog = TlogWriter(args.tlog, args.tlog_links, [l.name for l in links]) if args.tlog else None
     log = (lambda text: None) if args.quiet else (lambda text: print(f"sitl[{args.sysid}]: {text}", file=sys.stderr, flush=True))
     vehicle = Vehicle(spec, spec_policies(spec), links, sysid=args.sysid, speedup=args.speedup,
-                      lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log)
+                      lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log,
+                      obstacles=args.obstacle_distance)
     stopping = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopping.append(1))

@@ -48,7 +48,7 @@ COMPID = 1  # the autopilot component (MAVSDK discovers autopilots on component 
 class Vehicle:
     def __init__(self, spec, policies, links: list[Link], *, sysid: int = 1, speedup: float = 1.0,
                  lockstep: bool = False, seed: int = 0, signing_key: bytes | None = None, tlog=None,
-                 log=None, clock=time.monotonic):
+                 log=None, clock=time.monotonic, obstacles: bool = False):
         self.sysid = sysid
         self.links = links
         self.tlog = tlog
@@ -75,7 +75,7 @@ class Vehicle:
         self.autopilot = Autopilot(spec, Rover(self.world, frame, self.params), store, self.params, self.clock,
                                    self.outbox, announce=lambda msg_id: self.telemetry.announce(msg_id),
                                    publish=lambda now: self.sensing.publish(now), now=clock)
-        self.sensing = Sensing(self.autopilot, self.clock, self.outbox, clock, t0)
+        self.sensing = Sensing(self.autopilot, self.clock, self.outbox, clock, t0, obstacles)
         self.telemetry = Telemetry(self.autopilot, self.sensing, frame, links, self.outbox,
                                    sysid=sysid, now=clock, t0=t0, fault=self._fault)
         run = self.autopilot.mission

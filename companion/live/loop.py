@@ -27,7 +27,7 @@ from companion.live.resync import Resync
 from companion.live.router import Router
 from companion.live.settings import CompanionSettings
 from companion.live.steps import StepSource
-from companion.streams import StreamRequests
+from companion.streams import NEEDED, StreamRequests
 from companion.vehicle_link import AUTOPILOT_COMPID, LinkError, VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 
@@ -60,7 +60,7 @@ class Companion:
         self.resync = Resync(link, self.mission, self.actions, self.reports, self.operator)
         self.episode_run = EpisodeRun(settings, link, self.limits, self.intake, self.mission, self.steps, self.reports,
                                self.actions, self.resync, hooks)
-        self.streams = StreamRequests(link) if settings.request_streams else None
+        self.streams = StreamRequests(link, {**NEEDED, **self.sensing.streams}) if settings.request_streams else None
         self.router = Router(self.episode_run, self.intake, self.steps, self.mission, self.actions, self.resync,
                              self.limits, link, self.operator, self.streams)
 

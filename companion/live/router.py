@@ -5,7 +5,9 @@ that sends no ETGOA frames gets the companion's own steps from its position repo
 (own_steps.py). A sensor frame is first admitted (intake.py: ranges, the autopilot, a second
 frame bearing out the first, restarts), then assembled with its detections; each frame it
 completes goes to the episode run. Heartbeats and the mission messages only update what the
-companion knows of the vehicle. Everything else is ignored.
+companion knows of the vehicle. A sensing source that reads MAVLink itself (OBSTACLE_DISTANCE,
+companion/sensing/obstacle.py) is handed the types it names, from the vehicle's system.
+Everything else is ignored.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ class Router:
         self.link = link
         self.operator = operator
         self.streams = streams  # which requested streams arrive (companion/streams.py)
+        self.sensing_types = frozenset(steps.sensing.messages)  # what the sensing source reads itself
         # each handler returns True when the message may have completed a frame
         self.handlers = {"ETGOA_SENSOR": self._sensor, "ETGOA_DETECTIONS": self._detections,
                          "HEARTBEAT": self._heartbeat, "MISSION_CURRENT": self._mission_current,
@@ -45,6 +48,8 @@ class Router:
         ep = self.run.ep
         if self.streams is not None and m.get_srcComponent() == AUTOPILOT_COMPID:
             self.streams.note(m.get_type())
+        if m.get_type() in self.sensing_types and m.get_srcSystem() == self.link.target[0]:
+            self.steps.sensing.on_message(m)  # before the handler: a sweep precedes the frame it serves
         handler = self.handlers.get(m.get_type())
         if handler is None or not handler(ep, m):
             return

@@ -8,9 +8,12 @@ step, what does the sensor report? (`Sensing.read` -> `Reading`). Sources:
 | `etgoa` | `dialect.py` | the vehicle's own ETGOA_SENSOR + ETGOA_DETECTIONS (this project's SITL; the default) |
 | `virtual` | `virtual.py` | a hazard map (the spec's a-priori map for the seed, or a map file) at the reported position |
 | `zenoh` | `perception.py` | the latest detections a perception process published on `<prefix>/<vehicle>/detections` |
+| `obstacle` | `obstacle.py` | the vehicle's standard OBSTACLE_DISTANCE / DISTANCE_SENSOR ranges, folded into a crater map |
 
 `make_sensing` builds one from the command line's choice. A source never raises on bad input:
-what it cannot believe it drops and counts (`dropped`).
+what it cannot believe it drops and counts (`dropped`). A source that reads MAVLink names the
+message types in `messages`; the loop hands it each of them from the vehicle (`on_message`),
+and asks for the streams in `streams` beside its own (companion/streams.py).
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 
 from mission_specs import Hazard
 
-SOURCES = ("etgoa", "virtual", "zenoh")
+SOURCES = ("etgoa", "virtual", "zenoh", "obstacle")
 
 
 def hazard_entry(i: int, h, width: int, height: int, default_r: float | None = None) -> tuple[str, float, float, float]:
@@ -75,6 +78,11 @@ class Sensing:
 
     name = "none"
     frame_detections = False
+    messages: tuple[str, ...] = ()  # MAVLink message types this source reads (on_message)
+    streams: dict = {}  # message -> (interval s, why, legacy data stream), as companion.streams.NEEDED
+
+    def on_message(self, m) -> None:
+        pass
 
     def read(self, step: int, x: float, y: float, frame=None) -> Reading:
         raise NotImplementedError
@@ -101,4 +109,8 @@ def make_sensing(name: str, view, seed: int, map_file: str | None = None, zenoh_
         if zenoh_config is None:
             raise ValueError("--sensing zenoh needs a zenoh session (not with --no-feed)")
         return PerceptionSensing(zenoh_config, view, vehicle_id, prefix)
+    if name == "obstacle":
+        from companion.sensing.obstacle import ObstacleSensing
+
+        return ObstacleSensing(view, seed)
     raise ValueError(f"--sensing {name!r}: choose one of {', '.join(SOURCES)}")

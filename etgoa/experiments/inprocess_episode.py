@@ -68,9 +68,12 @@ class SensedWorld:
 
 
 def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
-                on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
+                on_step: Callable[[Observation, Decision], None] | None = None,
+                sensed_world: type[SensedWorld] = SensedWorld) -> EpisodeResult:
+    """`sensed_world`: how the agent senses the truth (default: as the dialect reports it;
+    etgoa.experiments.obstacle_sensing.ObstacleWorld: through OBSTACLE_DISTANCE)."""
     view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
-    world = SensedWorld(DeliveryWorld(spec, policies), view)
+    world = sensed_world(DeliveryWorld(spec, policies), view)
     obs = world.reset(seed)
     core = new_core(view, policies, strategy, seed)
     dec = core.reset(obs, view.known_map(seed))

@@ -30,11 +30,12 @@ class EpisodeError(RuntimeError):
 
 
 def sitl_command(spec_path: str, companion_port: int, gcs_port: int, sysid: int, seed: int,
-                 speedup: float = 0.0, lockstep: bool = True) -> list[str]:
-    """`etgoa sitl` sending its onboard stream to a companion listening on `companion_port`."""
+                 speedup: float = 0.0, lockstep: bool = True, extra: tuple[str, ...] = ()) -> list[str]:
+    """`etgoa sitl` sending its onboard stream to a companion listening on `companion_port`; `extra`
+    flags go on its command line (e.g. --obstacle-distance)."""
     return [sys.executable, "-m", "etgoa.cli", "sitl", str(spec_path), "--companion",
             f"udpout:127.0.0.1:{companion_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--sysid", str(sysid),
-            "--seed", str(seed), "--speedup", str(speedup)] + (["--lockstep"] if lockstep else [])
+            "--seed", str(seed), "--speedup", str(speedup)] + (["--lockstep"] if lockstep else []) + list(extra)
 
 
 def _tail(f, n: int = 800) -> str:

@@ -133,6 +133,16 @@ BUILDERS = {
 }
 
 
+def obstacle_distance(time_usec: int, ranges_cells, cell_size_m: float, max_cells: float, increment_deg: float):
+    """OBSTACLE_DISTANCE of one rangefinder sweep (sitl_sim/rangefinder.py), body-mounted (BODY_FRD):
+    ray 0 ahead, clockwise; centimetres, max_distance + 1 where nothing is within range."""
+    max_cm = min(round(max_cells * cell_size_m * 100), 65533)
+    cm = [max_cm + 1 if not math.isfinite(t) else min(round(t * cell_size_m * 100), max_cm) for t in ranges_cells]
+    return dialect.MAVLink_obstacle_distance_message(time_usec, dialect.MAV_DISTANCE_SENSOR_LASER, cm,
+                                                     round(increment_deg), 0, max_cm, increment_f=float(increment_deg),
+                                                     angle_offset=0.0, frame=dialect.MAV_FRAME_BODY_FRD)
+
+
 def sensing_bundle(time_boot_ms: int, obs, mx: float, my: float, flags: int, goal: int) -> list:
     """One step's sensing: ETGOA_SENSOR, its ETGOA_DETECTIONS chunks, the NAMED_VALUE_INT counts."""
     dets = obs.detections

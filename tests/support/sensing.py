@@ -31,10 +31,11 @@ def start_vehicle(procs, spec, url: str, *args, name: str = "mavsdk"):
 
 
 def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by: str = "mission",
-                 timeout_s: float = 90.0) -> dict:
-    """One lockstep episode through a real `etgoa sitl` process with the companion in this process,
-    given a sensing source and goal mode; returns the companion's summary (as run_episode_mavlink)
-    and `mode`, the vehicle's custom_mode last heard."""
+                 timeout_s: float = 90.0, sitl_args: tuple[str, ...] = (), keep: list | None = None) -> dict:
+    """One lockstep episode through a real `etgoa sitl` process (with `sitl_args`) with the companion
+    in this process, given a sensing source and goal mode; returns the companion's summary (as
+    run_episode_mavlink) and `mode`, the vehicle's custom_mode last heard. `keep`, a list, receives
+    the Companion."""
     import os
     import subprocess
     import tempfile
@@ -51,8 +52,10 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
     settings = CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy, policies=policies,
                                     goal_by=goal_by)
     agent = Companion(settings, link, sensing=sensing)
+    if keep is not None:
+        keep.append(agent)
     err = tempfile.TemporaryFile()
-    proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed), env=dict(os.environ, MAVLINK20="1"),
+    proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed, extra=sitl_args), env=dict(os.environ, MAVLINK20="1"),
                             stdout=subprocess.DEVNULL, stderr=err)
     deadline = time.monotonic() + timeout_s
     try:
