@@ -31,11 +31,13 @@ def start_vehicle(procs, spec, url: str, *args, name: str = "mavsdk"):
 
 
 def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by: str = "mission",
-                 timeout_s: float = 90.0, sitl_args: tuple[str, ...] = (), keep: list | None = None) -> dict:
+                 timeout_s: float = 90.0, sitl_args: tuple[str, ...] = (), keep: list | None = None,
+                 rewrite=None) -> dict:
     """One lockstep episode through a real `etgoa sitl` process (with `sitl_args`) with the companion
     in this process, given a sensing source and goal mode; returns the companion's summary (as
     run_episode_mavlink) and `mode`, the vehicle's custom_mode last heard. `keep`, a list, receives
-    the Companion."""
+    the Companion. `rewrite(datagram) -> datagram`: the vehicle's datagrams pass a UdpProxy
+    (tests/support/udp_proxy.py, no faults) that may change them on the way."""
     import os
     import subprocess
     import tempfile
@@ -55,8 +57,13 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
     if keep is not None:
         keep.append(agent)
     err = tempfile.TemporaryFile()
-    proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed, extra=sitl_args), env=dict(os.environ, MAVLINK20="1"),
-                            stdout=subprocess.DEVNULL, stderr=err)
+    proxy = None
+    if rewrite is not None:
+        from tests.support.udp_proxy import Faults, UdpProxy
+
+        proxy = UdpProxy(port, Faults(), rewrite=rewrite)
+    proc = subprocess.Popen(sitl_command(spec.path, proxy.port if proxy else port, free_port(), 1, seed, extra=sitl_args),
+                            env=dict(os.environ, MAVLINK20="1"), stdout=subprocess.DEVNULL, stderr=err)
     deadline = time.monotonic() + timeout_s
     try:
         agent.run(timeout_s=30.0, linger_s=0.2, stop=lambda: proc.poll() is not None or time.monotonic() > deadline)
@@ -74,3 +81,5 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
         agent.close()
         link.close()
         err.close()
+        if proxy is not None:
+            proxy.close()
