@@ -41,6 +41,9 @@ def configure(p):
                    help="detections: the vehicle's ETGOA frames (default), a hazard map at the reported position "
                         "(virtual), a perception process on zenoh key PREFIX/<vehicle-id>/detections, or the "
                         "vehicle's standard OBSTACLE_DISTANCE / DISTANCE_SENSOR ranges (obstacle)")
+    p.add_argument("--obstacle-dust", choices=("auto", "prior"), default="auto",
+                   help="--sensing obstacle: where dust comes from (a rangefinder sees none): the vehicle's ETGOA "
+                        "frame when it sends one (auto, default), or the a-priori map only (prior)")
     p.add_argument("--sensing-map", metavar="FILE", help="--sensing virtual: hazard map file (JSON/TOML, "
                    "docs/vehicles.md); default: the spec's a-priori map for --seed")
     p.add_argument("--step-timeout", type=float, default=1.0, metavar="S",
@@ -230,7 +233,8 @@ def _episode(args, link, view, policies, feed_config, feed: list, stopping: list
     from companion.sensing import make_sensing
 
     try:
-        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix)
+        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix,
+                               args.obstacle_dust)
     except (ValueError, OSError) as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2, None

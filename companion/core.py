@@ -41,6 +41,7 @@ from companion.rollout_kernel import compiled_path, rollouts_for
 from companion.rollouts import Model
 from companion.triggers import trigger_for
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.navigation import navigation_policies
 from mission_specs.model.observation import Observation
 from mission_specs.model.seeds import episode_streams
 
@@ -107,6 +108,7 @@ class EtGoaCore:
         self.belief: Belief = self.new_belief(known_hazards)
         self.last_obs = obs
         self.goal = goal
+        self.origin: tuple[int, int] | None = None  # where the current goal's straight-line leg starts
         self.predictions: Predictive | None = None
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
@@ -228,6 +230,12 @@ class EtGoaCore:
         budget = self.view.episode.delivery_budget - obs.step
         cell = self.model.grid.cell(obs.x, obs.y)
         goals = np.arange(len(self.view.goals))
+        here = tuple(int(v) for v in self.model.grid.xy(cell))
+        if self.view.vehicle.navigation != "policy":
+            # the goal driven keeps its leg; any other would start one here, as the autopilot does
+            origins = [self.origin if g == self.goal and self.origin is not None else here for g in goals]
+            self.model.policies = navigation_policies(self.model.grid, self.view.goal_table.xy, origins,
+                                                      self.policies, self.view.vehicle.navigation)
         ro = self.simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
         results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
         chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
@@ -254,6 +262,8 @@ class EtGoaCore:
         ms = (time.perf_counter() - t0) * 1e3
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms,
                                self.trigger.levels() if trigger == "surprise" else {})
+        if chosen != self.goal or self.origin is None:
+            self.origin = here
         self.goal = chosen
         self.t_assess = obs.step
         self.trigger.reset()

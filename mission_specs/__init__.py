@@ -35,6 +35,7 @@ from mission_specs.schema import (
     SI_METHODS,
     STRATEGIES,
     BELIEFS,
+    NAVIGATIONS,
     MOTION_MODELS,
     PREDICTIVES,
     TRIGGERS,
@@ -72,7 +73,7 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 __all__ = [
-    "BELIEFS", "Belief", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "TRIGGERS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
+    "BELIEFS", "Belief", "NAVIGATIONS", "EVENT_ACTIONS", "EXPERIMENTS", "MOTION_MODELS", "PREDICTIVES", "TRIGGERS", "GENERATORS", "HAZARD_KINDS", "MAPPINGS", "MARGINALS", "MAX_GENERATED", "OUTCOMES",
     "SI_METHODS", "STRATEGIES", "Assessment", "Episode", "Event", "Experiment", "Generator", "Goal", "Hazard",
     "HazardSet", "MissionSpec", "Outcome", "Policy", "SpecError", "Spawn", "Vehicle", "World", "key_lines", "load_spec",
     "load_spec_or_report", "parse_spec", "resolve", "shipped",

@@ -26,6 +26,9 @@ BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
 RELOCATE_NEAR = ("goals", "sightings")
 CHANGE_UNITS = ("group", "hazard")
+# how the vehicle drives to a goal: the goal's Q-learnt grid policy (the paper), or a straight line
+# from where the goal was given, as ArduPilot and PX4 drive a waypoint in AUTO (mission_specs.model.navigation)
+NAVIGATIONS = ("policy", "straight")
 OUTLOOKS = ("choice", "off")
 PREDICTIVES = ("conditioned", "marginal")
 TRIGGERS = ("evidence", "si")
@@ -90,8 +93,9 @@ def num(default: Any, lo: float, hi: float, *, integer: bool = False, lo_open: b
     return field(default=default, metadata=_meta(Num(lo, hi, integer, lo_open), key, required, only, truth, table))
 
 
-def text(default: Any, choices: tuple[str, ...] | None = None, *, key: str | None = None, required: bool = False):
-    return field(default=default, metadata=_meta(Text(choices), key, required))
+def text(default: Any, choices: tuple[str, ...] | None = None, *, key: str | None = None, required: bool = False,
+         truth: bool = False):
+    return field(default=default, metadata=_meta(Text(choices), key, required, truth=truth))
 
 
 def custom(default: Any = MISSING, *, key: str | None = None, only: str | None = None, factory=MISSING):
@@ -225,6 +229,7 @@ class Vehicle:
     fov_radius: float = num(10.0, 0, 1000)
     dust_position_noise_m: float = num(0.0, 0, 1000, truth=True)  # sigma of reported position in dust
     dust_miss: float = num(0.0, 0, 1, truth=True)  # P(a hazard in view goes unreported while the rover is in dust)
+    navigation: str = text("policy", NAVIGATIONS, truth=True)  # how it drives to a goal (NAVIGATIONS)
 
 
 def truth_keys() -> set[str]:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mission_specs.model.goals import in_reach
+from mission_specs.model.navigation import line_policy
 from mission_specs.model.hazards import KIND_CODE, apply_event, materialise
 from mission_specs.model.kernel import (
     Grid,
@@ -58,6 +59,7 @@ class DeliveryWorld:
         self.hits = 0
         self.broken = False
         self.reached = False
+        self._line = None  # (goal, its straight-line table) while the truth navigates by straight lines
         return self._observe(crater_hit=False, target=None)
 
     def _set_map(self, hazards: np.ndarray) -> None:
@@ -122,11 +124,19 @@ class DeliveryWorld:
         return {k: np.array(v) for k, v in out.items()}
 
     def commanded_action(self, target) -> int | None:
+        if not isinstance(target, (int, np.integer)):
+            self._line = None  # held or sent elsewhere: driving to a goal again starts a new leg
         if target is None:
             return None
         x, y = self.xy
         if isinstance(target, (int, np.integer)):
-            return int(self.policies[int(target), self.cell])
+            g = int(target)
+            if self.spec.truth_vehicle.navigation == "straight":
+                if self._line is None or self._line[0] != g:  # a goal given anew: its leg starts here
+                    goal = self.spec.goals[g]
+                    self._line = (g, line_policy(self.grid, (goal.x, goal.y), self.xy))
+                return int(self._line[1][self.cell])
+            return int(self.policies[g, self.cell])
         return greedy_action_towards(x, y, int(target[0]), int(target[1]))
 
     def step(self, target) -> Observation:

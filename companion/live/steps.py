@@ -63,7 +63,7 @@ class StepSource:
         reached, broken = bool(s.flags & F.ETGOA_SENSOR_FLAGS_REACHED), bool(s.flags & F.ETGOA_SENSOR_FLAGS_BROKEN)
         if getattr(s, "own", False):
             r = s.reading  # read when the step was made, at its cell
-        elif self.sensing.frame_detections:
+        elif self.sensing.observes_frame:
             # the dialect frame as it always was: counts and flags from ETGOA_SENSOR
             return Observation(step=s.step, x=x, y=y, craters=s.craters, dust=s.dust, hits=s.hits, in_dust=in_dust,
                                crater_hit=bool(s.flags & F.ETGOA_SENSOR_FLAGS_CRATER_HIT), detections=fr.hazards(),

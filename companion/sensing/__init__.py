@@ -74,10 +74,12 @@ def counts(detections, x: float, y: float) -> Reading:
 
 class Sensing:
     """The interface. `frame_detections`: the dialect's ETGOA_DETECTIONS are needed to complete a
-    frame (only the `etgoa` source)."""
+    frame; `observes_frame`: the frame's own counts and flags are the observation (the `etgoa`
+    source: the loop builds it from the frame as it always did)."""
 
     name = "none"
     frame_detections = False
+    observes_frame = False
     messages: tuple[str, ...] = ()  # MAVLink message types this source reads (on_message)
     streams: dict = {}  # message -> (interval s, why, legacy data stream), as companion.streams.NEEDED
 
@@ -92,7 +94,7 @@ class Sensing:
 
 
 def make_sensing(name: str, view, seed: int, map_file: str | None = None, zenoh_config=None,
-                 vehicle_id: str = "", prefix: str = "etgoa") -> Sensing:
+                 vehicle_id: str = "", prefix: str = "etgoa", obstacle_dust: str = "auto") -> Sensing:
     """The source called `name`; raises ValueError for a bad choice or map file."""
     if name == "etgoa":
         from companion.sensing.dialect import DialectSensing
@@ -112,5 +114,5 @@ def make_sensing(name: str, view, seed: int, map_file: str | None = None, zenoh_
     if name == "obstacle":
         from companion.sensing.obstacle import ObstacleSensing
 
-        return ObstacleSensing(view, seed)
+        return ObstacleSensing(view, seed, dust=obstacle_dust)
     raise ValueError(f"--sensing {name!r}: choose one of {', '.join(SOURCES)}")

@@ -19,6 +19,7 @@ EMPTY = Reading((), 0, 0, False, False)
 class DialectSensing(Sensing):
     name = "etgoa"
     frame_detections = True
+    observes_frame = True
 
     def __init__(self):
         self._warned = False

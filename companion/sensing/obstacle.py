@@ -12,8 +12,13 @@ Index compares with its predictions (docs/vehicles.md, "How to feed it obstacle 
     reading    the map's hazards in view (distance <= r + FOV), counted by kind
 
 Kinds: a range carries none. Every obstacle is a crater of the a-priori map's crater radius
-(2 cells in the shipped specs). Dust is not sensed: the dust zones are the a-priori map's,
-never contradicted, so the dust marginal cannot surprise and a dust event goes unseen.
+(2 cells in the shipped specs). Dust is no obstacle a rangefinder sees, so it comes from
+elsewhere (`dust`):
+
+    auto   the vehicle's ETGOA frame when it sends one (this project's SITL: its dust detections,
+           dust count and IN_DUST flag), else as `prior`
+    prior  the a-priori map's dust zones, never contradicted: the dust marginal cannot surprise
+           and a dust event goes unseen (what a vehicle with only standard messages gets)
 
 Each sweep is folded in once, at the first step read after it arrived (the pose it was taken
 from); one sweep per source is kept (the latest), and one older than `max_age_s` is not used.
@@ -47,13 +52,20 @@ def crater_radius(prior: np.ndarray) -> float:
     return float(np.median(r)) if len(r) else DEFAULT_CRATER_R
 
 
+DUST_SOURCES = ("auto", "prior")
+
+
 class ObstacleSensing(Sensing):
     name = "obstacle"
+    frame_detections = True  # a dialect frame waits for its ETGOA_DETECTIONS: dust may come from them
     messages = HEADING_TYPES + RANGE_TYPES  # what the loop hands to on_message
     # the heading comes at a steady rate too (companion/streams.py asks for it)
     streams = {"ATTITUDE": (0.1, "the heading that turns body-frame obstacle sweeps", mav.MAV_DATA_STREAM_EXTRA1)}
 
-    def __init__(self, view, seed: int, max_age_s: float = 1.0, clock=time.monotonic):
+    def __init__(self, view, seed: int, dust: str = "auto", max_age_s: float = 1.0, clock=time.monotonic):
+        if dust not in DUST_SOURCES:
+            raise ValueError(f"--obstacle-dust {dust!r}: choose one of {', '.join(DUST_SOURCES)}")
+        self.dust = dust
         prior = np.asarray(view.known_map(seed), float).reshape(-1, 4)
         self.map = ObstacleMap(prior, crater_radius(prior))
         self.fov = float(view.vehicle.fov_radius)
@@ -106,4 +118,11 @@ class ObstacleSensing(Sensing):
                             np.concatenate([np.full(len(s.ranges), s.max_cells) for s in fresh]))
         else:
             self.empty_reads += 1  # no new evidence: the map stands
-        return counts(detections(self.map.hazards, x, y, self.fov), x, y)
+        seen = detections(self.map.hazards, x, y, self.fov)
+        s = getattr(frame, "sensor", None)
+        if self.dust == "prior" or s is None or not hasattr(s, "n_detections") or getattr(s, "own", False):
+            return counts(seen, x, y)
+        # dust as the vehicle's own frame reports it; craters from the ranges
+        dust = tuple(h for h in frame.hazards() if h.kind == "dust")
+        r = counts(tuple(h for h in seen if h.kind == "crater") + dust, x, y)
+        return Reading(r.detections, r.craters, s.dust, bool(s.flags & mav.ETGOA_SENSOR_FLAGS_IN_DUST), r.crater_hit)

@@ -22,6 +22,7 @@ from companion.sampled_tables import SampledTables  # noqa: E402
 from mission_specs import Episode, load_spec  # noqa: E402
 from mission_specs.model.agent_view import AgentView  # noqa: E402
 from mission_specs.model.kernel import N_ACTIONS, noise_offsets  # noqa: E402
+from mission_specs.model.navigation import navigation_policies  # noqa: E402
 from mission_specs.model.policies import spec_policies  # noqa: E402
 from mission_specs.model.seeds import episode_streams  # noqa: E402
 from tests.support import ROOT, STATIC  # noqa: E402
@@ -52,7 +53,7 @@ def _certain(core):
 
 def test_shared_uniforms_give_the_numpy_paths_results_bit_for_bit(assessed):
     core, cell = assessed
-    for model in (core.model, _certain(core)):
+    for model in (core.model, _certain(core), navigated(core, cell, "straight")):
         for steps, budget, hits in ((250, 250, 0), (60, 40, 2)):
             n = 400
             ref = simulate(model, cell, hits, [0, 1, 2], n, steps, budget, np.random.default_rng(5))
@@ -101,16 +102,35 @@ def disagreements(a, b, steps: int, breaking: int) -> list[str]:
 STEPS, BUDGET, N = 80, 60, 20_000
 
 
+def navigated(core, cell, navigation: str):
+    """The core's model driving by `navigation` (mission_specs.model.navigation), every leg starting at `cell`."""
+    m = dataclasses.replace(core.model)
+    here = tuple(int(v) for v in m.grid.xy(cell))
+    m.policies = navigation_policies(m.grid, core.view.goal_table.xy, [here] * len(core.view.goals), core.policies,
+                                     navigation)
+    return m
+
+
+@pytest.mark.parametrize("navigation", ["policy", "straight"])
 @pytest.mark.parametrize("hits", [0, 4])  # at 4 the next hit breaks: the breaking rule decides many rollouts
-def test_own_draws_give_the_same_outcome_distribution_per_goal_and_class(assessed, hits):
+def test_own_draws_give_the_same_outcome_distribution_per_goal_and_class(assessed, hits, navigation):
     core, cell = assessed
-    model = core.model
+    model = navigated(core, cell, navigation)
     ref = simulate(model, cell, hits, [0, 1, 2], N, STEPS, BUDGET, np.random.default_rng(11))
     got = rollout_kernel.simulate_compiled(model, cell, hits, [0, 1, 2], N, STEPS, BUDGET, np.random.default_rng(12))
     assert disagreements(ref, got, STEPS, model.breaking_hits) == []
     again = rollout_kernel.simulate_compiled(model, cell, hits, [0, 1, 2], N, STEPS, BUDGET,
                                              np.random.default_rng(12), parallel=True)
     assert np.array_equal(again.delivered, got.delivered)  # threads do not change a seeded result
+
+
+def test_the_straight_line_model_is_not_the_grid_policy(assessed):
+    """The comparison above, between the two navigation models on one path, tells them apart: the
+    straight-line rollouts are a different driver, not the grid policy under another name."""
+    core, cell = assessed
+    a = simulate(navigated(core, cell, "policy"), cell, 0, [0, 1, 2], N, STEPS, BUDGET, np.random.default_rng(11))
+    b = simulate(navigated(core, cell, "straight"), cell, 0, [0, 1, 2], N, STEPS, BUDGET, np.random.default_rng(11))
+    assert disagreements(a, b, STEPS, core.model.breaking_hits)
 
 
 @pytest.mark.parametrize("hits", [0, 4])

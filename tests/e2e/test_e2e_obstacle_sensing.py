@@ -20,7 +20,9 @@ from tests.support.sensing import run_lockstep
 
 pytestmark = pytest.mark.integration
 DYNAMIC = ROOT / "mission_specs" / "experiment1_dynamic.toml"
-SEED = 3  # in-process on this spec: assessed at 0 (A2), surprised at 17 by the event's craters, goes for A1
+# (dust source, seed): in-process on this spec both are assessed at 0 (A2), surprised after the
+# step-10 event (at 14 with the frame's dust, at 17 with the prior's), and go for A1
+CASES = [("auto", 1), ("prior", 3)]
 SAME = ("delivered", "broken", "steps", "hits", "goal", "trigger_steps", "goals_chosen", "goals_per_step")
 OD = mav.MAVLINK_MSG_ID_OBSTACLE_DISTANCE
 
@@ -54,20 +56,21 @@ def dynamic(tmp_path_factory):
     return spec, spec_policies(spec)
 
 
-def reference(spec, policies, seed: int) -> dict:
-    ref = run_obstacle_episode(spec, policies, "etgoa", seed)
+def reference(spec, policies, seed: int, dust: str = "auto") -> dict:
+    ref = run_obstacle_episode(spec, policies, "etgoa", seed, dust)
     return dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
                 goals_per_step=list(ref.goals_per_step))
 
 
-def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(dynamic):
+@pytest.mark.parametrize("dust, seed", CASES)
+def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(dynamic, dust, seed):
     spec, policies = dynamic
-    want = reference(spec, policies, SEED)
+    want = reference(spec, policies, seed, dust)
     assert len(want["trigger_steps"]) >= 2 and want["trigger_steps"][1] > 10  # after the event: a surprise
     assert want["goals_chosen"][0] != want["goals_chosen"][-1]  # and it changed its mind
     bad = hostile()
-    sensing = ObstacleSensing(AgentView.of(spec), SEED)
-    got = run_lockstep(spec, policies, "etgoa", SEED, sensing, sitl_args=("--obstacle-distance",),
+    sensing = ObstacleSensing(AgentView.of(spec), seed, dust=dust)
+    got = run_lockstep(spec, policies, "etgoa", seed, sensing, sitl_args=("--obstacle-distance",),
                        rewrite=lambda data: b"".join(bad) + data if is_obstacle_distance(data) else data,
                        timeout_s=240.0)
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
@@ -79,8 +82,9 @@ def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(
 def test_without_the_sweeps_the_event_goes_unseen(dynamic):
     """The check above can fail: a SITL that sends no OBSTACLE_DISTANCE leaves the core on its prior."""
     spec, policies = dynamic
-    want = reference(spec, policies, SEED)
-    sensing = ObstacleSensing(AgentView.of(spec), SEED)
-    got = run_lockstep(spec, policies, "etgoa", SEED, sensing, timeout_s=240.0)
+    dust, seed = CASES[1]
+    want = reference(spec, policies, seed, dust)
+    sensing = ObstacleSensing(AgentView.of(spec), seed, dust=dust)
+    got = run_lockstep(spec, policies, "etgoa", seed, sensing, timeout_s=240.0)
     assert sensing.received == 0
     assert got["trigger_steps"] != want["trigger_steps"]
