@@ -1,0 +1,36 @@
+"""`navigation = "straight"` over MAVLink: the SITL drives the straight line from where each goal was
+given (the companion's mission upload), and the companion's rollouts model it, so a lockstep episode
+decides exactly as the in-process one, goal changes (new legs) included."""
+import pytest
+
+from etgoa.experiments.inprocess_episode import run_episode
+from mission_specs import load_spec
+from mission_specs.model.policies import spec_policies
+from tests.support import ROOT
+from tests.support.e2e import with_spec_changes
+from tests.support.sensing import run_lockstep
+
+pytestmark = pytest.mark.integration
+SAME = ("delivered", "broken", "steps", "hits", "goal", "trigger_steps", "goals_chosen", "goals_per_step")
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    # the dynamic world with both sides driving straight lines: surprises, and goal changes mid-run
+    text = (ROOT / "mission_specs" / "experiment1_dynamic.toml").read_text()
+    assert "fov_radius = 10.0\n" in text
+    src = tmp_path_factory.mktemp("specs") / "dynamic_straight.toml"
+    src.write_text(text.replace("fov_radius = 10.0\n", 'fov_radius = 10.0\nnavigation = "straight"\n', 1))
+    spec = load_spec(with_spec_changes(src, src.with_name("dynamic_straight_300.toml"), rollouts=300))
+    return spec, spec_policies(spec)
+
+
+@pytest.mark.parametrize("seed", [1, 6])
+def test_straight_line_navigation_in_lockstep_decides_as_in_process(straight, seed):
+    spec, policies = straight
+    ref = run_episode(spec, policies, "etgoa", seed)
+    want = dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
+                goals_per_step=list(ref.goals_per_step))
+    assert len(set(want["goals_chosen"])) > 1  # a goal change: a new leg from where it was given
+    got = run_lockstep(spec, policies, "etgoa", seed, timeout_s=240.0)
+    assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
