@@ -46,6 +46,8 @@ def ranges(hazards: np.ndarray, x: float, y: float, heading_deg: float, max_cell
     along = ux * vx + uy * vy  # (n, K) distance along the ray to the point closest to the centre
     miss2 = vx * vx + vy * vy - along * along  # squared distance of the ray from the centre there
     half = np.sqrt(np.maximum(r * r - miss2, 0.0))
-    entry = np.where((miss2 <= r * r) & (along - half >= 0), along - half, np.inf)
+    # ahead of the rover (along > 0); a rim through the rover's own cell is met at 0, however the
+    # rounding of along - half falls (a crater centre exactly r away is outside it, and touching)
+    entry = np.where((miss2 <= r * r) & (along > 0), np.maximum(along - half, 0.0), np.inf)
     near = entry.min(axis=1)
     return np.where(near <= max_cells, near, out)

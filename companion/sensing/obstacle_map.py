@@ -32,15 +32,14 @@ MAX_HAZARDS = 20_000
 
 
 def _entry(px: float, py: float, ux, uy, cx, cy, r):
-    """Distance along each ray (rows) to where it enters each disk (columns); inf when it misses
-    or the disk is behind the ray's start."""
+    """Distance along each ray (rows) to where it enters each disk (columns), 0 for a rim through
+    the ray's start; inf when it misses or the disk is behind the start."""
     vx, vy = cx - px, cy - py
     along = ux[:, None] * vx[None, :] + uy[:, None] * vy[None, :]
     miss2 = (vx * vx + vy * vy)[None, :] - along * along
     r2 = (r * r)[None, :]
     half = np.sqrt(np.maximum(r2 - miss2, 0.0))
-    t = along - half
-    return np.where((miss2 < r2) & (t >= 0), t, np.inf)
+    return np.where((miss2 < r2) & (along > 0), np.maximum(along - half, 0.0), np.inf)
 
 
 class ObstacleMap:

@@ -214,3 +214,16 @@ def test_made_up_sensor_ids_cannot_grow_the_table(demo):
     for i in range(200):
         s.on_message(wire(mav.MAVLink_distance_sensor_message(0, 10, 1000, 400, 0, i, 0, 255)))
     assert len(s.sweeps) == 32 and s.dropped["DISTANCE_SENSOR"] == 200 - 32
+
+
+@pytest.mark.parametrize("heading", [0.0, 90.0, 180.0, 270.0])
+def test_a_crater_touching_the_rover_is_met_at_zero_and_stays(demo, heading):
+    """A centre exactly r from the rover's cell is outside the crater (distance < r is inside) with its
+    rim through the rover: the rays into it stop at 0 rather than pass through it (a rounding once
+    made them free, and the crater was refuted and re-fitted off its place: seed 51 of the static world)."""
+    spec, _ = demo
+    touching = (22.0, 33.0, 2.0, 0)
+    att, scan = sweep([touching], 22, 31, heading, spec)
+    assert 0 in list(scan.distances)
+    m = _map_from(spec, [touching], 22, 31, heading, prior=np.array([touching]))
+    assert (m.removed, m.added) == (0, 0)
