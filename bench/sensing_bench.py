@@ -8,6 +8,9 @@
                   source's payload parse for a 40-hazard message; baseline: the dialect source.
   own_step        one own step made from a GLOBAL_POSITION_INT (companion/live/own_steps.py), with the
                   virtual read inside it.
+  obstacle        `--sensing obstacle`: the SITL's ATTITUDE + OBSTACLE_DISTANCE of the demo map at a
+                  random cell handed in (decoded beforehand), then the read that folds the sweep into
+                  the crater map.
 
     python -m bench.sensing_bench [--episodes N]
 """
@@ -90,8 +93,24 @@ def bench_reads(report: dict, n: int = 20000) -> None:
     own = OwnSteps(view, grid, virtual, 1.0, time.monotonic)
     msgs = [mav.MAVLink_global_position_int_message(i, *grid.cell_to_e7(i % 50, (i // 50) % 50), 0, 0, 0, 0, 0, 0)
             for i in range(n)]
+    from companion.sensing.obstacle import ObstacleSensing
+    from sitl_sim.sensing import sweep_messages
+
+    spec = load_spec(DEMO)
+    tx, rx = mav.MAVLink(None, 1, 1), mav.MAVLink(None)
+    k = n // 10
+    sweeps = [[rx.decode(bytearray(m.pack(tx))) for m in sweep_messages(spec, hz, *cells[i], 90.0 * (i % 4), i)]
+              for i in range(k)]
+    obstacle = ObstacleSensing(view, 8)
+
+    def obstacle_read(i):
+        for m in sweeps[i]:
+            obstacle.on_message(m)
+        obstacle.read(i, *cells[i])
+
     report["sensing_read"] = {
         "virtual": _loop_ns(lambda i: virtual.read(i, *cells[i]), n),
+        "obstacle_sweep_and_read": _loop_ns(obstacle_read, k),
         "perception_parse_40_hazards": _loop_ns(lambda i: parse(payload, 50, 50), n // 4),
         "baseline_dialect": _loop_ns(lambda i: dialect.read(i, 10, 10, fr), n),
         "own_step_with_virtual_read": _loop_ns(lambda i: own.on_position(msgs[i], None, True, 1), n),

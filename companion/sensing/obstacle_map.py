@@ -64,8 +64,9 @@ class ObstacleMap:
         stop = np.minimum(ranges, reach)  # how far each ray is known to be free
         h = self.hazards
         crater = h[:, 3].astype(int) == CRATER
-        outside = np.hypot(h[:, 0] - x, h[:, 1] - y) >= h[:, 2]
-        test = np.flatnonzero(crater & outside)
+        d = np.hypot(h[:, 0] - x, h[:, 1] - y)
+        reachable = d - h[:, 2] < stop.max()  # no ray gets near the others: only these can be refuted
+        test = np.flatnonzero(crater & (d >= h[:, 2]) & reachable)
         gone = np.zeros(len(h), bool)
         if len(test):
             gone[test] = self._contradicted(x, y, ux, uy, stop, h[test, 0], h[test, 1], h[test, 2])
