@@ -227,3 +227,26 @@ def test_a_crater_touching_the_rover_is_met_at_zero_and_stays(demo, heading):
     assert 0 in list(scan.distances)
     m = _map_from(spec, [touching], 22, 31, heading, prior=np.array([touching]))
     assert (m.removed, m.added) == (0, 0)
+
+
+def test_own_steps_of_a_standard_vehicle_sense_through_the_sweep_with_the_gpi_heading(demo):
+    """A vehicle without ETGOA frames: the heading from GLOBAL_POSITION_INT.hdg (no ATTITUDE), the sweep
+    before the position report, and the own step made from that report carries the new crater."""
+    from companion.live.own_steps import OwnSteps
+    from mission_specs.model.geo import GridFrame
+
+    spec, view = demo
+    grid = GridFrame.from_spec(view)
+    s = _plugin(view)
+    st = OwnSteps(view, grid, s, 1.0, lambda: 0.0)
+    x, y = 25, 20
+    prior = view.known_map(0)
+    world = np.vstack([prior, [(x - 4.0, y + 3.0, 2.0, 0)]])
+    lat, lon = grid.cell_to_e7(x, y)
+    s.on_message(wire(mav.MAVLink_global_position_int_message(0, lat, lon, 0, 0, 0, 0, 0, 27000)))  # facing west
+    _att, scan = sweep(world, x, y, 270.0, spec)
+    s.on_message(scan)
+    f = st.on_position(wire(mav.MAVLink_global_position_int_message(10, lat, lon, 0, 0, 0, 0, 0, 27000)), None, True, 1)
+    want = detections(prior, x, y, view.vehicle.fov_radius)
+    assert f.reading.craters == sum(h.kind == "crater" for h in want) + 1
+    assert any(np.hypot(h.x - (x - 4.0), h.y - (y + 3.0)) < 0.1 for h in f.reading.detections)
