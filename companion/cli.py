@@ -9,7 +9,7 @@ import sys
 from companion.live.authority import AUTHORITIES, COMMAND
 from companion.live.stopping import ON_STOP
 from companion.sensing import SOURCES
-from mission_specs import STRATEGIES, load_spec_or_report
+from mission_specs import NAVIGATIONS, STRATEGIES, load_spec_or_report
 
 # the vehicle is someone else's unless it is the project's SITL (companion/world_check.py)
 FOREIGN_AUTHORITY = "advise"
@@ -41,6 +41,10 @@ def configure(p):
                    help="detections: the vehicle's ETGOA frames (default), a hazard map at the reported position "
                         "(virtual), a perception process on zenoh key PREFIX/<vehicle-id>/detections, or the "
                         "vehicle's standard OBSTACLE_DISTANCE / DISTANCE_SENSOR ranges (obstacle)")
+    p.add_argument("--navigation", choices=NAVIGATIONS, default=None,
+                   help="how the rollouts drive to a goal, over the spec's [vehicle] navigation: the grid policy "
+                        "(policy) or the straight line from where the goal was given, as ArduPilot and PX4 do in "
+                        "AUTO (straight); docs/spec-format.md")
     p.add_argument("--obstacle-dust", choices=("auto", "prior"), default="auto",
                    help="--sensing obstacle: where dust comes from (a rangefinder sees none): the vehicle's ETGOA "
                         "frame when it sends one (auto, default), or the a-priori map only (prior)")
@@ -118,6 +122,10 @@ def main(args) -> int:
     from mission_specs.model.agent_view import AgentView
 
     view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
+    if args.navigation is not None:  # the autopilot it rides, when the spec does not say
+        from dataclasses import replace
+
+        view = replace(view, vehicle=replace(view.vehicle, navigation=args.navigation))
     key = None
     if args.signing_key:
         try:

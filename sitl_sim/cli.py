@@ -28,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--obstacle-distance", action="store_true",
                         help="also send ATTITUDE + OBSTACLE_DISTANCE (a 360-degree lidar over the truth's craters) "
                              "with every step's sensing bundle (docs/mavlink.md, Sensing)")
+    parser.add_argument("--navigation", choices=("policy", "straight"), default=None,
+                        help="how the rover drives to a goal, over the spec's [truth]/[vehicle] navigation: the grid "
+                             "policy, or the straight line from where the goal was given as ArduPilot does in AUTO")
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument("--tlog", metavar="PATH", help="write every frame in and out to this .tlog")
@@ -47,6 +50,10 @@ def main(args) -> int:
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
+    if args.navigation is not None:  # the truth's vehicle only: the spec's [vehicle] stays the agent's model
+        from dataclasses import replace
+
+        spec = replace(spec, truth=replace(spec.truth_vehicle, navigation=args.navigation))
     if not 1 <= args.sysid <= 255:
         print("etgoa sitl: --sysid must be 1..255", file=sys.stderr)
         return 2

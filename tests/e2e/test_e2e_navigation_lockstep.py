@@ -34,3 +34,21 @@ def test_straight_line_navigation_in_lockstep_decides_as_in_process(straight, se
     assert len(set(want["goals_chosen"])) > 1  # a goal change: a new leg from where it was given
     got = run_lockstep(spec, policies, "etgoa", seed, timeout_s=240.0)
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+
+
+def test_the_sitl_flag_drives_the_line_over_a_spec_that_does_not_say(straight, tmp_path):
+    """`etgoa sitl --navigation straight` on a spec without the field: the same episode as a spec with it."""
+    import dataclasses
+
+    spec, policies = straight
+    plain = tmp_path / "dynamic_300.toml"
+    with_spec_changes(ROOT / "mission_specs" / "experiment1_dynamic.toml", plain, rollouts=300)
+    assert "navigation" not in plain.read_text()
+    model = dataclasses.replace(spec, path=str(plain))  # the companion's view says straight; the file does not
+    ref = run_episode(spec, policies, "etgoa", 6)
+    want = dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
+                goals_per_step=list(ref.goals_per_step))
+    got = run_lockstep(model, policies, "etgoa", 6, sitl_args=("--navigation", "straight"), timeout_s=240.0)
+    assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
+    without = run_lockstep(model, policies, "etgoa", 6, timeout_s=240.0)  # the SITL drives its grid policy
+    assert {k: without[k] for k in SAME} != {k: want[k] for k in SAME}
