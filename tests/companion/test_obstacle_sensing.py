@@ -250,3 +250,18 @@ def test_own_steps_of_a_standard_vehicle_sense_through_the_sweep_with_the_gpi_he
     want = detections(prior, x, y, view.vehicle.fov_radius)
     assert f.reading.craters == sum(h.kind == "crater" for h in want) + 1
     assert any(np.hypot(h.x - (x - 4.0), h.y - (y + 3.0)) < 0.1 for h in f.reading.detections)
+
+
+def test_distance_sensors_refute_and_find_along_their_axes(demo):
+    """Two sonars on a rover facing north at (25, 20): the front one (YAW_NONE) reads nothing within 10 m
+    through a crater the map believed 3 cells ahead; the right one (YAW_90) reads 4 m to a rim, whose
+    crater the lone-hit rule puts r beyond it, due east."""
+    spec, view = demo
+    s = ObstacleSensing(view, 0, clock=lambda: 0.0)
+    s.map = ObstacleMap(np.array([(25.0, 23.0, 2.0, 0)]), 2.0)
+    s.on_message(wire(mav.MAVLink_attitude_message(0, 0, 0, 0.0, 0, 0, 0)))
+    s.on_message(wire(mav.MAVLink_distance_sensor_message(0, 10, 1000, 1000, 0, 1, mav.MAV_SENSOR_ROTATION_NONE, 255)))
+    s.on_message(wire(mav.MAVLink_distance_sensor_message(0, 10, 1000, 400, 0, 2, mav.MAV_SENSOR_ROTATION_YAW_90, 255)))
+    r = s.read(1, 25, 20)
+    assert s.map.removed == 1 and s.map.added == 1
+    assert [(h.kind, round(h.x, 6), round(h.y, 6)) for h in r.detections] == [("crater", 29.0, 20.0)]
