@@ -57,12 +57,9 @@ def test_pushed_off_the_line_it_steers_back_to_it():
     origin, goal = (10, 10), (45, 20)
     table = line_policy(grid, goal, origin)
     path = drive(grid, table, (20, 17), goal)  # 4 cells above the line
-    o, g = np.array(origin, float), np.array(goal, float)
-    u = (g - o) / np.linalg.norm(g - o)
-    assert off_line(path[6:], origin, goal) < 1.0  # back on the line within a few steps
     assert off_line(path, origin, goal) > 3.0
-    assert u[0] > 0  # and it never went back toward the origin
-    assert all(b[0] >= a[0] for a, b in zip(path, path[1:]))
+    assert off_line(path[6:], origin, goal) < 1.0  # back on the line within a few steps
+    assert all(b[0] >= a[0] for a, b in zip(path, path[1:]))  # and never back toward the origin
 
 
 def test_navigation_is_read_from_vehicle_and_truth_and_checked():
