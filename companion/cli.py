@@ -8,7 +8,8 @@ import sys
 
 from companion.live.authority import AUTHORITIES, COMMAND
 from companion.live.stopping import ON_STOP
-from mission_specs import STRATEGIES, load_spec_or_report
+from companion.sensing import SOURCES
+from mission_specs import NAVIGATIONS, STRATEGIES, load_spec_or_report
 
 # the vehicle is someone else's unless it is the project's SITL (companion/world_check.py)
 FOREIGN_AUTHORITY = "advise"
@@ -36,9 +37,17 @@ def configure(p):
                         "frames at 5+ Hz and 1 Hz heartbeats survive 30 %% loss; lost within 3 s)")
     p.add_argument("--quiet", action="store_true")
     # where hazards come from and who makes the steps (companion/sensing, companion/live/steps.py)
-    p.add_argument("--sensing", choices=("etgoa", "virtual", "zenoh"), default="etgoa",
+    p.add_argument("--sensing", choices=SOURCES, default="etgoa",
                    help="detections: the vehicle's ETGOA frames (default), a hazard map at the reported position "
-                        "(virtual), or a perception process on zenoh key PREFIX/<vehicle-id>/detections")
+                        "(virtual), a perception process on zenoh key PREFIX/<vehicle-id>/detections, or the "
+                        "vehicle's standard OBSTACLE_DISTANCE / DISTANCE_SENSOR ranges (obstacle)")
+    p.add_argument("--navigation", choices=NAVIGATIONS, default=None,
+                   help="how the rollouts drive to a goal, over the spec's [vehicle] navigation: the grid policy "
+                        "(policy) or the straight line from where the goal was given, as ArduPilot and PX4 do in "
+                        "AUTO (straight); docs/spec-format.md")
+    p.add_argument("--obstacle-dust", choices=("auto", "prior"), default="auto",
+                   help="--sensing obstacle: where dust comes from (a rangefinder sees none): the vehicle's ETGOA "
+                        "frame when it sends one (auto, default), or the a-priori map only (prior)")
     p.add_argument("--sensing-map", metavar="FILE", help="--sensing virtual: hazard map file (JSON/TOML, "
                    "docs/vehicles.md); default: the spec's a-priori map for --seed")
     p.add_argument("--step-timeout", type=float, default=1.0, metavar="S",
@@ -113,6 +122,10 @@ def main(args) -> int:
     from mission_specs.model.agent_view import AgentView
 
     view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
+    if args.navigation is not None:  # the autopilot it rides, when the spec does not say
+        from dataclasses import replace
+
+        view = replace(view, vehicle=replace(view.vehicle, navigation=args.navigation))
     key = None
     if args.signing_key:
         try:
@@ -228,7 +241,8 @@ def _episode(args, link, view, policies, feed_config, feed: list, stopping: list
     from companion.sensing import make_sensing
 
     try:
-        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix)
+        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix,
+                               args.obstacle_dust)
     except (ValueError, OSError) as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2, None

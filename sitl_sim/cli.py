@@ -25,6 +25,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"steps per second = {BASE_RATE_HZ:g} x X; 0 = as fast as possible (default 1)")
     parser.add_argument("--lockstep", action="store_true",
                         help="take each step only after the companion's ETGOA_STEP_ACK for the previous one")
+    parser.add_argument("--obstacle-distance", action="store_true",
+                        help="also send ATTITUDE + OBSTACLE_DISTANCE (a 360-degree lidar over the truth's craters) "
+                             "with every step's sensing bundle (docs/mavlink.md, Sensing)")
+    parser.add_argument("--navigation", choices=("policy", "straight"), default=None,
+                        help="how the rover drives to a goal, over the spec's [truth]/[vehicle] navigation: the grid "
+                             "policy, or the straight line from where the goal was given as ArduPilot does in AUTO")
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="episode seed (default 0)")
     parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex digits")
     parser.add_argument("--tlog", metavar="PATH", help="write every frame in and out to this .tlog")
@@ -44,6 +50,10 @@ def main(args) -> int:
     spec = load_spec_or_report(args.spec)
     if spec is None:
         return 2
+    if args.navigation is not None:  # the truth's vehicle only: the spec's [vehicle] stays the agent's model
+        from dataclasses import replace
+
+        spec = replace(spec, truth=replace(spec.truth_vehicle, navigation=args.navigation))
     if not 1 <= args.sysid <= 255:
         print("etgoa sitl: --sysid must be 1..255", file=sys.stderr)
         return 2
@@ -80,7 +90,8 @@ def main(args) -> int:
     tlog = TlogWriter(args.tlog, args.tlog_links, [l.name for l in links]) if args.tlog else None
     log = (lambda text: None) if args.quiet else (lambda text: print(f"sitl[{args.sysid}]: {text}", file=sys.stderr, flush=True))
     vehicle = Vehicle(spec, spec_policies(spec), links, sysid=args.sysid, speedup=args.speedup,
-                      lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log)
+                      lockstep=args.lockstep, seed=args.seed, signing_key=key, tlog=tlog, log=log,
+                      obstacles=args.obstacle_distance)
     stopping = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopping.append(1))
