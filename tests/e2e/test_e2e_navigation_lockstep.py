@@ -25,18 +25,33 @@ def straight(tmp_path_factory):
     return spec, spec_policies(spec)
 
 
-@pytest.mark.parametrize("seed", [1, 6])
-def test_straight_line_navigation_in_lockstep_decides_as_in_process(straight, seed):
-    spec, policies = straight
+def _reference(spec, policies, seed: int) -> dict:
     ref = run_episode(spec, policies, "etgoa", seed)
-    want = dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
+    return dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
                 goals_per_step=list(ref.goals_per_step))
-    assert len(set(want["goals_chosen"])) > 1  # a goal change: a new leg from where it was given
+
+
+@pytest.fixture(scope="module")
+def changing(straight):
+    """The first episode seed whose in-process run changes goal (a new leg from where it was given):
+    found, not pinned, so that a change to the agent's draws keeps the test about what it tests."""
+    spec, policies = straight
+    for seed in range(40):
+        want = _reference(spec, policies, seed)
+        if len(set(want["goals_chosen"])) > 1:
+            return seed, want
+    pytest.fail("no episode of 40 changes goal")
+
+
+@pytest.mark.parametrize("case", ["plain", "goal change"])
+def test_straight_line_navigation_in_lockstep_decides_as_in_process(straight, changing, case):
+    spec, policies = straight
+    seed, want = changing if case == "goal change" else (1, _reference(spec, policies, 1))
     got = run_lockstep(spec, policies, "etgoa", seed, timeout_s=240.0)
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
 
 
-def test_the_sitl_flag_drives_the_line_over_a_spec_that_does_not_say(straight, tmp_path):
+def test_the_sitl_flag_drives_the_line_over_a_spec_that_does_not_say(straight, changing, tmp_path):
     """`etgoa sitl --navigation straight` on a spec without the field: the same episode as a spec with it."""
     import dataclasses
 
@@ -45,10 +60,8 @@ def test_the_sitl_flag_drives_the_line_over_a_spec_that_does_not_say(straight, t
     with_spec_changes(ROOT / "mission_specs" / "experiment1_dynamic.toml", plain, rollouts=300)
     assert "navigation" not in plain.read_text()
     model = dataclasses.replace(spec, path=str(plain))  # the companion's view says straight; the file does not
-    ref = run_episode(spec, policies, "etgoa", 6)
-    want = dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
-                goals_per_step=list(ref.goals_per_step))
-    got = run_lockstep(model, policies, "etgoa", 6, sitl_args=("--navigation", "straight"), timeout_s=240.0)
+    seed, want = changing
+    got = run_lockstep(model, policies, "etgoa", seed, sitl_args=("--navigation", "straight"), timeout_s=240.0)
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
-    without = run_lockstep(model, policies, "etgoa", 6, timeout_s=240.0)  # the SITL drives its grid policy
+    without = run_lockstep(model, policies, "etgoa", seed, timeout_s=240.0)  # the SITL drives its grid policy
     assert {k: without[k] for k in SAME} != {k: want[k] for k in SAME}
