@@ -54,6 +54,14 @@ def table(view: FleetView, width: int = 120) -> str:
     return "\n".join(rows)
 
 
+def missed_line(view: FleetView) -> str:
+    """What the ground station missed per vehicle, e.g. `2 vehicles; feed messages missed (seq gaps): r1 0, r2 3`."""
+    states = _sorted(view)
+    per = ", ".join(f"{cut(s.vehicle, 64)} {s.missed}" for s in states)
+    return (f"{len(states)} vehicle{'' if len(states) == 1 else 's'}; feed messages missed (seq gaps): "
+            f"{per or 'none seen'}")
+
+
 def outcome_text(state: VehicleState) -> str | None:
     """The episode's end told as it happened, e.g. `broke at (45,15) at step 40 on the way to A1, 5 hits`."""
     last = None
@@ -86,7 +94,7 @@ def _vehicle_lines(view: FleetView, state: VehicleState) -> list[str]:
     out = [f"{state.vehicle}: {_live(state)} step {short_text(state.step)} goal {short_text(state.goal)} "
            f"conf {number_text(state.confidence)} {short_text(state.label)} pos {position_text(state.position)} "
            f"hits {short_text(state.counts.get('hits'))} mode {short_text(state.mode)} "
-           f"item {short_text(state.mission_item)}"]
+           f"item {short_text(state.mission_item)}" + (f" MISSED {state.missed}" if state.missed else "")]
     out.extend(f"  {line}" for line in _details(view, state))
     return out
 
@@ -132,6 +140,7 @@ COLUMNS = (
     ("HITS", 4, False, lambda s: short_text(s.counts.get("hits"))),
     ("MODE", 6, True, lambda s: short_text(s.mode)),
     ("ITEM", 4, False, lambda s: short_text(s.mission_item)),
+    ("MISSED", 6, False, lambda s: str(s.missed)),  # feed messages lost on the way (seq gaps)
 )
 
 

@@ -53,3 +53,46 @@ def stale(new: Mark, held: Mark | None) -> bool:
     if new.time is not None and held.time is not None:
         return 0 < held.time - new.time <= TIME_WINDOW_S
     return False
+
+
+class Missed:
+    """Feed messages a receiver never got, per vehicle, counted from each channel's seq.
+
+    A companion numbers each channel 1, 2, 3...; a jump from 5 to 9 is 3 messages lost
+    (dropped on congestion, or by a consumer queue that overflowed). A seq at or below the last
+    one is a companion that restarted (it counts from 1 again): nothing is counted, the count
+    goes on from there. What came before the first message seen (a late joiner) is not a loss.
+    The tables are bounded (`limit` entries, the oldest forgotten): vehicle ids are endless on an
+    open feed.
+    """
+
+    def __init__(self, limit: int = 256):
+        self.limit = limit
+        self._last: dict[tuple[str, str], int] = {}
+        self.by_vehicle: dict[str, int] = {}
+
+    def see(self, vehicle: str, channel: str, seq) -> int:
+        """Note `seq` on the vehicle's `channel`; the number of messages this jump says were lost."""
+        if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
+            return 0
+        key = (vehicle, channel)
+        last = self._last.pop(key, None)
+        self._last[key] = seq
+        _bound(self._last, self.limit)
+        gap = seq - last - 1 if last is not None and seq > last + 1 else 0
+        if gap or vehicle not in self.by_vehicle:
+            self.by_vehicle[vehicle] = self.by_vehicle.pop(vehicle, 0) + gap
+            _bound(self.by_vehicle, self.limit)
+        return gap
+
+    def of(self, vehicle: str) -> int:
+        return self.by_vehicle.get(vehicle, 0)
+
+    @property
+    def total(self) -> int:
+        return sum(self.by_vehicle.values())
+
+
+def _bound(table: dict, limit: int) -> None:
+    while len(table) > limit:
+        del table[next(iter(table))]

@@ -44,7 +44,8 @@ class Message:
     """One thing the ground station received, as `--json` prints it and `--record` keeps it.
 
     channel is assessment | telemetry | event | status | alive, or another leaf key name;
-    payload is the decoded JSON object (None for alive); alive is set for channel "alive".
+    payload is the decoded JSON object (None for alive); alive is set for channel "alive";
+    missed is the vehicle's feed messages lost so far (seq gaps), set by the GroundStation.
     """
     key: str
     vehicle: str
@@ -52,6 +53,7 @@ class Message:
     payload: dict | None = None
     received: float = field(default_factory=time.time)
     alive: bool | None = None
+    missed: int | None = None
 
     def to_json(self) -> dict:
         out: dict[str, Any] = {"key": self.key, "vehicle": self.vehicle, "channel": self.channel,
@@ -87,6 +89,7 @@ class VehicleState:
     received: collections.Counter = field(default_factory=collections.Counter)
     marks: dict = field(default_factory=dict)  # channel -> feed_order.Mark of the message held
     stale: int = 0  # telemetry and assessments dropped as older copies of what is held
+    missed: int = 0  # feed messages lost on the way (seq gaps), as the GroundStation counted them
 
 
 class FleetView:
@@ -119,6 +122,11 @@ class FleetView:
         received = self._received = received if received is not None else time.time()
         state = self._vehicle(message.vehicle, received)
         state.received[message.channel if message.channel in KNOWN_CHANNELS else "other"] += 1
+        if isinstance(message.missed, int) and not isinstance(message.missed, bool) and message.missed >= 0:
+            changed_missed = message.missed != state.missed
+            state.missed = message.missed
+            if changed_missed:
+                self.version += 1
         if message.channel == fs.ALIVE:
             changed = state.alive != message.alive
             state.alive = bool(message.alive)
@@ -255,4 +263,8 @@ class FleetView:
     def table(self, width: int = 120) -> str:
         """One row per vehicle under a header, its details wrapped beneath; `width` columns at most."""
         return feed_layout.table(self, width)
+
+    def missed_line(self) -> str:
+        """`3 vehicles; feed messages missed (seq gaps): rover1 0, rover2 0, rover3 0`"""
+        return feed_layout.missed_line(self)
 

@@ -29,6 +29,7 @@ import zenoh
 
 from etgoa_msgs import feed_schema as fs
 from etgoa_msgs.zenoh_config import open_session, settings_from_args
+from etgoa.feed_order import Missed
 from etgoa.feed_view import MAX_ID_LEN, MAX_VEHICLES, Message
 
 
@@ -49,7 +50,9 @@ class GroundStation:
     already been sent a `status` query, whose answer comes later as a `status` message (asked
     again, up to 3 times, if no queryable answered yet). A gap in a vehicle's event or
     assessment `seq` (messages dropped on congestion) also asks for status, whose last events
-    fill the gap. Payloads that are not JSON objects (or that fail fs.decode's bounds), vehicle
+    fill the gap. Every live channel's seq is followed: `missed` counts, per vehicle, the
+    messages that never reached `get` (lost in zenoh, or dropped by the full queue below), and
+    each Message carries its vehicle's count so far as `missed`. Payloads that are not JSON objects (or that fail fs.decode's bounds), vehicle
     ids longer than MAX_ID_LEN, and payloads naming another vehicle than their key are
     skipped; `warn` is called once per key that carried one (`skipped` counts them, for at
     most TRACKED keys; the per-vehicle tables are bounded the same way).
@@ -85,7 +88,7 @@ class GroundStation:
         self._entities: list = []
         self._lock = threading.Lock()
         self._alive: dict[str, bool] = {}
-        self._seq: dict[tuple[str, str], int] = {}
+        self.missed = Missed(self.TRACKED)  # per vehicle, from every live channel's seq
         self._last_gap_query: dict[str, float] = {}
         self._retries: list[tuple[float, str, int]] = []  # (due, vehicle, attempt)
 
@@ -123,8 +126,9 @@ class GroundStation:
                 continue
             if item.channel == fs.ALIVE and item.alive:
                 self.query_status(item.vehicle)
-            elif item.channel in ("event", "assessment") and item.payload is not None:
+            elif item.channel not in (fs.STATUS, fs.ALIVE) and item.payload is not None:
                 self._check_seq(item)
+            item.missed = self.missed.of(item.vehicle)
             return item
 
     def query_status(self, vehicle: str, attempt: int = 1) -> None:
@@ -168,15 +172,10 @@ class GroundStation:
             self.query_status(vehicle, attempt)
 
     def _check_seq(self, message: Message) -> None:
-        seq = message.payload.get("seq")
-        if not isinstance(seq, int) or isinstance(seq, bool):
-            return
-        key = (message.vehicle, message.channel)
-        last = self._seq.get(key)
-        _remember(self._seq, key, seq, self.TRACKED)
-        if last is None or seq <= last or seq == last + 1:
-            return  # first seen, in order, or a restarted feed counting from 1 again
-        self.gaps += seq - last - 1
+        gap = self.missed.see(message.vehicle, message.channel, message.payload.get("seq"))
+        if not gap or message.channel not in ("event", "assessment"):
+            return  # missed telemetry or maps are replaced by the next ones; status would not bring them
+        self.gaps += gap
         now = time.monotonic()
         if now - self._last_gap_query.get(message.vehicle, -1e9) >= self.GAP_QUERY_EVERY_S:
             _remember(self._last_gap_query, message.vehicle, now, self.TRACKED)

@@ -74,12 +74,13 @@ def main(args: argparse.Namespace) -> int:
     except Exception as exc:  # bad flags, an unreadable spec (SpecError, OSError)
         print(f"etgoa dashboard: {exc}", file=sys.stderr)
         return 2
-    fleet, hub = Fleet(default_mission), Hub()
+    fleet = Fleet(default_mission)
+    hub = Hub(count=lambda: len(fleet))
     about = {"zenoh": settings.describe(), "keys": f"{prefix}/{vehicle}/", "spec": args.spec,
              "started": time.time()}
     try:
         server = serve(host, port, hub, fleet.snapshot, lambda: about,
-                       hosts=frozenset(name.lower() for name in args.allow_host))
+                       hosts=frozenset(name.lower() for name in args.allow_host), summaries=fleet.summaries)
     except OSError as exc:
         print(f"etgoa dashboard: cannot serve on {host}:{port}: {exc}", file=sys.stderr)
         return 1
@@ -98,9 +99,11 @@ def main(args: argparse.Namespace) -> int:
                                 warn=lambda text: print(text.replace("etgoa gcs", "etgoa dashboard"),
                                                         file=sys.stderr, flush=True)).start()
         for message in messages(station, stop, deadline):
-            state = fleet.fold(message)
-            if state is not None:
-                hub.publish(state)
+            change = fleet.update(message)
+            if change is not None:
+                vehicle, line_changed = change
+                hub.change(vehicle.name, (lambda v=vehicle: fleet.line(v)) if line_changed else None,
+                           lambda v=vehicle: fleet.state(v))
         return 0
     finally:
         hub.close()

@@ -92,8 +92,9 @@ def main(args: argparse.Namespace) -> int:
             view.fold(message)
             output.message(message)
             output.tick(view, time.time())
-        if not args.json:
+        if not args.json:  # (--json readers count gaps from the seq they are given)
             output.tick(view, time.time(), final=True)
+            print(f"etgoa gcs: {view.missed_line()}", flush=True)
         return 0
     except BrokenPipeError:  # `etgoa gcs --json | head`: the reader left
         _silence_stdout()

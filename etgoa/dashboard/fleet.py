@@ -13,6 +13,12 @@ assessment, MAX_HAZARDS hazards, PATH_KEPT / HISTORY_KEPT / EVENTS_KEPT entries,
 most MAX_GRID cells a side (a larger `size` is not drawn as one: the page would build millions
 of SVG lines); the server refuses to send a state over its MAX_EVENT_BYTES all the same.
 
+A fleet of twenty cannot be sent whole on every change: a page shows one line per vehicle
+(`Vehicle.summary_json()`, a few hundred bytes: goal, confidence, label, link, last assessment,
+messages missed) and the whole state only of the vehicle(s) it selected (server.py's `detail`).
+`Fleet.update(message)` says which vehicle changed and whether its line did, so the server
+encodes each only when some page wants it.
+
 What re-assesses depends on the mission's `trigger` (`si`: an SI at or below its threshold
 delta, the paper's rule and what a mission that names none means; `evidence`: the telemetry's
 `evidence` for a marginal reaching 1 / delta); each state says which as `trigger`.
@@ -105,6 +111,8 @@ class Vehicle:
         self.now: float | None = None  # the receiver's clock for the message being folded (feed_order)
         self.marks: dict = {}  # channel -> feed_order.Mark of the message held
         self.stale = 0  # telemetry and assessments dropped as older copies of what is held
+        self.missed = 0  # feed messages lost on the way (seq gaps), as the GroundStation counted them
+        self._line: dict | None = None  # the overview line last sent (summary_json without the clocks)
 
     def _newer(self, channel: str, msg: Mapping) -> bool:
         new = mark(msg, self.now if self.now is not None else time.time())
@@ -225,6 +233,27 @@ class Vehicle:
             return self.mission["trigger"]
         return "evidence" if self.telemetry.get("evidence") else "si"
 
+    def outcome(self) -> str | None:
+        """delivered | broken | stopped once the current episode ended, else None."""
+        for event in reversed(self.events):
+            if event["kind"] in ("delivered", "broken", "stopped"):
+                return event["kind"]
+            if event["kind"] == "started":
+                return None
+        return None
+
+    def line_json(self) -> dict:
+        """The overview line without its clocks: what decides whether the line changed."""
+        t = self.telemetry
+        return {"vehicle": self.name, "alive": self.alive, "link": self.link, "step": t.get("step"),
+                "hits": t.get("hits"), "breaking_hits": (self.mission or {}).get("breaking_hits"), **self.summary,
+                "assessment": {k: self.assessment.get(k) for k in ("step", "trigger", "time", "chosen")},
+                "assessments": len(self.history), "outcome": self.outcome(), "missed": self.missed}
+
+    def summary_json(self) -> dict:
+        """The vehicle's line of the fleet overview (the SSE `summary` event's data)."""
+        return {**self.line_json(), "feed_time": self.feed_time, "received": self.received, "sent": time.time()}
+
     def to_json(self) -> dict:
         mission = self.mission or {}
         return {"vehicle": self.name, "alive": self.alive, "link": self.link,
@@ -232,7 +261,7 @@ class Vehicle:
                 "threshold": mission.get("si_threshold") or None, "trigger": self.trigger(),
                 "telemetry": self.telemetry, "path": list(self.path), "goals": self.goals,
                 "assessment": self.assessment, "history": list(self.history), "events": list(self.events),
-                "belief": self.belief, **self.summary,
+                "belief": self.belief, **self.summary, "missed": self.missed,
                 "feed_time": self.feed_time, "received": self.received, "sent": time.time()}
 
 
@@ -258,6 +287,15 @@ class Fleet:
 
     def fold(self, message: Message) -> dict | None:
         """Fold one message; the vehicle's new state when the page should redraw it, else None."""
+        change = self.update(message)
+        if change is None:
+            return None
+        with self._lock:
+            return change[0].to_json()
+
+    def update(self, message: Message) -> tuple[Vehicle, bool] | None:
+        """Fold one message; (the vehicle, whether its overview line changed) when the page should
+        redraw it, else None. Read the vehicle's JSON through `state()` / `line()` (under the lock)."""
         if not isinstance(message.vehicle, str) or not 0 < len(message.vehicle) <= MAX_ID_LEN:
             self.refused += 1
             return None
@@ -270,6 +308,11 @@ class Fleet:
                 vehicle = self.vehicles[message.vehicle] = Vehicle(
                     message.vehicle, self.default_mission, "spec" if self.default_mission else None)
             vehicle.now = read_number(message.received)
+            missed = message.missed
+            counted = isinstance(missed, int) and not isinstance(missed, bool) and missed >= 0
+            missed_changed = counted and missed != vehicle.missed
+            if missed_changed:
+                vehicle.missed = missed
             if message.channel == fs.ALIVE:
                 changed = vehicle.alive != bool(message.alive)
                 vehicle.alive = bool(message.alive)
@@ -284,10 +327,29 @@ class Fleet:
             else:
                 changed = False
             vehicle.received = message.received
-            if not (changed or new):
+            if not (changed or new or missed_changed):
                 return None
+            line = vehicle.line_json()
+            line_changed, vehicle._line = line != vehicle._line, line
+            return vehicle, line_changed
+
+    def state(self, vehicle: Vehicle) -> dict:
+        with self._lock:
             return vehicle.to_json()
 
-    def snapshot(self) -> list[dict]:
+    def line(self, vehicle: Vehicle) -> dict:
         with self._lock:
-            return [self.vehicles[name].to_json() for name in sorted(self.vehicles)]
+            return vehicle.summary_json()
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    def snapshot(self, wants=None) -> list[dict]:
+        """Every vehicle's whole state, or only of those `wants(name)` is true for."""
+        with self._lock:
+            return [self.vehicles[name].to_json() for name in sorted(self.vehicles) if wants is None or wants(name)]
+
+    def summaries(self) -> list[dict]:
+        """Every vehicle's overview line."""
+        with self._lock:
+            return [self.vehicles[name].summary_json() for name in sorted(self.vehicles)]

@@ -1,9 +1,14 @@
 """The dashboard's HTTP side: the page, its assets, a JSON snapshot and a server-sent-events stream.
 
     GET /              index.html            GET /static/<file>   the page's CSS and JS
-    GET /api/fleet     every vehicle's state (JSON, what a page starts from)
-    GET /events        text/event-stream: "fleet" (the snapshot) once, then one "vehicle"
-                       event per change (that vehicle's whole state), ": ping" every 15 s
+    GET /api/fleet     every vehicle's state and overview line (JSON; ?detail= as below)
+    GET /events        text/event-stream: "fleet" (the snapshot) once, then per change a
+                       "summary" event (the vehicle's overview line, a few hundred bytes) and,
+                       for a vehicle the page details, a "vehicle" event (its whole state);
+                       ": ping" every 15 s
+    ?detail=rover3     whole states of these vehicles only (comma-separated, at most MAX_DETAIL);
+                       `*` (or no detail) every vehicle's; `auto` every vehicle's while the fleet
+                       has at most AUTO_ALL, none beyond (the page then picks one)
 
 Standard library only (`http.server.ThreadingHTTPServer`, one thread per connection; see
 docs/dashboard.md for why). `Hub.publish(state)` encodes a change once and hands the bytes to
@@ -38,6 +43,8 @@ PING_S = 15.0
 IDLE_S = 10.0  # a socket silent (or not reading) this long is closed
 MAX_CONNECTIONS = 128  # sockets served at once; each costs a thread
 MAX_STREAMS = 32  # of which event streams (each is sent every change)
+MAX_DETAIL = 8  # vehicles one page may ask whole states of
+AUTO_ALL = 4  # `detail=auto`: whole states of every vehicle up to this fleet size
 
 
 def sse(event: str, data: object) -> bytes:
@@ -46,14 +53,36 @@ def sse(event: str, data: object) -> bytes:
     return f"event: {event}\ndata: {text}\n\n".encode()
 
 
-class Stream:
-    """One page's bounded queue of encoded events; `dropped` once it fell behind."""
+def parse_detail(query: str) -> frozenset | str | None:
+    """The `detail` of a query string: None (every vehicle), "auto", or a set of vehicle ids."""
+    from urllib.parse import parse_qs
 
-    def __init__(self):
+    values = parse_qs(query, keep_blank_values=True).get("detail")
+    if not values or values[-1] in ("", "*"):
+        return None if not values or values[-1] == "*" else frozenset()
+    if values[-1] == "auto":
+        return "auto"
+    names = [n for n in values[-1].split(",") if n and len(n) <= 64]
+    return frozenset(names[:MAX_DETAIL])
+
+
+class Stream:
+    """One page's bounded queue of encoded events; `dropped` once it fell behind. `detail`: the
+    vehicles whose whole state it is sent (None: all; "auto": all while `count()` <= AUTO_ALL)."""
+
+    def __init__(self, detail: frozenset | str | None = None, count: Callable[[], int] = lambda: 0):
+        self.detail, self._count = detail, count
         self.queue: queue.Queue = queue.Queue(QUEUE)
         self.bytes = 0
         self.dropped = threading.Event()
         self._lock = threading.Lock()
+
+    def wants(self, vehicle: str) -> bool:
+        if self.detail is None:
+            return True
+        if self.detail == "auto":
+            return self._count() <= AUTO_ALL
+        return vehicle in self.detail
 
     def put(self, data: bytes) -> bool:
         with self._lock:
@@ -94,9 +123,10 @@ class Stream:
 
 
 class Hub:
-    """Fans encoded events out to the open streams."""
+    """Fans encoded events out to the open streams; `count()` is the fleet's size (for `auto`)."""
 
-    def __init__(self):
+    def __init__(self, count: Callable[[], int] = lambda: 0):
+        self.count = count
         self._lock = threading.Lock()
         self._streams: set[Stream] = set()
         self.closed = threading.Event()
@@ -104,14 +134,15 @@ class Hub:
         self.dropped_streams = 0
         self.refused_streams = 0
         self.oversize = 0  # states not sent: over MAX_EVENT_BYTES
+        self.sent_bytes = 0
 
-    def open(self) -> Stream | None:
+    def open(self, detail: frozenset | str | None = None) -> Stream | None:
         """A new stream, or None when MAX_STREAMS are open."""
         with self._lock:
             if len(self._streams) >= MAX_STREAMS:
                 self.refused_streams += 1
                 return None
-            stream = Stream()
+            stream = Stream(detail, self.count)
             self._streams.add(stream)
         return stream
 
@@ -120,15 +151,42 @@ class Hub:
             self._streams.discard(stream)
 
     def publish(self, state: dict) -> None:
-        data = sse("vehicle", state)
-        if len(data) > MAX_EVENT_BYTES:
+        """Send a vehicle's whole state to the streams that detail it."""
+        whole = sse("vehicle", state)
+        if len(whole) > MAX_EVENT_BYTES:
             self.oversize += 1
             return
+        self._fan(state.get("vehicle"), b"", lambda: whole)
+
+    def change(self, vehicle, line: Callable[[], dict] | None, state: Callable[[], dict]) -> None:
+        """One vehicle changed: its overview `line()` (None when the line did not change) to every
+        stream, its whole `state()` to those that detail it; each encoded once, and only if sent."""
+        def whole() -> bytes:
+            data = sse("vehicle", state())
+            if len(data) > MAX_EVENT_BYTES:
+                self.oversize += 1
+                return b""
+            return data
+        self._fan(vehicle, None if line is None else (lambda: sse("summary", line())), whole)
+
+    def _fan(self, vehicle, summary, whole: Callable[[], bytes]) -> None:
         with self._lock:
             streams = list(self._streams)
+        if not streams:
+            return
+        line = summary() if callable(summary) else (summary or b"")
+        encoded = None
         for stream in streams:
+            data = line
+            if stream.wants(vehicle):
+                if encoded is None:
+                    encoded = whole()
+                data = line + encoded
+            if not data:
+                continue
             if stream.put(data):
                 self.sent += 1
+                self.sent_bytes += len(data)
             else:  # a browser that stopped reading: close it, its EventSource reconnects
                 self.close_stream(stream)
                 self.dropped_streams += 1
@@ -173,8 +231,10 @@ def host_allowed(header: str | None, names: frozenset = frozenset()) -> bool:
     return True
 
 
-def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], dict],
-                 hosts: frozenset = frozenset()):
+def make_handler(hub: Hub, snapshot: Callable[..., list], describe: Callable[[], dict],
+                 hosts: frozenset = frozenset(), summaries: Callable[[], list] = lambda: []):
+    """`snapshot(wants)`: the whole states of the vehicles `wants(name)` (every one when None)."""
+
     class Handler(BaseHTTPRequestHandler):
         server_version = "etgoa-dashboard"
         protocol_version = "HTTP/1.1"
@@ -184,7 +244,7 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
             pass
 
         def do_GET(self) -> None:
-            path = self.path.split("?", 1)[0]
+            path, _, query = self.path.partition("?")
             if not host_allowed(self.headers.get("Host"), hosts):
                 self.server.refused_hosts += 1
                 self.close_connection = True
@@ -200,10 +260,11 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
                 else:
                     self._file(target)
             elif path == "/api/fleet":
-                body = fs.encode({"about": describe(), "vehicles": snapshot()})
+                wants = Stream(parse_detail(query), hub.count).wants
+                body = fs.encode({"about": describe(), "vehicles": snapshot(wants), "summaries": summaries()})
                 self._send(HTTPStatus.OK, body.encode(), "application/json")
             elif path == "/events":
-                self._events()
+                self._events(parse_detail(query))
             else:
                 self._send(HTTPStatus.NOT_FOUND, b"not found\n", "text/plain")
 
@@ -220,8 +281,8 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
             self.end_headers()
             self.wfile.write(body)
 
-        def _events(self) -> None:
-            q = hub.open()  # before the snapshot: no change falls between the two
+        def _events(self, detail) -> None:
+            q = hub.open(detail)  # before the snapshot: no change falls between the two
             if q is None:
                 self.close_connection = True
                 self._send(HTTPStatus.SERVICE_UNAVAILABLE, b"too many pages open\n", "text/plain")
@@ -232,7 +293,8 @@ def make_handler(hub: Hub, snapshot: Callable[[], list], describe: Callable[[], 
                 self.send_header("Cache-Control", "no-store")
                 self.send_header("X-Accel-Buffering", "no")
                 self.end_headers()
-                self.wfile.write(b"retry: 1000\n\n" + sse("fleet", {"about": describe(), "vehicles": snapshot()}))
+                self.wfile.write(b"retry: 1000\n\n" + sse("fleet", {"about": describe(), "vehicles": snapshot(q.wants),
+                                                                    "summaries": summaries()}))
                 self.wfile.flush()
                 while not hub.closed.is_set():
                     data = q.get(PING_S)
@@ -296,11 +358,12 @@ class DashboardServer(ThreadingHTTPServer):
             self.active -= 1
 
 
-def serve(host: str, port: int, hub: Hub, snapshot: Callable[[], list],
-          describe: Callable[[], dict], hosts: frozenset = frozenset()) -> DashboardServer:
+def serve(host: str, port: int, hub: Hub, snapshot: Callable[..., list],
+          describe: Callable[[], dict], hosts: frozenset = frozenset(),
+          summaries: Callable[[], list] = lambda: []) -> DashboardServer:
     """Bind (OSError when the port is taken) and serve on a background thread; `shutdown()` stops it.
     `hosts`: names besides IP addresses and localhost that a request's Host may give."""
-    server = DashboardServer((host, port), make_handler(hub, snapshot, describe, frozenset(hosts)))
+    server = DashboardServer((host, port), make_handler(hub, snapshot, describe, frozenset(hosts), summaries))
     threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2}, name="dashboard-http",
                      daemon=True).start()
     return server

@@ -13,7 +13,7 @@ import random
 
 from etgoa_msgs import feed_schema as fs
 from etgoa.dashboard.fleet import Fleet
-from etgoa.feed_order import MAX_SKEW_S, Mark, stale
+from etgoa.feed_order import MAX_SKEW_S, Mark, Missed, stale
 from etgoa.feed_view import FleetView, Message
 from tests.support.feed import peer_connecting, peer_listening, wait_until
 
@@ -165,3 +165,21 @@ def test_a_future_dated_forgery_over_zenoh_does_not_freeze_the_gcs_view(endpoint
                 pump()
             assert wait_until(pump, timeout=10)
     assert fleet.vehicles["rover1"].telemetry["step"] == 30 and view.vehicles["rover1"].goal == "A1"
+
+
+def test_missed_counts_seq_jumps_per_vehicle_not_late_joins_or_restarts():
+    missed = Missed(limit=8)
+    assert missed.see("r1", "telemetry", 41) == 0  # joined late: 1..40 were before us
+    assert missed.see("r1", "telemetry", 42) == 0
+    assert missed.see("r1", "telemetry", 45) == 2  # 43, 44 lost
+    assert missed.see("r1", "event", 3) == 0 and missed.see("r1", "event", 5) == 1  # per channel
+    assert missed.see("r1", "telemetry", 1) == 0  # the companion restarted: counts from 1 again
+    assert missed.see("r1", "telemetry", 3) == 1
+    assert missed.see("r2", "telemetry", 7) == 0
+    for bad in (None, "9", 2.5, True, -4):
+        assert missed.see("r2", "telemetry", bad) == 0
+    assert missed.see("r2", "telemetry", 8) == 0
+    assert (missed.of("r1"), missed.of("r2"), missed.of("nobody"), missed.total) == (4, 0, 0, 4)
+    for n in range(100):  # endless forged vehicle ids stay within the bound
+        missed.see(f"x{n}", "telemetry", 1)
+    assert len(missed.by_vehicle) <= 8 and len(missed._last) <= 8

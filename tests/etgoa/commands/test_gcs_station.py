@@ -51,6 +51,35 @@ def test_a_seq_gap_in_events_is_filled_from_status(router, sessions):
         feed.close()
     assert station.gaps == 2
     assert [e["kind"] for e in view.vehicles["r1"].events] == ["started", "goal_changed", "broken", "delivered"]
+    # the repair does not hide the loss: what the live feed never brought is counted, and shown
+    assert station.missed.of("r1") == 2 and view.vehicles["r1"].missed == 2
+    assert view.missed_line() == "1 vehicle; feed messages missed (seq gaps): r1 2"
+
+
+def test_missed_telemetry_is_counted_per_vehicle_and_carried_by_each_message(router, sessions):
+    feeds = {v: Feed(make_config("client", connect=[router.endpoint]), v) for v in ("r1", "r2")}
+    station = GroundStation(router.session).start()
+    view = FleetView()
+    try:
+        pump(station, view, lambda got: {m.vehicle for m in got if m.channel == "status"} == {"r1", "r2"})
+        for step in range(3):
+            for feed in feeds.values():
+                feed.publish_telemetry(telemetry(step))
+        real = feeds["r2"]._publishers["telemetry"]
+        feeds["r2"]._publishers["telemetry"] = Dropped()
+        for step in range(3, 8):  # five of r2's lost on the way
+            feeds["r2"].publish_telemetry(telemetry(step))
+        feeds["r2"]._publishers["telemetry"] = real
+        feeds["r2"].publish_telemetry(telemetry(8))
+        got = pump(station, view, lambda got: any(m.vehicle == "r2" and m.channel == "telemetry"
+                                                  and m.payload.get("step") == 8 for m in got))
+    finally:
+        station.close()
+        for feed in feeds.values():
+            feed.close()
+    assert station.missed.of("r1") == 0 and station.missed.of("r2") == 5
+    assert got[-1].missed == 5 and {v: s.missed for v, s in view.vehicles.items()} == {"r1": 0, "r2": 5}
+    assert station.gaps == 0  # telemetry gaps ask no status: the next telemetry replaces what was lost
 
 
 def test_one_alive_message_per_transition_and_status_asked_again_until_answered(router, sessions):
