@@ -49,6 +49,16 @@ def spec_mission(path: str) -> dict:
     return holder.mission
 
 
+def relay(fleet: Fleet, hub: Hub, message) -> None:
+    """Fold `message` and send what changed: the vehicle's overview line to every page (when it
+    changed), its whole state to the pages that detail it (server.py, `detail`)."""
+    change = fleet.update(message)
+    if change is not None:
+        vehicle, line_changed = change
+        hub.change(vehicle.name, (lambda: fleet.line(vehicle)) if line_changed else None,
+                   lambda: fleet.state(vehicle))
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
     parser.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
@@ -99,11 +109,7 @@ def main(args: argparse.Namespace) -> int:
                                 warn=lambda text: print(text.replace("etgoa gcs", "etgoa dashboard"),
                                                         file=sys.stderr, flush=True)).start()
         for message in messages(station, stop, deadline):
-            change = fleet.update(message)
-            if change is not None:
-                vehicle, line_changed = change
-                hub.change(vehicle.name, (lambda v=vehicle: fleet.line(v)) if line_changed else None,
-                           lambda v=vehicle: fleet.state(v))
+            relay(fleet, hub, message)
         return 0
     finally:
         hub.close()
