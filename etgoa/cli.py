@@ -20,6 +20,7 @@ COMMANDS = {
     "dashboard": ("etgoa.commands.dashboard", "a live web page of the vehicles on the zenoh feed"),
     "foxglove": ("etgoa.commands.foxglove_bridge", "serve the zenoh feed of every vehicle to Foxglove over WebSocket"),
     "run": ("etgoa.commands.run", "the main job: SITL + companion + gcs view on loopback"),
+    "fleet": ("etgoa.commands.fleet", "N rovers (SITL + companion each) behind one zenoh router, with dashboard and gcs"),
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
     "tlog": ("etgoa.commands.tlog", "print a telemetry log (.tlog) decoded with the etgoa dialect"),
     "replay": ("etgoa.commands.replay", "re-run the ET-GOA core over a recorded run; show where decisions differ"),

@@ -110,6 +110,9 @@ def main(args: argparse.Namespace) -> int:
                                                         file=sys.stderr, flush=True)).start()
         for message in messages(station, stop, deadline):
             relay(fleet, hub, message)
+        per = ", ".join(f"{v.name} {v.missed}" for v in (fleet.vehicles[n] for n in sorted(fleet.vehicles)))
+        print(f"etgoa dashboard: {len(fleet)} vehicles; feed messages missed (seq gaps): {per or 'none seen'}",
+              flush=True)
         return 0
     finally:
         hub.close()

@@ -310,10 +310,12 @@ function acceptSafely(st) {  // one vehicle the page cannot draw must not stop t
   try { accept(st); } catch (e) { console.error("etgoa: cannot draw", st && st.vehicle, e); }
 }
 
+let source = null;  // the open EventSource: replaced when the selection changes
 function connect() {
   const conn = document.getElementById("conn");
-  const source = new EventSource("/events");
-  source.addEventListener("fleet", ev => {  // every (re)connection starts from a fresh snapshot
+  if (source) source.close();
+  const mine = source = new EventSource("/events" + detailQuery());
+  mine.addEventListener("fleet", ev => {  // every (re)connection starts from a fresh snapshot
     const data = JSON.parse(ev.data);
     const about = data.about || {};
     document.getElementById("about").textContent = `zenoh ${about.zenoh || "?"} · keys ${about.keys || "?"}` +
@@ -323,16 +325,116 @@ function connect() {
       if (!names.has(card.dataset.vehicle)) { vehicles.delete(card.dataset.vehicle); card.remove(); }
     }
     for (const st of data.vehicles || []) acceptSafely(st);
+    overviewSnapshot(data.summaries || []);
   });
-  source.addEventListener("vehicle", ev => acceptSafely(JSON.parse(ev.data)));
-  source.onopen = () => { conn.textContent = "live"; conn.className = "badge ok"; };
-  source.onerror = () => {
+  mine.addEventListener("vehicle", ev => acceptSafely(JSON.parse(ev.data)));
+  mine.addEventListener("summary", ev => acceptLineSafely(JSON.parse(ev.data)));
+  mine.onopen = () => { conn.textContent = "live"; conn.className = "badge ok"; };
+  mine.onerror = () => {
+    if (mine !== source) return;  // one closed for a new selection
     conn.textContent = "reconnecting…"; conn.className = "badge off";
     // a closed stream (the server dropped a page that fell behind) reconnects by itself; a refused
     // one (503: too many pages) does not, so try again
-    if (source.readyState === EventSource.CLOSED) setTimeout(connect, 2000 + Math.random() * 1000);
+    if (mine.readyState === EventSource.CLOSED) setTimeout(() => { if (mine === source) connect(); }, 2000 + Math.random() * 1000);
   };
 }
+
+// ---- the fleet overview: one line per vehicle; a click selects the one detailed below -----------
+// The server sends every vehicle's line ("summary" events, a few hundred bytes) and whole states
+// only of the vehicles this page details (/events?detail=): `#rover3` in the address details
+// rover3, no selection details all while the fleet is small (AUTO_ALL) and else the first.
+const lines = new Map();  // name -> overview line
+const AUTO_ALL = 4;  // etgoa/dashboard/server.py AUTO_ALL
+function selected() { try { return decodeURIComponent(location.hash.slice(1)) || null; } catch (e) { return null; } }
+function detailQuery() { const s = selected(); return s ? `?detail=${encodeURIComponent(s)}` : "?detail=auto"; }
+function byName(a, b) { return a.localeCompare(b, undefined, {numeric: true}); }  // rover2 before rover10
+
+function overviewRow(l) {
+  const a = l.assessment || {};
+  const alive = l.alive === true ? `<span class="badge ok">online</span>` :
+    l.alive === false ? `<span class="badge off">gone</span>` : `<span class="badge">?</span>`;
+  const link = l.link === "lost" ? `<span class="badge off">lost</span>` :
+    l.link === "ok" ? `<span class="badge ok">ok</span>` : `<span class="badge">?</span>`;
+  const hits = l.hits === null || l.hits === undefined ? "-" : `${esc(l.hits)}${l.breaking_hits ? "/" + esc(l.breaking_hits) : ""}`;
+  const last = a.step === null || a.step === undefined ? "none yet" :
+    `step ${esc(a.step)} ${esc(a.trigger)} <span class="o-age" data-time="${num(a.time) || ""}"></span>`;
+  return `<td class="o-name">${esc(l.vehicle)}</td><td>${alive}</td><td>${link}</td>` +
+    `<td data-field="step">${esc(l.step)}</td><td data-field="goal">${esc(l.goal)}</td>` +
+    `<td><span class="conf" data-conf="${num(l.confidence) === null ? "" : l.confidence}" style="background:${confColour(l.confidence)}">${fmt(l.confidence)}</span></td>` +
+    `<td>${esc(l.label)}</td><td>${hits}</td><td data-field="last">${last} <small>(${esc(l.assessments)})</small></td>` +
+    `<td data-field="outcome">${l.outcome ? `<span class="k ${esc(l.outcome)}">${esc(l.outcome)}</span>` : ""}</td>` +
+    `<td data-field="missed" class="${l.missed ? "missed" : ""}">${esc(l.missed)}</td>`;
+}
+
+function renderLine(l) {
+  const body = document.querySelector("#overview tbody");
+  let row = body.querySelector(`tr[data-vehicle="${CSS.escape(l.vehicle)}"]`);
+  if (!row) {
+    row = document.createElement("tr");
+    row.dataset.vehicle = l.vehicle;
+    row.addEventListener("click", () => { location.hash = encodeURIComponent(row.dataset.vehicle); });
+    const after = Array.from(body.rows).find(r => byName(r.dataset.vehicle, l.vehicle) > 0);
+    body.insertBefore(row, after || null);
+  }
+  row.classList.toggle("gone", l.alive === false);
+  row.classList.toggle("selected", vehicles.has(l.vehicle));
+  row.innerHTML = overviewRow(l);
+}
+
+function renderOverview() {
+  const box = document.getElementById("overview");
+  box.hidden = lines.size < 2;
+  const missed = Array.from(lines.values()).reduce((n, l) => n + (num(l.missed) || 0), 0);
+  const pick = selected();
+  document.getElementById("overview-head").innerHTML = `Fleet <small>${lines.size} vehicles · ` +
+    `feed messages missed ${missed} · ${pick ? `showing ${esc(pick)}` : "click a line to show its map and timeline"}` +
+    `${pick && lines.size <= AUTO_ALL ? ` · <a href="#" id="show-all">show all</a>` : ""}</small>`;
+  for (const row of document.querySelectorAll("#overview tbody tr")) row.classList.toggle("selected", vehicles.has(row.dataset.vehicle));
+  overviewAges();
+}
+
+function overviewAges() {  // the last assessment's age, so a vehicle that stopped assessing shows
+  const now = Date.now() / 1000;
+  for (const el of document.querySelectorAll("#overview .o-age")) {
+    const t = parseFloat(el.dataset.time);
+    el.textContent = isFinite(t) ? `${Math.max(0, now - t).toFixed(0)} s ago` : "";
+  }
+}
+
+function autoSelect() {  // a fleet too big to show whole: detail the first vehicle
+  if (selected() || lines.size <= AUTO_ALL) return;
+  const first = Array.from(lines.keys()).sort(byName)[0];
+  history.replaceState(null, "", "#" + encodeURIComponent(first));
+  connect();
+}
+
+function acceptLine(l) {
+  if (!l || typeof l.vehicle !== "string") return;
+  lines.set(l.vehicle, l);
+  const lag = Date.now() / 1000 - num(l.feed_time);
+  if (num(l.feed_time) !== null && latency.length < 10000) latency.push(lag);
+  renderLine(l);
+}
+
+function acceptLineSafely(l) {
+  try { acceptLine(l); renderOverview(); } catch (e) { console.error("etgoa: cannot list", l && l.vehicle, e); }
+}
+
+function overviewSnapshot(all) {
+  const names = new Set(all.map(l => l && l.vehicle));
+  for (const row of document.querySelectorAll("#overview tbody tr")) {
+    if (!names.has(row.dataset.vehicle)) { lines.delete(row.dataset.vehicle); row.remove(); }
+  }
+  for (const l of all) { try { acceptLine(l); } catch (e) { console.error("etgoa: cannot list", l && l.vehicle, e); } }
+  renderOverview();
+  autoSelect();
+}
+
+document.addEventListener("click", ev => {
+  if (ev.target && ev.target.id === "show-all") { ev.preventDefault(); history.replaceState(null, "", location.pathname); connect(); }
+});
+window.addEventListener("hashchange", () => connect());
+setInterval(overviewAges, 1000);
 
 setInterval(ages, 1000);
 connect();
