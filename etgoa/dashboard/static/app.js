@@ -417,7 +417,7 @@ function acceptLine(l) {
 }
 
 function acceptLineSafely(l) {
-  try { acceptLine(l); renderOverview(); } catch (e) { console.error("etgoa: cannot list", l && l.vehicle, e); }
+  try { acceptLine(l); renderOverview(); autoSelect(); } catch (e) { console.error("etgoa: cannot list", l && l.vehicle, e); }
 }
 
 function overviewSnapshot(all) {
