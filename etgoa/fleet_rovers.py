@@ -4,6 +4,13 @@
 N is MAVLink system k, vehicle id `rover<k>`, with ports of its own; its episode j (from 0)
 runs seed `base + (k - 1) + j * N`, so no two episodes of the fleet share a world and each can
 be compared with the same seed run alone (`solo_outcome`).
+
+Ports: a port handed out by `free_port` is free only until someone binds it, and a fleet starts
+dozens of processes at once, each binding ports of its own (a SITL's outgoing sockets take any
+free one). So an episode's SITL starts only once its companion holds its port (read from
+/proc/net/udp), ports are never handed to two rovers at once, and the SITLs' GCS streams go to
+a socket the fleet holds open for the whole run, never to a port that is merely unbound (a
+companion of a later episode could be given it, and would hear every rover).
 """
 from __future__ import annotations
 
@@ -19,6 +26,27 @@ from etgoa.processes import stop
 
 MAX_ROVERS = 250  # MAVLink system ids 1..250 (255 is the usual ground station, 0 is broadcast)
 OUTCOME = re.compile(r"^outcome: (\w+)(?: at (\S+))? after step (\d+), (\d+) assessments?")
+
+
+_handed: set[int] = set()  # onboard ports of episodes running now
+
+
+def udp_bound(port: int, host: str = "127.0.0.1") -> bool:
+    """Is some process listening on UDP `host:port`? (from /proc/net/udp: no bind of our own to race it)"""
+    want = f"{''.join(f'{int(b):02X}' for b in reversed(host.split('.')))}:{port:04X}"
+    try:
+        rows = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return True  # not Linux: start the SITL at once, as before
+    return any(row.split()[1] == want for row in rows if len(row.split()) > 1)
+
+
+def _onboard_port() -> int:
+    while True:
+        port = free_port()
+        if port not in _handed:
+            _handed.add(port)
+            return port
 
 
 def seed_of(base: int, rover: int, episode: int, rovers: int) -> int:
@@ -55,7 +83,7 @@ class Settings:
     speedup: float = 1.0
     lockstep: bool = True
     strategy: str | None = None
-    gcs: str | None = None  # every SITL's GCS stream here (one port, told apart by system id), else its own
+    gcs: str | None = None  # every SITL's GCS stream to this one address (told apart by system id)
     episodes: int = 1  # per rover; 0: until stopped
 
 
@@ -84,13 +112,13 @@ class Rover:
         return self.settings.episodes == 0 or self.episode + 1 < self.settings.episodes
 
     def start(self, env: dict) -> None:
-        """Start the next episode: its companion first (it listens), then its SITL."""
+        """Start the next episode's companion; `poll` starts its SITL once the companion listens."""
         s = self.settings
         self.episode += 1
         folder = self.folder()
         folder.mkdir(parents=True, exist_ok=True)
         py = [sys.executable, "-m", "etgoa.cli"]
-        onboard = free_port()
+        self.onboard = onboard = _onboard_port()
         strategy = ["--strategy", s.strategy] if s.strategy else []
         companion = py + ["companion", s.spec, "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(self.seed),
                           "--vehicle-id", self.vehicle, "--zenoh-mode", "client", "--zenoh-connect", s.zenoh,
@@ -101,11 +129,17 @@ class Rover:
         sitl += ["--lockstep"] if s.lockstep else []
         self.logs = [open(folder / "companion.log", "w"), open(folder / "sitl.log", "w")]
         self.procs = {"companion": subprocess.Popen(companion, env=env, stdout=self.logs[0], stderr=subprocess.STDOUT)}
-        self.procs["sitl"] = subprocess.Popen(sitl, env=env, stdout=subprocess.DEVNULL, stderr=self.logs[1])
+        self._sitl = (sitl, env)
         self.started = time.monotonic()
 
-    def running(self) -> bool:
-        return bool(self.procs) and self.procs["companion"].poll() is None
+    def poll(self) -> bool:
+        """Start the SITL once the companion listens; True while the companion runs."""
+        if not self.procs or self.procs["companion"].poll() is not None:
+            return False
+        if "sitl" not in self.procs and udp_bound(self.onboard):
+            cmd, env = self._sitl
+            self.procs["sitl"] = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self.logs[1])
+        return True
 
     def finish(self, timed_out: bool = False) -> dict:
         """Stop the episode's processes and note how it ended (the companion's outcome line)."""
@@ -125,6 +159,7 @@ class Rover:
         for f in getattr(self, "logs", []):
             f.close()
         self.logs = []
+        _handed.discard(getattr(self, "onboard", None))
 
     def pids(self) -> dict:
         return {name: p.pid for name, p in self.procs.items() if p.poll() is None}

@@ -16,6 +16,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -77,8 +78,13 @@ def main(args) -> int:
     from etgoa_msgs.zenoh_config import embedded_router
 
     router = embedded_router()
+    # every SITL's GCS stream lands here unless --gcs says where: a socket held open, not a port
+    # that is merely free now (fleet_rovers.py, "Ports"); nothing reads it, the kernel drops the excess
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    gcs_url = args.gcs or f"udpout:127.0.0.1:{sink.getsockname()[1]}"
     settings = Settings(args.spec, out, router.endpoint, args.rovers, args.seed, args.speedup, not args.realtime,
-                        args.strategy, args.gcs, args.episodes)
+                        args.strategy, gcs_url, args.episodes)
     rovers = [Rover(k, settings) for k in range(1, args.rovers + 1)]
     env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
     py = [sys.executable, "-m", "etgoa.cli"]
@@ -125,6 +131,7 @@ def main(args) -> int:
         for f in logs:
             f.close()
         router.close()
+        sink.close()
         for s, h in previous.items():
             signal.signal(s, h)
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -157,7 +164,7 @@ def _supervise(rovers: list[Rover], env: dict, record: Path, timeout: float) -> 
                 if not rover.procs:
                     continue
                 late = time.monotonic() - rover.started > timeout
-                if rover.running() and not late:
+                if rover.poll() and not late:
                     continue
                 done = rover.finish(timed_out=late)
                 f.write(json.dumps(done) + "\n")
