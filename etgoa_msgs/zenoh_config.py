@@ -84,6 +84,12 @@ def make_config(
     _insert(config, "scouting/multicast/enabled", bool(multicast))
     if lease_ms is not None:
         _insert(config, "transport/link/tx/lease", int(lease_ms))
+    if base_file is None or "shared_memory" not in Path(base_file).read_text(errors="replace"):
+        # zenoh 1.x puts every message over 3 KiB (a belief map, a status reply) into a 16 MiB
+        # shared-memory pool of the sender's, which every receiver on the host, the router too,
+        # maps and keeps for its own lifetime (eclipse-zenoh/zenoh#2787): a router or ground
+        # station grew ~19 MB per companion that ever ran. Over loopback TCP the copy costs little.
+        _insert(config, "transport/shared_memory/transport_optimization/enabled", False)
     return config
 
 
