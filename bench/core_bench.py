@@ -11,6 +11,8 @@ Sections (each can be skipped with --skip NAME):
   sitl        SITL steps/s in lockstep with one and two links        (bench.sitl_bench)
   feed        zenoh publish-to-subscriber latency                      (bench.feed_bench)
   companion   companion per-step processing and trigger-to-mission latency (bench.agent_bench)
+  fleet       5, 10 and 20 rovers in real time through one router: latency to the dashboard's
+              stream, losses, CPU and memory (bench.fleet_bench; long, so only with --only fleet)
 Writes JSON (default out/bench.json) and prints a table.
 """
 from __future__ import annotations
@@ -263,7 +265,9 @@ SECTIONS = {
     "companion": lambda r: _plugin(r, "bench.agent_bench", "companion"),
     "dashboard": lambda r: r.update(dashboard=importlib.import_module("bench.dashboard_bench").run()),
     "sensing": lambda r: _plugin(r, "bench.sensing_bench", "sensing"),
+    "fleet": lambda r: _plugin(r, "bench.fleet_bench", "fleet"),
 }
+OPT_IN = {"fleet"}  # minutes per fleet size: run when named with --only
 
 
 def _print(report: dict) -> None:
@@ -288,7 +292,7 @@ def main(argv=None) -> int:
     report = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
                           "numpy": np.__version__}, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     for name, fn in SECTIONS.items():
-        if name in args.skip or (args.only and name not in args.only):
+        if name in args.skip or (args.only and name not in args.only) or (name in OPT_IN and name not in args.only):
             continue
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
         try:
