@@ -233,7 +233,15 @@ def host_allowed(header: str | None, names: frozenset = frozenset()) -> bool:
 
 def make_handler(hub: Hub, snapshot: Callable[..., list], describe: Callable[[], dict],
                  hosts: frozenset = frozenset(), summaries: Callable[[], list] = lambda: []):
-    """`snapshot(wants)`: the whole states of the vehicles `wants(name)` (every one when None)."""
+    """`snapshot(wants)`: the whole states of the vehicles `wants(name)` (every one when None); a
+    `snapshot()` of no argument (every state) is filtered here."""
+    import inspect
+
+    if not inspect.signature(snapshot).parameters:
+        every = snapshot
+
+        def snapshot(wants=None):
+            return [st for st in every() if wants is None or wants(st.get("vehicle"))]
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "etgoa-dashboard"
