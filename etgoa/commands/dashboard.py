@@ -49,6 +49,16 @@ def spec_mission(path: str) -> dict:
     return holder.mission
 
 
+def relay(fleet: Fleet, hub: Hub, message) -> None:
+    """Fold `message` and send what changed: the vehicle's overview line to every page (when it
+    changed), its whole state to the pages that detail it (server.py, `detail`)."""
+    change = fleet.update(message)
+    if change is not None:
+        vehicle, line_changed = change
+        hub.change(vehicle.name, (lambda: fleet.line(vehicle)) if line_changed else None,
+                   lambda: fleet.state(vehicle))
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
     parser.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
@@ -79,12 +89,13 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.replay:
         return replay_main(args, host, port, default_mission)
-    fleet, hub = Fleet(default_mission), Hub()
+    fleet = Fleet(default_mission)
+    hub = Hub(count=lambda: len(fleet))
     about = {"zenoh": settings.describe(), "keys": f"{prefix}/{vehicle}/", "spec": args.spec,
              "started": time.time()}
     try:
         server = serve(host, port, hub, fleet.snapshot, lambda: about,
-                       hosts=frozenset(name.lower() for name in args.allow_host))
+                       hosts=frozenset(name.lower() for name in args.allow_host), summaries=fleet.summaries)
     except OSError as exc:
         print(f"etgoa dashboard: cannot serve on {host}:{port}: {exc}", file=sys.stderr)
         return 1
@@ -103,9 +114,10 @@ def main(args: argparse.Namespace) -> int:
                                 warn=lambda text: print(text.replace("etgoa gcs", "etgoa dashboard"),
                                                         file=sys.stderr, flush=True)).start()
         for message in messages(station, stop, deadline):
-            state = fleet.fold(message)
-            if state is not None:
-                hub.publish(state)
+            relay(fleet, hub, message)
+        per = ", ".join(f"{v.name} {v.missed}" for v in (fleet.vehicles[n] for n in sorted(fleet.vehicles)))
+        print(f"etgoa dashboard: {len(fleet)} vehicles; feed messages missed (seq gaps): {per or 'none seen'}",
+              flush=True)
         return 0
     finally:
         hub.close()
