@@ -100,11 +100,12 @@ class StepTimer:
 def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:
     """The in-process episode with each core.update timed: [(seconds, assessed)], total core seconds."""
     from companion.core import new_core
+    from mission_specs.model.agent_view import AgentView
     from sitl_sim.world import DeliveryWorld
 
     world = DeliveryWorld(spec, policies)
     obs = world.reset(seed)
-    core = new_core(spec, policies, strategy, seed)
+    core = new_core(AgentView.of(spec), policies, strategy, seed)
     t0 = time.perf_counter()
     dec = core.reset(obs, world.initial_hazards)
     total = time.perf_counter() - t0

@@ -38,7 +38,8 @@ from mission_specs.model.agent_view import AgentView
 from mission_specs.model.kernel import transition
 from mission_specs.model.observation import Observation
 from mission_specs.model.policies import spec_policies
-from mission_specs.model.seeds import episode_streams
+from mission_specs.model.chart import a_priori_map
+from mission_specs.model.seeds import agent_rng
 from mission_specs import Episode, load_spec
 from sitl_sim.world import DeliveryWorld
 
@@ -96,11 +97,11 @@ def _assessed_core(belief: str = "certain", predictive: str = "marginal", compil
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
     view = AgentView.of(spec)
-    core = EtGoaCore(view, policies, episode_streams(spec.seed, 0)[2], "etgoa")
+    core = EtGoaCore(view, policies, agent_rng(0), "etgoa")
     if compiled is not None:
         core.model.compiled = compiled
         core.simulate = rollouts_for(compiled)
-    core.reset(obs, view.known_map(0))
+    core.reset(obs, a_priori_map(spec, 0))
     return spec, obs, core
 
 

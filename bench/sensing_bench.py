@@ -37,12 +37,11 @@ def _episode(spec, policies, seed: int, sensing) -> StepTimer:
     from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
-    from mission_specs.model.agent_view import AgentView
 
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     timer = StepTimer()
-    agent = Companion(CompanionSettings.of(AgentView.of(spec), "bench", seed=seed, policies=policies), link,
+    agent = Companion(CompanionSettings.of(spec, "bench", seed=seed, policies=policies), link,
                       sensing=sensing, hooks=timer)
     proc = subprocess.Popen(sitl_command(spec.path, port, free_port(), 1, seed), env=dict(os.environ, MAVLINK20="1"),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -73,12 +72,13 @@ def bench_reads(report: dict, n: int = 20000) -> None:
     from companion.sensing.virtual import VirtualSensing
     from etgoa_msgs.mavlink import etgoa as mav
     from mission_specs.model.agent_view import AgentView
+    from mission_specs.model.chart import a_priori_map
     from mission_specs.model.geo import GridFrame
     from mission_specs.model.kernel import detections
     from mission_specs import load_spec
 
     view = AgentView.of(load_spec(DEMO))
-    hz = view.known_map(8)
+    hz = a_priori_map(load_spec(DEMO), 8)
     virtual = VirtualSensing(hz, view.vehicle.fov_radius)
     cells = np.random.default_rng(1).integers(0, 50, size=(n, 2))
     sensor = mav.MAVLink_etgoa_sensor_message(0, 3, 10.0, 10.0, 2, 1, 0, 3, 0, 0)
@@ -101,6 +101,7 @@ def bench_reads(report: dict, n: int = 20000) -> None:
 def bench_steps(report: dict, episodes: int) -> None:
     from companion.sensing.virtual import VirtualSensing
     from mission_specs.model.agent_view import AgentView
+    from mission_specs.model.chart import a_priori_map
     from mission_specs.model.policies import spec_policies
     from mission_specs import load_spec
 
@@ -110,7 +111,7 @@ def bench_steps(report: dict, episodes: int) -> None:
     plain = {"etgoa": [], "virtual": []}
     for seed in range(episodes):
         for name in ("etgoa", "virtual"):
-            sensing = VirtualSensing(view.known_map(seed), view.vehicle.fov_radius) if name == "virtual" else None
+            sensing = VirtualSensing(a_priori_map(spec, seed), view.vehicle.fov_radius) if name == "virtual" else None
             timer = _episode(spec, policies, seed, sensing)
             plain[name] += [before_ack for _, _, before_ack, _, assessed, changed in timer.step_log
                             if not assessed and not changed]

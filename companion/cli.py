@@ -169,8 +169,10 @@ def main(args) -> int:
         return 2
     # after the link is open, so a bad link is the only line printed; before the vehicle is heard, so
     # no kernel compiles in flight (what arrives meanwhile waits in the socket)
+    from mission_specs.model.chart import a_priori_map
+
     policies = spec_policies(view)
-    warm(view, policies)
+    warm(view, policies, a_priori_map(spec, 0))
     stopping = []  # the signal's name: a stop is a clean exit with a summary, whichever of the two
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda n, _f: stopping.append(signal.Signals(n).name))
@@ -178,7 +180,7 @@ def main(args) -> int:
     stop = lambda: bool(stopping)  # noqa: E731
 
     def episode(link):
-        return _episode(args, link, view, policies, feed_config, feed, stopping)
+        return _episode(args, link, spec, view, policies, feed_config, feed, stopping)
 
     try:
         if args.service:
@@ -195,7 +197,7 @@ def main(args) -> int:
         link.close()
 
 
-def _episode(args, link, view, policies, feed_config, feed: list, stopping: list):
+def _episode(args, link, spec, view, policies, feed_config, feed: list, stopping: list):
     """One episode against the vehicle on `link`: (exit code, (last step, boot ms) or None)."""
     from companion.live import Companion, CompanionSettings
     from companion.live.stopping import leave_vehicle
@@ -207,7 +209,7 @@ def _episode(args, link, view, policies, feed_config, feed: list, stopping: list
     from companion.world_check import WorldMismatch, check_world
 
     try:  # the same world on both sides (companion/world_check.py)
-        world = check_world(link, view, args.seed,
+        world = check_world(link, spec, args.seed,
                             lambda text: print(f"etgoa companion: {text}", file=sys.stderr, flush=True))
     except WorldMismatch as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
@@ -228,11 +230,14 @@ def _episode(args, link, view, policies, feed_config, feed: list, stopping: list
     from companion.sensing import make_sensing
 
     try:
-        sensing = make_sensing(args.sensing, view, seed, args.sensing_map, feed_config, vehicle_id, args.prefix)
+        from mission_specs.model.chart import a_priori_map
+
+        sensing = make_sensing(args.sensing, view, a_priori_map(spec, seed), args.sensing_map, feed_config,
+                               vehicle_id, args.prefix)
     except (ValueError, OSError) as e:
         print(f"etgoa companion: {e}", file=sys.stderr)
         return 2, None
-    settings = CompanionSettings.of(view, vehicle_id, seed=seed, strategy=args.strategy, policies=policies,
+    settings = CompanionSettings.of(spec, vehicle_id, seed=seed, strategy=args.strategy, policies=policies,
                                     log_path=args.log, goal_by=args.goal_by, step_timeout=args.step_timeout,
                                     authority=authority, may_arm=may_arm, confidence_hz=args.confidence_rate)
     agent = Companion(settings, link, feed=feed[0] if feed else None, sensing=sensing)

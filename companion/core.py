@@ -42,7 +42,7 @@ from companion.rollouts import Model
 from companion.triggers import trigger_for
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.observation import Observation
-from mission_specs.model.seeds import episode_streams
+from mission_specs.model.seeds import agent_rng
 
 
 @dataclass(frozen=True)
@@ -261,6 +261,10 @@ class EtGoaCore:
         return rec
 
 
-def new_core(view: AgentView, policies, strategy: str | None, seed: int) -> EtGoaCore:
-    """The core for episode `seed`, with its rollouts on the episode's model stream."""
-    return EtGoaCore(view, policies, episode_streams(view.seed, seed)[2], strategy)
+def new_core(view: AgentView, policies, strategy: str | None, agent_seed: int) -> EtGoaCore:
+    """The core whose draws come from `agent_seed`, in the agent's own stream domain (no truth stream).
+
+    The experiments and the companion pass the episode's number, so a strategy meets the same
+    draws in-process and over MAVLink; that number keys nothing of the truth in the agent's domain.
+    """
+    return EtGoaCore(view, policies, agent_rng(agent_seed), strategy)

@@ -18,8 +18,9 @@ from mission_specs.model.observation import Observation
 log = logging.getLogger("companion.warmup")
 
 
-def warm(view: AgentView, policies) -> dict:
-    """Compile or load the kernels, then assess once from the start on a throwaway generator; the times."""
+def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
+    """Compile or load the kernels, then assess once from the start, on a throwaway generator and the
+    a-priori map `chart` (any episode's: only the shapes matter); the times."""
     from companion import map_kernel, rollout_kernel
     from companion.core import EtGoaCore
 
@@ -31,7 +32,7 @@ def warm(view: AgentView, policies) -> dict:
     t1 = time.perf_counter()
     core = EtGoaCore(view, policies, np.random.default_rng(0), "etgoa")
     x, y = view.world.start
-    core.reset(Observation(0, int(x), int(y), 0, 0, 0, False, False), view.known_map(0))
+    core.reset(Observation(0, int(x), int(y), 0, 0, 0, False, False), chart)
     t2 = time.perf_counter()
     times = {"path": "compiled" if compiled else "numpy", "kernels_s": t1 - t0, "first_assessment_ms": 1e3 * (t2 - t1)}
     log.info("assessment warm: %s path, kernels %.2f s, a first assessment %.1f ms", times["path"],

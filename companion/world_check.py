@@ -1,6 +1,6 @@
 """At connect: is the vehicle simulating the world this companion assesses? (ETGOA_SEED, ETGOA_SPEC_FP)
 
-The a-priori map follows from the spec and the episode seed (AgentView.known_map), so a
+The a-priori map follows from the spec and the episode seed (mission_specs.model.chart), so a
 companion started with another seed or spec would silently assess a different world. The
 SITL publishes both (etgoa_msgs.mavlink.world_id); a vehicle without them (a real autopilot, or
 ArduPilot/PX4 SITL) cannot be checked, which is said once and is no error.
@@ -29,7 +29,7 @@ class WorldMismatch(Exception):
     """The vehicle's world is not the companion's: one line saying which and how to fix it."""
 
 
-def check_world(link, view, seed: int | None, say) -> World:
+def check_world(link, spec, seed: int | None, say) -> World:
     """The episode seed to assess with, and whether the vehicle is the project's SITL; WorldMismatch
     when the vehicle's world differs.
 
@@ -38,7 +38,7 @@ def check_world(link, view, seed: int | None, say) -> World:
     # asked often and briefly: a lossy link must not make the project's SITL look like a stranger's
     # vehicle (the authority would silently drop to advise); a vehicle without them costs 3 s once
     got = link.read_params((SEED_PARAM, FP_PARAM), timeout=READ_TIMEOUT_S, retries=READ_RETRIES)
-    fp = spec_fingerprint(view)
+    fp = spec_fingerprint(spec)
     if FP_PARAM in got and int(got[FP_PARAM]) != fp:
         raise WorldMismatch(f"the vehicle simulates another spec ({FP_PARAM} {int(got[FP_PARAM])}, "
                             f"this spec's is {fp}): start both with the same mission-spec file")

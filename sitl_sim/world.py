@@ -20,7 +20,7 @@ from mission_specs.model.kernel import (
     transition,
 )
 from mission_specs.model.observation import Observation
-from mission_specs.model.seeds import episode_streams
+from mission_specs.model.seeds import truth_streams
 from mission_specs import MissionSpec
 
 
@@ -43,9 +43,13 @@ class DeliveryWorld:
         self.next_cell = self.grid.next_cell_table()
 
     # -- episode
-    def reset(self, seed: int = 0) -> Observation:
+    def reset(self, seed: int = 0, noise_seed: int | None = None) -> Observation:
+        """Episode `seed`; `noise_seed` (default: `seed`) keys the vehicle's slip and the sensor's noise
+        alone, so the same map and events can meet other noise."""
         self.seed = seed
-        map_rng, self.motion_rng, _, self.sensor_rng = episode_streams(self.spec.seed, seed)
+        map_rng, self.motion_rng, self.sensor_rng = truth_streams(self.spec.seed, seed)
+        if noise_seed is not None and noise_seed != seed:
+            _, self.motion_rng, self.sensor_rng = truth_streams(self.spec.seed, noise_seed)
         self.initial_hazards = materialise(self.spec.hazards, self.spec.world, self.spec.goals, map_rng)
         # Events are drawn now, from the map stream, so they do not depend on the path taken.
         self.event_maps = [(e, materialise(e.hazards, self.spec.world, self.spec.goals, map_rng)) for e in self.spec.events]

@@ -106,7 +106,7 @@ class EpisodeRun:
         ep, st = self.ep, self.settings
         ep.begin(new_core(self.view, st.policies, st.strategy, st.seed), mission_goal)
         self.episodes += 1
-        dec = ep.core.reset(obs, self.view.known_map(st.seed), trigger="resume" if resume else "initial",
+        dec = ep.core.reset(obs, st.chart, trigger="resume" if resume else "initial",
                             goal=mission_goal)
         self.reports.mission(self.view)
         detail = {"resumed": resume, "mission_goal": None if mission_goal is None else self.names[mission_goal],

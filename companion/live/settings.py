@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from mission_specs.model.agent_view import AgentView
 
 
@@ -16,7 +18,8 @@ from mission_specs.model.agent_view import AgentView
 class CompanionSettings:
     view: AgentView  # the agent's view of the mission: never the truth
     vehicle_id: str  # its name on the zenoh feed
-    seed: int  # fixes the a-priori map and the rollouts; the vehicle's ETGOA_SEED
+    seed: int  # the vehicle's ETGOA_SEED: names the chart below; seeds the agent's own draws (own domain)
+    chart: np.ndarray  # the a-priori map of episode `seed`, issued on the truth's side (mission_specs.model.chart)
     strategy: str
     policies: object  # (G, C) greedy actions per goal (mission_specs.model.policies)
     log_path: str | None = None  # the JSONL assessment log
@@ -29,10 +32,13 @@ class CompanionSettings:
     request_streams: bool = True  # SET_MESSAGE_INTERVAL for what it reads (companion/streams.py)
 
     @classmethod
-    def of(cls, view: AgentView, vehicle_id: str, seed: int = 0, strategy: str | None = None, policies=None,
+    def of(cls, spec, vehicle_id: str, seed: int = 0, strategy: str | None = None, policies=None,
            **rest) -> CompanionSettings:
-        """Settings with the spec's own strategy and greedy policies where none are given."""
+        """Settings for the MissionSpec `spec`, of which the companion keeps the agent's view and the chart
+        of episode `seed`; the spec's own strategy and greedy policies where none are given."""
+        from mission_specs.model.chart import a_priori_map
         from mission_specs.model.policies import spec_policies
 
-        return cls(view, vehicle_id, seed, strategy or view.assessment.strategy,
+        view = AgentView.of(spec)
+        return cls(view, vehicle_id, seed, a_priori_map(spec, seed), strategy or view.assessment.strategy,
                    spec_policies(view) if policies is None else policies, **rest)

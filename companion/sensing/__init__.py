@@ -83,9 +83,10 @@ class Sensing:
         pass
 
 
-def make_sensing(name: str, view, seed: int, map_file: str | None = None, zenoh_config=None,
+def make_sensing(name: str, view, chart, map_file: str | None = None, zenoh_config=None,
                  vehicle_id: str = "", prefix: str = "etgoa") -> Sensing:
-    """The source called `name`; raises ValueError for a bad choice or map file."""
+    """The source called `name` (`chart`: the episode's a-priori map, which the virtual sensor
+    reports); raises ValueError for a bad choice or map file."""
     if name == "etgoa":
         from companion.sensing.dialect import DialectSensing
 
@@ -93,7 +94,7 @@ def make_sensing(name: str, view, seed: int, map_file: str | None = None, zenoh_
     if name == "virtual":
         from companion.sensing.virtual import VirtualSensing, load_map
 
-        hazards = load_map(map_file, view) if map_file else view.known_map(seed)
+        hazards = load_map(map_file, view) if map_file else chart
         return VirtualSensing(hazards, view.vehicle.fov_radius)
     if name == "zenoh":
         from companion.sensing.perception import PerceptionSensing

@@ -159,7 +159,9 @@ def main(args) -> int:
         return 2
     rec, spec = loaded
     view = settings_view(spec)
-    result = replay(rec, view, rec.strategy) if rec.frames else {"decisions": [], "steps": [], "strategy": None}
+    from mission_specs.model.chart import a_priori_map
+
+    result = replay(rec, view, a_priori_map(spec, rec.seed), rec.strategy) if rec.frames else {"decisions": [], "steps": [], "strategy": None}
     if rec.log_records:  # what the companion reported; the replay gives the per-step SI
         assessments = [{"step": r["step"], "trigger": r["trigger"], "goal": r["chosen"],
                         "goals": {g["name"]: g["confidence"] for g in r["goals"]}} for r in rec.log_records]

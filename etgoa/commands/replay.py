@@ -247,8 +247,9 @@ def settings_view(spec, delta=None, rollouts=None, si_method=None, belief=None, 
     return AgentView.of(spec)
 
 
-def replay(rec: Record, view, strategy: str | None = None) -> dict:
-    """Drive a fresh core over the record's observations; its decisions, per assessment."""
+def replay(rec: Record, view, chart, strategy: str | None = None) -> dict:
+    """Drive a fresh core over the record's observations from the a-priori map `chart`; its decisions,
+    per assessment."""
     from companion.core import new_core
     from etgoa_msgs.mavlink import etgoa as mav
     from mission_specs.model.policies import spec_policies
@@ -261,7 +262,7 @@ def replay(rec: Record, view, strategy: str | None = None) -> dict:
     for obs, flags in observations(rec, view):
         final = obs
         if not per_step:
-            dec = core.reset(obs, view.known_map(rec.seed), trigger="initial" if obs.step == 0 else "resume")
+            dec = core.reset(obs, chart, trigger="initial" if obs.step == 0 else "resume")
         elif flags & ended:
             break  # the companion decides nothing on the frame that carries the outcome
         else:
@@ -346,7 +347,9 @@ def main(args) -> int:
         return 2
     rec, spec = loaded
     view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive, args.trigger)
-    result = replay(rec, view, rec.strategy)
+    from mission_specs.model.chart import a_priori_map
+
+    result = replay(rec, view, a_priori_map(spec, rec.seed), rec.strategy)
     recorded = rec.decisions()
     diffs = compare(recorded, result["decisions"])
     a = view.assessment

@@ -18,11 +18,10 @@ from __future__ import annotations
 import copy
 from typing import Sequence
 
-from companion.core import EtGoaCore, new_core
+from companion.core import EtGoaCore
 from etgoa.experiments.calibration import calibration
-from etgoa.experiments.inprocess_episode import SensedWorld
+from etgoa.experiments.inprocess_episode import SensedWorld, agent_for
 from etgoa.experiments.inprocess_transport import policies_for
-from mission_specs.model.agent_view import AgentView
 from mission_specs.model.goals import delivered
 from mission_specs import MissionSpec
 from sitl_sim.world import DeliveryWorld
@@ -64,12 +63,11 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     """Transport contract: (spec, "at=...", episode seed) -> {"seed", "records", "ended_before"}."""
     at = parse_at(strategy)
     policies = policies_for(spec)
-    view = AgentView.of(spec)
-    sensing = SensedWorld(DeliveryWorld(spec, policies), view)
+    core, chart = agent_for(spec, policies, "etgoa", seed)
+    sensing = SensedWorld(DeliveryWorld(spec, policies), core.view)
     world = sensing.world
     obs = sensing.reset(seed)
-    core = new_core(view, policies, "etgoa", seed)
-    dec = core.reset(obs, view.known_map(seed))
+    dec = core.reset(obs, chart)
     records, pending = [], list(at)
     dust_steps = int(obs.in_dust)
     while pending:

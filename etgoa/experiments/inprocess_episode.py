@@ -8,9 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
-from companion.core import AssessmentRecord, Decision, new_core
+from companion.core import AssessmentRecord, Decision, EtGoaCore, new_core
 from companion.position import PositionEstimator
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.goals import delivered
 from mission_specs.model.observation import Observation
 from mission_specs import MissionSpec
@@ -58,8 +59,8 @@ class SensedWorld:
     def __init__(self, world: DeliveryWorld, view: AgentView):
         self.world, self.view = world, view
 
-    def reset(self, seed: int) -> Observation:
-        obs = self.world.reset(seed)
+    def reset(self, seed: int, noise_seed: int | None = None) -> Observation:
+        obs = self.world.reset(seed, noise_seed)
         self.position = PositionEstimator.for_view(self.view, *self.world.measured)
         return sensed(self.world, obs, self.position)
 
@@ -67,13 +68,24 @@ class SensedWorld:
         return sensed(self.world, self.world.step(target), self.position)
 
 
+def agent_for(spec: MissionSpec, policies, strategy: str | None, seed: int) -> tuple[EtGoaCore, object]:
+    """The agent of episode `seed` and the chart it is issued: all it is given of the mission.
+
+    The core gets the agent's view (no seeds, no condition name), its own generator and the
+    a-priori map as an array; nothing here depends on the truth's noise.
+    """
+    view = AgentView.of(spec)
+    return new_core(view, policies, strategy, seed), a_priori_map(spec, seed)
+
+
 def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
-                on_step: Callable[[Observation, Decision], None] | None = None) -> EpisodeResult:
-    view = AgentView.of(spec)  # the core sees the agent's view only, as over MAVLink
-    world = SensedWorld(DeliveryWorld(spec, policies), view)
-    obs = world.reset(seed)
-    core = new_core(view, policies, strategy, seed)
-    dec = core.reset(obs, view.known_map(seed))
+                on_step: Callable[[Observation, Decision], None] | None = None,
+                noise_seed: int | None = None) -> EpisodeResult:
+    """One episode; `noise_seed` (default `seed`) changes the truth's motion and sensor noise alone."""
+    core, chart = agent_for(spec, policies, strategy, seed)
+    world = SensedWorld(DeliveryWorld(spec, policies), core.view)  # the position filter is the agent's
+    obs = world.reset(seed, noise_seed)
+    dec = core.reset(obs, chart)
     goals = [dec.goal]
     if on_step:
         on_step(obs, dec)

@@ -18,7 +18,6 @@ import time
 
 from companion.live import Companion, CompanionSettings
 from companion.vehicle_link import VehicleLink
-from mission_specs.model.agent_view import AgentView
 from mission_specs import MissionSpec
 from etgoa_msgs.ports import free_port
 from etgoa.processes import stop
@@ -55,7 +54,7 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
     try:
-        settings = CompanionSettings.of(AgentView.of(spec), f"sysid{sysid}", seed=seed, strategy=strategy,
+        settings = CompanionSettings.of(spec, f"sysid{sysid}", seed=seed, strategy=strategy,
                                         policies=policies)
         agent = Companion(settings, link, feed=feed, hooks=hooks)
     except BaseException:

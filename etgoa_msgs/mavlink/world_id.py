@@ -8,7 +8,7 @@ The fingerprint covers what both sides share: the spec's seed, world geometry, g
 a-priori hazards and their generators, the episode budget and the goal-policy training. It
 leaves out the agent's own settings (assessment, belief, its vehicle model), which the
 vehicle never uses, and what only the truth knows (events, spawns, [truth]), which the
-companion's AgentView cannot see. 24 bits, so the value is exact in a float32 PARAM_VALUE.
+companion's AgentView cannot see (nor the seed: the companion process reads it from the spec). 24 bits, so the value is exact in a float32 PARAM_VALUE.
 """
 from __future__ import annotations
 
@@ -28,10 +28,10 @@ def _plain(x):
     return repr(x)
 
 
-def spec_fingerprint(spec_or_view) -> int:
-    """A 24-bit hash of the canonical shared content of a MissionSpec or an AgentView."""
-    x = spec_or_view
-    prior = x.prior if hasattr(x, "prior") else x.hazards
+def spec_fingerprint(spec) -> int:
+    """A 24-bit hash of the canonical shared content of a MissionSpec (the agent's view has no seed)."""
+    x = spec
+    prior = x.hazards
     content = {"seed": x.seed, "world": dataclasses.asdict(x.world), "goals": [dataclasses.asdict(g) for g in x.goals],
                "prior": dataclasses.asdict(prior), "episode": dataclasses.asdict(x.episode),
                "policy": dataclasses.asdict(x.policy)}

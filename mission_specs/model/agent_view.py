@@ -1,20 +1,19 @@
 """The agent's view of a mission: what a companion may know, built from a spec.
 
 The truth world is given the whole `MissionSpec`; the agent is given an `AgentView`, which
-has no field for what only the truth knows (the events, and the truth's own vehicle
-parameters), so the companion cannot read them by accident. Its fields carry the spec's
-names so that the model code reads the same for either.
+has no field for what only the truth knows (the events, the truth's own vehicle parameters, the
+seeds that key the truth's map, event and noise draws) nor the spec's name (the label of the
+experimental condition), so the companion cannot read them by accident. The a-priori map comes
+to the agent as an array (mission_specs.model.chart), its own random draws from a seed that
+shares no stream with the truth's (mission_specs.model.seeds.agent_rng). Its fields carry the
+spec's names so that the model code reads the same for either.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
 
-import numpy as np
-
 from mission_specs.model.goals import GoalTable
-from mission_specs.model.hazards import materialise
-from mission_specs.model.seeds import episode_streams
 from mission_specs import (
     Assessment,
     Episode,
@@ -29,8 +28,6 @@ from mission_specs import (
 
 @dataclass(frozen=True)
 class AgentView:
-    name: str
-    seed: int  # the spec's seed: with an episode seed it fixes the a-priori map
     world: World  # the task's geometry: grid, geo frame, start, reach radius
     goals: tuple[Goal, ...]
     vehicle: Vehicle  # the agent's model of its vehicle
@@ -42,14 +39,9 @@ class AgentView:
 
     @classmethod
     def of(cls, spec: MissionSpec) -> "AgentView":
-        return cls(spec.name, spec.seed, spec.world, spec.goals, spec.vehicle, spec.hazards, spec.episode,
+        return cls(spec.world, spec.goals, spec.vehicle, spec.hazards, spec.episode,
                    spec.assessment, spec.policy, spec.belief)
 
     @cached_property
     def goal_table(self) -> GoalTable:
         return GoalTable.of(self.goals, self.world.reach_radius)
-
-    def known_map(self, episode_seed: int) -> np.ndarray:
-        """The a-priori map of episode `episode_seed`: the initial hazards, drawn as the truth draws them."""
-        map_rng = episode_streams(self.seed, episode_seed)[0]
-        return materialise(self.prior, self.world, self.goals, map_rng)

@@ -7,7 +7,6 @@ from companion.live import Companion, CompanionSettings, hazard as _hazard
 from companion.vehicle_link import VehicleLink
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink.received import Received
-from mission_specs.model.agent_view import AgentView
 from mission_specs.model.policies import spec_policies
 from mission_specs import load_spec
 from etgoa_msgs.ports import free_port
@@ -18,7 +17,7 @@ from tests.support import DEMO
 def companion():
     spec = load_spec(DEMO)
     link = VehicleLink(f"udpin:127.0.0.1:{free_port()}")
-    agent = Companion(CompanionSettings.of(AgentView.of(spec), "rover1", policies=spec_policies(spec)), link)
+    agent = Companion(CompanionSettings.of(spec, "rover1", policies=spec_policies(spec)), link)
     yield agent
     agent.close()
     link.close()

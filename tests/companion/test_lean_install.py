@@ -21,12 +21,13 @@ from companion.position import PositionEstimator
 from companion.warmup import warm
 from mission_specs import load_spec
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.policies import spec_policies
 from sitl_sim.world import DeliveryWorld
 spec = load_spec("mission_specs/experiment1_dynamic.toml")
 view = AgentView.of(spec)
 policies = spec_policies(view)
-print(warm(view, policies)["path"])  # a whole assessment on the probabilistic belief, from the start
+print(warm(view, policies, a_priori_map(spec, 0))["path"])  # a whole assessment on the probabilistic belief, from the start
 world = DeliveryWorld(spec, policies)
 world.reset(3)
 est = PositionEstimator(1, 1, 0.5, 50, 50)

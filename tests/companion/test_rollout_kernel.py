@@ -23,7 +23,8 @@ from mission_specs import Episode, load_spec  # noqa: E402
 from mission_specs.model.agent_view import AgentView  # noqa: E402
 from mission_specs.model.kernel import N_ACTIONS, noise_offsets  # noqa: E402
 from mission_specs.model.policies import spec_policies  # noqa: E402
-from mission_specs.model.seeds import episode_streams  # noqa: E402
+from mission_specs.model.chart import a_priori_map  # noqa: E402
+from mission_specs.model.seeds import agent_rng  # noqa: E402
 from tests.support import ROOT, STATIC  # noqa: E402
 
 Z = 6.0  # per class: two-sided p 2e-9 each, so the ~40 classes below cannot flake on fixed seeds
@@ -37,9 +38,9 @@ def assessed():
     spec = dataclasses.replace(spec, episode=Episode(steps=250, delivery_budget=250))
     policies = spec_policies(spec)
     view = AgentView.of(spec)
-    core = EtGoaCore(view, policies, episode_streams(spec.seed, 0)[2], "etgoa")
+    core = EtGoaCore(view, policies, agent_rng(0), "etgoa")
     start = view.world.start
-    core.belief = core.new_belief(view.known_map(0))
+    core.belief = core.new_belief(a_priori_map(spec, 0))
     core.belief.load(core.model, np.random.default_rng(1))
     return core, core.model.grid.cell(*start)
 

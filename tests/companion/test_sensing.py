@@ -15,6 +15,7 @@ from companion.sensing.perception import (
 )
 from companion.sensing.virtual import VirtualSensing, load_map, parse_map
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.kernel import Grid, MapTables, detections
 from mission_specs import Hazard, load_spec
 from tests.support.e2e import DEMO, wait_for
@@ -26,8 +27,12 @@ def view():
     return AgentView.of(load_spec(DEMO))
 
 
+def chart(seed):
+    return a_priori_map(load_spec(DEMO), seed)
+
+
 def test_virtual_reading_is_the_truth_sensor_on_the_same_map(view):
-    hazards = view.known_map(8)
+    hazards = chart(8)
     assert len(hazards) > 5
     w = view.world
     grid = Grid(w.width, w.height)
@@ -47,13 +52,13 @@ def test_virtual_reading_is_the_truth_sensor_on_the_same_map(view):
 
 
 def test_virtual_default_map_is_the_a_priori_map_of_the_seed(view):
-    s = make_sensing("virtual", view, 8)
-    assert np.array_equal(s.hazards, view.known_map(8))
-    assert not np.array_equal(make_sensing("virtual", view, 9).hazards, s.hazards)
+    s = make_sensing("virtual", view, chart(8))
+    assert np.array_equal(s.hazards, chart(8))
+    assert not np.array_equal(make_sensing("virtual", view, chart(9)).hazards, s.hazards)
     with pytest.raises(ValueError, match="choose one of"):
-        make_sensing("lidar", view, 0)
+        make_sensing("lidar", view, chart(0))
     with pytest.raises(ValueError, match="zenoh session"):
-        make_sensing("zenoh", view, 0)
+        make_sensing("zenoh", view, chart(0))
 
 
 def test_map_files_json_and_toml(view, tmp_path):
@@ -66,7 +71,7 @@ def test_map_files_json_and_toml(view, tmp_path):
     want = np.array([[10, 12, 3, 0], [4.5, 6, 2.0, 1]], float)
     assert np.array_equal(load_map(str(j), view), want)
     assert np.array_equal(load_map(str(t), view), want)
-    s = make_sensing("virtual", view, 0, str(t))
+    s = make_sensing("virtual", view, chart(0), str(t))
     r = s.read(0, 10, 14)
     assert (r.craters, r.dust, r.crater_hit, r.in_dust) == (1, 1, True, False)
 

@@ -13,7 +13,7 @@ import re
 import numpy as np
 import pytest
 
-from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs import load_spec
 from etgoa_msgs.ports import free_port
 from tests.support.e2e import DEMO, peer_connect, wait_for
@@ -28,8 +28,7 @@ OWN_IT = ("--authority", "command", "--arm")
 
 
 def surprise_map(tmp_path):
-    view = AgentView.of(load_spec(DEMO))
-    return map_file(tmp_path / "surveyed.json", np.vstack([view.known_map(SEED), np.array(wall(WALL_Y, 4, 24))]))
+    return map_file(tmp_path / "surveyed.json", np.vstack([a_priori_map(load_spec(DEMO), SEED), np.array(wall(WALL_Y, 4, 24))]))
 
 
 def links(transport: str):

@@ -9,6 +9,7 @@ from companion.sensing.virtual import VirtualSensing, load_map
 from etgoa.experiments.inprocess_episode import run_episode
 from etgoa_msgs.mavlink.modes import RoverMode
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.policies import spec_policies
 from mission_specs import load_spec
 from tests.support import ROOT
@@ -38,7 +39,7 @@ def test_virtual_sensing_in_lockstep_decides_as_the_dialect(static, seed):
     spec, policies = static
     view = AgentView.of(spec)
     want = reference(spec, policies, seed)
-    got = run_lockstep(spec, policies, "etgoa", seed, VirtualSensing(view.known_map(seed), view.vehicle.fov_radius))
+    got = run_lockstep(spec, policies, "etgoa", seed, VirtualSensing(a_priori_map(spec, seed), view.vehicle.fov_radius))
     assert {k: got[k] for k in SAME} == {k: want[k] for k in SAME}
     assert got["rejected"] == {}
 
@@ -48,7 +49,7 @@ def test_a_virtual_map_that_is_not_the_world_changes_the_decisions(static, tmp_p
     spec, policies = static
     view = AgentView.of(spec)
     want = reference(spec, policies, 0)
-    path = map_file(tmp_path / "m.json", np.vstack([view.known_map(0), np.array(wall(12, 0, 49, r=1.5, every=1))]))
+    path = map_file(tmp_path / "m.json", np.vstack([a_priori_map(spec, 0), np.array(wall(12, 0, 49, r=1.5, every=1))]))
     got = run_lockstep(spec, policies, "etgoa", 0, VirtualSensing(load_map(str(path), view), view.vehicle.fov_radius))
     assert got["trigger_steps"] != want["trigger_steps"]
 

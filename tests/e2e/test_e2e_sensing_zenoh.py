@@ -11,6 +11,7 @@ import pytest
 
 from companion.sensing.virtual import VirtualSensing
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs import load_spec
 from etgoa_msgs.ports import free_port
 from tests.support.e2e import DEMO, peer_connect, wait_for
@@ -39,7 +40,7 @@ def perception(session, key: str, vehicle, sensing, stop: threading.Event, sent:
 
 def test_perception_over_zenoh_drives_the_companion_on_a_mavsdk_autopilot(procs, feedwatch, endpoint):
     view = AgentView.of(load_spec(DEMO))
-    surveyed = VirtualSensing(np.vstack([view.known_map(SEED), np.array(wall(WALL_Y, 4, 24))]),
+    surveyed = VirtualSensing(np.vstack([a_priori_map(load_spec(DEMO), SEED), np.array(wall(WALL_Y, 4, 24))]),
                               view.vehicle.fov_radius)
     watch = feedwatch(peer_listening(endpoint))
     port = free_port()

@@ -12,7 +12,7 @@ import pytest
 
 from mission_specs.model.hazards import CRATER, DUST, KIND_CODE, materialise
 from mission_specs.model.kernel import Grid, greedy_action_towards
-from mission_specs.model.seeds import episode_streams
+from mission_specs.model.seeds import truth_streams
 from mission_specs import load_spec
 from sitl_sim.world import DeliveryWorld
 from tests.support import ROOT
@@ -84,7 +84,7 @@ def test_reset_is_deterministic_for_a_seed(spec, policies):
 
 def reference_event_draws(spec, seed: int) -> list[np.ndarray]:
     """The events' hazards drawn as docs/spec-format.md says: after the initial map, from the map stream."""
-    map_rng = episode_streams(spec.seed, seed)[0]
+    map_rng = truth_streams(spec.seed, seed)[0]
     materialise(spec.hazards, spec.world, spec.goals, map_rng)
     return [materialise(e.hazards, spec.world, spec.goals, map_rng) for e in spec.events]
 

@@ -9,6 +9,7 @@ import pytest
 from etgoa.experiments.inprocess_episode import run_episode, sensed
 from companion.position import PositionEstimator
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.kernel import detections
 from mission_specs.model.policies import spec_policies
 from mission_specs import parse_spec
@@ -102,7 +103,7 @@ def test_the_rollouts_predict_the_hazards_a_dusty_sensor_reports(belief):
         spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief))
         view = AgentView.of(spec)
         core = new_core(view, spec_policies(spec), "etgoa", 0)
-        core.reset(w.reset(0), view.known_map(0))
+        core.reset(w.reset(0), a_priori_map(spec, 0))
         v = core.predictions.values["craters"][0][core.predictions.alive[0]]  # step 1, still in dust
         means[q] = v.mean()
     assert means[0.0] > 0 and abs(means[0.5] / means[0.0] - 0.5) < 0.1

@@ -19,7 +19,6 @@ import pytest
 
 from companion.live import Companion, CompanionSettings
 from companion.vehicle_link import VehicleLink
-from mission_specs.model.agent_view import AgentView
 from etgoa.processes import stop
 from tests.support import ROOT
 
@@ -42,7 +41,7 @@ def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: 
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)
             time.sleep(1.0)  # its listening socket is up well before its first step
         link = VehicleLink(companion_url)
-        agent = Companion(CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy,
+        agent = Companion(CompanionSettings.of(spec, "sysid1", seed=seed, strategy=strategy,
                                                policies=policies), link)
         if proc is None:
             proc = sitl_process(spec.path, *sitl_args, "--seed", seed, "--speedup", 0, "--lockstep", stderr=err)

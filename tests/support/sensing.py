@@ -43,12 +43,11 @@ def run_lockstep(spec, policies, strategy: str, seed: int, sensing=None, goal_by
     from companion.live import Companion, CompanionSettings
     from companion.vehicle_link import VehicleLink
     from etgoa.experiments.mavlink_episode import sitl_command
-    from mission_specs.model.agent_view import AgentView
     from etgoa_msgs.ports import free_port
 
     port = free_port()
     link = VehicleLink(f"udpin:127.0.0.1:{port}")
-    settings = CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy, policies=policies,
+    settings = CompanionSettings.of(spec, "sysid1", seed=seed, strategy=strategy, policies=policies,
                                     goal_by=goal_by)
     agent = Companion(settings, link, sensing=sensing)
     err = tempfile.TemporaryFile()

@@ -16,6 +16,7 @@ from etgoa.experiments.inprocess_episode import SensedWorld
 from etgoa.experiments.inprocess_transport import policies_for
 from mission_specs import load_spec
 from mission_specs.model.agent_view import AgentView
+from mission_specs.model.chart import a_priori_map
 from sitl_sim.world import DeliveryWorld
 
 pytestmark = pytest.mark.skipif(not AVAILABLE, reason="the compiled path needs numba (the test extra has it)")
@@ -29,7 +30,7 @@ def _agent_at(spec, seed: int, step: int):
     world = SensedWorld(DeliveryWorld(spec, policies), view)
     obs = world.reset(seed)
     core = new_core(view, policies, "etgoa", seed)
-    dec = core.reset(obs, view.known_map(seed))
+    dec = core.reset(obs, a_priori_map(spec, seed))
     while obs.step < step:
         obs = world.step(dec.goal)
         assert not (obs.reached or obs.broken)
