@@ -86,6 +86,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                          help="is the confidence asked mid-mission honest? forced assessments at steps --at, then commit")
     cal.add_argument("--at", type=_steps, default=list(in_mission.DEFAULT_AT),
                      help="steps at which the agent is asked, comma-separated (default: %(default)s)")
+    cal.add_argument("--population", type=Path, default=None, metavar="FILE",
+                     help="a mission population (TOML: specs, weights, training and test seeds; "
+                          "mission_specs/populations/shipped.toml): pooled, per-spec and subgroup figures")
+    cal.add_argument("--split", choices=("test", "training"), default="test",
+                     help="with --population: whose seeds to run (default: test; --seed is then not used)")
 
 
 def _scheduler(text: str) -> str:
@@ -192,6 +197,8 @@ def _calibration(args: argparse.Namespace) -> int:
     if args.transport != "inprocess":
         print("etgoa experiment calibration: runs in-process only (--transport inprocess)", file=sys.stderr)
         return 2
+    if args.population is not None:
+        return _population(args)
     specs = _specs(args, in_mission.DEFAULT_SPECS)
     if specs is None:
         return 2
@@ -209,3 +216,37 @@ def _calibration(args: argparse.Namespace) -> int:
     print(f"  wrote {out / 'results.json'}, calibration.csv, report.md, " + ", ".join(results["figures"]))
     return 0
 
+
+
+def _population(args: argparse.Namespace) -> int:
+    from etgoa.experiments import population_calibration
+    from etgoa.experiments.population import PopulationError, read_population
+
+    if args.specs:
+        print("etgoa experiment calibration: --population names the specs; leave out --specs", file=sys.stderr)
+        return 2
+    try:
+        pop = read_population(args.population)
+    except PopulationError as e:
+        print(f"etgoa experiment calibration: {e}", file=sys.stderr)
+        return 2
+    args.specs = [str(m.path) for m in pop.members]
+    specs = _specs(args, [])
+    if specs is None:
+        return 2
+    out = args.out or Path("out") / "calibration-population"
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results, rows = population_calibration.run(pop, args.split, args.at, args.jobs, not args.no_progress,
+                                               args.scheduler, args.episodes, specs)
+    results["figures"] = population_calibration.write_figures(results, out)
+    results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
+    command = "etgoa experiment calibration " + " ".join(sys.argv[3:] if sys.argv[1:3] == ["experiment", "calibration"]
+                                                         else sys.argv[1:])
+    results["command"] = command
+    write_json(out / "results.json", results)
+    write_csv(out / "calibration.csv", rows, calibration_experiment.CSV_COLUMNS)
+    (out / "report.md").write_text(population_calibration.report(results, command))
+    print("\n".join(population_calibration.summary_lines(results)))
+    print(f"  wrote {out / 'results.json'}, calibration.csv, report.md, " + ", ".join(results["figures"]))
+    return 0

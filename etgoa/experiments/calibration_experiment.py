@@ -16,14 +16,15 @@ from typing import Sequence
 
 import numpy as np
 
-from etgoa.experiments import same_answer
+from etgoa.experiments import same_information
 from etgoa.experiments.common import assessment_settings
 from etgoa.experiments.figures import new_figure, wilson
 from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
 
-CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered"]
+CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered", "dust_steps",
+               "map_contradicted", "refuted", "unmapped_seen", "received"]
 TARGET_ECE = 0.05
 TARGET_Z = 3.0
 
@@ -53,9 +54,10 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
         "experiment": "calibration", "seed": seed, "episodes": episodes, "at": list(at), "jobs": jobs,
         "settings": assessment_settings(specs),
         "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered",
-                                              "dust_steps", "map_contradicted")} for r in rows],
+                                              "dust_steps", "map_contradicted", "refuted", "unmapped_seen",
+                                              "received")} for r in rows],
         "summary": summarize(names, at, per_spec),
-        "same_answer": same_answer.same_answer(rows),
+        "same_information": same_information.same_information(rows),
         "timing": {"executor": ran_on, "experiment_s": round(wall, 3)},
     }
     return results, rows
@@ -132,7 +134,7 @@ def report(results: dict) -> str:
                 if v["n"]:
                     lines.append(f"| {name} | {k} | {split} | {v['n']} | {_f(v['mean_predicted'])} | "
                                  f"{_f(v['observed'])} | {_f(v['ece'])} | {_f(v['spiegelhalter_z'], '{:+.2f}')} |")
-    lines += same_answer.report_lines(results.get("same_answer", []))
+    lines += same_information.report_lines(results.get("same_information", []))
     lines += ["", f"Wall time {results['timing']['experiment_s']:.0f} s with {results['jobs']} jobs."]
     return "\n".join(lines) + "\n"
 

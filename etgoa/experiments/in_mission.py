@@ -16,6 +16,7 @@ steps as "at=0,15,25,35".
 from __future__ import annotations
 
 import copy
+import hashlib
 from typing import Sequence
 
 from companion.core import EtGoaCore
@@ -41,7 +42,34 @@ def parse_at(strategy: str) -> list[int]:
     return sorted({int(k) for k in strategy[3:].split(",") if k != ""})
 
 
-def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int, dust_steps: int = 0) -> dict:
+class Received:
+    """A running hash of everything the agent was given: its view, the chart, each observation.
+
+    Two episodes with equal hashes at k gave the agent the same information, so any agent (this one
+    included, its draws being its own seed's) answers both alike (etgoa.experiments.same_information)."""
+
+    def __init__(self, view, chart):
+        self.h = hashlib.sha256(repr(view).encode())
+        self.h.update(memoryview(chart.astype(float).tobytes()))
+
+    def add(self, obs) -> None:
+        self.h.update(repr(obs).encode())
+
+    def digest(self) -> str:
+        return self.h.copy().hexdigest()[:20]
+
+
+def _seen(core: EtGoaCore) -> dict:
+    """What the map belief has been shown by now (None with a belief that keeps no such account)."""
+    mb = getattr(core.belief, "map_belief", None)
+    if mb is None:
+        return {"refuted": None, "unmapped_seen": None}
+    return {"refuted": bool(len(mb.refuted_ids)) or mb.vanished > 0,
+            "unmapped_seen": any(bool(v.any()) for v in mb.unmapped_seen.values())}
+
+
+def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int, dust_steps: int = 0,
+               received: Received | None = None) -> dict:
     """What a copy of the agent answers at step k, and what happens when it commits to that answer."""
     if k == obs.step == core.history[-1].step and core.history[-1].trigger == "initial":
         rec = core.history[-1]  # at t = 0 the initial assessment is the answer
@@ -56,7 +84,8 @@ def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k:
             "confidence": float(rec.chosen_assessment.confidence),
             "delivered": delivered(o.reached, o.broken, o.step, spec.episode.delivery_budget),
             # what the agent had seen by k: whether it could have known (reported split in report.md)
-            "dust_steps": int(dust_steps), "map_contradicted": bool(core.map_contradicted)}
+            "dust_steps": int(dust_steps), "map_contradicted": bool(core.map_contradicted), **_seen(core),
+            "received": None if received is None else received.digest()}
 
 
 def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
@@ -67,18 +96,21 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     sensing = SensedWorld(DeliveryWorld(spec, policies), core.view)
     world = sensing.world
     obs = sensing.reset(seed)
+    received = Received(core.view, chart)
+    received.add(obs)
     dec = core.reset(obs, chart)
     records, pending = [], list(at)
     dust_steps = int(obs.in_dust)
     while pending:
         while pending and pending[0] == obs.step:
-            records.append(_asked_now(core, world, obs, spec, pending.pop(0), dust_steps))
+            records.append(_asked_now(core, world, obs, spec, pending.pop(0), dust_steps, received))
         if not pending or world.t >= spec.episode.steps:
             break
         obs = sensing.step(dec.goal)
         dust_steps += obs.in_dust
         if obs.reached or obs.broken:
             break
+        received.add(obs)
         dec = core.update(obs)
     return {"seed": seed, "records": records, "ended_before": pending}
 
