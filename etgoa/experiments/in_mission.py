@@ -43,13 +43,13 @@ def parse_at(strategy: str) -> list[int]:
 
 
 class Received:
-    """A running hash of everything the agent was given: its view, the chart, each observation.
+    """A running hash of everything the agent was given: its view, its seed, the chart, each observation.
 
     Two episodes with equal hashes at k gave the agent the same information, so any agent (this one
     included, its draws being its own seed's) answers both alike (etgoa.experiments.same_information)."""
 
-    def __init__(self, view, chart):
-        self.h = hashlib.sha256(repr(view).encode())
+    def __init__(self, view, agent_seed: int, chart):
+        self.h = hashlib.sha256(repr((view, int(agent_seed))).encode())
         self.h.update(memoryview(chart.astype(float).tobytes()))
 
     def add(self, obs) -> None:
@@ -96,7 +96,7 @@ def run(spec: MissionSpec, strategy: str, seed: int) -> dict:
     sensing = SensedWorld(DeliveryWorld(spec, policies), core.view)
     world = sensing.world
     obs = sensing.reset(seed)
-    received = Received(core.view, chart)
+    received = Received(core.view, seed, chart)  # agent_for seeds the agent with the episode's number
     received.add(obs)
     dec = core.reset(obs, chart)
     records, pending = [], list(at)

@@ -34,3 +34,26 @@ def test_no_equal_information_no_bound():
 
 def test_nothing_without_the_reference_spec():
     assert same_information([rec("slip", 0, 15, 0.9, True, "a")]) == [] and report_lines([]) == []
+
+
+def test_equal_received_means_equal_answers_and_the_same_world_starts_equal():
+    # real episodes: the matched spec and the dust-slip mismatch share the world; where the hashes of
+    # what the agent received agree, the agent (a function of them) answered alike, and at k = 0 they agree
+    from etgoa.experiments.in_mission import run
+    from mission_specs import load_spec
+    from tests.support import ROOT
+
+    static = load_spec(ROOT / "mission_specs" / "experiment1_static.toml")
+    slip = load_spec(ROOT / "mission_specs" / "mismatch_truth_slip.toml")
+    dynamic = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
+    equal = 0
+    for seed in (1, 2, 3):
+        a, b, c = (run(s, "at=0,15", seed)["records"] for s in (static, slip, dynamic))
+        assert a[0]["received"] == b[0]["received"] == c[0]["received"]
+        for ra, rb in zip(a, b):
+            if ra["received"] == rb["received"]:
+                equal += 1
+                assert ra["predicted"] == rb["predicted"] and ra["goal"] == rb["goal"]
+    assert equal >= 3
+    # another episode (another chart, another agent seed) is other information
+    assert run(static, "at=0", 1)["records"][0]["received"] != run(static, "at=0", 2)["records"][0]["received"]
