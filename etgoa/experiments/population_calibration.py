@@ -72,6 +72,8 @@ def run(pop: Population, split: str, at: Sequence[int], jobs: int = 1, progress:
         scheduler: str | None = None, episodes: int | None = None, specs=None) -> tuple[dict, list[dict]]:
     """The population's calibration on `split`'s seeds (`episodes` overrides the split's count; `specs`,
     the members' loaded specs with the command line's overrides)."""
+    from companion.rollout_kernel import compiled_path
+
     seeds = pop.seeds(split)
     n = episodes or seeds.episodes
     base, rows = calibration_experiment.run(specs, n, seeds.seed, at, jobs, progress, scheduler)
@@ -81,7 +83,8 @@ def run(pop: Population, split: str, at: Sequence[int], jobs: int = 1, progress:
         "experiment": "calibration", "population": str(pop.path), "split": split, "seed": seeds.seed,
         "episodes": n, "episodes_declared": seeds.episodes, "at": list(at), "jobs": jobs,
         "weights": {name: m.weight for name, m in zip(names, pop.members)},
-        "settings": base["settings"], "records": base["records"],
+        "settings": base["settings"], "rollout_path": "compiled" if compiled_path() else "numpy",
+        "records": base["records"],
         "population_summary": summarize(rows, w, at, names),
         "summary": base["summary"], "same_information": base["same_information"], "timing": base["timing"],
     }
@@ -112,7 +115,7 @@ def report(res: dict, command: str = "") -> str:
     lines = [f"# Calibration over the population {Path(res['population']).name}: {res['split']} seeds",
              "", f"Population `{res['population']}`, {res['split']} split: run seed {res['seed']}, {res['episodes']} "
              f"episodes per spec (the file declares {res['episodes_declared']}); weights {weights}.",
-             f"Settings: {res['settings']}.", ""]
+             f"Settings: {res['settings']}; {res.get('rollout_path', 'unrecorded')} rollout path.", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
     lines += ["Asked at step k (a pure question: the episode runs on undisturbed), then committed to the answer. "
