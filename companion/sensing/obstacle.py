@@ -62,11 +62,11 @@ class ObstacleSensing(Sensing):
     # the heading comes at a steady rate too (companion/streams.py asks for it)
     streams = {"ATTITUDE": (0.1, "the heading that turns body-frame obstacle sweeps", mav.MAV_DATA_STREAM_EXTRA1)}
 
-    def __init__(self, view, seed: int, dust: str = "auto", max_age_s: float = 1.0, clock=time.monotonic):
+    def __init__(self, view, chart, dust: str = "auto", max_age_s: float = 1.0, clock=time.monotonic):
         if dust not in DUST_SOURCES:
             raise ValueError(f"--obstacle-dust {dust!r}: choose one of {', '.join(DUST_SOURCES)}")
         self.dust = dust
-        prior = np.asarray(view.known_map(seed), float).reshape(-1, 4)
+        prior = np.asarray(chart, float).reshape(-1, 4)  # the episode's a-priori map: where the crater map starts
         self.map = ObstacleMap(prior, crater_radius(prior))
         self.fov = float(view.vehicle.fov_radius)
         self.cell_m = float(view.world.cell_size_m)

@@ -27,6 +27,7 @@ from companion.sensing.obstacle import ObstacleSensing
 from etgoa.experiments.inprocess_episode import SensedWorld, run_episode
 from etgoa.experiments.runner import episode_seeds
 from etgoa_msgs.mavlink import etgoa as mav
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.observation import Observation
 from sitl_sim.rover import HEADING_DEG
 from sitl_sim.sensing import sweep_messages
@@ -44,12 +45,13 @@ class ObstacleWorld(SensedWorld):
         super().__init__(world, view)
         self.dust = dust
 
-    def reset(self, seed: int) -> Observation:
+    def reset(self, seed: int, noise_seed: int | None = None) -> Observation:
         self.heading = 0.0  # the SITL rover's heading at reset
-        self.sensing = ObstacleSensing(self.view, seed, dust=self.dust, clock=lambda: 0.0)
+        self.sensing = ObstacleSensing(self.view, a_priori_map(self.world.spec, seed), dust=self.dust,
+                                       clock=lambda: 0.0)
         self._tx = mav.MAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
         self._rx = mav.MAVLink(None)
-        return self._sense(super().reset(seed))
+        return self._sense(super().reset(seed, noise_seed))
 
     def step(self, target) -> Observation:
         x0, y0 = self.world.xy

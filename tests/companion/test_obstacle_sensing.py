@@ -14,6 +14,7 @@ from companion.sensing.obstacle_map import ObstacleMap
 from companion.sensing.ranges import parse_distance_sensor, parse_obstacle_distance
 from etgoa_msgs.mavlink import etgoa as mav
 from mission_specs import load_spec
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.kernel import detections
 from sitl_sim.sensing import sweep_messages
@@ -40,6 +41,11 @@ def od(distances=None, increment=5, increment_f=0.0, lo=0, hi=2000, frame=mav.MA
 def demo():
     spec = load_spec(DEMO)
     return spec, AgentView.of(spec)
+
+
+def _chart0():
+    """The demo's a-priori map of episode 0 (the truth side draws it; the agent is handed it)."""
+    return a_priori_map(load_spec(DEMO), 0)
 
 
 def test_obstacle_is_a_source():
@@ -125,7 +131,7 @@ def test_a_wrong_heading_puts_it_elsewhere(demo):
 
 def test_the_truth_as_prior_is_confirmed_and_a_crater_that_is_gone_is_contradicted(demo):
     spec, view = demo
-    truth = view.known_map(0)
+    truth = _chart0()
     x, y = 25, 20
     m = _map_from(spec, truth, x, y, 0.0, prior=truth)
     assert (m.removed, m.added) == (0, 0)  # every hit lies on a believed rim, no ray crosses a believed crater
@@ -143,13 +149,13 @@ def test_hidden_craters_and_dust_stay_as_believed(demo):
 
 
 def _plugin(view, clock=lambda: 0.0):
-    return ObstacleSensing(view, 0, clock=clock)
+    return ObstacleSensing(view, _chart0(), clock=clock)
 
 
 def test_the_reading_equals_the_dialect_rule_on_the_truth(demo):
     """With the SITL's sweep of the a-priori world, the reading is exactly the dialect's detections."""
     spec, view = demo
-    truth = view.known_map(0)
+    truth = _chart0()
     for (x, y, heading) in [(10, 10, 0.0), (25, 20, 90.0), (14, 35, 180.0), (38, 42, 270.0)]:
         s = _plugin(view)
         for m in sweep(truth, x, y, heading, spec):
@@ -163,7 +169,7 @@ def test_the_reading_equals_the_dialect_rule_on_the_truth(demo):
 
 def test_a_new_crater_is_sensed_and_counted(demo):
     spec, view = demo
-    truth = view.known_map(0)
+    truth = _chart0()
     x, y = 25, 20
     world = np.vstack([truth, [(x + 4.0, y - 3.0, 2.0, 0)]])
     s = _plugin(view)
@@ -204,7 +210,7 @@ def test_hostile_messages_are_dropped_and_counted_never_raised(demo):
     assert s.dropped == {"OBSTACLE_DISTANCE": 5, "DISTANCE_SENSOR": 2}
     assert s.received == 0
     r = s.read(0, 10, 10)
-    assert r.detections == make_sensing("virtual", view, 0).read(0, 10, 10).detections  # the prior stands
+    assert r.detections == make_sensing("virtual", view, _chart0()).read(0, 10, 10).detections  # the prior stands
 
 
 def test_made_up_sensor_ids_cannot_grow_the_table(demo):
@@ -240,7 +246,7 @@ def test_own_steps_of_a_standard_vehicle_sense_through_the_sweep_with_the_gpi_he
     s = _plugin(view)
     st = OwnSteps(view, grid, s, 1.0, lambda: 0.0)
     x, y = 25, 20
-    prior = view.known_map(0)
+    prior = _chart0()
     world = np.vstack([prior, [(x - 4.0, y + 3.0, 2.0, 0)]])
     lat, lon = grid.cell_to_e7(x, y)
     s.on_message(wire(mav.MAVLink_global_position_int_message(0, lat, lon, 0, 0, 0, 0, 0, 27000)))  # facing west
@@ -257,7 +263,7 @@ def test_distance_sensors_refute_and_find_along_their_axes(demo):
     through a crater the map believed 3 cells ahead; the right one (YAW_90) reads 4 m to a rim, whose
     crater the lone-hit rule puts r beyond it, due east."""
     spec, view = demo
-    s = ObstacleSensing(view, 0, clock=lambda: 0.0)
+    s = ObstacleSensing(view, _chart0(), clock=lambda: 0.0)
     s.map = ObstacleMap(np.array([(25.0, 23.0, 2.0, 0)]), 2.0)
     s.on_message(wire(mav.MAVLink_attitude_message(0, 0, 0, 0.0, 0, 0, 0)))
     s.on_message(wire(mav.MAVLink_distance_sensor_message(0, 10, 1000, 1000, 0, 1, mav.MAV_SENSOR_ROTATION_NONE, 255)))

@@ -10,6 +10,7 @@ import pytest
 from companion import rollout_kernel
 from companion.map_belief import MapBelief, MapPrior
 from mission_specs import load_spec
+from mission_specs.model.chart import a_priori_map
 from mission_specs.model.agent_view import AgentView
 from tests.support import ROOT
 
@@ -22,9 +23,10 @@ Z_MAX = 4.5  # equal distributions: P(any of 26 |z| > 4.5) < 1e-3; the draws are
 def _stale_belief(relocate_near: str) -> MapBelief:
     """experiment1_dynamic's map for one seed, a cluster refuted where it should be and a hazard no map
     had found elsewhere: every sample has groups to move."""
-    view = AgentView.of(load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml"))
+    spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
+    view = AgentView.of(spec)
     spec_belief = dataclasses.replace(view.belief, relocate_near=relocate_near)
-    b = MapBelief(view.known_map(3), view.vehicle.fov_radius, (view.world.width, view.world.height),
+    b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height),
                   MapPrior.of(spec_belief), view.goal_table.xy)
     hx, hy = b.prior_hazards[0, :2]
     b.update(hx, hy, [])

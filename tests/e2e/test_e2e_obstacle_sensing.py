@@ -17,6 +17,7 @@ from mission_specs.model.policies import spec_policies
 from tests.support import ROOT
 from tests.support.e2e import with_spec_changes
 from tests.support.sensing import run_lockstep
+from mission_specs.model.chart import a_priori_map
 
 pytestmark = pytest.mark.integration
 DYNAMIC = ROOT / "mission_specs" / "experiment1_dynamic.toml"
@@ -69,7 +70,7 @@ def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(
     assert len(want["trigger_steps"]) >= 2 and want["trigger_steps"][1] > 10  # after the event: a surprise
     assert want["goals_chosen"][0] != want["goals_chosen"][-1]  # and it changed its mind
     bad = hostile()
-    sensing = ObstacleSensing(AgentView.of(spec), seed, dust=dust)
+    sensing = ObstacleSensing(AgentView.of(spec), a_priori_map(spec, seed), dust=dust)
     got = run_lockstep(spec, policies, "etgoa", seed, sensing, sitl_args=("--obstacle-distance",),
                        rewrite=lambda data: b"".join(bad) + data if is_obstacle_distance(data) else data,
                        timeout_s=240.0)
@@ -84,7 +85,7 @@ def test_without_the_sweeps_the_event_goes_unseen(dynamic):
     spec, policies = dynamic
     dust, seed = CASES[1]
     want = reference(spec, policies, seed, dust)
-    sensing = ObstacleSensing(AgentView.of(spec), seed, dust=dust)
+    sensing = ObstacleSensing(AgentView.of(spec), a_priori_map(spec, seed), dust=dust)
     got = run_lockstep(spec, policies, "etgoa", seed, sensing, timeout_s=240.0)
     assert sensing.received == 0
     assert got["trigger_steps"] != want["trigger_steps"]

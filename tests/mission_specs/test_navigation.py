@@ -13,6 +13,7 @@ from mission_specs.model.navigation import line_policy
 from mission_specs.model.policies import spec_policies
 from sitl_sim.world import DeliveryWorld
 from tests.support import ROOT
+from mission_specs.model.chart import a_priori_map
 
 STATIC = ROOT / "mission_specs" / "experiment1_static.toml"
 TRUTH_STRAIGHT = ROOT / "mission_specs" / "mismatch_truth_straight.toml"
@@ -94,12 +95,12 @@ def test_the_core_rolls_out_the_line_its_vehicle_declares():
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
     core = new_core(view, policies, "goa", 0)
-    dec = core.reset(obs, view.known_map(0))
+    dec = core.reset(obs, a_priori_map(spec, 0))
     g = spec.goals[dec.goal]
     assert np.array_equal(core.model.policies[dec.goal], line_policy(core.model.grid, (g.x, g.y), spec.world.start))
     assert core.origin == spec.world.start
     grid_core = new_core(AgentView.of(load_spec(STATIC)), policies, "goa", 0)
-    grid_core.reset(obs, view.known_map(0))
+    grid_core.reset(obs, a_priori_map(spec, 0))
     assert np.array_equal(grid_core.model.policies, policies)  # the default keeps the grid policy
 
 

@@ -19,7 +19,6 @@ import pytest
 
 from companion.live import Companion, CompanionSettings
 from companion.vehicle_link import VehicleLink
-from mission_specs.model.agent_view import AgentView
 from etgoa.processes import stop
 from tests.support import ROOT
 
@@ -45,7 +44,7 @@ def run_linked_episode(spec, policies, strategy: str, seed: int, companion_url: 
             if between:
                 between()
         link = VehicleLink(companion_url)
-        agent = Companion(CompanionSettings.of(AgentView.of(spec), "sysid1", seed=seed, strategy=strategy,
+        agent = Companion(CompanionSettings.of(spec, "sysid1", seed=seed, strategy=strategy,
                                                policies=policies), link)
         if proc is None:
             if between:
