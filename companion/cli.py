@@ -121,11 +121,13 @@ def main(args) -> int:
     from etgoa_msgs.mavlink.signing import parse_key
     from mission_specs.model.agent_view import AgentView
 
-    view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
     if args.navigation is not None:  # the autopilot it rides, when the spec does not say
         from dataclasses import replace
 
-        view = replace(view, vehicle=replace(view.vehicle, navigation=args.navigation))
+        # on the spec, not only the view: everything the companion derives from it (the settings'
+        # view, the warm-up) must ride the same autopilot; the world fingerprint leaves [vehicle] out
+        spec = replace(spec, vehicle=replace(spec.vehicle, navigation=args.navigation))
+    view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
     key = None
     if args.signing_key:
         try:

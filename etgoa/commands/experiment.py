@@ -87,8 +87,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     cal.add_argument("--at", type=_steps, default=list(in_mission.DEFAULT_AT),
                      help="steps at which the agent is asked, comma-separated (default: %(default)s)")
     cal.add_argument("--population", type=Path, default=None, metavar="FILE",
-                     help="a mission population (TOML: specs, weights, training and test seeds; "
-                          "mission_specs/populations/shipped.toml): pooled, per-spec and subgroup figures")
+                     help="a mission population file or a shipped one by name (TOML: specs, weights, training and test seeds; "
+                          "`shipped` = mission_specs/populations/shipped.toml): pooled, per-spec and subgroup figures")
     cal.add_argument("--split", choices=("test", "training"), default="test",
                      help="with --population: whose seeds to run (default: test; --seed is then not used)")
 

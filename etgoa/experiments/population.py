@@ -120,8 +120,11 @@ def _member(path: Path, i: int, entry) -> tuple[str, Path, float]:
 
 
 def read_population(path: str | Path) -> Population:
-    """The population in `path`; PopulationError (one line) for any problem."""
+    """The population in `path` (or the shipped one of that name: `shipped`); PopulationError (one line)
+    for any problem."""
     path = Path(path)
+    if not path.exists() and len(path.parts) == 1 and not path.suffix:
+        path = Path(mission_specs.__file__).parent / "populations" / f"{path}.toml"
     try:
         doc = tomllib.loads(path.read_text())
     except OSError as e:

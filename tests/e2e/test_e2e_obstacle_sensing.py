@@ -9,7 +9,8 @@ import struct
 import pytest
 
 from companion.sensing.obstacle import ObstacleSensing
-from etgoa.experiments.obstacle_sensing import run_obstacle_episode
+from etgoa.experiments.inprocess_episode import run_episode
+from etgoa.experiments.obstacle_sensing import ObstacleWorld
 from etgoa_msgs.mavlink import etgoa as mav
 from mission_specs import load_spec
 from mission_specs.model.agent_view import AgentView
@@ -21,9 +22,7 @@ from mission_specs.model.chart import a_priori_map
 
 pytestmark = pytest.mark.integration
 DYNAMIC = ROOT / "mission_specs" / "experiment1_dynamic.toml"
-# (dust source, seed): in-process on this spec both are assessed at 0 (A2), surprised after the
-# step-10 event (at 14 with the frame's dust, at 17 with the prior's), and go for A1
-CASES = [("auto", 1), ("prior", 3)]
+DUSTS = ("auto", "prior")  # dust from the dialect frame, or from the a-priori map
 SAME = ("delivered", "broken", "steps", "hits", "goal", "trigger_steps", "goals_chosen", "goals_per_step")
 OD = mav.MAVLINK_MSG_ID_OBSTACLE_DISTANCE
 
@@ -58,17 +57,45 @@ def dynamic(tmp_path_factory):
 
 
 def reference(spec, policies, seed: int, dust: str = "auto") -> dict:
-    ref = run_obstacle_episode(spec, policies, "etgoa", seed, dust)
+    worlds = []
+
+    def sensed(world, view):
+        worlds.append(ObstacleWorld(world, view, dust=dust))
+        return worlds[-1]
+    ref = run_episode(spec, policies, "etgoa", seed, sensed_world=sensed)
+    m = worlds[0].sensing.map
     return dict(ref.summary(), goals_chosen=[spec.goals[a.chosen].name for a in ref.assessments],
-                goals_per_step=list(ref.goals_per_step))
+                goals_per_step=list(ref.goals_per_step), map_changed=m.added > 0 and m.removed > 0)
 
 
-@pytest.mark.parametrize("dust, seed", CASES)
-def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(dynamic, dust, seed):
+def _shows_it(want: dict) -> bool:
+    """Re-assessed after the step-10 event, its craters found by the sweeps (and old ones gone), and
+    changed its mind."""
+    return (len(want["trigger_steps"]) >= 2 and want["trigger_steps"][1] > 10 and want["map_changed"]
+            and want["goals_chosen"][0] != want["goals_chosen"][-1])
+
+
+@pytest.fixture(scope="module")
+def cases(dynamic):
+    """Per dust source, the first episode seed whose in-process run shows the mechanism: found, not
+    pinned, so a change to the agent's draws keeps the test about what it tests."""
     spec, policies = dynamic
-    want = reference(spec, policies, seed, dust)
-    assert len(want["trigger_steps"]) >= 2 and want["trigger_steps"][1] > 10  # after the event: a surprise
-    assert want["goals_chosen"][0] != want["goals_chosen"][-1]  # and it changed its mind
+    found = {}
+    for dust in DUSTS:
+        for seed in range(40):
+            want = reference(spec, policies, seed, dust)
+            if _shows_it(want):
+                found[dust] = (seed, want)
+                break
+        else:
+            pytest.fail(f"no episode of 40 sensed with dust {dust} re-assesses after the event and changes goal")
+    return found
+
+
+@pytest.mark.parametrize("dust", DUSTS)
+def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(dynamic, cases, dust):
+    spec, policies = dynamic
+    seed, want = cases[dust]
     bad = hostile()
     sensing = ObstacleSensing(AgentView.of(spec), a_priori_map(spec, seed), dust=dust)
     got = run_lockstep(spec, policies, "etgoa", seed, sensing, sitl_args=("--obstacle-distance",),
@@ -80,11 +107,11 @@ def test_a_mission_sensed_through_obstacle_distance_is_surprised_and_reassesses(
     assert sensing.dropped["OBSTACLE_DISTANCE"] >= 5 * want["steps"]  # every hostile one, never acted on
 
 
-def test_without_the_sweeps_the_event_goes_unseen(dynamic):
+def test_without_the_sweeps_the_event_goes_unseen(dynamic, cases):
     """The check above can fail: a SITL that sends no OBSTACLE_DISTANCE leaves the core on its prior."""
     spec, policies = dynamic
-    dust, seed = CASES[1]
-    want = reference(spec, policies, seed, dust)
+    dust = "prior"
+    seed, want = cases[dust]
     sensing = ObstacleSensing(AgentView.of(spec), a_priori_map(spec, seed), dust=dust)
     got = run_lockstep(spec, policies, "etgoa", seed, sensing, timeout_s=240.0)
     assert sensing.received == 0

@@ -70,6 +70,15 @@ def test_validate_finds_shipped_specs_by_name(installed):
     assert out.stdout.count("OK ") == 3
 
 
+def test_the_shipped_population_comes_with_the_wheel_and_is_found_by_name(installed):
+    bin_dir, cwd, env = installed
+    out = run([str(bin_dir / "python"), "-c", "from etgoa.experiments.population import read_population;"
+               "p = read_population('shipped'); print(p.path, len(p.members))"], cwd, env=env)
+    assert out.returncode == 0, out.stderr
+    path, n = out.stdout.split()
+    assert str(bin_dir.parent) in path and int(n) == 6, out.stdout
+
+
 def test_experiment_runs_with_the_shipped_specs(installed):
     bin_dir, cwd, env = installed
     out = run([str(bin_dir / "etgoa"), "experiment", "performance", "--episodes", "2", "--calibration-episodes", "0",
