@@ -138,7 +138,10 @@ class DaskCluster:
             # and an episode runs 1.5-2.5x slower (measured). Workers get the environment without it.
             environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
             environ.pop(TRIM_VARIABLE, None)
-            dask.config.set({"distributed.nanny.pre-spawn-environ": environ})
+            # the worker's statistical profiler samples every thread's stack every 10 ms, taking the GIL
+            # from the episode: 1600 episodes ran 8 % slower with it (measured; docs/scale.md)
+            dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
+                             "distributed.worker.profile.enabled": False})
             # threads_per_worker=1: an episode is numpy-bound Python; processes, not threads, scale it
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address=None)
