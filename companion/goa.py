@@ -124,10 +124,18 @@ def rollout_forecast(delivered, final_hits, reach_step) -> dict:
     rollouts that deliver (None when none does). The outcomes' pmfs say how the confidence was
     made; these say when and how badly, which the pmfs bin away."""
     q = FORECAST_QUANTILES
-    hits = np.quantile(final_hits, q, method="inverted_cdf").tolist() if len(final_hits) else None
+    hits = _quantiles(final_hits, q) if len(final_hits) else None
     arrived = reach_step[delivered.astype(bool)]
-    steps = np.quantile(arrived, q, method="inverted_cdf").tolist() if len(arrived) else None
+    steps = _quantiles(arrived, q) if len(arrived) else None
     return {"quantiles": list(q), "hits": hits, "steps_to_goal": steps, "rollouts": int(len(final_hits))}
+
+
+def _quantiles(a: np.ndarray, q) -> list:
+    """np.quantile(a, q, method="inverted_cdf") (the smallest value whose CDF reaches q), by one sort:
+    np.quantile's fixed cost was a third of a 25-rollout assessment. The 1e-9 keeps q n that floats
+    just above an integer (0.1 x 30) on numpy's side of it."""
+    s = np.sort(a)
+    return s[np.maximum(np.ceil(np.asarray(q) * len(s) - 1e-9).astype(int) - 1, 0)].tolist()
 
 
 def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:

@@ -179,3 +179,15 @@ def test_choose_goal_ties_go_to_the_closest_goal():
 
 def test_choose_goal_equal_distance_ties_go_to_the_lowest_index():
     assert choose_goal([fake(0, 0.2), fake(1, 0.7), fake(2, 0.7), fake(3, 0.2)], GOALS, 0, 0) == 1
+
+
+def test_forecast_quantiles_are_numpys_inverted_cdf():
+    from companion.goa import FORECAST_QUANTILES, _quantiles
+
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        a = rng.integers(0, 300, int(rng.integers(1, 1200)))
+        assert _quantiles(a, FORECAST_QUANTILES) == np.quantile(a, FORECAST_QUANTILES, method="inverted_cdf").tolist()
+    for n in (10, 20, 30, 100, 1000):  # q n exactly an integer, where rounding would tip it
+        a = np.arange(n)
+        assert _quantiles(a, FORECAST_QUANTILES) == np.quantile(a, FORECAST_QUANTILES, method="inverted_cdf").tolist()
