@@ -39,6 +39,8 @@ import threading
 import time
 from pathlib import Path
 
+from etgoa.processes import children
+
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_S = 2.0
 TARGETS = {"lost": 0, "p99_ms": 100.0, "dashboard_cpu": 0.10, "memory_ratio": 1.10}
@@ -61,18 +63,6 @@ def rss_mb(pid: int) -> float | None:
         return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * PAGE / 2**20
     except (OSError, IndexError, ValueError):
         return None
-
-
-def children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
 
 
 def role(pid: int) -> str | None:

@@ -15,30 +15,11 @@ from pathlib import Path
 
 import pytest
 
+from etgoa.processes import children, running
 from tests.support import PYTHON, ROOT
 from tests.support.e2e import wait_for
 
 pytestmark = pytest.mark.integration
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
-def _running(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"  # a zombie has exited; only its exit status is left
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
@@ -51,7 +32,7 @@ def test_a_signal_stops_every_child_and_marks_the_record_partial(tmp_path, sig):
                            stdin=subprocess.DEVNULL, start_new_session=True)
     kids = []
     try:
-        kids = wait_for(lambda: k if len(k := _children(run.pid)) == 3 else None, 60, "sitl, companion and gcs")
+        kids = wait_for(lambda: k if len(k := children(run.pid)) == 3 else None, 60, "sitl, companion and gcs")
         # mid-run: the vehicle is driving and its tlog growing
         wait_for(lambda: (out / "sitl.tlog").exists() and (out / "sitl.tlog").stat().st_size > 20_000, 60,
                  "the SITL's tlog growing")
@@ -59,7 +40,7 @@ def test_a_signal_stops_every_child_and_marks_the_record_partial(tmp_path, sig):
         run.send_signal(sig)
         rc = run.wait(20)
         assert rc == 128 + sig, (tmp_path / "run.out").read_text()
-        wait_for(lambda: not any(_running(k) for k in kids), 5, "every child gone")
+        wait_for(lambda: not any(running(k) for k in kids), 5, "every child gone")
         assert time.monotonic() - t < 15
         meta = json.loads((out / "run.json").read_text())
         assert meta["partial"] is True and meta["stopped_by"] == sig.name
@@ -73,7 +54,7 @@ def test_a_signal_stops_every_child_and_marks_the_record_partial(tmp_path, sig):
         assert f"partial record: etgoa run was stopped by {sig.name}" in replay.stderr, replay.stderr
     finally:
         for pid in [run.pid, *kids]:
-            if _running(pid):
+            if running(pid):
                 os.kill(pid, signal.SIGKILL)
         run.wait(10)
         log.close()

@@ -27,6 +27,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import zenoh  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
+from etgoa.processes import children, cmdline, running  # noqa: F401  (the tests import them from here)
 from etgoa_msgs.zenoh_config import make_config
 from etgoa_msgs.ports import free_port, free_tcp_endpoint  # noqa: E402
 from tests.support import DEMO, DYNAMIC, PYTHON, ROOT  # noqa: E402
@@ -427,33 +428,3 @@ def paper_demo() -> Path:
     path.write_text(text)
     return path
 
-
-# ---------------------------------------------------------------------------- process trees, by pid
-
-def children(pid: int) -> list[int]:
-    """The pids whose parent is `pid` (from /proc)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    return out
-
-
-def running(pid: int) -> bool:
-    """True while `pid` exists and is not a zombie (one that exited, its status not yet read)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
-
-
-def cmdline(pid: int) -> list[str]:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
-    except OSError:
-        return []
