@@ -237,6 +237,7 @@ def _episode(args, link, spec, view, policies, feed_config, feed: list, stopping
              ("the project's SITL" if world.project_sitl else "a vehicle that is not the project's SITL"),
              "allowed" if may_arm else "left to the operator",
              ": it REPLACES the vehicle's mission with [home, goal]" if authority != "advise" else "")
+    log.info("detections: --sensing %s; the rollouts drive by %s navigation", args.sensing, view.vehicle.navigation)
     vehicle_id = args.vehicle_id or f"sysid{link.vehicle.sysid}"
     if feed_config is not None and not feed:
         from companion.feed import Feed

@@ -41,6 +41,8 @@ class Record:
     spec: str | None = None
     seed: int = 0
     strategy: str | None = None
+    sensing: str = "etgoa"  # where the companion's detections came from (etgoa run --sensing)
+    navigation: str | None = None  # the run's --navigation over the spec's, if any
     tlog: Path | None = None
     log: Path | None = None
     mcap: Path | None = None
@@ -74,6 +76,7 @@ def load_record(path: str | Path, spec: str | None = None, seed: int | None = No
         if meta.exists():
             m = rf.json_object(rf.read_regular(meta, rf.MAX_RUN_JSON), str(meta))
             rec.spec, rec.seed, rec.strategy = rf.run_description(m, str(meta))
+            rec.sensing, rec.navigation = rf.run_options(m, str(meta))
         rec.tlog = p / TLOG if (p / TLOG).exists() else None
         rec.log = p / LOG if (p / LOG).exists() else None
         if rec.tlog is None and rec.log is None:
@@ -142,7 +145,9 @@ def _read_mcap(rec: Record, path: Path) -> None:
     if contents.error:
         rec.warnings.append(f"{path}: cut short or damaged after {len(contents.messages)} messages "
                             f"({contents.error}); the rest used")
-    rec.spec, rec.seed, rec.strategy = rf.run_description(contents.metadata.get("run", {}), f"{path}: run metadata")
+    run = contents.metadata.get("run", {})
+    rec.spec, rec.seed, rec.strategy = rf.run_description(run, f"{path}: run metadata")
+    rec.sensing, rec.navigation = rf.run_options(run, f"{path}: run metadata")
     assessments = {}
     for _vehicle, channel, payload in contents.feed():
         if channel == "assessment" and isinstance(payload, dict) and payload.get("step") is not None:
@@ -331,6 +336,8 @@ def open_record(command: str, path, spec=None, seed=None, strategy=None, need_fr
     for w in rec.warnings:
         print(f"etgoa {command}: warning: {w}", file=sys.stderr)
     loaded = load_spec_or_report(spec_path)
+    if loaded is not None and rec.navigation is not None:  # as the companion of the run applied its --navigation
+        loaded = replace(loaded, vehicle=replace(loaded.vehicle, navigation=rec.navigation))
     return None if loaded is None else (rec, loaded)
 
 
@@ -346,6 +353,10 @@ def main(args) -> int:
     if loaded is None:
         return 2
     rec, spec = loaded
+    if rec.sensing != "etgoa":  # its observations came from range sweeps, which this replay does not rebuild
+        print(f"etgoa replay: {args.record}: the companion ran with --sensing {rec.sensing}; replay rebuilds "
+              f"observations from ETGOA frames only", file=sys.stderr)
+        return 2
     view = settings_view(spec, args.delta, args.rollouts, args.si_method, args.belief, args.predictive, args.trigger)
     from mission_specs.model.chart import a_priori_map
 

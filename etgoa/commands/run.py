@@ -60,6 +60,12 @@ def configure(p):
                    help="folder for the record: run.mcap, assessments.jsonl, feed.jsonl, sitl.tlog (etgoa replay / plot read it)")
     p.add_argument("--no-view", action="store_true", help="no gcs view process")
     p.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
+    p.add_argument("--sensing", choices=("etgoa", "obstacle"), default="etgoa",
+                   help="where the companion's detections come from: the SITL's ETGOA frames (default), or the "
+                        "standard OBSTACLE_DISTANCE ranges the SITL then also sends (as from a rover's lidar)")
+    p.add_argument("--navigation", choices=("policy", "straight"), default=None,
+                   help="how the rover drives to a goal, over the spec's: the SITL drives so and the companion's "
+                        "rollouts assume the same (a mismatch is an experiment: run the two processes by hand)")
 
 
 
@@ -101,10 +107,13 @@ def main(args) -> int:
     strategy = ["--strategy", args.strategy] if args.strategy else []
     companion_cmd = py + ["companion", args.spec, "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(args.seed),
                           "--vehicle-id", args.vehicle_id, "--zenoh-mode", "client", "--zenoh-connect", zenoh_ep,
-                          "--log", str(out / "assessments.jsonl"), "--quiet"] + strategy
+                          "--log", str(out / "assessments.jsonl"), "--quiet", "--sensing", args.sensing] + strategy
+    navigation = ["--navigation", args.navigation] if args.navigation else []
+    companion_cmd += navigation
     sitl_cmd = py + ["sitl", args.spec, "--companion", f"udpout:127.0.0.1:{onboard}", "--gcs", gcs_url,
                      "--seed", str(args.seed), "--speedup", str(args.speedup),
                      "--tlog", str(out / "sitl.tlog"), "--tlog-links", str(out / TLOG_LINKS)] + ([] if args.realtime else ["--lockstep"])
+    sitl_cmd += navigation + (["--obstacle-distance"] if args.sensing == "obstacle" else [])
     delta = ",".join(f"{m}={d:g}" for m, d in spec.assessment.delta.items())
     gcs_cmd = py + ["gcs", "--zenoh-connect", zenoh_ep, "--vehicle", args.vehicle_id,
                     "--record", str(out / "feed.jsonl"), "--si-threshold", delta]
@@ -112,7 +121,8 @@ def main(args) -> int:
           f"{'realtime' if args.realtime else 'lockstep'}; GCS stream {gcs_url}; zenoh {zenoh_ep}", flush=True)
     # what etgoa replay / plot need to know of this run besides its frames
     meta = {"spec": args.spec, "seed": args.seed, "strategy": args.strategy,
-            "vehicle_id": args.vehicle_id, "lockstep": not args.realtime}
+            "vehicle_id": args.vehicle_id, "lockstep": not args.realtime,
+            "sensing": args.sensing, "navigation": args.navigation}
     (out / "run.json").write_text(json.dumps(meta) + "\n")
     from etgoa.records.recorder import RunRecorder, topics_summary
 

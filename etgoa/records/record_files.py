@@ -93,6 +93,20 @@ def whole_number(value, what: str, where: str, hi: int) -> int:
     return value
 
 
+RUN_SENSING = ("etgoa", "obstacle")
+RUN_NAVIGATION = ("policy", "straight")
+
+
+def run_options(m: dict, where: str) -> tuple[str, str | None]:
+    """(sensing, navigation) of a run description; records older than these fields ran the defaults."""
+    sensing, navigation = m.get("sensing", "etgoa"), m.get("navigation")
+    if sensing not in RUN_SENSING:
+        raise RecordFileError(f"{where}: `sensing` must be one of {', '.join(RUN_SENSING)}, not {sensing!r:.40}")
+    if navigation is not None and navigation not in RUN_NAVIGATION:
+        raise RecordFileError(f"{where}: `navigation` must be one of {', '.join(RUN_NAVIGATION)}, not {navigation!r:.40}")
+    return sensing, navigation
+
+
 def run_description(m, where: str) -> tuple[str, int, str | None]:
     """(spec, seed, strategy) of a run.json (or a run.mcap's `run` metadata)."""
     if not isinstance(m, dict):
