@@ -23,6 +23,20 @@ from mission_specs import MissionSpec
 LOCAL_CLUSTER = "local"
 TRIM_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 log = logging.getLogger(__name__)
+# Dask's housekeeping, set for the clusters we start (docs/scale.md says how to set it on others). On
+# two cores every cycle it takes is an episode's: the worker's statistical profiler samples every
+# thread's stack each 10 ms, taking the GIL from the episode (1,600 episodes 8 % slower with it); the
+# 20 ms event-loop tick, the 100 ms memory monitor and the 500 ms system monitor (psutil over /proc,
+# disks included) cost the scheduler, the nannies and each worker's event loop 24 % of the episodes'
+# own CPU (measured per thread over 120 episodes), 9 % at these settings. They feed only Dask's own
+# dashboard and blocked-loop warnings; a memory limit is then enforced within 1 s instead of 0.1 s.
+QUIET_CLUSTER = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.system-monitor.disk": False,
+}
 DASK_MISSING = "--scheduler needs Dask distributed: pip install 'etgoa[sweeps]'"
 
 
@@ -138,10 +152,7 @@ class DaskCluster:
             # and an episode runs 1.5-2.5x slower (measured). Workers get the environment without it.
             environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
             environ.pop(TRIM_VARIABLE, None)
-            # the worker's statistical profiler samples every thread's stack every 10 ms, taking the GIL
-            # from the episode: 1600 episodes ran 8 % slower with it (measured; docs/scale.md)
-            dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
-                             "distributed.worker.profile.enabled": False})
+            dask.config.set({"distributed.nanny.pre-spawn-environ": environ, **QUIET_CLUSTER})
             # threads_per_worker=1: an episode is numpy-bound Python; processes, not threads, scale it
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                         host="127.0.0.1", dashboard_address=None)
