@@ -13,6 +13,8 @@ Sections (each can be skipped with --skip NAME):
   companion   companion per-step processing and trigger-to-mission latency (bench.agent_bench)
   fleet       5, 10 and 20 rovers in real time through one router: latency to the dashboard's
               stream, losses, CPU and memory (bench.fleet_bench; long, so only with --only fleet)
+  sweep       a 1,600-episode sweep on the local pool and on a local Dask cluster, ABBA pairs
+              (bench.sweep_bench; minutes, so only with --only sweep)
 Writes JSON (default out/bench.json) and prints a table.
 """
 from __future__ import annotations
@@ -267,8 +269,9 @@ SECTIONS = {
     "dashboard": lambda r: r.update(dashboard=importlib.import_module("bench.dashboard_bench").run()),
     "sensing": lambda r: _plugin(r, "bench.sensing_bench", "sensing"),
     "fleet": lambda r: _plugin(r, "bench.fleet_bench", "fleet"),
+    "sweep": lambda r: _plugin(r, "bench.sweep_bench", "sweep"),
 }
-OPT_IN = {"fleet"}  # minutes per fleet size: run when named with --only
+OPT_IN = {"fleet", "sweep"}  # minutes each: run when named with --only
 
 
 def _print(report: dict) -> None:
