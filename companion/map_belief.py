@@ -51,7 +51,12 @@ class MapPrior:
     unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
-    relocate_near: str = "goals"  # where a moved group lands: "goals" (as the map's groups lie), "sightings"
+    # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
+    # them, near the hazards seen that no map had, anywhere unseen. The spec's prior file sets them
+    # (mission_specs.priors); uniform alone assumes nothing of how the world places hazards.
+    place_near_goals: float = 0.0
+    place_near_sightings: float = 0.0
+    place_uniform: float = 1.0
     change_unit: str = "group"  # what an out-of-date map loses or moves: whole groups, or hazards one by one
 
     @classmethod
@@ -77,7 +82,8 @@ class MapBelief:
         self.change_unit = prior.change_unit
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
-        self.relocate_near = prior.relocate_near
+        self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
+                                          float)
         anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
         self._placement = group_placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
@@ -265,10 +271,12 @@ class MapBelief:
         A world whose map went out of date has seldom lost its hazards: they lie somewhere else
         (the paper's map-changing events move clusters). In sample m the missing hazards are the
         refuted ones and the unseen ones the sample dropped (prob. 1 - rho); each group of them
-        keeps its shape and moves so that its centroid lands on an unseen cell drawn near the goals as
-        the map's groups lie (`group_placement`; a cluster by a goal no other cluster holds), or, with
-        `relocate_near = "sightings"`, by the unmapped-hazard rate; a hazard landing on a cell
-        already seen is dropped (it would have been reported). Hazards the
+        keeps its shape and moves so that its centroid lands on an unseen cell drawn from a mixture
+        (weights from the prior file, `placement_weights`) of three components that name no generator:
+        near the goals as the map's groups lie from them (`group_placement`; where each of the map's
+        large groups holds a goal of its own, a large group by a goal no other holds), near the
+        hazards seen that no map had (the unmapped-hazard rate), and uniform over the unseen cells;
+        a hazard landing on a cell already seen is dropped (it would have been reported). Hazards the
         sensor found that no map had may be moved ones already, so each group moves with probability
         P(moved | not found yet) x max(0, 1 - sightings / missing). P(moved | not found yet) =
         r U / (r U + 1 - r), U the share of the grid not yet seen (the more of the world seen without
@@ -279,27 +287,31 @@ class MapBelief:
         unseen = np.flatnonzero(~self.viewed.reshape(-1))
         if not len(unseen) or self.relocate <= 0.0:
             return
-        near_goals = self.relocate_near == "goals" and self._placement is not None
-        if near_goals:
+        weights = self.placement_weights.copy()
+        if self._placement is None:  # no goals or no map: the near-goals component is not defined
+            weights[0] = 0.0
+        if weights.sum() <= 0.0:
+            weights[:] = (0.0, 0.0, 1.0)
+        weights /= weights.sum()
+        exclusive, big, anchor_of, mass, cdf_anchor, cdf_goals = False, None, None, None, None, None
+        if self._placement is not None:
             # where the a-priori map keeps its groups, relative to the mission's goals
             per_anchor, anchor_of, size_of = self._placement
             per_anchor = per_anchor[:, unseen]
             mass = per_anchor.sum(axis=1)
-            where = per_anchor.sum(axis=0)
-            # the map's clusters keep apart: a large group lands by a goal no other large group holds
-            # (in this sample), as the map's large groups each hold a goal of their own
+            cdf_goals = np.cumsum(per_anchor.sum(axis=0))
+            # where the map's large groups each hold a goal of their own, a large group lands by a goal
+            # no other large group holds (in this sample): the map shows its clusters keep apart
             big = size_of >= BIG_GROUP
             holders = np.bincount(anchor_of[np.flatnonzero(big)], minlength=len(mass))
             exclusive = bool(len(holders)) and holders.max() <= 1
-        else:
-            # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the
-            # edge of a moved cluster) rather than anywhere
-            where = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
-            exclusive = False
-        where = where / where.sum()
-        # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
-        cdf_where = np.cumsum(where)
-        cdf_anchor = np.cumsum(per_anchor, axis=1) if near_goals else None
+            # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
+            cdf_anchor = np.cumsum(per_anchor, axis=1)
+        # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the edge of a
+        # moved cluster) rather than anywhere
+        cdf_sight = np.cumsum(sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen])
+        if cdf_goals is None:
+            cdf_goals = cdf_sight  # weight 0: never drawn from
         sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))
         # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
@@ -312,9 +324,9 @@ class MapBelief:
         refuted = np.array(self.refuted_ids, int)
         if compiled:
             self._relocate_compiled(prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive,
-                                    cdf_where, cdf_anchor, mass if near_goals else None,
-                                    anchor_of if near_goals else None, big if near_goals else None)
+                                    weights, cdf_goals, cdf_sight, cdf_anchor, mass, anchor_of, big)
             return
+        c_goals, c_sight = weights[0], weights[0] + weights[1]
         for m in range(prior_in.shape[0]):
             missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
             if not len(missing):
@@ -328,14 +340,20 @@ class MapBelief:
                 if rng.random() >= p_move:
                     continue
                 rows = self.origin[missing[self.group[missing] == g]]
-                if exclusive and big[g]:
-                    free = np.array([a for a in range(len(mass)) if a not in held]) if len(held) < len(mass) \
-                        else np.arange(len(mass))
-                    a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
-                    held.add(int(a))
-                    target = unseen[draw(cdf_anchor[a], rng)]
+                u = rng.random()  # which component places this group
+                if u < c_goals:
+                    if exclusive and big[g]:
+                        free = np.array([a for a in range(len(mass)) if a not in held]) if len(held) < len(mass) \
+                            else np.arange(len(mass))
+                        a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
+                        held.add(int(a))
+                        target = unseen[draw(cdf_anchor[a], rng)]
+                    else:
+                        target = unseen[draw(cdf_goals, rng)]
+                elif u < c_sight:
+                    target = unseen[draw(cdf_sight, rng)]
                 else:
-                    target = unseen[draw(cdf_where, rng)]
+                    target = unseen[min(int(rng.random() * len(unseen)), len(unseen) - 1)]
                 shift = np.array([target // H, target % H], float) - rows[:, :2].mean(axis=0)
                 xy = np.rint(rows[:, :2] + shift).astype(int)
                 ok = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
@@ -345,9 +363,8 @@ class MapBelief:
                     sel = ok & (kinds == k)
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
-
-    def _relocate_compiled(self, prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive, cdf_where,
-                           cdf_anchor, mass, anchor_of, big) -> None:
+    def _relocate_compiled(self, prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive, weights,
+                           cdf_goals, cdf_sight, cdf_anchor, mass, anchor_of, big) -> None:
         """The per-sample loop of `_relocate` by `companion.map_kernel.relocate`: its inputs as masks."""
         from companion.map_kernel import relocate
 
@@ -361,10 +378,10 @@ class MapBelief:
         present[kept_m, self.group[self.prior_ids[kept_col]]] = True
         confirmed = np.zeros(G, bool)
         confirmed[self.group[np.array(self.confirmed_ids, int)]] = True
-        if mass is None:  # placement by the sightings: no goals, no exclusive clusters
+        if mass is None:  # no goals: no anchors, no exclusive clusters (the near-goals weight is 0)
             mass, anchor_of, big, cdf_anchor = np.ones(1), np.zeros(G, int), np.zeros(G, bool), np.ones((1, 1))
-        relocate(miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_where,
-                 unseen, self.viewed, self.size, moved, sightings, exclusive, rng, unmapped)
+        relocate(miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_goals,
+                 cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive, rng, unmapped)
 
 
 def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:

@@ -15,9 +15,9 @@ distribution, other draws.
 
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
 loop over samples and groups; `relocate` here is that loop compiled, with the same rule (a group
-moves with probability p_move, lands its centroid on an unseen cell drawn from the placement's
-cumulative sums, a large group by a goal no other large group holds, hazards landing on seen cells
-dropped) and its own SplitMix64 stream: the same distribution, other draws
+moves with probability p_move, picks a placement component by the prior's weights, lands its
+centroid on an unseen cell drawn from that component (cumulative sums, or uniform), a large group placed
+near the goals by a goal no other large group holds, hazards landing on seen cells dropped) and its own SplitMix64 stream: the same distribution, other draws
 (tests/companion/test_relocation_kernel.py).
 """
 from __future__ import annotations
@@ -169,8 +169,8 @@ if AVAILABLE:
         return min(lo, cdf.shape[0] - 1)
 
     @njit(cache=True)
-    def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
-                  viewed, W, H, moved, sightings, exclusive, seed, out_crater, out_dust):
+    def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight,
+                  weights, unseen, viewed, W, H, moved, sightings, exclusive, seed, out_crater, out_dust):
         """miss (M, N): origin hazards missing in each sample; present (M, G): groups with a hazard the
         sample keeps; confirmed (G,): groups a view confirmed. Adds the moved hazards to out_* (M, W, H)."""
         M, N = miss.shape
@@ -179,6 +179,8 @@ if AVAILABLE:
         state = _mix(seed)
         gmiss = np.zeros(G, np.bool_)
         held = np.zeros(max(A, 1), np.bool_)
+        U = unseen.shape[0]
+        c_goals, c_sight = weights[0], weights[0] + weights[1]
         for m in range(M):
             n_missing = 0
             gmiss[:] = False
@@ -209,8 +211,14 @@ if AVAILABLE:
                         sy += origin[i, 1]
                         c += 1
                 state += _GAMMA
+                u_c = _uniform(state)  # which component places this group
+                state += _GAMMA
                 u = _uniform(state)
-                if exclusive and big[g]:
+                if u_c >= c_sight:
+                    t = unseen[min(int(u * U), U - 1)]
+                elif u_c >= c_goals:
+                    t = unseen[_pick(cdf_sight, u)]
+                elif exclusive and big[g]:
                     every = n_held >= A  # every goal held: any may take it
                     total = 0.0
                     for a in range(A):
@@ -229,7 +237,7 @@ if AVAILABLE:
                     state += _GAMMA
                     t = unseen[_pick(cdf_anchor[a_pick], _uniform(state))]
                 else:
-                    t = unseen[_pick(cdf_where, u)]
+                    t = unseen[_pick(cdf_goals, u)]
                 shift_x, shift_y = t // H - sx / c, t % H - sy / c
                 for i in range(N):
                     if miss[m, i] and group[i] == g:
@@ -242,14 +250,15 @@ if AVAILABLE:
                                 out_dust[m, x, y] += 1
 
 
-def relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
-             viewed, size, moved: float, sightings: float, exclusive: bool, rng, unmapped: dict) -> None:
+def relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight, weights,
+             unseen, viewed, size, moved: float, sightings: float, exclusive: bool, rng, unmapped: dict) -> None:
     """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out); adds in place."""
     W, H = size
     _relocate(np.ascontiguousarray(miss), np.ascontiguousarray(group, np.int64), np.ascontiguousarray(present),
               np.ascontiguousarray(confirmed), np.ascontiguousarray(origin, float), np.ascontiguousarray(big),
               np.ascontiguousarray(anchor_of, np.int64), np.ascontiguousarray(mass, float),
-              np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_where, float),
+              np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_goals, float),
+              np.ascontiguousarray(cdf_sight, float), np.ascontiguousarray(weights, float),
               np.ascontiguousarray(unseen, np.int64), np.ascontiguousarray(viewed.reshape(-1)), W, H, float(moved),
               float(sightings), bool(exclusive), np.uint64(int(rng.integers(0, 2 ** 63))),
               unmapped[CRATER], unmapped[DUST])
@@ -293,6 +302,7 @@ def warm() -> None:
     _negative_binomial(np.ones(2), np.ones(2), 1, np.uint64(1), np.empty((1, 2), np.int32))
     one = np.ones((1, 1), np.bool_)
     _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
-              np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.arange(9, dtype=np.int64),
+              np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.ones(9), np.array([0.5, 0.3, 0.2]),
+              np.arange(9, dtype=np.int64),
               np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, np.uint64(1), np.zeros((1, 3, 3), np.int32),
               np.zeros((1, 3, 3), np.int32))

@@ -24,7 +24,7 @@ MARGINALS = ("craters", "dust")
 EXPERIMENTS = ("performance", "difficulty", "")
 BELIEFS = ("probabilistic", "certain")
 MOTION_MODELS = ("learnt", "fixed")
-RELOCATE_NEAR = ("goals", "sightings")
+RELOCATE_NEAR = ("", "goals", "sightings", "uniform")  # "": the prior's placement mixture
 CHANGE_UNITS = ("group", "hazard")
 # how the vehicle drives to a goal: the goal's Q-learnt grid policy (the paper), or a straight line
 # from where the goal was given, as ArduPilot and PX4 drive a waypoint in AUTO (mission_specs.model.navigation)
@@ -262,10 +262,17 @@ class Belief:
     relocate: float = num(0.5, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
-    relocate_near: str = text("goals", RELOCATE_NEAR)  # where a moved group lands: as the map's lie near goals, or near sightings
+    # where a moved group lands: a mixture of three generic components, weights normally from the prior file
+    place_near_goals: float = num(0.0, 0, 1)  # near the goals, at the distances the map's groups lie from them
+    place_near_sightings: float = num(0.0, 0, 1)  # near the hazards seen that no map had
+    place_uniform: float = num(1.0, 0, 1)  # anywhere not yet seen
+    relocate_near: str = text("", RELOCATE_NEAR)  # old specs: one component alone (weight 1); "" the mixture
     motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
     motion_strength: float = num(12.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
     motion_dust_strength: float = num(3.0, 0, 1e9, lo_open=True)  # the same for the slip inside dust
+    prior: str = text("shipped")  # the prior file the values this table leaves out come from (mission_specs.priors)
+    prior_path: str = ""  # that file, resolved (set by the reader)
+    explicit: frozenset = frozenset()  # the fields this spec's [belief] set itself: they win over the prior file's
 
 
 @dataclass(frozen=True)

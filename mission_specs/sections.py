@@ -32,6 +32,7 @@ from mission_specs.schema import (
     Vehicle,
     World,
     declared,
+    key_of,
     keys_of,
     truth_keys,
 )
@@ -228,7 +229,18 @@ def read_policy(r: Reader, doc: dict) -> Policy:
 
 
 def read_belief(r: Reader, doc: dict) -> Belief:
-    return Belief(**read_table(r, doc, "belief", Belief))
+    """The [belief] table over its prior file's values: a field the table sets wins over the file."""
+    from mission_specs.priors import PriorError, apply_prior, read_prior, resolve_prior
+
+    belief = Belief(**read_table(r, doc, "belief", Belief))
+    t = doc.get("belief") if isinstance(doc.get("belief"), dict) else {}
+    explicit = frozenset(f.name for f in declared(Belief) if key_of(f) in t)
+    try:
+        prior = read_prior(resolve_prior(belief.prior, r.path))
+    except PriorError as e:
+        r.problem("belief.prior", str(e))
+        return belief
+    return apply_prior(belief, prior, explicit)
 
 
 def read_experiment(r: Reader, doc: dict) -> Experiment:

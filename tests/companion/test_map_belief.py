@@ -179,7 +179,8 @@ def test_refutations_with_nothing_found_say_the_hazards_are_gone():
 
 
 def test_a_moved_group_lands_near_hazards_no_map_had():
-    b = belief(CLUSTER, relocate=1.0, unmapped_radius=5.0, unmapped_global_weight=0.0)
+    b = belief(CLUSTER, relocate=1.0, unmapped_radius=5.0, unmapped_global_weight=0.0, place_near_sightings=1.0,
+               place_uniform=0.0)
     b.update(6, 5, [])  # refuted in place
     b.update(22, 22, [_h(22, 25, DUST)])  # one unmapped dust zone seen far away
     s = b.sample(400, np.random.default_rng(3))
@@ -226,7 +227,8 @@ GOALS = np.array([[5.0, 5.0], [24.0, 23.0], [5.0, 25.0]])  # CLUSTER and FAR eac
 
 
 def test_a_moved_cluster_lands_by_a_goal_no_other_cluster_holds():
-    b = MapBelief(np.array(CLUSTER + FAR, float), FOV, (30, 30), MapPrior(relocate=1.0), GOALS)
+    b = MapBelief(np.array(CLUSTER + FAR, float), FOV, (30, 30), MapPrior(relocate=1.0, place_near_goals=1.0, place_uniform=0.0),
+                  GOALS)
     b.update(6, 5, [])  # CLUSTER is gone from its place
     b.update(15, 15, [_h(15, 17, DUST)] * 2)  # and hazards no map had are found: this world moves them
     moved = relocated(b, 400, 6)  # FAR is kept in every map here

@@ -20,12 +20,17 @@ BLOCK = 10  # cells a side of the blocks where landings are counted
 Z_MAX = 4.5  # equal distributions: P(any of 26 |z| > 4.5) < 1e-3; the draws are seeded, so no flake
 
 
-def _stale_belief(relocate_near: str) -> MapBelief:
+PLACEMENTS = {"goals": (1.0, 0.0, 0.0), "sightings": (0.0, 1.0, 0.0), "uniform": (0.0, 0.0, 1.0),
+              "mixture": (0.5, 0.3, 0.2)}
+
+
+def _stale_belief(placement: str) -> MapBelief:
     """experiment1_dynamic's map for one seed, a cluster refuted where it should be and a hazard no map
     had found elsewhere: every sample has groups to move."""
     spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
     view = AgentView.of(spec)
-    spec_belief = dataclasses.replace(view.belief, relocate_near=relocate_near)
+    w = PLACEMENTS[placement]
+    spec_belief = dataclasses.replace(view.belief, place_near_goals=w[0], place_near_sightings=w[1], place_uniform=w[2])
     b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height),
                   MapPrior.of(spec_belief), view.goal_table.xy)
     hx, hy = b.prior_hazards[0, :2]
@@ -54,7 +59,7 @@ def _z(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(se > 0, (a.mean(axis=0) - b.mean(axis=0)) / np.where(se > 0, se, 1.0), 0.0)
 
 
-@pytest.mark.parametrize("near", ["goals", "sightings"])
+@pytest.mark.parametrize("near", sorted(PLACEMENTS))
 def test_compiled_relocation_moves_as_many_to_the_same_places(near):
     b = _stale_belief(near)
     n_np, where_np = _landings(b, False, 1)
@@ -66,17 +71,21 @@ def test_compiled_relocation_moves_as_many_to_the_same_places(near):
 
 
 def _reversed_placement(args):
-    for i in (8, 9):  # cdf_anchor (per goal) and cdf_where: the unseen cells' weights in reverse order
+    for i in (8, 9, 10):  # cdf_anchor (per goal), cdf_goals, cdf_sight: the unseen cells' weights in reverse order
         inc = np.diff(np.asarray(args[i], float), prepend=0.0, axis=-1)
         args[i] = np.cumsum(inc[..., ::-1], axis=-1)
 
 
 def _moves_more_often(args):
-    args[13] = min(1.0, 1.5 * args[13])  # P(moved | not found yet)
+    args[15] = min(1.0, 1.5 * args[15])  # P(moved | not found yet)
+
+
+def _other_weights(args):
+    args[11] = np.array([0.0, 0.3, 0.7])  # the near-goals component's weight given to the uniform one
 
 
 @pytest.mark.parametrize("near, alter", [("goals", _reversed_placement), ("goals", _moves_more_often),
-                                         ("sightings", _moves_more_often)])
+                                         ("sightings", _moves_more_often), ("mixture", _other_weights)])
 def test_the_comparison_fails_when_the_compiled_rule_is_altered(near, alter, monkeypatch):
     """The compiled kernel fed a placement turned around, or moving groups half again as often: the
     same comparisons must see it (the sightings placement is too even for reversing to show)."""

@@ -1,0 +1,186 @@
+"""Prior files: the belief's hyperparameters, fitted on a population's training missions, with where they came from.
+
+    [prior]                          # any numeric [belief] field (bounds as there)
+    prior_trust = 0.85
+    prior_trust_strength = 1.2
+    unmapped_per_map = 3.1
+    ...
+    [prior.placement]                # where a moved group lands: mixture weights (normalised on use)
+    near_goals = 0.8                 # near the goals, at the distances the map's groups lie from them
+    near_sightings = 0.1             # near the hazards seen that no map had
+    uniform = 0.1                    # anywhere not yet seen
+    [prior.stale]                    # what the fit saw of stale maps (descriptive; the belief reads trust)
+    rate = 0.17                      # share of missions whose map changes within the episode
+    step_quantiles = [10, 10, 10]    # 10 %, 50 %, 90 % of the first change's step
+    [provenance]
+    method = "fit"                   # "fit" (etgoa prior fit) or "hand-set"
+    population = "mission_specs/populations/shipped.toml"
+    population_sha256 = "..."
+    split = "training"               # a fit reads the training split only
+    seed = 11
+    episodes = 200
+    date = "2026-12-23T19:30:00Z"
+    command = "etgoa prior fit --population shipped --out mission_specs/priors/shipped.toml"
+    version = "0.1.0"                # optional, as is commit
+    commit = "abc123"
+
+A spec's [belief] names its prior file (`prior = "shipped"`, the default: mission_specs/priors/shipped.toml;
+or a path relative to the spec); a value the spec's [belief] sets itself wins over the file's. Every
+problem is one line naming the file and the field (`PriorError`).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, fields, replace
+from functools import lru_cache
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from mission_specs.schema import Belief, Num, declared
+
+PRIORS_DIR = Path(__file__).parent / "priors"
+DEFAULT_PRIOR = "shipped"
+# [prior.placement] key -> the [belief] field it sets
+PLACEMENT = {"near_goals": "place_near_goals", "near_sightings": "place_near_sightings", "uniform": "place_uniform"}
+# relocate_near = "X" in a spec (kept for old specs): the pure mixture it stands for
+RELOCATE_NEAR_WEIGHTS = {"goals": (1.0, 0.0, 0.0), "sightings": (0.0, 1.0, 0.0), "uniform": (0.0, 0.0, 1.0)}
+METHODS = ("fit", "hand-set")
+_FIT_REQUIRED = ("population", "population_sha256", "split", "seed", "episodes", "date", "command")
+
+
+class PriorError(ValueError):
+    """A prior file's problem: one line, naming the file and the field."""
+
+
+@dataclass(frozen=True)
+class Prior:
+    path: Path
+    values: dict  # [belief] field name -> value (placement weights included, by their [belief] names)
+    stale: dict
+    provenance: dict
+
+    def describe(self) -> str:
+        """One line: which file, fitted on what."""
+        p = self.provenance
+        if p.get("method") == "fit":
+            return (f"prior {self.path} (fitted on {p['population']} {p['split']} seed {p['seed']}, "
+                    f"{p['episodes']} episodes per spec, {p['date']})")
+        return f"prior {self.path} ({p.get('method')}: {p.get('source', '')})"
+
+
+def _numeric_fields() -> dict:
+    return {f.name: f.metadata["check"] for f in declared(Belief) if isinstance(f.metadata["check"], Num)}
+
+
+def _number(path, where: str, v, check: Num | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise PriorError(f"{path}: {where}: expected a number, got {v!r}")
+    if check is not None:
+        low_ok = v > check.lo if check.lo_open else v >= check.lo
+        if not low_ok or v > check.hi:
+            lo = f"> {check.lo:g}" if check.lo_open else f">= {check.lo:g}"
+            raise PriorError(f"{path}: {where}: must be {lo} and <= {check.hi:g}, got {v!r}")
+        if check.integer and v != int(v):
+            raise PriorError(f"{path}: {where}: expected a whole number, got {v!r}")
+    return float(v)
+
+
+def _table(path, where: str, v) -> dict:
+    if not isinstance(v, dict):
+        raise PriorError(f"{path}: {where}: expected a table")
+    return v
+
+
+def _unknown(path, where: str, t: dict, allowed) -> None:
+    extra = sorted(set(t) - set(allowed))
+    if extra:
+        raise PriorError(f"{path}: {where}.{extra[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
+
+
+def resolve_prior(name: str | Path, beside: str | Path | None = None) -> Path:
+    """A prior's file: a shipped one by name (`shipped`), else a path (relative to `beside`'s folder)."""
+    p = Path(name)
+    if len(p.parts) == 1 and not p.suffix:
+        return PRIORS_DIR / f"{p}.toml"
+    if not p.is_absolute() and beside is not None:
+        return Path(beside).parent / p
+    return p
+
+
+def read_prior(path: str | Path) -> Prior:
+    """The prior in `path` (or the shipped one of that name); PriorError (one line) for any problem."""
+    path = resolve_prior(path)
+    try:
+        stat = path.stat()
+    except OSError as e:
+        raise PriorError(f"{path}: cannot read: {e.strerror or e}") from None
+    return _read_cached(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=32)  # every spec parse names one: the file is read once per change
+def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
+    path = Path(name)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise PriorError(f"{path}: cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise PriorError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as e:
+        raise PriorError(f"{path}: not TOML: {e}") from None
+    _unknown(path, "<top>", doc, {"prior", "provenance"})
+    if "prior" not in doc:
+        raise PriorError(f"{path}: [prior]: missing")
+    t = _table(path, "[prior]", doc["prior"])
+    checks = _numeric_fields()
+    placement_fields = set(PLACEMENT.values())
+    values_allowed = {k for k in checks if k not in placement_fields and k != "map_samples"}
+    _unknown(path, "prior", t, values_allowed | {"placement", "stale"})
+    values = {k: _number(path, f"prior.{k}", v, checks[k]) for k, v in t.items() if k in values_allowed}
+    if "placement" in t:
+        pl = _table(path, "[prior.placement]", t["placement"])
+        _unknown(path, "prior.placement", pl, PLACEMENT)
+        for k, v in pl.items():
+            values[PLACEMENT[k]] = _number(path, f"prior.placement.{k}", v, Num(0, 1))
+        if sum(values[PLACEMENT[k]] for k in pl) <= 0:
+            raise PriorError(f"{path}: prior.placement: the weights sum to 0; give one a weight > 0")
+    stale = dict(_table(path, "[prior.stale]", t.get("stale", {})))
+    prov = _table(path, "[provenance]", doc.get("provenance")) if "provenance" in doc else None
+    if prov is None:
+        raise PriorError(f"{path}: [provenance]: missing (a prior says what it was fitted on)")
+    method = prov.get("method")
+    if method not in METHODS:
+        raise PriorError(f"{path}: provenance.method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if method == "fit":
+        for key in _FIT_REQUIRED:
+            if key not in prov:
+                raise PriorError(f"{path}: provenance.{key}: missing")
+        if prov["split"] != "training":
+            raise PriorError(f"{path}: provenance.split: a prior is fitted on the training split, got {prov['split']!r}")
+    return Prior(path, values, stale, dict(prov))
+
+
+def apply_prior(belief: Belief, prior: Prior, explicit=frozenset()) -> Belief:
+    """`belief` with the prior's values, except those its spec set itself (`explicit`, [belief] field
+    names); an explicit `relocate_near` sets the placement to that pure component."""
+    values = {k: v for k, v in prior.values.items() if k not in explicit}
+    placement = set(PLACEMENT.values())
+    if "relocate_near" in explicit and belief.relocate_near and not placement & set(explicit):
+        values.update(zip(("place_near_goals", "place_near_sightings", "place_uniform"),
+                          RELOCATE_NEAR_WEIGHTS[belief.relocate_near]))
+    return replace(belief, **values, prior_path=str(prior.path), explicit=frozenset(explicit))
+
+
+def with_prior(spec, prior: str | Path | None):
+    """The spec with its belief re-resolved on another prior file (None: as it is); PriorError if unreadable."""
+    if prior is None:
+        return spec
+    base = Belief()
+    kept = {f.name: getattr(spec.belief, f.name) for f in fields(Belief) if f.name in spec.belief.explicit}
+    fresh = replace(base, **kept)
+    return replace(spec, belief=apply_prior(replace(fresh, prior=str(prior)), read_prior(prior), spec.belief.explicit))
