@@ -183,11 +183,13 @@ def test_a_moved_group_lands_near_hazards_no_map_had():
                place_uniform=0.0)
     b.update(6, 5, [])  # refuted in place
     b.update(22, 22, [_h(22, 25, DUST)])  # one unmapped dust zone seen far away
-    s = b.sample(400, np.random.default_rng(3))
+    s = b.sample(2000, np.random.default_rng(3))
     xs, ys = np.nonzero(s.unmapped[CRATER].sum(axis=0))
     w = s.unmapped[CRATER].sum(axis=0)[xs, ys]
     near = np.hypot(xs - 22, ys - 25) <= 9
-    assert (w * near).sum() / w.sum() > 0.5  # uniform over unseen cells would put about a quarter there
+    # about half (0.47..0.55 over seeds 3..8 of 400 maps; 0.5 was a seed's luck): uniform over unseen
+    # cells would put about a quarter there
+    assert (w * near).sum() / w.sum() > 0.4
 
 
 # -- a map-changing event moves or removes clusters, not single hazards
