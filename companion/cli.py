@@ -74,6 +74,9 @@ def configure(p):
                    help="stay up: after an episode wait for the next, after a failed link reconnect with backoff")
     p.add_argument("--max-restarts", type=int, default=None, metavar="N",
                    help="--service: give up (exit 1) after N reconnects (default: never)")
+    p.add_argument("--prior", metavar="FILE", default=None,
+                   help="the belief's prior file (default: the spec's [belief] prior, mission_specs/priors/shipped.toml "
+                        "unless it names another); values the spec's [belief] sets itself still win")
     p.add_argument("--config", metavar="FILE", help="TOML file of flags (keys: the long flag names); flags override it")
     p.add_argument("--log-file", metavar="FILE", help="also log to FILE, rotated at --log-max-mb (5 old files kept)")
     p.add_argument("--log-max-mb", type=float, default=10.0, metavar="N", help="rotate --log-file at N MB (default 10)")
@@ -127,6 +130,16 @@ def main(args) -> int:
         # on the spec, not only the view: everything the companion derives from it (the settings'
         # view, the warm-up) must ride the same autopilot; the world fingerprint leaves [vehicle] out
         spec = replace(spec, vehicle=replace(spec.vehicle, navigation=args.navigation))
+    from mission_specs.priors import PriorError, read_prior, with_prior
+
+    try:
+        spec = with_prior(spec, args.prior)
+        prior = read_prior(spec.belief.prior_path)
+    except PriorError as e:
+        print(f"etgoa companion: --prior: {e}", file=sys.stderr)
+        return 2
+    if spec.belief.kind == "probabilistic":
+        logging.getLogger("etgoa.companion").info("belief %s", prior.describe())
     view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
     key = None
     if args.signing_key:

@@ -24,6 +24,7 @@ COMMANDS = {
     "episode": ("etgoa.commands.episode", "run one in-process episode with a live text view"),
     "tlog": ("etgoa.commands.tlog", "print a telemetry log (.tlog) decoded with the etgoa dialect"),
     "replay": ("etgoa.commands.replay", "re-run the ET-GOA core over a recorded run; show where decisions differ"),
+    "prior": ("etgoa.commands.prior", "fit the belief's priors on a population's training missions"),
     "plot": ("etgoa.commands.plot", "a recorded run's confidence timeline and map, to PNG and SVG"),
 }
 

@@ -19,6 +19,7 @@ from etgoa.experiments.executors import LOCAL_CLUSTER
 from etgoa.experiments.files import write_csv, write_json
 from etgoa.experiments.runner import TRANSPORTS
 from etgoa.experiments.stats import ALPHA
+from mission_specs.priors import PriorError
 from mission_specs import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, TRIGGERS, SpecError
 
 
@@ -73,6 +74,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     common.add_argument("--specs", nargs="+", default=None, metavar="SPEC", help="mission specs to run instead")
     common.add_argument("--transport", choices=sorted(TRANSPORTS), default="inprocess",
                         help="how episodes run: inprocess (direct calls) or mavlink (a lockstep SITL process per episode)")
+    common.add_argument("--prior", default=None, metavar="FILE",
+                        help="the belief's prior file for every spec (default: each spec's [belief] prior, "
+                             "mission_specs/priors/shipped.toml unless it names another; `hand_set`: the priors "
+                             "before any were fitted)")
     common.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     perf = sub.add_parser("performance", parents=[common],
@@ -116,7 +121,9 @@ def _specs(args: argparse.Namespace, default: list) -> list | None:
         args.trigger = args.trigger or "si"
     try:
         return load_specs(args.specs or default, args.rollouts, args.si_method, args.mapping, args.belief,
-                          args.predictive, args.trigger)
+                          args.predictive, args.trigger, args.prior)
+    except PriorError as e:
+        print(f"etgoa experiment: --prior: {e}", file=sys.stderr)
     except SpecError as e:
         for line in e.problems:
             print(line, file=sys.stderr)

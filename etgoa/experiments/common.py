@@ -31,10 +31,12 @@ class RunSettings:
 
 def load_specs(paths: Sequence[str | Path], rollouts: int | None = None, si_method: str | None = None,
                mapping: str | None = None, belief: str | None = None,
-               predictive: str | None = None, trigger: str | None = None) -> list[MissionSpec]:
+               predictive: str | None = None, trigger: str | None = None, prior: str | None = None) -> list[MissionSpec]:
     """The specs, with the command line's overrides (e.g. the paper's reproduction: `belief="certain"`,
-    or the authors' 25 rollouts + Gaussian SI)."""
-    specs = [load_spec(mission_specs.resolve(p)) for p in paths]
+    or the authors' 25 rollouts + Gaussian SI; `prior`: another prior file than the specs' own)."""
+    from mission_specs.priors import with_prior
+
+    specs = [with_prior(load_spec(mission_specs.resolve(p)), prior) for p in paths]
     changes = {k: v for k, v in (("rollouts", rollouts), ("si_method", si_method), ("mapping", mapping),
                                  ("predictive", predictive), ("trigger", trigger)) if v}
     if changes:
@@ -49,7 +51,8 @@ def assessment_settings(specs: Sequence[MissionSpec]) -> str:
     kinds = sorted({f"belief {s.belief.kind}, SI {s.assessment.si_method} on the {s.assessment.predictive} predictive, "
                     f"trigger {s.assessment.trigger}, outlook {s.assessment.outlook}, "
                     f"delta {', '.join(f'{m} {d:g}' for m, d in s.assessment.delta.items())}"
-                    f", mapping {s.assessment.mapping}" for s in specs})
+                    f", mapping {s.assessment.mapping}"
+                    + (f", prior {Path(s.belief.prior_path).name}" if s.belief.prior_path else "") for s in specs})
     return "; ".join(kinds)
 
 

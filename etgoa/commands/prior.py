@@ -1,0 +1,59 @@
+"""`etgoa prior fit --population FILE --out PRIORS.toml`: the belief's priors fitted on a population's
+training missions (etgoa/experiments/prior_fit.py), written with their provenance (mission_specs/priors.py)."""
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    fit = sub.add_parser("fit", help="fit the priors by empirical Bayes on the population's training split")
+    fit.add_argument("--population", required=True, metavar="FILE",
+                     help="a mission population file, or a shipped one by name (`shipped`)")
+    fit.add_argument("--out", type=Path, required=True, help="the prior file to write (TOML)")
+    fit.add_argument("--episodes", type=_positive, default=None,
+                     help="training episodes per spec (default: the split's count)")
+    fit.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def main(args: argparse.Namespace) -> int:
+    from etgoa.experiments import prior_fit
+    from etgoa.experiments.population import PopulationError, read_population
+    from mission_specs import SpecError
+
+    try:
+        pop = read_population(args.population)
+    except PopulationError as e:
+        print(f"etgoa prior fit: {e}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    try:
+        values, stale, n = prior_fit.fit(pop, args.episodes, not args.no_progress)
+    except SpecError as e:
+        print(f"etgoa prior fit: {e.problems[0]}", file=sys.stderr)
+        return 2
+    argv = sys.argv[1:]
+    command = "etgoa " + " ".join(shlex.quote(a) for a in argv) if argv[:2] == ["prior", "fit"] else \
+        f"etgoa prior fit --population {args.population} --out {args.out}" + \
+        (f" --episodes {args.episodes}" if args.episodes else "")
+    prior_fit.write(args.out, pop, values, stale, n, command)
+    shown = ", ".join(f"{k} {v:.3g}" for k, v in values.items())
+    print(f"fitted on {pop.path} training seed {pop.training.seed}, {n} episodes per spec "
+          f"({time.perf_counter() - t0:.1f}s): {shown}")
+    print(f"  stale maps: {stale}")
+    print(f"  wrote {args.out}")
+    return 0

@@ -1,0 +1,66 @@
+"""`etgoa prior fit` recovers what the truth is known to do on populations built for it, reads the training
+split only, and writes a prior file the loader takes back with its provenance."""
+import pytest
+
+from etgoa.experiments import prior_fit
+from etgoa.experiments.population import read_population
+from mission_specs.priors import read_prior
+from sitl_sim.world import DeliveryWorld
+
+EPISODES = 15  # per spec: about 200 landings each, seconds in all
+
+
+def _population(tmp_path, specs: dict, train_seed=11, test_seed=7001):
+    body = "".join(f'[[specs]]\nspec = "{name}"\nweight = {w}\n\n' for name, w in specs.items())
+    p = tmp_path / "pop.toml"
+    p.write_text(f"[training]\nseed = {train_seed}\nepisodes = 100\n[test]\nseed = {test_seed}\nepisodes = 100\n\n"
+                 + body)
+    return read_population(p)
+
+
+def test_uniform_placement_is_learnt_from_a_world_that_places_uniformly(tmp_path):
+    values, stale, _ = prior_fit.fit(_population(tmp_path, {"experiment1_dynamic_uniform": 1}), EPISODES, False)
+    assert values["place_uniform"] > 0.9, values
+    assert stale["rate"] == 1.0 and stale["step_quantiles"] == [10, 10, 10]
+
+
+def test_near_goal_placement_is_learnt_from_a_world_that_anchors_clusters_on_goals(tmp_path):
+    values, _, _ = prior_fit.fit(_population(tmp_path, {"experiment1_dynamic": 1}), EPISODES, False)
+    assert values["place_near_goals"] > 0.6 and values["place_near_goals"] > 2 * values["place_uniform"], values
+    assert values["relocate"] > 0.5  # the clusters a change removes come back elsewhere
+
+
+def test_the_stale_rate_is_the_population_share_of_changing_worlds_and_motion_follows_the_truth(tmp_path):
+    pop = _population(tmp_path, {"experiment1_static": 1, "experiment1_dynamic": 3})
+    values, stale, _ = prior_fit.fit(pop, 5, False)
+    assert stale["rate"] == pytest.approx(0.75)
+    assert values["prior_trust"] < 0.5  # three worlds in four lose their chart at step 10 of 100
+    assert values["motion_strength"] == prior_fit.STRENGTH_CAP  # every truth's slip is its spec's own
+    mism = prior_fit.fit(_population(tmp_path, {"experiment1_static": 1, "mismatch_truth_noise": 1}), 2, False)[0]
+    # truth 0.25 against the model's 0.1 in half the specs: E[p(1-p)] / E[d^2] - 1 = 0.09 / 0.01125 - 1 = 7
+    assert mism["motion_strength"] == pytest.approx(7.0, rel=1e-6)
+
+
+def test_the_fit_reads_the_training_seeds_only(tmp_path, monkeypatch):
+    pop = _population(tmp_path, {"experiment1_dynamic": 1})
+    read = []
+    real = DeliveryWorld.reset
+
+    def recording(self, seed=0, noise_seed=None):
+        read.append(seed)
+        return real(self, seed, noise_seed)
+    monkeypatch.setattr(DeliveryWorld, "reset", recording)
+    prior_fit.fit(pop, 4, False)
+    assert read == pop.training.episode_seeds[:4] and not set(read) & set(pop.test.episode_seeds)
+
+
+def test_the_written_file_loads_with_its_provenance(tmp_path):
+    pop = _population(tmp_path, {"experiment1_dynamic": 1})
+    values, stale, n = prior_fit.fit(pop, 3, False)
+    out = tmp_path / "fitted.toml"
+    prior_fit.write(out, pop, values, stale, n, "etgoa prior fit --population pop.toml --out fitted.toml")
+    prior = read_prior(out)
+    assert prior.provenance["split"] == "training" and prior.provenance["seed"] == 11
+    assert prior.provenance["episodes"] == 3 and len(prior.provenance["population_sha256"]) == 64
+    assert prior.values["place_near_goals"] == pytest.approx(values["place_near_goals"], rel=1e-5)
+    assert "fitted on" in prior.describe()
