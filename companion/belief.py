@@ -63,12 +63,13 @@ class ProbabilisticBelief:
 
     def load(self, model: Model, rng: np.random.Generator) -> None:
         M = self.n_maps
-        samples = self.map_belief.sample(M, rng, compiled=model.compiled)
+        # the compiled path tabulates straight from the belief (`companion.belief_kernel`), no samples between
+        drawn = self.map_belief.sampled_tables(M, rng) if model.compiled else self.map_belief.sample(M, rng)
         if self.motion is not None:
             p_a, p_d = self.motion.sample(M, rng)
         else:
             p_a, p_d = np.full(M, model.action_noise), np.full(M, model.dust_slip)
-        model.set_samples(samples, p_a, p_d)
+        model.set_samples(drawn, p_a, p_d)
 
 
 def belief_for(view: AgentView, model: Model) -> Callable[[np.ndarray], Belief]:

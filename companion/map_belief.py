@@ -101,6 +101,7 @@ class MapBelief:
         self.kernel = (np.hypot(dx, dy) <= prior.unmapped_radius).astype(float)
         self.version = 0
         self._rate, self._rate_key = {}, {}
+        self._groups_key = self._plan_key = self._reloc_key = self._masks_key = None
 
     # -- what the rest of the core reads
     @property
@@ -214,29 +215,7 @@ class MapBelief:
     def sample(self, n_maps: int, rng: np.random.Generator, compiled: bool = False) -> MapSamples:
         """n_maps maps drawn from the belief (`compiled`: the unmapped hazards by `companion.map_kernel`, the
         same distribution from other draws)."""
-        P = len(self.prior_hazards)
-        kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
-        prior_in = np.zeros((n_maps, P), bool)
-        if self.change_unit == "group":
-            if P:
-                # a map-changing event moves or removes clusters, not single hazards: a group is kept or
-                # lost as a whole (one uniform per sample and group, against the sample's rho), and a
-                # group the sensor found changed (a hazard refuted, none confirmed) is lost in every sample
-                groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
-                u = rng.random((n_maps, len(groups)))[:, col]
-                # one trust for both kinds: an event moves a cluster's craters and its dust together
-                a0, b0 = self.a0, self.b0
-                rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
-                               n_maps)
-                prior_in[:] = u < rho[:, None]
-                changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
-                prior_in[:, np.isin(groups[col], changed)] = False
-        else:
-            for k in KINDS:
-                cols = kinds == k
-                if cols.any():
-                    rho = rng.beta(self.a[k], self.b[k], n_maps)
-                    prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
+        prior_in = self._draw_prior_in(n_maps, rng)
         unseen = ~self.viewed
         unmapped = {}
         for k in KINDS:
@@ -252,6 +231,69 @@ class MapBelief:
         if self.out_of_date:
             self._relocate(prior_in, unmapped, rng, compiled)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
+
+    def _draw_prior_in(self, n_maps: int, rng: np.random.Generator) -> np.ndarray:
+        """(n_maps, P) which unseen prior hazards each sample keeps."""
+        P = len(self.prior_hazards)
+        prior_in = np.zeros((n_maps, P), bool)
+        if self.change_unit == "group":
+            if P:
+                # a map-changing event moves or removes clusters, not single hazards: a group is kept or
+                # lost as a whole (one uniform per sample and group, against the sample's rho), and a
+                # group the sensor found changed (a hazard refuted, none confirmed) is lost in every sample
+                n_groups, col, lost = self._groups()
+                u = rng.random((n_maps, n_groups))[:, col]
+                # one trust for both kinds: an event moves a cluster's craters and its dust together
+                a0, b0 = self.a0, self.b0
+                rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
+                               n_maps)
+                np.less(u, rho[:, None], out=prior_in)
+                prior_in[:, lost] = False
+        else:
+            kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
+            for k in KINDS:
+                cols = kinds == k
+                if cols.any():
+                    rho = rng.beta(self.a[k], self.b[k], n_maps)
+                    prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
+        return prior_in
+
+    def _groups(self):
+        """(groups of the unseen prior hazards, each hazard's group among them, the hazards lost in every sample);
+        cached per version."""
+        if self._groups_key != self.version:
+            groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
+            changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
+            self._groups_cache = (len(groups), col, np.isin(groups[col], changed))
+            self._groups_key = self.version
+        return self._groups_cache
+
+    def sampled_tables(self, n_maps: int, rng: np.random.Generator):
+        """The compiled path's `SampledTables` of n_maps maps drawn from the belief, straight from its statistics
+        (`companion.belief_kernel`): the same distribution as `sample` and then tabulating, other draws."""
+        from companion import belief_kernel, map_kernel
+
+        prior_in = self._draw_prior_in(n_maps, rng)
+        relocated = belief_kernel.NO_RELOCATION
+        if self.out_of_date:
+            inputs = self._relocation_inputs()
+            if inputs is not None:
+                relocated = map_kernel.relocated(*self._relocation_masks(prior_in, inputs), rng)
+        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng)
+
+    def _table_plan(self):
+        if self._plan_key != self.version:
+            from companion import belief_kernel
+
+            unseen = ~self.viewed
+            lost, unit_of = np.zeros(len(self.prior_hazards), bool), None
+            if self.change_unit == "group" and len(self.prior_hazards):
+                _, unit_of, lost = self._groups()  # a group is kept or dropped whole
+            rates = [tuple(a[unseen] for a in self.rate(k)) for k in KINDS]
+            self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
+                                            self.fov_radius, rates, np.flatnonzero(unseen.reshape(-1)), unit_of)
+            self._plan_key = self.version
+        return self._plan
 
     @property
     def out_of_date(self) -> bool:
@@ -275,46 +317,16 @@ class MapBelief:
         finding them, the likelier they are gone), and r the posterior mean of "this world moves
         hazards rather than loses them", Beta(2 r0 + sightings, 2 (1 - r0) + refutations) with r0 =
         `relocate`: hazards found that no map had are evidence of moving, refutations of losing."""
-        W, H = self.size
-        unseen = np.flatnonzero(~self.viewed.reshape(-1))
-        if not len(unseen) or self.relocate <= 0.0:
+        inputs = self._relocation_inputs()
+        if inputs is None:
             return
-        near_goals = self.relocate_near == "goals" and self._placement is not None
-        if near_goals:
-            # where the a-priori map keeps its groups, relative to the mission's goals
-            per_anchor, anchor_of, size_of = self._placement
-            per_anchor = per_anchor[:, unseen]
-            mass = per_anchor.sum(axis=1)
-            where = per_anchor.sum(axis=0)
-            # the map's clusters keep apart: a large group lands by a goal no other large group holds
-            # (in this sample), as the map's large groups each hold a goal of their own
-            big = size_of >= BIG_GROUP
-            holders = np.bincount(anchor_of[np.flatnonzero(big)], minlength=len(mass))
-            exclusive = bool(len(holders)) and holders.max() <= 1
-        else:
-            # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the
-            # edge of a moved cluster) rather than anywhere
-            where = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
-            exclusive = False
-        where = where / where.sum()
-        # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
-        cdf_where = np.cumsum(where)
-        cdf_anchor = np.cumsum(per_anchor, axis=1) if near_goals else None
-        sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))
-        # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
-        # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
-        # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
-        # probability U (the unseen share of the grid), and a gone one is never found.
-        refutations = len(self.refuted_ids) + self.vanished
-        r = (2.0 * self.relocate + sightings) / (2.0 + sightings + refutations)
-        U = len(unseen) / (W * H)
-        moved = r * U / (r * U + 1.0 - r) if r < 1.0 else 1.0
-        refuted = np.array(self.refuted_ids, int)
         if compiled:
-            self._relocate_compiled(prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive,
-                                    cdf_where, cdf_anchor, mass if near_goals else None,
-                                    anchor_of if near_goals else None, big if near_goals else None)
+            from companion.map_kernel import relocated, scatter
+
+            scatter(relocated(*self._relocation_masks(prior_in, inputs), rng), unmapped)
             return
+        W, H = self.size
+        unseen, moved, sightings, exclusive, cdf_where, cdf_anchor, mass, anchor_of, big, refuted = inputs
         for m in range(prior_in.shape[0]):
             missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
             if not len(missing):
@@ -346,25 +358,71 @@ class MapBelief:
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
 
-    def _relocate_compiled(self, prior_in, unmapped, rng, refuted, unseen, moved, sightings, exclusive, cdf_where,
-                           cdf_anchor, mass, anchor_of, big) -> None:
-        """The per-sample loop of `_relocate` by `companion.map_kernel.relocate`: its inputs as masks."""
-        from companion.map_kernel import relocate
+    def _relocation_inputs(self):
+        """What `_relocate` draws from, the same for every sample of a belief version (cached): (unseen cells,
+        P(moved | not found yet), sightings, exclusive, cdf_where, cdf_anchor, mass, anchor_of, big, refuted),
+        or None when nothing can move."""
+        if self._reloc_key == self.version:
+            return self._reloc
+        self._reloc_key, self._reloc = self.version, None
+        W, H = self.size
+        unseen = np.flatnonzero(~self.viewed.reshape(-1))
+        if not len(unseen) or self.relocate <= 0.0:
+            return None
+        near_goals = self.relocate_near == "goals" and self._placement is not None
+        mass = anchor_of = big = cdf_anchor = None
+        if near_goals:
+            # where the a-priori map keeps its groups, relative to the mission's goals
+            per_anchor, anchor_of, size_of = self._placement
+            per_anchor = per_anchor[:, unseen]
+            mass = per_anchor.sum(axis=1)
+            where = per_anchor.sum(axis=0)
+            # the map's clusters keep apart: a large group lands by a goal no other large group holds
+            # (in this sample), as the map's large groups each hold a goal of their own
+            big = size_of >= BIG_GROUP
+            holders = np.bincount(anchor_of[np.flatnonzero(big)], minlength=len(mass))
+            exclusive = bool(len(holders)) and holders.max() <= 1
+            cdf_anchor = np.cumsum(per_anchor, axis=1)
+        else:
+            # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the
+            # edge of a moved cluster) rather than anywhere
+            where = sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen]
+            exclusive = False
+        where = where / where.sum()
+        # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
+        cdf_where = np.cumsum(where)
+        sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))
+        # Moved or gone? Hazards found that no map had say the world moves (or grows) hazards;
+        # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
+        # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
+        # probability U (the unseen share of the grid), and a gone one is never found.
+        refutations = len(self.refuted_ids) + self.vanished
+        r = (2.0 * self.relocate + sightings) / (2.0 + sightings + refutations)
+        U = len(unseen) / (W * H)
+        moved = r * U / (r * U + 1.0 - r) if r < 1.0 else 1.0
+        refuted = np.array(self.refuted_ids, int)
+        self._reloc = (unseen, moved, sightings, exclusive, cdf_where, cdf_anchor, mass, anchor_of, big, refuted)
+        return self._reloc
 
-        M, N = prior_in.shape[0], len(self.origin)
+    def _relocation_masks(self, prior_in, inputs) -> tuple:
+        """`companion.map_kernel.relocated`'s arguments but the generator: `_relocate`'s inputs as masks."""
+        from companion.map_kernel import miss_present
+
+        unseen, moved, sightings, exclusive, cdf_where, cdf_anchor, mass, anchor_of, big, refuted = inputs
+        N = len(self.origin)
         G = int(self.group.max()) + 1 if N else 1
-        miss = np.zeros((M, N), bool)
-        miss[:, refuted] = True
-        miss[:, self.prior_ids] |= ~prior_in
-        present = np.zeros((M, G), bool)  # groups with an a-priori hazard the sample keeps
-        kept_m, kept_col = np.nonzero(prior_in)
-        present[kept_m, self.group[self.prior_ids[kept_col]]] = True
-        confirmed = np.zeros(G, bool)
-        confirmed[self.group[np.array(self.confirmed_ids, int)]] = True
+        if self._masks_key != self.version:
+            refuted_mask = np.zeros(N, bool)
+            refuted_mask[refuted] = True
+            confirmed = np.zeros(G, bool)
+            confirmed[self.group[np.array(self.confirmed_ids, int)]] = True
+            self._masks_key, self._masks = self.version, (refuted_mask, confirmed)
+        refuted_mask, confirmed = self._masks
+        miss, present = miss_present(prior_in, self.prior_ids, refuted_mask, self.group, G)
         if mass is None:  # placement by the sightings: no goals, no exclusive clusters
             mass, anchor_of, big, cdf_anchor = np.ones(1), np.zeros(G, int), np.zeros(G, bool), np.ones((1, 1))
-        relocate(miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_where,
-                 unseen, self.viewed, self.size, moved, sightings, exclusive, rng, unmapped)
+        return (miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_where,
+                unseen, self.viewed, self.size, moved, sightings, exclusive)
 
 
 def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ cell and sample, inverted against that pmf, replaces a gamma and a Poisson draw:
 distribution, other draws.
 
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
-loop over samples and groups; `relocate` here is that loop compiled, with the same rule (a group
+loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group
 moves with probability p_move, lands its centroid on an unseen cell drawn from the placement's
 cumulative sums, a large group by a goal no other large group holds, hazards landing on seen cells
 dropped) and its own SplitMix64 stream: the same distribution, other draws
@@ -170,13 +170,15 @@ if AVAILABLE:
 
     @njit(cache=True)
     def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
-                  viewed, W, H, moved, sightings, exclusive, seed, out_crater, out_dust):
+                  viewed, W, H, moved, sightings, exclusive, seed, out_m, out_cell, out_kind):
         """miss (M, N): origin hazards missing in each sample; present (M, G): groups with a hazard the
-        sample keeps; confirmed (G,): groups a view confirmed. Adds the moved hazards to out_* (M, W, H)."""
+        sample keeps; confirmed (G,): groups a view confirmed. Lists each moved hazard as (sample, cell,
+        kind) in out_* (room for M * N), in sample order; returns how many."""
         M, N = miss.shape
         G = present.shape[1]
         A = mass.shape[0]
         state = _mix(seed)
+        n_out = 0
         gmiss = np.zeros(G, np.bool_)
         held = np.zeros(max(A, 1), np.bool_)
         for m in range(M):
@@ -236,23 +238,57 @@ if AVAILABLE:
                         x = int(np.rint(origin[i, 0] + shift_x))
                         y = int(np.rint(origin[i, 1] + shift_y))
                         if 0 <= x < W and 0 <= y < H and not viewed[x * H + y]:
-                            if int(origin[i, 3]) == CRATER:
-                                out_crater[m, x, y] += 1
-                            else:
-                                out_dust[m, x, y] += 1
+                            out_m[n_out], out_cell[n_out], out_kind[n_out] = m, x * H + y, int(origin[i, 3])
+                            n_out += 1
+        return n_out
+
+    @njit(cache=True)
+    def _miss_present(prior_in, prior_ids, refuted, group, n_groups):
+        """`_relocate`'s masks from a sample's kept prior hazards: miss (M, N) the refuted origin hazards and
+        the unseen ones dropped; present (M, G) the groups of the kept ones."""
+        M, P = prior_in.shape
+        N = refuted.shape[0]
+        miss = np.empty((M, N), np.bool_)
+        present = np.zeros((M, n_groups), np.bool_)
+        for m in range(M):
+            miss[m, :] = refuted
+            for j in range(P):
+                if prior_in[m, j]:
+                    present[m, group[prior_ids[j]]] = True
+                else:
+                    miss[m, prior_ids[j]] = True
+        return miss, present
 
 
-def relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
-             viewed, size, moved: float, sightings: float, exclusive: bool, rng, unmapped: dict) -> None:
-    """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out); adds in place."""
+def scatter(relocated_hazards, unmapped: dict) -> None:
+    """Add `relocated`'s (sample, cell, kind) hazards to the (M, W, H) counts per kind, in place."""
+    m, cell, kind = relocated_hazards
+    for k in (CRATER, DUST):
+        sel = kind == k
+        np.add.at(unmapped[k].reshape(len(unmapped[k]), -1), (m[sel], cell[sel]), 1)
+
+
+def miss_present(prior_in, prior_ids, refuted, group, n_groups: int):
+    """(miss (M, N), present (M, G)): the origin hazards each sample misses (refuted, or unseen and dropped),
+    and the groups with a prior hazard it keeps."""
+    return _miss_present(np.ascontiguousarray(prior_in), np.ascontiguousarray(prior_ids, np.int64),
+                         np.ascontiguousarray(refuted), np.ascontiguousarray(group, np.int64), int(n_groups))
+
+
+def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_where, unseen,
+              viewed, size, moved: float, sightings: float, exclusive: bool, rng):
+    """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out): the hazards it moves,
+    as (sample, cell, kind) arrays in sample order."""
     W, H = size
-    _relocate(np.ascontiguousarray(miss), np.ascontiguousarray(group, np.int64), np.ascontiguousarray(present),
+    cap = miss.shape[0] * miss.shape[1]
+    out_m, out_cell, out_kind = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64)
+    n = _relocate(np.ascontiguousarray(miss), np.ascontiguousarray(group, np.int64), np.ascontiguousarray(present),
               np.ascontiguousarray(confirmed), np.ascontiguousarray(origin, float), np.ascontiguousarray(big),
               np.ascontiguousarray(anchor_of, np.int64), np.ascontiguousarray(mass, float),
               np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_where, float),
               np.ascontiguousarray(unseen, np.int64), np.ascontiguousarray(viewed.reshape(-1)), W, H, float(moved),
-              float(sightings), bool(exclusive), np.uint64(int(rng.integers(0, 2 ** 63))),
-              unmapped[CRATER], unmapped[DUST])
+              float(sightings), bool(exclusive), np.uint64(int(rng.integers(0, 2 ** 63))), out_m, out_cell, out_kind)
+    return out_m[:n], out_cell[:n], out_kind[:n]
 
 
 def unmapped_counts(shape: np.ndarray, rate: np.ndarray, n_maps: int, rng: np.random.Generator) -> np.ndarray:
@@ -294,5 +330,6 @@ def warm() -> None:
     one = np.ones((1, 1), np.bool_)
     _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
               np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.arange(9, dtype=np.int64),
-              np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, np.uint64(1), np.zeros((1, 3, 3), np.int32),
-              np.zeros((1, 3, 3), np.int32))
+              np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, np.uint64(1), np.empty(1, np.int64),
+              np.empty(1, np.int64), np.empty(1, np.int64))
+    _miss_present(one, np.zeros(1, np.int64), np.zeros(1, np.bool_), np.zeros(1, np.int64), 1)

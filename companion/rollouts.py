@@ -49,9 +49,11 @@ class Model:
         self.tables = MapTables.build(self.grid, hazards, self.fov_radius)
         self.sampled, self.noise = None, None
 
-    def set_samples(self, samples: MapSamples, action_noise: np.ndarray, dust_slip: np.ndarray) -> None:
-        """Drive the next rollouts through sampled maps, each with its own (p_a, p_d)."""
-        if self.compiled:
+    def set_samples(self, samples: MapSamples | SampledTables, action_noise: np.ndarray, dust_slip: np.ndarray) -> None:
+        """Drive the next rollouts through sampled maps (or their tables, made already), each with its own (p_a, p_d)."""
+        if isinstance(samples, SampledTables):
+            self.sampled = samples
+        elif self.compiled:
             from companion.map_kernel import sampled_tables
             self.sampled = sampled_tables(self.grid, samples, self.fov_radius)
         else:

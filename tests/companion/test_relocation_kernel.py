@@ -1,4 +1,4 @@
-"""The compiled relocation (companion.map_kernel.relocate) moves the same groups to the same places, in
+"""The compiled relocation (companion.map_kernel.relocated) moves the same groups to the same places, in
 distribution, as MapBelief._relocate's numpy loop: many samples of one out-of-date belief, both paths
 on the same kept/missing draws, their moved-hazard counts and where they land compared. The same
 comparison tells the goals placement from the sightings one, so it would see a changed rule."""
@@ -82,7 +82,7 @@ def test_the_comparison_fails_when_the_compiled_rule_is_altered(near, alter, mon
     same comparisons must see it (the sightings placement is too even for reversing to show)."""
     from companion import map_kernel
 
-    real = map_kernel.relocate
+    real = map_kernel.relocated
 
     def altered(*args):
         args = list(args)
@@ -90,7 +90,7 @@ def test_the_comparison_fails_when_the_compiled_rule_is_altered(near, alter, mon
         return real(*args)
     b = _stale_belief(near)
     n_np, where_np = _landings(b, False, 1)
-    monkeypatch.setattr(map_kernel, "relocate", altered)
+    monkeypatch.setattr(map_kernel, "relocated", altered)
     n_c, where_c = _landings(b, True, 2)
     # the test above would fail
     assert max(abs(_z(n_np[:, None], n_c[:, None])[0]), np.abs(_z(where_np, where_c)).max()) > Z_MAX
