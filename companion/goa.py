@@ -139,19 +139,58 @@ def _quantiles(a: np.ndarray, q) -> list:
 
 
 def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:
+    """Every goal's outcomes at once, (G, n) arrays a few numpy calls each: the same numbers as scoring goal by
+    goal (`outcome_classes`, `partial_moments` and `rollout_forecast` on its columns), whose per-call cost was a
+    third of a 25-rollout assessment."""
+    G, n = len(ro.goals), ro.n
+    d = ro.delivered.reshape(G, n)
+    h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
+    row = np.arange(G)[:, None]
+    pmfs = []
+    for oc in outcomes:
+        ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
+        counts = np.bincount((ranks + K * row).reshape(-1), minlength=G * K)[:G * K].reshape(G, K)
+        pmfs.append(((counts / max(n, 1)).tolist(), z))
+    delivered = np.count_nonzero(d, axis=1)
+    forecasts = _forecasts(d, h, r, delivered)
     out = []
-    for j, g in enumerate(ro.goals):
-        cols = ro.columns(j)
-        d, h, r = ro.delivered[cols], ro.final_hits[cols], ro.reach_step[cols]
+    for j, g in enumerate(ro.goals.tolist()):
         results = []
-        for oc in outcomes:
-            ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
-            pmf = np.bincount(ranks, minlength=K)[:K] / max(len(ranks), 1)
-            upm, lpm = partial_moments(pmf, z)
+        for oc, (pmf, z) in zip(outcomes, pmfs):
+            upm, lpm = _moments(pmf[j], z)
             conf = map_confidence(upm, lpm, mapping)
-            results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(float(p) for p in pmf), z, upm, lpm))
-        out.append(GoalAssessment(int(g), names[int(g)], float(d.mean()) if len(d) else 0.0, tuple(results),
-                                  rollout_forecast(d, h, r)))
+            results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(pmf[j]), z, upm, lpm))
+        out.append(GoalAssessment(g, names[g], int(delivered[j]) / n if n else 0.0, tuple(results), forecasts[j]))
+    return out
+
+
+def _moments(pmf: list, z: int) -> tuple[float, float]:
+    """`partial_moments` of a short pmf in plain Python: numpy sums fewer than 8 terms left to right, so
+    the floats are the same; longer ones go to numpy."""
+    if len(pmf) >= 8:
+        return partial_moments(pmf, z)
+    lpm, upm = 0.0, 0.0
+    for i, p in enumerate(pmf):
+        if i < z:
+            lpm += (z - i) * p
+        else:
+            upm += (i - z + 1) * p
+    return upm, lpm
+
+
+def _forecasts(d: np.ndarray, h: np.ndarray, r: np.ndarray, delivered: np.ndarray) -> list[dict]:
+    """`rollout_forecast` of each goal's row, by two sorts for all goals."""
+    G, n = d.shape
+    q = np.asarray(FORECAST_QUANTILES)
+    at = lambda size: np.maximum(np.ceil(q * size - 1e-9).astype(int) - 1, 0)  # noqa: E731 (as _quantiles)
+    hits = np.sort(h, axis=1)[:, at(n)].tolist() if n else [None] * G
+    # undelivered rollouts sorted past every delivered one, so row g's first delivered[g] are its arrivals
+    arrived = np.sort(np.where(d, r, np.iinfo(np.int64).max), axis=1)
+    out = []
+    for j in range(G):
+        k = int(delivered[j])
+        steps = arrived[j, at(k)].tolist() if k else None
+        out.append({"quantiles": list(FORECAST_QUANTILES), "hits": hits[j], "steps_to_goal": steps, "rollouts": n})
     return out
 
 
