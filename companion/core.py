@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from companion import experience
 from companion.belief import Belief, belief_for
 from companion.goa import GoalAssessment, assess_goals, choose_goal
 from companion.predictives import ConditionedPredictive, Predictive, predictive_for
@@ -240,24 +241,17 @@ class EtGoaCore:
         ro = self.simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
         results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
         chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
-        # experience buffer: the chosen goal's predicted FOV counts, step by step
+        # experience buffer: the chosen goal's predicted FOV counts, step by step, while each rollout runs
         cols = ro.columns(chosen)
-        P = ro.path[:, cols]
-        # A rollout that delivers or breaks at step k ends there, and so would the episode: the
-        # vehicle is not observed at k, so only rollouts still running contribute to step k.
-        ended = (ro.reach_step[cols] <= steps) | (ro.final_hits[cols] >= self.model.breaking_hits)
-        last_seen = ro.done_step[cols] - ended
-        alive = np.arange(1, steps + 1)[:, None] <= last_seen[None, :]
         tables = self.model.tables if self.model.sampled is None else self.model.sampled
-        if ro.map_offset is not None:
-            P = P + ro.map_offset[cols]
-        samples = {"craters": tables.craters_fov[P], "dust": tables.dust_fov[P]}
+        samples, alive = experience.samples(ro, chosen, tables, steps, self.model.breaking_hits, self.model.compiled)
         q = self.view.vehicle.dust_miss
         if q > 0:  # in dust each hazard in view is reported with probability 1 - q, in the model as in the truth
+            P = ro.path[:, cols] if ro.map_offset is None else ro.path[:, cols] + ro.map_offset[cols]
             keep = np.where(tables.in_dust[P], 1.0 - q, 1.0)
             samples = {m: self.rng.binomial(v, keep) for m, v in samples.items()}
         self.predictions = self.new_predictive(samples, alive)
-        self._conditioned = isinstance(self.predictions, ConditionedPredictive)
+        self._conditioned = _conditioned(self.predictions)
         self._delivered = ro.delivered[cols].astype(float)
         others = [g.success_probability for g in results if g.goal != chosen]
         self._alternative = max(others) if others else None
@@ -271,6 +265,18 @@ class EtGoaCore:
         self.trigger.reset()
         self.history.append(rec)
         return rec
+
+
+_CONDITIONED: dict[type, bool] = {}
+
+
+def _conditioned(predictive) -> bool:
+    """isinstance against the Protocol once per class of predictive: the check walks the protocol's members
+    (~50 us an assessment); a class's instances all have the same ones."""
+    kind = type(predictive)
+    if kind not in _CONDITIONED:
+        _CONDITIONED[kind] = isinstance(predictive, ConditionedPredictive)
+    return _CONDITIONED[kind]
 
 
 def new_core(view: AgentView, policies, strategy: str | None, agent_seed: int) -> EtGoaCore:

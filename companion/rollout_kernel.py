@@ -140,19 +140,18 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
         uniforms: np.ndarray | None = None, parallel: bool | None = None):
     """G * n rollouts as arrays: (path (N, T), delivered, final_hits, reach_step, done_step, map_off)."""
     goals = np.asarray(goals, np.int64)
-    G, C = len(goals), model.grid.n_cells
-    N = G * n
-    goal_off = np.repeat(goals * C, n).astype(np.int64)
+    C = model.grid.n_cells
+    M = 0 if model.sampled is None else model.sampled.n_maps
+    goal_off, map_of, map_off = _layout(tuple(goals.tolist()), n, M, C)
+    N = len(goal_off)
     if model.sampled is None:
-        t, map_off = model.tables, np.zeros(N, np.int64)
-        p_a, p_d = model.action_noise, model.dust_slip
-    else:  # rollout i of every goal drives sampled map i mod M, as in `simulate`
+        t = model.tables
+        pa, inv_a = noise_inputs(model.action_noise, N)
+        pd, inv_d = noise_inputs(model.dust_slip, N)
+    else:  # rollout i of every goal drives sampled map i mod M, as in `simulate`; (p, 3 / p) per map, then spread
         t = model.sampled
-        map_of = np.tile(np.arange(n) % t.n_maps, G)
-        map_off = (map_of * C).astype(np.int64)
-        p_a, p_d = model.noise[0][map_of], model.noise[1][map_of]
-    pa, inv_a = noise_inputs(p_a, N)
-    pd, inv_d = noise_inputs(p_d, N)
+        pa, inv_a = (a[map_of] for a in noise_inputs(model.noise[0], M))
+        pd, inv_d = (a[map_of] for a in noise_inputs(model.noise[1], M))
     path = np.empty((N, steps), np.int32)
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
@@ -166,6 +165,24 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
        np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
        path, delivered, final_hits, reach_step, done_step)
     return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off)
+
+
+_layouts: dict = {}
+
+
+def _layout(goals: tuple, n: int, M: int, C: int):
+    """(goal offset, sampled map, map offset) per rollout, the same for every assessment of a mission: kept
+    (not marked read-only: numba would compile a read-only signature apart, past the warm-up)."""
+    key = (goals, n, M, C)
+    if key not in _layouts:
+        G = len(goals)
+        goal_off = np.repeat(np.asarray(goals, np.int64) * C, n)
+        map_of = np.tile(np.arange(n) % M, G) if M else np.zeros(G * n, np.int64)
+        map_off = (map_of * C).astype(np.int64)
+        if len(_layouts) > 64:  # a long-lived process that met many shapes
+            _layouts.clear()
+        _layouts[key] = goal_off, map_of, map_off
+    return _layouts[key]
 
 
 def _flat(a: np.ndarray, dtype) -> np.ndarray:

@@ -21,7 +21,7 @@ log = logging.getLogger("companion.warmup")
 def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
     """Compile or load the kernels, then assess once from the start, on a throwaway generator and the
     a-priori map `chart` (any episode's: only the shapes matter); the times."""
-    from companion import belief_kernel, map_kernel, rollout_kernel
+    from companion import belief_kernel, experience, map_kernel, rollout_kernel
     from companion.core import EtGoaCore
 
     t0 = time.perf_counter()
@@ -30,6 +30,7 @@ def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
         rollout_kernel.warm()
         map_kernel.warm()
         belief_kernel.warm()
+        experience.warm()
     t1 = time.perf_counter()
     core = EtGoaCore(view, policies, np.random.default_rng(0), "etgoa")
     x, y = view.world.start
