@@ -119,36 +119,60 @@ def _make_stale(core, obs) -> None:
 
 def bench_paths(report: dict) -> None:
     """The whole 3-goal assessment (belief samples to confidences) on the compiled path beside the numpy
-    path, both measured here; the compiled one on one thread and on all."""
+    path, both measured here, interleaved one assessment each in turn (the machine's speed drifts): numpy,
+    compiled on one thread, compiled on all threads (forced, whatever the load-aware rule would pick)."""
     if not rollout_kernel.AVAILABLE:
         report["paths"] = {"skipped": "numba not installed (pip install 'etgoa[fast]')"}
         return
+    from companion import belief_kernel, experience
+
     rollout_kernel.warm()
     map_kernel.warm()
-    out = {"threads": rollout_kernel.threads()}
+    belief_kernel.warm()
+    experience.warm()
     all_threads = rollout_kernel.threads()
-    for name, belief, predictive, rollouts, stale in (
-            ("probabilistic_1000", "probabilistic", "conditioned", 1000, False),
-            ("probabilistic_out_of_date_1000", "probabilistic", "conditioned", 1000, True),
-            ("certain_1000", "certain", "marginal", 1000, False),
-            ("probabilistic_25", "probabilistic", "conditioned", 25, False)):
-        ms = {}
+    out = {"threads": all_threads, "load_average_before": os.getloadavg()[0]}
+    for name, belief, predictive, rollouts, stale, fresh in (
+            ("probabilistic_1000", "probabilistic", "conditioned", 1000, False, False),
+            ("probabilistic_out_of_date_1000", "probabilistic", "conditioned", 1000, True, False),
+            ("certain_1000", "certain", "marginal", 1000, False, False),
+            ("probabilistic_25", "probabilistic", "conditioned", 25, False, False),
+            ("probabilistic_out_of_date_25", "probabilistic", "conditioned", 25, True, False),
+            # the belief changed since the last assessment (in flight it has, nearly every step): what the
+            # compiled path keeps per belief version is made again
+            ("probabilistic_25_new_belief_version", "probabilistic", "conditioned", 25, False, True)):
+        cores = {}
         for path in ("numpy", "compiled"):
             _, obs, core = _assessed_core(belief, predictive, path == "compiled", rollouts)
             if stale:
                 _make_stale(core, obs)
-            first = _timeit(lambda: core.assess_now(obs, "bench"), repeat=1, warmup=0)[0]
-            reps = 200 if rollouts <= 25 else 20
-            ms[path] = 1e3 * statistics.median(_timeit(lambda: core.assess_now(obs, "bench"), repeat=reps))
-            if path == "compiled":
-                out[f"{name}_compiled_first_ms"] = 1e3 * first
-                rollout_kernel.use_threads(1)
-                out[f"{name}_compiled_1_thread_ms"] = 1e3 * statistics.median(
-                    _timeit(lambda: core.assess_now(obs, "bench"), repeat=reps))
-                rollout_kernel.use_threads(all_threads)
-        out[f"{name}_numpy_ms"] = ms["numpy"]
-        out[f"{name}_compiled_ms"] = ms["compiled"]
-        out[f"{name}_speedup"] = ms["numpy"] / ms["compiled"]
+            cores[path] = core
+        out[f"{name}_compiled_first_ms"] = 1e3 * _timeit(lambda: cores["compiled"].assess_now(obs, "bench"), 1, 0)[0]
+
+        def once(core):
+            if fresh:
+                core.belief.map_belief.version += 1
+            t0 = time.perf_counter()
+            core.assess_now(obs, "bench")
+            return time.perf_counter() - t0
+        times = {"numpy": [], "compiled_1_thread": [], "compiled_all_threads": []}
+        reps = 200 if rollouts <= 25 else 20
+        for rep in range(reps + 1):
+            t_np = once(cores["numpy"])
+            rollout_kernel.use_threads(1)
+            t_1 = once(cores["compiled"])
+            rollout_kernel.use_threads(all_threads)
+            rollout_kernel.LOAD_AWARE = False
+            t_all = once(cores["compiled"])
+            rollout_kernel.LOAD_AWARE = True
+            if rep:  # the first of each is a warm-up
+                for k, v in zip(times, (t_np, t_1, t_all)):
+                    times[k].append(v)
+        for k, v in times.items():
+            out[f"{name}_{k}_ms"] = 1e3 * statistics.median(v)
+        out[f"{name}_speedup"] = out[f"{name}_numpy_ms"] / min(out[f"{name}_compiled_1_thread_ms"],
+                                                               out[f"{name}_compiled_all_threads_ms"])
+    out["load_average_after"] = os.getloadavg()[0]
     out["target"] = "3 goals x 1000 x 250, probabilistic (also out of date): <= 5 ms; at 25 rollouts <= 0.3 ms"
     report["paths"] = out
 

@@ -15,19 +15,26 @@ from companion.rollout_kernel import AVAILABLE
 if AVAILABLE:
     from numba import njit
 
+    _BLOCK = 32  # rollouts read side by side, so that each output row is written in runs, not one cell apart
+
     @njit(cache=True)
     def _gather(path, col0, n, map_off, craters_fov, dust_fov, reach_step, final_hits, done_step, breaking, steps,
                 craters, dust, alive):
-        for c in range(n):
-            i = col0 + c
-            ended = reach_step[i] <= steps or final_hits[i] >= breaking
-            last = done_step[i] - (1 if ended else 0)
-            off = map_off[i] if map_off.shape[0] else 0
+        last = np.empty(_BLOCK, np.int64)
+        off = np.empty(_BLOCK, np.int64)
+        for b0 in range(0, n, _BLOCK):
+            b1 = min(b0 + _BLOCK, n)
+            for c in range(b0, b1):
+                i = col0 + c
+                ended = reach_step[i] <= steps or final_hits[i] >= breaking
+                last[c - b0] = done_step[i] - (1 if ended else 0)
+                off[c - b0] = map_off[i] if map_off.shape[0] else 0
             for k in range(steps):
-                cell = off + path[i, k]
-                craters[k, c] = craters_fov[cell]
-                dust[k, c] = dust_fov[cell]
-                alive[k, c] = k + 1 <= last
+                for c in range(b0, b1):
+                    cell = off[c - b0] + path[col0 + c, k]
+                    craters[k, c] = craters_fov[cell]
+                    dust[k, c] = dust_fov[cell]
+                    alive[k, c] = k + 1 <= last[c - b0]
 
 
 def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool = False):

@@ -34,6 +34,12 @@ except ImportError:  # the onboard install without the `fast` extra
     AVAILABLE = False
 
 PARALLEL_MIN_STEPS = 20_000  # rollouts x horizon below which starting the threads costs more than they save
+# Threads pay only with a core to spare: on this 2-core machine with other work on it (load average 7)
+# two threads took twice one thread's time for 3 x 1000 x 250 rollouts (a thread's share waits for a core);
+# on it quiet they took 0.75-1.0 of it (README, "The compiled rollout path"). So a batch goes parallel only
+# while the 1-minute load average leaves a core idle; `LOAD_AWARE = False` (the benchmark's two-thread
+# column) skips the check. Results do not depend on it: each rollout has its own stream.
+LOAD_AWARE = True
 
 
 if AVAILABLE:
@@ -156,7 +162,7 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
     if parallel is None:
-        parallel = threads() > 1 and N * steps >= PARALLEL_MIN_STEPS
+        parallel = threads() > 1 and N * steps >= PARALLEL_MIN_STEPS and (not LOAD_AWARE or _core_to_spare())
     fn = _rollouts_parallel if parallel else _rollouts_serial
     # the dtypes the model holds anyway (no copies), and the ones `warm` compiles for
     fn(np.int64(cell), np.int64(hits), goal_off, map_off, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
@@ -165,6 +171,23 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
        np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
        path, delivered, final_hits, reach_step, done_step)
     return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off)
+
+
+_load_checked = [0.0, True]  # (when, answer): the load average changes over seconds, not per batch
+
+
+def _core_to_spare() -> bool:
+    import os
+    import time
+
+    now = time.monotonic()
+    if now - _load_checked[0] > 1.0:
+        try:
+            _load_checked[1] = os.getloadavg()[0] <= (os.cpu_count() or 1) - 1.0
+        except OSError:  # no load average on this platform: let the threads run
+            _load_checked[1] = True
+        _load_checked[0] = now
+    return _load_checked[1]
 
 
 _layouts: dict = {}
