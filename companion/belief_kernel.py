@@ -177,13 +177,31 @@ class TablePlan:
     q: np.ndarray  # (2, U) 1 / (1 + rate)
     p0: np.ndarray  # (2, U) P(no unmapped hazard) per cell
     unseen: np.ndarray  # (U,) cells
+    hazards_key: tuple = ()  # what the hazard part (all above but the rates) was made from
 
 
 def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, unmapped_r: float, fov: float,
-         rates, unseen: np.ndarray, unit_of: np.ndarray | None = None) -> TablePlan:
+         rates, unseen: np.ndarray, unit_of: np.ndarray | None = None, previous: TablePlan | None = None) -> TablePlan:
     """The shared part of one belief version's tables: hazards (K, 4), `dropped_always` (P,) prior hazards no
     sample keeps, `rates` per kind (shape, rate) over the unseen cells, `unit_of` (P,) which unit of hazards
-    kept or dropped together each prior hazard is in (None: each on its own)."""
+    kept or dropped together each prior hazard is in (None: each on its own). The hazard part is taken from
+    `previous` when made from the same hazards: most steps only view new cells, which changes the rates alone."""
+    key = (seen.tobytes(), prior.tobytes(), dropped_always.tobytes(), None if unit_of is None else unit_of.tobytes(),
+           tuple(size), float(unmapped_r), float(fov))
+    if previous is not None and previous.hazards_key == key:
+        part = previous
+    else:
+        part = _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of)
+    shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
+    rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
+    h = shape * np.log1p(1.0 / rate)  # -log p0
+    return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
+                     part.units, part.stamp, np.cumsum(h, axis=1), shape, 1.0 / (1.0 + rate), np.exp(-h),
+                     np.asarray(unseen, np.int64), key)
+
+
+def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
+    """A `TablePlan` without the rates (None there)."""
     W, H = size
     C = W * H
     rows = np.ascontiguousarray(np.vstack([seen.reshape(-1, 4), prior.reshape(-1, 4)]), float)
@@ -215,11 +233,8 @@ def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, 
     st_in = _all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1)
     st_vw = _all_spans(centre, float(fov), False, 2 * k + 1, 2 * k + 1)
     stamp = tuple(a[:st[3][1]] for st in (st_in, st_vw) for a in st[:3]) + (k,)
-    shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
-    rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
-    h = shape * np.log1p(1.0 / rate)  # -log p0
     return TablePlan(W, H, prior[:, 3].astype(np.int64), ~dropped_always, tuple(prior_spans), base_inside, base_view,
-                     units, stamp, np.cumsum(h, axis=1), shape, 1.0 / (1.0 + rate), np.exp(-h), np.asarray(unseen, np.int64))
+                     units, stamp, None, None, None, None, None)
 
 
 NO_RELOCATION = (np.zeros(0, np.int64),) * 3

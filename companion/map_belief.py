@@ -101,7 +101,7 @@ class MapBelief:
         self.kernel = (np.hypot(dx, dy) <= prior.unmapped_radius).astype(float)
         self.version = 0
         self._rate, self._rate_key = {}, {}
-        self._groups_key = self._plan_key = self._reloc_key = self._masks_key = None
+        self._groups_key = self._plan_key = self._reloc_key = self._masks_key = self._smoothed_key = None
 
     # -- what the rest of the core reads
     @property
@@ -120,19 +120,28 @@ class MapBelief:
             # sightings of either kind count toward both: craters and dust zones come together
             # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
             # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
-            seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
             total = {k: self.unmapped_seen[k].sum() for k in KINDS}
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
-            n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0)
-            v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
-            # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
-            # that has shown many hazards no map had probably holds more where nobody has looked
-            g = seen.sum() / max(float(self.viewed.sum()), 1.0)
+            n, v, g = self._smoothed()
             kappa = self.global_weight
             # lambda_k(c) = pi_k lambda(c): a Gamma scaled by pi_k is a Gamma with rate / pi_k
             self._rate[kind] = (2.0 * self.alpha0 + n + kappa * g, (self.beta0 + v + kappa) / (2.0 * share))
             self._rate_key[kind] = key
         return self._rate[kind]
+
+    def _smoothed(self) -> tuple:
+        """(sightings within `unmapped_radius` of each cell, cells seen within it, sightings per cell seen), the
+        same for both kinds: worked out once per version."""
+        if self._smoothed_key != self.version:
+            seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
+            # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
+            n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
+            v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
+            # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
+            # that has shown many hazards no map had probably holds more where nobody has looked
+            g = seen.sum() / max(float(self.viewed.sum()), 1.0)
+            self._smoothed_key, self._smoothed_value = self.version, (n, v, g)
+        return self._smoothed_value
 
     def expected_unmapped(self, kind: int) -> float:
         """E[number of unmapped hazards of this kind in the cells not yet seen]."""
@@ -291,7 +300,8 @@ class MapBelief:
                 _, unit_of, lost = self._groups()  # a group is kept or dropped whole
             rates = [tuple(a[unseen] for a in self.rate(k)) for k in KINDS]
             self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
-                                            self.fov_radius, rates, np.flatnonzero(unseen.reshape(-1)), unit_of)
+                                            self.fov_radius, rates, np.flatnonzero(unseen.reshape(-1)), unit_of,
+                                            self._plan if self._plan_key is not None else None)
             self._plan_key = self.version
         return self._plan
 
