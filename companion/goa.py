@@ -138,6 +138,14 @@ def _quantiles(a: np.ndarray, q) -> list:
     return s[np.maximum(np.ceil(np.asarray(q) * len(s) - 1e-9).astype(int) - 1, 0)].tolist()
 
 
+_NEVER = np.iinfo(np.int64).max
+
+
+def _at(size: int) -> list[int]:
+    """The sorted positions `_quantiles` reads, in Python floats (the same doubles numpy computes there)."""
+    return [max(math.ceil(q * size - 1e-9) - 1, 0) for q in FORECAST_QUANTILES]
+
+
 def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:
     """Every goal's outcomes at once, (G, n) arrays a few numpy calls each: the same numbers as scoring goal by
     goal (`outcome_classes`, `partial_moments` and `rollout_forecast` on its columns), whose per-call cost was a
@@ -181,15 +189,12 @@ def _moments(pmf: list, z: int) -> tuple[float, float]:
 def _forecasts(d: np.ndarray, h: np.ndarray, r: np.ndarray, delivered: np.ndarray) -> list[dict]:
     """`rollout_forecast` of each goal's row, by two sorts for all goals."""
     G, n = d.shape
-    q = np.asarray(FORECAST_QUANTILES)
-    at = lambda size: np.maximum(np.ceil(q * size - 1e-9).astype(int) - 1, 0)  # noqa: E731 (as _quantiles)
-    hits = np.sort(h, axis=1)[:, at(n)].tolist() if n else [None] * G
+    hits = np.sort(h, axis=1)[:, _at(n)].tolist() if n else [None] * G
     # undelivered rollouts sorted past every delivered one, so row g's first delivered[g] are its arrivals
-    arrived = np.sort(np.where(d, r, np.iinfo(np.int64).max), axis=1)
+    arrived = np.sort(np.where(d, r, _NEVER), axis=1)
     out = []
-    for j in range(G):
-        k = int(delivered[j])
-        steps = arrived[j, at(k)].tolist() if k else None
+    for j, k in enumerate(delivered.tolist()):
+        steps = arrived[j, _at(k)].tolist() if k else None
         out.append({"quantiles": list(FORECAST_QUANTILES), "hits": hits[j], "steps_to_goal": steps, "rollouts": n})
     return out
 
