@@ -2,7 +2,8 @@
 
 Sections (each can be skipped with --skip NAME):
   paths       the whole 3-goal assessment on the compiled path beside the numpy path (1000 and 25
-              rollouts, probabilistic belief fresh and out of date, certain belief; 1 thread and all)
+              rollouts, probabilistic belief fresh and out of date, certain belief, and at 25 a belief
+              changed since the last assessment; one thread and all, interleaved per assessment)
   assessment  3-goal GOA at 1000 rollouts x 250 steps; 25 rollouts vs a per-rollout,
               per-step Python loop over the same transition function (the baseline) and vs
               the authors' reported ~10 s
