@@ -34,6 +34,12 @@ except ImportError:  # the onboard install without the `fast` extra
     AVAILABLE = False
 
 PARALLEL_MIN_STEPS = 20_000  # rollouts x horizon below which starting the threads costs more than they save
+# Threads pay only with a core to spare: on this 2-core machine with other work on it (load average 7)
+# two threads took twice one thread's time for 3 x 1000 x 250 rollouts (a thread's share waits for a core);
+# on it quiet they took 0.75-1.0 of it (README, "The compiled rollout path"). So a batch goes parallel only
+# while the 1-minute load average leaves a core idle; `LOAD_AWARE = False` (the benchmark's two-thread
+# column) skips the check. Results do not depend on it: each rollout has its own stream.
+LOAD_AWARE = True
 
 
 if AVAILABLE:
@@ -140,24 +146,23 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
         uniforms: np.ndarray | None = None, parallel: bool | None = None):
     """G * n rollouts as arrays: (path (N, T), delivered, final_hits, reach_step, done_step, map_off)."""
     goals = np.asarray(goals, np.int64)
-    G, C = len(goals), model.grid.n_cells
-    N = G * n
-    goal_off = np.repeat(goals * C, n).astype(np.int64)
+    C = model.grid.n_cells
+    M = 0 if model.sampled is None else model.sampled.n_maps
+    goal_off, map_of, map_off = _layout(tuple(goals.tolist()), n, M, C)
+    N = len(goal_off)
     if model.sampled is None:
-        t, map_off = model.tables, np.zeros(N, np.int64)
-        p_a, p_d = model.action_noise, model.dust_slip
-    else:  # rollout i of every goal drives sampled map i mod M, as in `simulate`
+        t = model.tables
+        pa, inv_a = noise_inputs(model.action_noise, N)
+        pd, inv_d = noise_inputs(model.dust_slip, N)
+    else:  # rollout i of every goal drives sampled map i mod M, as in `simulate`; (p, 3 / p) per map, then spread
         t = model.sampled
-        map_of = np.tile(np.arange(n) % t.n_maps, G)
-        map_off = (map_of * C).astype(np.int64)
-        p_a, p_d = model.noise[0][map_of], model.noise[1][map_of]
-    pa, inv_a = noise_inputs(p_a, N)
-    pd, inv_d = noise_inputs(p_d, N)
+        pa, inv_a = (a[map_of] for a in noise_inputs(model.noise[0], M))
+        pd, inv_d = (a[map_of] for a in noise_inputs(model.noise[1], M))
     path = np.empty((N, steps), np.int32)
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
     if parallel is None:
-        parallel = threads() > 1 and N * steps >= PARALLEL_MIN_STEPS
+        parallel = threads() > 1 and N * steps >= PARALLEL_MIN_STEPS and (not LOAD_AWARE or _core_to_spare())
     fn = _rollouts_parallel if parallel else _rollouts_serial
     # the dtypes the model holds anyway (no copies), and the ones `warm` compiles for
     fn(np.int64(cell), np.int64(hits), goal_off, map_off, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
@@ -166,6 +171,41 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
        np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
        path, delivered, final_hits, reach_step, done_step)
     return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off)
+
+
+_load_checked = [0.0, True]  # (when, answer): the load average changes over seconds, not per batch
+
+
+def _core_to_spare() -> bool:
+    import os
+    import time
+
+    now = time.monotonic()
+    if now - _load_checked[0] > 1.0:
+        try:
+            _load_checked[1] = os.getloadavg()[0] <= (os.cpu_count() or 1) - 1.0
+        except OSError:  # no load average on this platform: let the threads run
+            _load_checked[1] = True
+        _load_checked[0] = now
+    return _load_checked[1]
+
+
+_layouts: dict = {}
+
+
+def _layout(goals: tuple, n: int, M: int, C: int):
+    """(goal offset, sampled map, map offset) per rollout, the same for every assessment of a mission: kept
+    (not marked read-only: numba would compile a read-only signature apart, past the warm-up)."""
+    key = (goals, n, M, C)
+    if key not in _layouts:
+        G = len(goals)
+        goal_off = np.repeat(np.asarray(goals, np.int64) * C, n)
+        map_of = np.tile(np.arange(n) % M, G) if M else np.zeros(G * n, np.int64)
+        map_off = (map_of * C).astype(np.int64)
+        if len(_layouts) > 64:  # a long-lived process that met many shapes
+            _layouts.clear()
+        _layouts[key] = goal_off, map_of, map_off
+    return _layouts[key]
 
 
 def _flat(a: np.ndarray, dtype) -> np.ndarray:
