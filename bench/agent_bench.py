@@ -16,7 +16,10 @@
                   user + system time from /proc over the episode. Baselines: the SITL process over
                   the same interval, and the in-process core's time for the same episode.
 
-    python -m bench.agent_bench [--episodes N]
+    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu]
+
+  per_step is also given from the arrival of the datagram that completed the frame (read by the
+  link, so including its decoding and routing) to the ack: issue 19's "frame in to decision out".
 """
 from __future__ import annotations
 
@@ -40,6 +43,8 @@ os.environ.setdefault("MAVLINK20", "1")
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "mission_specs" / "demo.toml"
 TARGET_STEP_P99_MS = 2.0
+ISSUE19_STEP_P99_MS = 1.0  # issue 19: p99 <= 1 ms, and no plain step over 10 ms in a 10,000-step run
+ISSUE19_STEP_MAX_MS = 10.0
 TARGET_MISSION_P95_MS = 100.0
 
 
@@ -74,16 +79,19 @@ class StepTimer:
 
     step_log: per step (step, wall s, wall s until the ack's sendto, CPU s of this thread,
     assessed, goal changed); mission_latency: (step, seconds from the frame's arrival to the
-    mission confirmed).
+    mission confirmed); from_arrival: per step, seconds from the arrival of the datagram that
+    completed the frame (read by the link, before its decoding) to the ack handed to the socket.
     """
 
     def __init__(self):
         self.step_log: list[tuple] = []
         self.mission_latency: list[tuple] = []
-        self._t0 = self._c0 = self._ack_at = 0.0
+        self.from_arrival: list[float] = []
+        self._t0 = self._c0 = self._ack_at = self._arrived = 0.0
 
-    def frame_started(self, step: int) -> None:
+    def frame_started(self, step: int, arrived: float = 0.0) -> None:
         self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
+        self._arrived = arrived or self._t0
 
     def ack(self, step: int) -> None:
         self._ack_at = time.perf_counter()
@@ -94,6 +102,7 @@ class StepTimer:
     def frame_done(self, step: int, assessed: bool, goal_changed: bool) -> None:
         t1 = time.perf_counter()
         before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
+        self.from_arrival.append(before_ack + self._t0 - self._arrived)
         self.step_log.append((step, t1 - self._t0, before_ack, time.thread_time() - self._c0, assessed, goal_changed))
 
 
@@ -122,8 +131,9 @@ def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[t
     return out, total
 
 
-def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> None:
-    """per_step and mission sections, from `episodes` lockstep episodes (seeds 0..episodes-1)."""
+def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0) -> None:
+    """per_step and mission sections, from `episodes` lockstep episodes (seeds 0, 1, ...), more when
+    fewer than `min_steps` steps without a trigger were seen by then."""
     import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
 
     from companion.feed import Feed
@@ -139,18 +149,22 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
     plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
+    plain_from_arrival = []
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
     try:
         time.sleep(1.0)  # let the gcs connect and subscribe
-        for seed in range(episodes):
+        seed = -1
+        while seed + 1 < episodes or len(plain) < min_steps:
+            seed += 1
             agents: list = []
             timer = StepTimer()
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for step, dt, before_ack, cpu, assessed, goal_changed in timer.step_log:
+            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival in zip(timer.step_log,
+                                                                                         timer.from_arrival):
                 if goal_changed:
                     changed.append(dt)
                 elif assessed:
@@ -159,6 +173,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
                     plain.append(before_ack)
                     plain_with_send.append(dt)
                     plain_cpu.append(cpu)
+                    plain_from_arrival.append(from_arrival)
             for step, dt in timer.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
             compute += [rec.compute_ms / 1e3 for rec in agent.core.history]
@@ -170,11 +185,18 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
         feed.close()
     step = latency_summary(plain)
     base = latency_summary(base_plain)
+    arrival = latency_summary(plain_from_arrival)
     report["companion"] = {
-        "spec": spec_path.name, "episodes": episodes, "rollouts": spec.assessment.rollouts,
+        "spec": spec_path.name, "episodes": seed + 1, "rollouts": spec.assessment.rollouts,
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
         "per_step_no_trigger_cpu": latency_summary(plain_cpu),
+        "per_step_no_trigger_from_arrival": arrival,
+        "per_step_no_trigger_over_10ms": int(sum(1 for v in plain_from_arrival if v * 1e3 > ISSUE19_STEP_MAX_MS)),
+        "issue19_target": f"p99 <= {ISSUE19_STEP_P99_MS} ms and no step over {ISSUE19_STEP_MAX_MS} ms "
+                          "(datagram read to ack, steps without a trigger)",
+        "issue19_p99_ok": arrival["p99_ms"] is not None and arrival["p99_ms"] <= ISSUE19_STEP_P99_MS,
+        "issue19_max_ok": arrival["max_ms"] is not None and arrival["max_ms"] <= ISSUE19_STEP_MAX_MS,
         "per_step_no_trigger_with_ack_sendto": latency_summary(plain_with_send),
         "per_step_no_trigger_baseline_core_update": base,
         "per_step_mavlink_and_feed_overhead_p50_ms": (step["p50_ms"] or 0) - (base["p50_ms"] or 0),
@@ -273,10 +295,12 @@ def run(report: dict, episodes: int = 20) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.agent_bench", description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=0,
+                    help="run more episodes until this many steps without a trigger were timed (issue 19: 10000)")
     ap.add_argument("--skip-cpu", action="store_true")
     args = ap.parse_args(argv)
     report: dict = {}
-    bench_lockstep(report, args.episodes)
+    bench_lockstep(report, args.episodes, min_steps=args.steps)
     if not args.skip_cpu:
         bench_cpu(report)
     print(json.dumps(report, indent=2))

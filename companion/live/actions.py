@@ -58,9 +58,11 @@ class Actions:
         if w.finish:
             self.finish(ep, w.obs, w.recovered)
             w.finish = False
-        self.telemetry(ep, w.obs)
         if w.lockstep:
             self.ack(w.obs.step)
+        # after the ack: the feed is for ground stations, the vehicle's next step need not wait
+        # for it (its JSON and zenoh put were most of a plain step's time outside the core)
+        self.telemetry(ep, w.obs)
         ep.work_done()
 
     def steer(self, ep: Episode, dec, w: StepWork) -> None:

@@ -57,7 +57,7 @@ class EpisodeRun:
     def on_frame(self, fr: Frame) -> None:
         ep = self.ep
         s = fr.sensor
-        call_hook(self.hooks, "frame_started", s.step)
+        call_hook(self.hooks, "frame_started", s.step, fr.arrived)
         ended = bool(s.flags & ENDED)
         over = ended or bool(s.flags & F.ETGOA_SENSOR_FLAGS_EPISODE_OVER)
         lockstep = bool(s.flags & F.ETGOA_SENSOR_FLAGS_LOCKSTEP)

@@ -23,7 +23,7 @@ from mission_specs.model.observation import Observation
 class StepWork:
     """What one step's frame still asks of the companion, in order, each part once: make the
     decided goal the vehicle's mission, announce a goal change, report the assessment, start
-    driving (an episode's first step), end the episode, publish telemetry, acknowledge (lockstep).
+    driving (an episode's first step), end the episode, acknowledge (lockstep), publish telemetry.
 
     Kept in `Episode.work` until done, so a link failure mid-way is finished, not repeated,
     when the vehicle answers again (the core has already decided; it must not decide twice).

@@ -12,6 +12,7 @@ confirmed: bench/agent_bench.py times the companion through it; the product keep
 """
 from __future__ import annotations
 
+import gc
 import logging
 import time
 
@@ -35,6 +36,15 @@ log = logging.getLogger("etgoa.companion")
 
 F = mav  # flag names read better as F.ETGOA_SENSOR_FLAGS_...
 DECODE_ERRORS = (ValueError, TypeError, IndexError, KeyError, OverflowError)
+
+
+def settle_heap() -> None:
+    """Collect, then freeze what is left (modules, the spec, its tables: ~110,000 objects that live
+    as long as the process) out of the cyclic collector's reach. Unfrozen, a full collection walked
+    them all in 25-45 ms, mid-step, a few times an hour; garbage is collected first because frozen
+    garbage would never be."""
+    gc.collect()
+    gc.freeze()
 
 
 class Companion:
@@ -88,6 +98,7 @@ class Companion:
 
     def run(self, timeout_s: float = 30.0, linger_s: float = 0.5, stop=None) -> str:
         """Run until the episode is over (or `stop()`); returns the outcome."""
+        settle_heap()
         self.link.wait_autopilot(timeout_s)
         self.resync.was_healthy = True
         if self.streams is not None:
