@@ -124,6 +124,19 @@ def test_map_tables_against_brute_force(seed):
                                                                                     in_dust), (x, y)
 
 
+@pytest.mark.parametrize("chunk", [1, 19 * 7, 19 * 30 * 3 + 5])
+def test_map_tables_in_blocks_equal_one_block(chunk, monkeypatch):
+    """Big maps are built a block of grid columns at a time; any block size gives the same tables."""
+    rng = np.random.default_rng(11)
+    W, H, K = 23, 19, 30
+    hz = np.column_stack([rng.uniform(0, W, K), rng.uniform(0, H, K), rng.uniform(0.5, 3.0, K), rng.integers(0, 2, K)])
+    whole = MapTables.build(Grid(W, H), hz, 4.0)
+    monkeypatch.setattr(MapTables, "CHUNK_ELEMENTS", chunk)
+    blocks = MapTables.build(Grid(W, H), hz, 4.0)
+    for name in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
+        assert np.array_equal(getattr(whole, name), getattr(blocks, name)), name
+
+
 def test_map_tables_of_an_empty_map():
     t = MapTables.build(Grid(6, 6), np.zeros((0, 4)), 3.0)
     assert not t.in_crater.any() and not t.in_dust.any()
