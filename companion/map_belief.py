@@ -151,8 +151,7 @@ class MapBelief:
         fov = self.fov_radius
         changed = False
         # cells whose centre would be in view: their emptiness is evidence about the density
-        d_cells = np.hypot(self.cell_xy[:, 0] - x, self.cell_xy[:, 1] - y).reshape(self.size)
-        newly = (d_cells <= self.typical_r + fov) & ~self.viewed & (not blind)
+        newly = self._in_view(x, y, self.typical_r + fov) & ~self.viewed & (not blind)
         if newly.any():
             self.viewed |= newly
             changed = True
@@ -209,6 +208,21 @@ class MapBelief:
         if changed:
             self.version += 1
         return changed
+
+    def _in_view(self, x: float, y: float, reach: float) -> np.ndarray:
+        """(W, H): cells whose centre is within `reach` of (x, y). Only the box around it is measured
+        (a cell outside it is more than a cell farther): the same floats as measuring every cell,
+        for a tenth of the work on a 50 x 50 map."""
+        W, H = self.size
+        out = np.zeros(self.size, bool)
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(reach)):
+            return out
+        x0, x1 = max(0, int(np.floor(x - reach)) - 1), min(W, int(np.ceil(x + reach)) + 2)
+        y0, y1 = max(0, int(np.floor(y - reach)) - 1), min(H, int(np.ceil(y + reach)) + 2)
+        if x0 < x1 and y0 < y1:
+            dx, dy = np.arange(x0, x1)[:, None] - x, np.arange(y0, y1)[None, :] - y
+            out[x0:x1, y0:y1] = np.hypot(dx, dy) <= reach
+        return out
 
     # -- sampling maps for the rollouts
     def sample(self, n_maps: int, rng: np.random.Generator, compiled: bool = False) -> MapSamples:

@@ -255,3 +255,17 @@ def test_a_sensor_reporting_hazards_that_are_not_there_cannot_grow_the_belief_wi
     assert b.forgotten > 0 and len(b.seen) == b.max_seen
     # every sighting no map had counted in its cell, by kind, however many were forgotten since
     assert sum(b.unmapped_seen[k].sum() for k in (CRATER, DUST)) >= steps * n - len(b.seen)
+
+
+def test_cells_in_view_measured_in_a_box_equal_every_cell_measured():
+    """update() measures only the box around the rover; off the grid, on cell centres, between them
+    and at a reach of whole cells it must find exactly the cells measuring all of them finds."""
+    rng = np.random.default_rng(3)
+    for W, H in [(50, 50), (7, 31), (1, 1)]:
+        b = MapBelief(np.zeros((0, 4)), 10.0, (W, H))
+        for _ in range(400):
+            x = rng.choice([rng.uniform(-30, W + 30), float(rng.integers(-3, W + 3))])
+            y = rng.choice([rng.uniform(-30, H + 30), float(rng.integers(-3, H + 3))])
+            reach = float(rng.choice([rng.uniform(0, 20), 12.0, 0.0, float(rng.integers(0, 15))]))
+            every = np.hypot(b.cell_xy[:, 0] - x, b.cell_xy[:, 1] - y).reshape(W, H) <= reach
+            assert np.array_equal(b._in_view(x, y, reach), every), (W, H, x, y, reach)
