@@ -13,7 +13,8 @@
                   confirmed, at the spec's 1000 rollouts. Baseline: the assessment alone (compute_ms).
   cpu             the companion process's CPU share at 10 steps per second: a real-time SITL at
                   speedup 10 and `etgoa companion` as its own process (with its zenoh feed and a gcs),
-                  user + system time from /proc over the episode. Baselines: the SITL process over
+                  user + system time from /proc over the episode; also its resident memory (VmRSS
+                  when the vehicle arms and at the end, VmHWM its peak so far). Baselines: the SITL process over
                   the same interval, and the in-process core's time for the same episode.
 
     python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu]
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from etgoa_msgs.ports import free_port as _free_port
+from etgoa.processes import memory_kib
 from etgoa.processes import stop as _stop
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -241,7 +243,7 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
     py = [sys.executable, "-m", "etgoa.cli"]
     env = dict(os.environ, MAVLINK20="1")
     procs = {}
-    marks = {}
+    marks, memory = {}, {}
     try:
         procs["companion"] = subprocess.Popen(
             py + ["companion", str(spec_path), "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(seed),
@@ -256,6 +258,7 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
         def mark(name, m):
             marks[name] = (time.monotonic(), m.step, _cpu_seconds(procs["companion"].pid),
                            _cpu_seconds(procs["sitl"].pid))
+            memory[name] = memory_kib(procs["companion"].pid)
 
         def on_frame(m):
             armed = m.flags & mav.ETGOA_SENSOR_FLAGS_ARMED
@@ -282,6 +285,8 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
         "companion_cpu_share": (c1 - c0) / wall, "companion_cpu_ms_per_step": 1e3 * (c1 - c0) / max(1, s1 - s0),
         "baseline_sitl_cpu_share": (v1 - v0) / wall,
         "baseline_in_process_core_share": core_s / wall,
+        "companion_resident_mib": {f"{name}_{key}": round(kib / 1024, 1) for name in ("start", "end")
+                                   for key, kib in memory.get(name, {}).items()},
         "note": "share of one CPU (1.0 = one core busy); /proc ticks are 10 ms, so short runs are coarse",
     }
 
