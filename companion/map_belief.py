@@ -27,6 +27,7 @@ success probability carry the map's uncertainty. Conjugate counts keep each upda
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -215,10 +216,10 @@ class MapBelief:
         for a tenth of the work on a 50 x 50 map."""
         W, H = self.size
         out = np.zeros(self.size, bool)
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(reach)):
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(reach)):
             return out
-        x0, x1 = max(0, int(np.floor(x - reach)) - 1), min(W, int(np.ceil(x + reach)) + 2)
-        y0, y1 = max(0, int(np.floor(y - reach)) - 1), min(H, int(np.ceil(y + reach)) + 2)
+        x0, x1 = max(0, math.floor(x - reach) - 1), min(W, math.ceil(x + reach) + 2)
+        y0, y1 = max(0, math.floor(y - reach) - 1), min(H, math.ceil(y + reach) + 2)
         if x0 < x1 and y0 < y1:
             dx, dy = np.arange(x0, x1)[:, None] - x, np.arange(y0, y1)[None, :] - y
             out[x0:x1, y0:y1] = np.hypot(dx, dy) <= reach
