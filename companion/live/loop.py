@@ -40,9 +40,10 @@ DECODE_ERRORS = (ValueError, TypeError, IndexError, KeyError, OverflowError)
 
 def settle_heap() -> None:
     """Collect, then freeze what is left (modules, the spec, its tables: ~110,000 objects that live
-    as long as the process) out of the cyclic collector's reach. Unfrozen, a full collection walked
-    them all in 25-45 ms, mid-step, a few times an hour; garbage is collected first because frozen
-    garbage would never be."""
+    as long as the process) out of the cyclic collector's reach. Unfrozen, each full collection
+    walked them all, mid-step: 25-45 ms, once in 20 demo episodes (1,161 steps) in-process; frozen,
+    12 ms for what the episodes themselves left. Garbage is collected first: frozen garbage would
+    never be."""
     gc.collect()
     gc.freeze()
 
