@@ -42,8 +42,7 @@ def settle_heap() -> None:
     """Collect, then freeze what is left (modules, the spec, its tables: ~110,000 objects that live
     as long as the process) out of the cyclic collector's reach. Unfrozen, each full collection
     walked them all, mid-step: 25-45 ms, once in 20 demo episodes (1,161 steps) in-process; frozen,
-    12 ms for what the episodes themselves left. Garbage is collected first: frozen garbage would
-    never be."""
+    none ran in the same episodes. Garbage is collected first: frozen garbage would never be."""
     gc.collect()
     gc.freeze()
 
