@@ -65,8 +65,10 @@ class Operator:
         someone else's (the companion uploads only to ep.goal and confirms it)."""
         auth = self.authority
         now = self.link.clock()
+        # not before MISSION_CHECK_S of driving either: the mission was just uploaded and acknowledged,
+        # and a read-back is a transaction the step's ack waits for (2-10 ms measured, one per episode)
         if auth.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None \
-                or now < self.next_mission_check:
+                or now < max(self.next_mission_check, auth.engaged_at + MISSION_CHECK_S):
             return None
         self.next_mission_check = now + MISSION_CHECK_S
         try:
