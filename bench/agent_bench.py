@@ -13,10 +13,14 @@
                   confirmed, at the spec's 1000 rollouts. Baseline: the assessment alone (compute_ms).
   cpu             the companion process's CPU share at 10 steps per second: a real-time SITL at
                   speedup 10 and `etgoa companion` as its own process (with its zenoh feed and a gcs),
-                  user + system time from /proc over the episode. Baselines: the SITL process over
+                  user + system time from /proc over the episode; also its resident memory (VmRSS
+                  when the vehicle arms and at the end, VmHWM its peak so far). Baselines: the SITL process over
                   the same interval, and the in-process core's time for the same episode.
 
-    python -m bench.agent_bench [--episodes N]
+    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu]
+
+  per_step is also given from the arrival of the datagram that completed the frame (read by the
+  link, so including its decoding and routing) to the ack: issue 19's "frame in to decision out".
 """
 from __future__ import annotations
 
@@ -33,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from etgoa_msgs.ports import free_port as _free_port
+from etgoa.processes import memory_kib
 from etgoa.processes import stop as _stop
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -40,6 +45,8 @@ os.environ.setdefault("MAVLINK20", "1")
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "mission_specs" / "demo.toml"
 TARGET_STEP_P99_MS = 2.0
+ISSUE19_STEP_P99_MS = 1.0  # issue 19: p99 <= 1 ms, and no plain step over 10 ms in a 10,000-step run
+ISSUE19_STEP_MAX_MS = 10.0
 TARGET_MISSION_P95_MS = 100.0
 
 
@@ -74,16 +81,19 @@ class StepTimer:
 
     step_log: per step (step, wall s, wall s until the ack's sendto, CPU s of this thread,
     assessed, goal changed); mission_latency: (step, seconds from the frame's arrival to the
-    mission confirmed).
+    mission confirmed); from_arrival: per step, seconds from the arrival of the datagram that
+    completed the frame (read by the link, before its decoding) to the ack handed to the socket.
     """
 
     def __init__(self):
         self.step_log: list[tuple] = []
         self.mission_latency: list[tuple] = []
-        self._t0 = self._c0 = self._ack_at = 0.0
+        self.from_arrival: list[float] = []
+        self._t0 = self._c0 = self._ack_at = self._arrived = 0.0
 
-    def frame_started(self, step: int) -> None:
+    def frame_started(self, step: int, arrived: float = 0.0) -> None:
         self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
+        self._arrived = arrived or self._t0
 
     def ack(self, step: int) -> None:
         self._ack_at = time.perf_counter()
@@ -94,6 +104,7 @@ class StepTimer:
     def frame_done(self, step: int, assessed: bool, goal_changed: bool) -> None:
         t1 = time.perf_counter()
         before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
+        self.from_arrival.append(before_ack + self._t0 - self._arrived)
         self.step_log.append((step, t1 - self._t0, before_ack, time.thread_time() - self._c0, assessed, goal_changed))
 
 
@@ -122,8 +133,9 @@ def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[t
     return out, total
 
 
-def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> None:
-    """per_step and mission sections, from `episodes` lockstep episodes (seeds 0..episodes-1)."""
+def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0) -> None:
+    """per_step and mission sections, from `episodes` lockstep episodes (seeds 0, 1, ...), more when
+    fewer than `min_steps` steps without a trigger were seen by then."""
     import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
 
     from companion.feed import Feed
@@ -139,18 +151,22 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
     plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
+    plain_from_arrival = []
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
     try:
         time.sleep(1.0)  # let the gcs connect and subscribe
-        for seed in range(episodes):
+        seed = -1
+        while seed + 1 < episodes or len(plain) < min_steps:
+            seed += 1
             agents: list = []
             timer = StepTimer()
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for step, dt, before_ack, cpu, assessed, goal_changed in timer.step_log:
+            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival in zip(timer.step_log,
+                                                                                         timer.from_arrival):
                 if goal_changed:
                     changed.append(dt)
                 elif assessed:
@@ -159,6 +175,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
                     plain.append(before_ack)
                     plain_with_send.append(dt)
                     plain_cpu.append(cpu)
+                    plain_from_arrival.append(from_arrival)
             for step, dt in timer.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
             compute += [rec.compute_ms / 1e3 for rec in agent.core.history]
@@ -170,11 +187,18 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO) -> 
         feed.close()
     step = latency_summary(plain)
     base = latency_summary(base_plain)
+    arrival = latency_summary(plain_from_arrival)
     report["companion"] = {
-        "spec": spec_path.name, "episodes": episodes, "rollouts": spec.assessment.rollouts,
+        "spec": spec_path.name, "episodes": seed + 1, "rollouts": spec.assessment.rollouts,
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
         "per_step_no_trigger_cpu": latency_summary(plain_cpu),
+        "per_step_no_trigger_from_arrival": arrival,
+        "per_step_no_trigger_over_10ms": int(sum(1 for v in plain_from_arrival if v * 1e3 > ISSUE19_STEP_MAX_MS)),
+        "issue19_target": f"p99 <= {ISSUE19_STEP_P99_MS} ms and no step over {ISSUE19_STEP_MAX_MS} ms "
+                          "(datagram read to ack, steps without a trigger)",
+        "issue19_p99_ok": arrival["p99_ms"] is not None and arrival["p99_ms"] <= ISSUE19_STEP_P99_MS,
+        "issue19_max_ok": arrival["max_ms"] is not None and arrival["max_ms"] <= ISSUE19_STEP_MAX_MS,
         "per_step_no_trigger_with_ack_sendto": latency_summary(plain_with_send),
         "per_step_no_trigger_baseline_core_update": base,
         "per_step_mavlink_and_feed_overhead_p50_ms": (step["p50_ms"] or 0) - (base["p50_ms"] or 0),
@@ -219,7 +243,7 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
     py = [sys.executable, "-m", "etgoa.cli"]
     env = dict(os.environ, MAVLINK20="1")
     procs = {}
-    marks = {}
+    marks, memory = {}, {}
     try:
         procs["companion"] = subprocess.Popen(
             py + ["companion", str(spec_path), "--connect", f"udpin:127.0.0.1:{onboard}", "--seed", str(seed),
@@ -234,6 +258,7 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
         def mark(name, m):
             marks[name] = (time.monotonic(), m.step, _cpu_seconds(procs["companion"].pid),
                            _cpu_seconds(procs["sitl"].pid))
+            memory[name] = memory_kib(procs["companion"].pid)
 
         def on_frame(m):
             armed = m.flags & mav.ETGOA_SENSOR_FLAGS_ARMED
@@ -260,6 +285,8 @@ def bench_cpu(report: dict, seed: int = 8, speedup: float = 10.0, spec_path: Pat
         "companion_cpu_share": (c1 - c0) / wall, "companion_cpu_ms_per_step": 1e3 * (c1 - c0) / max(1, s1 - s0),
         "baseline_sitl_cpu_share": (v1 - v0) / wall,
         "baseline_in_process_core_share": core_s / wall,
+        "companion_resident_mib": {f"{name}_{key}": round(kib / 1024, 1) for name in ("start", "end")
+                                   for key, kib in memory.get(name, {}).items()},
         "note": "share of one CPU (1.0 = one core busy); /proc ticks are 10 ms, so short runs are coarse",
     }
 
@@ -273,10 +300,12 @@ def run(report: dict, episodes: int = 20) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.agent_bench", description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=0,
+                    help="run more episodes until this many steps without a trigger were timed (issue 19: 10000)")
     ap.add_argument("--skip-cpu", action="store_true")
     args = ap.parse_args(argv)
     report: dict = {}
-    bench_lockstep(report, args.episodes)
+    bench_lockstep(report, args.episodes, min_steps=args.steps)
     if not args.skip_cpu:
         bench_cpu(report)
     print(json.dumps(report, indent=2))
