@@ -56,8 +56,9 @@ class AssessmentRecord:
     previous: int | None
     rollouts: int
     steps: int  # rollout length
-    compute_ms: float
+    compute_ms: float  # wall time of the assessment
     evidence: dict = field(default_factory=dict)  # marginal -> evidence trigger level that fired ({} for si)
+    cpu_ms: float = 0.0  # process CPU of the assessment: what it cost, whatever else the machine ran
 
     @property
     def chosen_assessment(self) -> GoalAssessment:
@@ -113,6 +114,9 @@ class EtGoaCore:
         self._conditioned = False  # whether `predictions` absorbs steps (a Protocol isinstance is slow per step)
         self.t_assess = obs.step
         self.history: list[AssessmentRecord] = []
+        # process CPU of watching for a trigger (SIs, the trigger, the outlook, absorbing the step):
+        # with the assessments' cpu_ms, what deciding when to re-assess costs (the compute frontier)
+        self.watch_cpu_ms = 0.0
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
         if self.strategy == "random":
             previous = self.goal
@@ -127,6 +131,17 @@ class EtGoaCore:
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
+        c0 = time.process_time()
+        si, trigger = self._watch(obs)
+        self.watch_cpu_ms += (time.process_time() - c0) * 1e3
+        if trigger is None:
+            return Decision(obs.step, self.goal, False, si)
+        rec = self._assess(obs, trigger, si)
+        return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
+
+    def _watch(self, obs: Observation) -> tuple[dict, str | None]:
+        """This step's SIs and what they (or the outlook, or the clock) say: the trigger to re-assess
+        for, or None. A step that triggers nothing is absorbed into a conditioned predictive."""
         si = self.surprise(obs)
         k = obs.step - self.t_assess
         trigger = None
@@ -142,12 +157,7 @@ class EtGoaCore:
                 self.predictions.absorb(k, {m: getattr(obs, m) for m in self.delta})
             if self.strategy == "etgoa" and self._outlook_fell(k):
                 trigger = "outlook"
-            else:
-                return Decision(obs.step, self.goal, False, si)
-        if trigger is None:
-            return Decision(obs.step, self.goal, False, si)
-        rec = self._assess(obs, trigger, si)
-        return Decision(obs.step, self.goal, rec.previous != rec.chosen, si, rec)
+        return si, trigger
 
     # -- pieces
     def _learn_motion(self, obs: Observation) -> None:
@@ -225,7 +235,7 @@ class EtGoaCore:
 
     def _assess(self, obs: Observation, trigger: str, si: dict) -> AssessmentRecord:
         a = self.view.assessment
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self.belief.load(self.model, self.rng)
         steps = max(1, min(a.horizon, self._steps_left(obs.step)))
         budget = self.view.episode.delivery_budget - obs.step
@@ -261,9 +271,9 @@ class EtGoaCore:
         self._delivered = ro.delivered[cols].astype(float)
         others = [g.success_probability for g in results if g.goal != chosen]
         self._alternative = max(others) if others else None
-        ms = (time.perf_counter() - t0) * 1e3
+        ms, cpu_ms = (time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms,
-                               self.trigger.levels() if trigger == "surprise" else {})
+                               self.trigger.levels() if trigger == "surprise" else {}, cpu_ms)
         if chosen != self.goal or self.origin is None:
             self.origin = here
         self.goal = chosen

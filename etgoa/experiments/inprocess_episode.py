@@ -5,6 +5,7 @@ same seeds give the same map, the same motion noise and the same rollouts.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -16,6 +17,9 @@ from mission_specs.model.goals import delivered
 from mission_specs.model.observation import Observation
 from mission_specs import MissionSpec
 from sitl_sim.world import DeliveryWorld
+
+# what a record measures of the machine rather than of the episode: the same seed gives other values
+TIMING_KEYS = ("compute_ms", "wall_ms", "assess_cpu_ms", "watch_cpu_ms", "core_cpu_ms")
 
 
 @dataclass
@@ -29,6 +33,8 @@ class EpisodeResult:
     goal: str  # the goal being driven to at the end
     assessments: list[AssessmentRecord] = field(default_factory=list)
     goals_per_step: list[int] = field(default_factory=list)
+    watch_cpu_ms: float = 0.0  # process CPU of watching for a trigger (EtGoaCore.watch_cpu_ms)
+    core_cpu_ms: float = 0.0  # process CPU of the whole core (reset and every update): belief, watching, assessing
 
     @property
     def trigger_steps(self) -> list[int]:
@@ -38,10 +44,16 @@ class EpisodeResult:
     def compute_ms(self) -> float:
         return sum(a.compute_ms for a in self.assessments)
 
+    @property
+    def assess_cpu_ms(self) -> float:
+        return sum(a.cpu_ms for a in self.assessments)
+
     def summary(self) -> dict:
         return {"seed": self.seed, "strategy": self.strategy, "delivered": self.delivered, "broken": self.broken,
                 "steps": self.steps, "hits": self.hits, "goal": self.goal, "assessments": len(self.assessments),
                 "trigger_steps": self.trigger_steps, "compute_ms": round(self.compute_ms, 3),
+                "assess_cpu_ms": round(self.assess_cpu_ms, 3), "watch_cpu_ms": round(self.watch_cpu_ms, 3),
+                "core_cpu_ms": round(self.core_cpu_ms, 3),
                 "initial_success_probability": (self.assessments[0].chosen_assessment.success_probability
                                                 if self.assessments and self.assessments[0].step == 0 else None)}
 
@@ -87,7 +99,9 @@ def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
     core, chart = agent_for(spec, policies, strategy, seed)
     world = sensed_world(DeliveryWorld(spec, policies), core.view)  # the position filter is the agent's
     obs = world.reset(seed, noise_seed)
+    c0 = time.process_time()
     dec = core.reset(obs, chart)
+    core_cpu = time.process_time() - c0
     goals = [dec.goal]
     if on_step:
         on_step(obs, dec)
@@ -97,9 +111,11 @@ def run_episode(spec: MissionSpec, policies, strategy: str, seed: int,
             if on_step:
                 on_step(obs, None)
             break
+        c0 = time.process_time()
         dec = core.update(obs)
+        core_cpu += time.process_time() - c0
         goals.append(dec.goal)
         if on_step:
             on_step(obs, dec)
     return EpisodeResult(seed, core.strategy, delivered(obs.reached, obs.broken, obs.step, spec.episode.delivery_budget), obs.broken, obs.step, obs.hits,
-                         spec.goals[dec.goal].name, list(core.history), goals)
+                         spec.goals[dec.goal].name, list(core.history), goals, core.watch_cpu_ms, core_cpu * 1e3)

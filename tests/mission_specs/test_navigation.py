@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from companion.core import new_core
-from etgoa.experiments.inprocess_episode import run_episode
+from etgoa.experiments.inprocess_episode import TIMING_KEYS, run_episode
 from mission_specs import SpecError, load_spec, parse_spec
 from mission_specs.model.agent_view import AgentView
 from mission_specs.model.kernel import Grid
@@ -111,7 +111,7 @@ def test_default_navigation_episodes_are_unchanged_by_the_field():
     written = parse_spec(text, str(STATIC))
     policies = spec_policies(spec)
     def decided(sp, seed):
-        return {k: v for k, v in run_episode(sp, policies, "etgoa", seed).summary().items() if k != "compute_ms"}
+        return {k: v for k, v in run_episode(sp, policies, "etgoa", seed).summary().items() if k not in TIMING_KEYS}
 
     for seed in (0, 1):
         assert decided(spec, seed) == decided(written, seed)

@@ -4,6 +4,7 @@ import pytest
 
 from etgoa.experiments import runner
 from etgoa.experiments.common import load_specs
+from etgoa.experiments.inprocess_episode import TIMING_KEYS
 from etgoa.experiments.maps import example_map
 
 STRATEGIES = ("random", "goa", "etgoa", "periodic")
@@ -63,7 +64,7 @@ def test_unknown_transport_is_refused(specs):
 
 def test_parallel_equals_serial(specs):
     tasks = runner.tasks_for([(0, "goa"), (1, "etgoa")], runner.episode_seeds(4, 3))
-    strip = lambda recs: [{k: v for k, v in r.items() if k not in ("wall_ms", "compute_ms")}
+    strip = lambda recs: [{k: v for k, v in r.items() if k not in TIMING_KEYS}
                           | {"records": [{k: v for k, v in a.items() if k != "compute_ms"} for a in r["records"]]}
                           for r in recs]
     serial = runner.run_tasks(specs, tasks, jobs=1, progress=False)
