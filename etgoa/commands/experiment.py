@@ -1,4 +1,4 @@
-"""`etgoa experiment performance|difficulty`: run an experiment, write results, figures and report.
+"""`etgoa experiment performance|difficulty|calibration|frontier`: run an experiment, write results, figures and report.
 
     DIR/results.json   everything measured, including the statistics and verdicts
     DIR/episodes.csv   one row per episode
@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from etgoa.experiments import calibration_experiment, difficulty, in_mission, performance, report
+from etgoa.experiments import calibration_experiment, difficulty, frontier, in_mission, performance, report
 from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.executors import LOCAL_CLUSTER
 from etgoa.experiments.files import write_csv, write_json
@@ -91,6 +91,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "`shipped` = mission_specs/populations/shipped.toml): pooled, per-spec and subgroup figures")
     cal.add_argument("--split", choices=("test", "training"), default="test",
                      help="with --population: whose seeds to run (default: test; --seed is then not used)")
+    front = sub.add_parser("frontier", parents=[common],
+                           help="deliveries against CPU per episode over ET-GOA's and the SI trigger's delta and "
+                                "periodic's period (default: the dynamic world on the test seeds, run seed "
+                                f"{frontier.DEFAULT_SEED})")
+    front.set_defaults(seed=None)
+    front.add_argument("--evidence-deltas", default=_listed(frontier.EVIDENCE_DELTAS), metavar="D,D,...",
+                       help="the evidence trigger's thresholds delta (fires at evidence 1 / delta; default: %(default)s)")
+    front.add_argument("--si-deltas", default=_listed(frontier.SI_DELTAS), metavar="D,D,...",
+                       help="the paper's SI trigger's delta (default: %(default)s; '' for none)")
+    front.add_argument("--periods", default=_listed(frontier.PERIODS), metavar="P,P,...",
+                       help="periodic re-assessment every P steps (default: %(default)s; '' for none)")
+    front.add_argument("--no-goa", action="store_true", help="leave out GOA, the one-assessment anchor")
+    front.add_argument("--population", type=Path, default=None, metavar="FILE",
+                       help="run every setting on a population's specs (or `shipped`), pooled by its weights, on "
+                            "its test seeds (default run seed: the population's test seed)")
+
+
+def _listed(values) -> str:
+    return ",".join(f"{v:g}" for v in values)
 
 
 def _scheduler(text: str) -> str:
@@ -128,6 +147,9 @@ def _specs(args: argparse.Namespace, default: list) -> list | None:
 def main(args: argparse.Namespace) -> int:
     if args.experiment == "calibration":
         return _calibration(args)
+    if args.experiment == "frontier":
+        from etgoa.commands.experiment_frontier import main as frontier_main
+        return frontier_main(args, _specs)
     module = performance if args.experiment == "performance" else difficulty
     specs = _specs(args, module.DEFAULT_SPECS)
     if specs is None:
