@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from matplotlib.ticker import NullFormatter
+
 from etgoa.experiments.figures import STRATEGY_COLORS, new_figure, save_figure
 from etgoa.experiments.frontier import pareto
 
@@ -42,6 +44,7 @@ def frontier_figure(results: dict):
         ax.plot([pts[a][f"{key}_mean"] / 1e3 for a in front], [pts[a]["delivery_rate"] for a in front],
                 color="black", lw=1, ls="--", zorder=0, label="Pareto frontier (means)")
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor ticks' labels overlap on a short span
         ax.set_xlabel(f"process CPU s / episode, {title}")
         ax.set_title(title, fontsize=10)
         ax.spines[["top", "right"]].set_visible(False)
@@ -49,6 +52,7 @@ def frontier_figure(results: dict):
     n = next(iter(pts.values()))["episodes"]
     fig.suptitle(f"Compute frontier: {n} paired episodes per setting, seed {results['seed']} "
                  f"(95 % bootstrap intervals; labels: delta or period)", fontsize=10)
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.05, -0.15), fontsize=8, ncols=5, frameon=False)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", fontsize=8, ncols=len(labels), frameon=False)
     return fig
