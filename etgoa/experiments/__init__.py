@@ -11,5 +11,7 @@
     files        results.json and the per-episode CSV
     performance  Experiment 1 (static vs dynamic, four strategies)
     difficulty   Experiment 2 (easy->hard->easy vs hard->easy->hard)
+    frontier     deliveries against process CPU per episode over the triggers' thresholds and the period
+                 (frontier_report: report.md and verdicts; frontier_figure: the figure)
     cli          `etgoa experiment performance|difficulty`
 """
