@@ -28,7 +28,7 @@ import numpy as np
 
 from etgoa.experiments.common import RunSettings, group_name
 from etgoa.experiments.figures import wilson
-from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
+from etgoa.experiments.runner import EpisodeRunner, Task, episode_seeds
 from etgoa.experiments.stats import ALPHA, mcnemar, significant
 from mission_specs import MissionSpec
 
@@ -98,19 +98,18 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     groups = [(i * len(specs) + j, p.strategy) for i, p in enumerate(cfg.points) for j in range(len(specs))]
     with EpisodeRunner(variants, cfg.transport, cfg.jobs, cfg.progress, cfg.scheduler) as runner:
         ran_on = runner.describe()
-        recs = runner.run(tasks_for(groups, seeds), "frontier")
+        recs = runner.run(interleaved(groups, seeds), "frontier")
     missing = [k for k in ("assess_cpu_ms", "watch_cpu_ms") if k not in recs[0]]
     if missing:
         raise ValueError(f"the {cfg.transport} transport does not measure {', '.join(missing)}: run in-process")
 
-    n = len(seeds)
     by_point: dict[str, list[list[dict]]] = {}  # point -> spec -> records in seed order
     rows = []
     for i, p in enumerate(cfg.points):
         per_spec = []
         for j, name in enumerate(names):
-            k = (i * len(specs) + j) * n
-            chunk = recs[k: k + n]
+            g = i * len(specs) + j
+            chunk = recs[g:: len(groups)]  # interleaved: episode e of group g is task e * groups + g
             per_spec.append(chunk)
             rows += [_row(p.name, name, e, r) for e, r in enumerate(chunk)]
         by_point[p.name] = per_spec
@@ -125,6 +124,13 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     }
     results["pareto"] = pareto([p.name for p in cfg.points], results["points"])
     return results, rows
+
+
+def interleaved(groups: Sequence[tuple[int, str]], seeds: Sequence[int]) -> list[Task]:
+    """Episode by episode, every setting of an episode back to back: the machine's speed drifts (and
+    the CPU an episode takes with it, through the clock rate and the caches others share), so each
+    setting must meet the same drift rather than a time slot of its own."""
+    return [Task(spec, strat, i, seed) for i, seed in enumerate(seeds) for spec, strat in groups]
 
 
 def _assessment(spec: MissionSpec) -> dict:

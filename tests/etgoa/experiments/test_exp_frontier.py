@@ -94,6 +94,9 @@ def test_sweep_records_are_the_same_on_one_or_two_workers():
     one, rows1 = frontier.run([spec], frontier.Settings(episodes=2, jobs=1, progress=False, points=pts))
     two, rows2 = frontier.run([spec], frontier.Settings(episodes=2, jobs=2, progress=False, points=pts))
     assert _strip(rows1) == _strip(rows2) and len(rows1) == 4
+    seeds = [episode_seed(frontier.DEFAULT_SEED, i) for i in range(2)]
+    assert [(r["point"], r["seed"]) for r in rows1] == [(p.name, s) for p in pts for s in seeds]
+    assert all(("periodic" in r["triggers"]) == (r["point"] == "periodic 10") for r in rows1)
     for name in one["points"]:
         a, b = one["points"][name], two["points"][name]
         assert (a["deliveries"], a["assessments_mean"], a["triggers"]) == (b["deliveries"], b["assessments_mean"], b["triggers"])
@@ -134,3 +137,8 @@ def test_bad_arguments_are_one_line(tmp_path, capsys, extra, word):
     rc = etgoa(["experiment", "frontier", "--episodes", "1", "--out", str(tmp_path), "--no-progress"] + extra)
     err = capsys.readouterr().err.strip()
     assert rc == 2 and word in err and "\n" not in err and "Traceback" not in err
+
+
+def test_the_settings_of_an_episode_run_back_to_back():
+    tasks = frontier.interleaved([(0, "etgoa"), (1, "periodic")], [11, 12])
+    assert [(t.spec, t.episode, t.seed) for t in tasks] == [(0, 0, 11), (1, 0, 11), (0, 1, 12), (1, 1, 12)]
