@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from matplotlib.ticker import NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from etgoa.experiments.figures import STRATEGY_COLORS, new_figure, save_figure
 from etgoa.experiments.frontier import pareto
@@ -26,7 +26,7 @@ def frontier(results: dict, path: Path) -> Path:
 
 def frontier_figure(results: dict):
     pts = results["points"]
-    fig = new_figure(11.0, 4.6)
+    fig = new_figure(12.0, 5.4)
     axes = fig.subplots(1, 2, sharey=True)
     for ax, (key, title) in zip(axes, PANELS):
         seen = set()
@@ -44,7 +44,10 @@ def frontier_figure(results: dict):
         ax.plot([pts[a][f"{key}_mean"] / 1e3 for a in front], [pts[a]["delivery_rate"] for a in front],
                 color="black", lw=1, ls="--", zorder=0, label="Pareto frontier (means)")
         ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor ticks' labels overlap on a short span
+        # the sweep spans about one decade: 1-2-5 ticks in plain numbers, the minor ones unlabelled
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(f"process CPU s / episode, {title}")
         ax.set_title(title, fontsize=10)
         ax.spines[["top", "right"]].set_visible(False)
