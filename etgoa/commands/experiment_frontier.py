@@ -90,7 +90,8 @@ def main(args: argparse.Namespace, load: Callable) -> int:
     except ValueError as e:
         print(f"{PREFIX}: {e}", file=sys.stderr)
         return 2
-    results["figures"] = [n for p in [frontier_png(results, out / "frontier.png")] for n in (p.name, p.with_suffix(".svg").name)]
+    png = frontier_png(results, out / "frontier.png")
+    results["figures"] = [png.name, png.with_suffix(".svg").name]
     results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
     argv = sys.argv[1:]
     results["command"] = "etgoa " + " ".join(argv) if argv[:2] == ["experiment", "frontier"] else PREFIX

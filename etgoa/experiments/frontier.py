@@ -90,7 +90,8 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     if len({p.name for p in cfg.points}) != len(cfg.points):
         raise ValueError("two points of the sweep share a setting")
     if REFERENCE not in {p.name for p in cfg.points}:
-        raise ValueError(f"the sweep must hold the shipped setting {REFERENCE!r}, the reference of the paired differences")
+        raise ValueError(f"the sweep must hold the shipped setting {REFERENCE!r}, "
+                         "the reference of the paired differences")
     weights = np.ones(len(specs)) if cfg.weights is None else np.asarray(cfg.weights, float)
     weights = weights / weights.sum()
     seeds = episode_seeds(cfg.seed, cfg.episodes)
@@ -199,7 +200,8 @@ def frontier_stats(pts: Sequence[Point], by_point: dict, w: np.ndarray) -> dict:
     for p in pts:
         m, b = mats[p.name], boots[p.name]
         deliveries = int(m["delivered"].sum())
-        s = {"family": p.family, "strategy": p.strategy, "changes": dict(p.changes), "episodes": int(m["delivered"].size),
+        s = {"family": p.family, "strategy": p.strategy, "changes": dict(p.changes),
+             "episodes": int(m["delivered"].size),
              "deliveries": deliveries, "delivery_rate": _pooled(m["delivered"], w),
              "delivery_ci": _ci(b["delivered"])}
         if len(w) == 1:  # one spec: the proportion's own interval too

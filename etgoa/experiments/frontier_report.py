@@ -90,13 +90,14 @@ def _setting(name: str, s: Mapping) -> str:
 def table(res: Mapping) -> list[str]:
     """One row per point: the frontier's table (README and report.md)."""
     pts, ref, front = res["points"], res["reference"], set(res["pareto"])
-    lines = ["| setting | delivery rate (95 % CI) | CPU s / episode (95 % CI) | of it assessing | assessments / episode "
-             "| vs shipped: delivery diff (95 % CI), McNemar p | vs shipped: CPU ratio (95 % CI) | frontier |",
+    lines = ["| setting | delivery rate (95 % CI) | CPU s / episode (95 % CI) | of it assessing "
+             "| assessments / episode | vs shipped: delivery diff (95 % CI), McNemar p "
+             "| vs shipped: CPU ratio (95 % CI) | frontier |",
              "|---|---|---|---|---|---|---|---|"]
     for name, s in pts.items():
         c = s.get("against_reference")
-        diff = "reference" if c is None else (f"{signed(c['delivery_diff'], 3)} ({signed(c['delivery_diff_ci'][0], 3)}.."
-                                              f"{signed(c['delivery_diff_ci'][1], 3)}), p {fp(c['mcnemar']['p'])}")
+        diff = "reference" if c is None else (f"{signed(c['delivery_diff'], 3)} ({signed(c['delivery_diff_ci'][0], 3)}"
+                                              f"..{signed(c['delivery_diff_ci'][1], 3)}), p {fp(c['mcnemar']['p'])}")
         ratio = "1" if c is None else f"{c['cpu_ratio']:.2f} ({c['cpu_ratio_ci'][0]:.2f}..{c['cpu_ratio_ci'][1]:.2f})"
         lines.append(f"| {'**' if name == ref else ''}{_setting(name, s)}{'**' if name == ref else ''} | "
                      f"{s['delivery_rate']:.3f} ({s['delivery_ci'][0]:.3f}..{s['delivery_ci'][1]:.3f}) | "
@@ -111,8 +112,8 @@ def _compute(res: Mapping) -> list[str]:
     for name, s in res["points"].items():
         trig = ", ".join(f"{k} {n}" for k, n in s["triggers"].items())
         lines.append(f"| {_setting(name, s)} | {_s(s['watch_cpu_ms_mean'])} | {_s(s['assess_cpu_ms_mean'])} | "
-                     f"{_s(s['core_cpu_ms_mean'])} | {_s(s['compute_ms_mean'])} | {fx(s['assess_cpu_ms_per_assessment'], 1)} "
-                     f"| {trig} |")
+                     f"{_s(s['core_cpu_ms_mean'])} | {_s(s['compute_ms_mean'])} | "
+                     f"{fx(s['assess_cpu_ms_per_assessment'], 1)} | {trig} |")
     return lines
 
 

@@ -99,7 +99,8 @@ def test_sweep_records_are_the_same_on_one_or_two_workers():
     assert all(("periodic" in r["triggers"]) == (r["point"] == "periodic 10") for r in rows1)
     for name in one["points"]:
         a, b = one["points"][name], two["points"][name]
-        assert (a["deliveries"], a["assessments_mean"], a["triggers"]) == (b["deliveries"], b["assessments_mean"], b["triggers"])
+        same = ("deliveries", "assessments_mean", "triggers", "delivery_ci")
+        assert [a[k] for k in same] == [b[k] for k in same]
     assert one["seed"] == frontier.DEFAULT_SEED and one["episode_seeds"] == [episode_seed(7001, i) for i in range(2)]
     c = one["points"]["periodic 10"]["against_reference"]
     assert c["cpu_ratio"] == pytest.approx(one["points"]["periodic 10"]["cpu_ms_mean"]
