@@ -1,4 +1,4 @@
-"""`etgoa experiment performance|difficulty|calibration|frontier`: run an experiment, write results, figures and report.
+"""`etgoa experiment performance|difficulty|calibration|frontier`: run an experiment, write results, figures, report.
 
     DIR/results.json   everything measured, including the statistics and verdicts
     DIR/episodes.csv   one row per episode
@@ -97,7 +97,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                                 f"{frontier.DEFAULT_SEED})")
     front.set_defaults(seed=None)
     front.add_argument("--evidence-deltas", default=_listed(frontier.EVIDENCE_DELTAS), metavar="D,D,...",
-                       help="the evidence trigger's thresholds delta (fires at evidence 1 / delta; default: %(default)s)")
+                       help="the evidence trigger's thresholds delta (fires at evidence 1 / delta; "
+                            "default: %(default)s)")
     front.add_argument("--si-deltas", default=_listed(frontier.SI_DELTAS), metavar="D,D,...",
                        help="the paper's SI trigger's delta (default: %(default)s; '' for none)")
     front.add_argument("--periods", default=_listed(frontier.PERIODS), metavar="P,P,...",
