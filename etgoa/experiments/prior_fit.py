@@ -37,6 +37,7 @@ from mission_specs.model.hazards import CRATER, DUST, apply_event, hazard_keys
 from mission_specs.schema import Belief, MissionSpec
 from sitl_sim.world import DeliveryWorld
 
+from etgoa.experiments.gamma_poisson import fit_counts
 from etgoa.experiments.population import Population
 from etgoa.experiments.progress import Progress
 
@@ -189,14 +190,13 @@ def estimate(t: Tally) -> tuple[dict, dict]:
     values["prior_trust_strength"] = float(np.clip(strength, STRENGTH_FLOOR, STRENGTH_CAP))
     if t.lost_groups > 0:
         values["relocate"] = float(np.clip(t.moved_groups / t.lost_groups, 0.0, 1.0))
-    # unmapped hazards per map and kind: Poisson(L), L ~ Gamma(shape, rate); var(L) = var(n) - mean(n)
-    mu, var = _moments(t.unmapped)
+    # unmapped hazards per map and kind: the belief's per-cell Gamma(alpha0, beta0) by maximum marginal
+    # likelihood of the per-mission counts (etgoa/experiments/gamma_poisson.py says why not by moments);
+    # the belief takes alpha0 = unmapped_per_map / cells * beta0, so unmapped_per_map is the mean count
     cells = _moments(t.cells)[0]
+    alpha0, beta0, mu = fit_counts(t.unmapped, cells)
     values["unmapped_per_map"] = float(max(mu, 1e-3))
-    var_rate = var - mu
-    # the belief's unmapped_strength beta0 (cells) is its Gamma's rate per cell: var(L) = mu cells / beta0
-    values["unmapped_strength"] = float(np.clip(values["unmapped_per_map"] * cells / var_rate, 1.0, 1e9)) \
-        if var_rate > 0 else 1e9
+    values["unmapped_strength"] = float(np.clip(beta0, 1e-3, 1e9))
     if t.motion:
         for name, cols in (("motion_strength", (1, 2)), ("motion_dust_strength", (3, 4))):
             w = np.array([r[0] for r in t.motion])

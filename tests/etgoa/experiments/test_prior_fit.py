@@ -64,3 +64,30 @@ def test_the_written_file_loads_with_its_provenance(tmp_path):
     assert prior.provenance["episodes"] == 3 and len(prior.provenance["population_sha256"]) == 64
     assert prior.values["place_near_goals"] == pytest.approx(values["place_near_goals"], rel=1e-5)
     assert "fitted on" in prior.describe()
+
+
+def test_the_unmapped_rate_fit_recovers_a_known_gamma_poisson():
+    import numpy as np
+    from etgoa.experiments.gamma_poisson import fit_counts
+    rng = np.random.default_rng(2024)
+    cells = 900
+    lam = rng.gamma(0.5, 1.0 / 40.0, 3000)  # per cell: alpha0 0.5, beta0 40 cells (seeds 0-5 land within 6 %)
+    pairs = [(1.0, int(n)) for n in rng.poisson(lam * cells)]
+    alpha0, beta0, mean = fit_counts(pairs, cells)
+    assert alpha0 == pytest.approx(0.5, rel=0.15) and beta0 == pytest.approx(40.0, rel=0.2)
+    assert mean == pytest.approx(0.5 * cells / 40.0, rel=0.1)
+
+
+def test_the_unmapped_prior_predicts_the_empty_worlds_of_a_population_that_is_mostly_empty():
+    # five worlds in six bring no unmapped hazard and one brings 30: the prior the belief gets must say
+    # "most likely none" about as often as the population does (moments said 0.51 for 0.83)
+    from etgoa.experiments.gamma_poisson import p_zero
+    t = prior_fit.Tally()
+    t.unmapped = [(1.0, 0)] * 500 + [(1.0, 30)] * 100
+    t.cells = [(1.0, 900)] * 300
+    values, _ = prior_fit.estimate(t)
+    beta0 = values["unmapped_strength"]
+    alpha0 = values["unmapped_per_map"] / 900 * beta0  # as companion.map_belief reads them
+    assert values["unmapped_per_map"] == pytest.approx(5.0)
+    assert p_zero(alpha0, beta0, 900) == pytest.approx(5 / 6, abs=0.05)
+    assert beta0 < 20  # worth fewer cells than one view: the first sightings or empty views overrule it
