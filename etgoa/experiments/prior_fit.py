@@ -13,7 +13,9 @@ stream) is read for
               likelihoods (near goals: `group_placement` of the chart; near sightings: the episode's
               other new hazards, smoothed over `unmapped_radius`; uniform: 1 / cells)
     unmapped  hazards that appear beyond those that replace lost ones, per kind and mission: the
-              Gamma of the per-map rate by moments of the Poisson-Gamma counts
+              belief's per-cell Gamma(alpha0, beta0) by maximum marginal likelihood of the counts, each
+              negative binomial over the mission's cells (etgoa/experiments/gamma_poisson.py; moments
+              gave beta0 = 100 cells where the likelihood gives 20 on the shipped population)
     motion    the truth's slip against the spec's [vehicle] value across the training specs: the
               Beta pseudo-counts n0 = E[p (1 - p)] / E[(p_truth - p_spec)^2] - 1, outside dust and in it
 
