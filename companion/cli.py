@@ -138,8 +138,6 @@ def main(args) -> int:
     except PriorError as e:
         print(f"etgoa companion: --prior: {e}", file=sys.stderr)
         return 2
-    if spec.belief.kind == "probabilistic":
-        logging.getLogger("etgoa.companion").info("belief %s", prior.describe())
     view = AgentView.of(spec)  # all the companion may know of the mission: never the truth
     key = None
     if args.signing_key:
@@ -197,6 +195,8 @@ def main(args) -> int:
         return 2
     # after the link is open, so a bad link is the only line printed; before the vehicle is heard, so
     # no kernel compiles in flight (what arrives meanwhile waits in the socket)
+    if spec.belief.kind == "probabilistic":
+        logging.getLogger("etgoa.companion").info("belief %s", prior.describe())
     from mission_specs.model.chart import a_priori_map
 
     policies = spec_policies(view)

@@ -46,11 +46,13 @@ def _non_negative(text: str) -> int:
     return v
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
+def _common_options(seed_default: int | None = 0) -> argparse.ArgumentParser:
+    """The options every experiment takes, as a parent parser. One per subcommand: argparse shares a
+    parent's actions with its children, so one child's set_defaults would change them all."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--episodes", type=_positive, default=None,
                         help="episodes per strategy and environment/arm (default: the specs' [experiment] episodes)")
-    common.add_argument("--seed", type=int, default=0, help="run seed S; episode i uses seed S * 1000003 + i")
+    common.add_argument("--seed", type=int, default=seed_default, help="run seed S; episode i uses seed S * 1000003 + i")
     common.add_argument("--out", type=Path, default=None, help="output directory (default: out/<experiment>)")
     common.add_argument("--jobs", type=_positive, default=1,
                         help="parallel worker processes (of the local pool, or of --scheduler local)")
@@ -79,6 +81,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "mission_specs/priors/shipped.toml unless it names another; `hand_set`: the priors "
                              "before any were fitted)")
     common.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    return common
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    common = _common_options()
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     perf = sub.add_parser("performance", parents=[common],
                           help="Experiment 1: deliveries of random / GOA / ET-GOA / periodic, static and dynamic")
@@ -96,11 +103,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                           "`shipped` = mission_specs/populations/shipped.toml): pooled, per-spec and subgroup figures")
     cal.add_argument("--split", choices=("test", "training"), default="test",
                      help="with --population: whose seeds to run (default: test; --seed is then not used)")
-    front = sub.add_parser("frontier", parents=[common],
+    front = sub.add_parser("frontier", parents=[_common_options(seed_default=None)],
                            help="deliveries against CPU per episode over ET-GOA's and the SI trigger's delta and "
                                 "periodic's period (default: the dynamic world on the test seeds, run seed "
                                 f"{frontier.DEFAULT_SEED})")
-    front.set_defaults(seed=None)
     front.add_argument("--evidence-deltas", default=_listed(frontier.EVIDENCE_DELTAS), metavar="D,D,...",
                        help="the evidence trigger's thresholds delta (fires at evidence 1 / delta; "
                             "default: %(default)s)")

@@ -152,10 +152,23 @@ def test_companion_started_after_the_episode_ended_reports_it_delivered(procs, m
         watch.close()
 
 
-def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(procs, mavgcs):
+@pytest.fixture(scope="module")
+def broken_seed() -> int:
+    """The first demo seed on which the default agent breaks the rover in-process: found, not pinned,
+    so that a change to the agent's priors or draws keeps the test about what it tests."""
+    from etgoa.experiments.inprocess_episode import run_episode
+    from mission_specs.model.policies import spec_policies
+
+    policies = spec_policies(SPEC)
+    for seed in range(100):
+        if run_episode(SPEC, policies, "etgoa", seed).broken:
+            return seed
+    pytest.fail("no demo seed of 100 breaks the rover")
+
+
+def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(procs, mavgcs, broken_seed):
     # a BROKEN frame pair at an episode's start could be forged (test_e2e_hostile_link): the first
     # frames are believed only because the vehicle's heartbeat says CRITICAL as well
-    broken_seed = 30  # demo.toml, the default agent: broken on the way (A1 at step 46 on the numpy rollout path)
 
     def critical(gcs):
         wait_for(lambda: any(b.system_status == mav.MAV_STATE_CRITICAL for b in gcs.of("HEARTBEAT", 0, compid=1)),

@@ -94,13 +94,15 @@ def test_the_agent_drives_on_its_filters_estimate_not_the_true_cell():
 
 @pytest.mark.parametrize("belief", ["certain", "probabilistic"])
 def test_the_rollouts_predict_the_hazards_a_dusty_sensor_reports(belief):
-    # the model's dust_miss thins every predicted count in dust; the rover starts deep in dust
+    # the model's dust_miss thins every predicted count in dust; the rover starts deep in dust. Almost
+    # no unmapped hazards in the prior: a sensor that misses half in dust also says less about the
+    # cells around (fewer unmapped hazards ruled out), which would raise the counts it predicts
     import dataclasses
     from companion.core import new_core
     means = {}
     for q in (0.0, 0.5):
         w, spec = world(vehicle=f"dust_miss = {q}")
-        spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief))
+        spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief, unmapped_per_map=1e-3))
         view = AgentView.of(spec)
         core = new_core(view, spec_policies(spec), "etgoa", 0)
         core.reset(w.reset(0), a_priori_map(spec, 0))

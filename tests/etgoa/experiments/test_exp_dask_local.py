@@ -7,18 +7,18 @@ import os
 import pytest
 
 from etgoa.experiments.executors import QUIET_CLUSTER, TRIM_VARIABLE, DaskCluster, LocalPool
+from etgoa.experiments.inprocess_episode import TIMING_KEYS
 from etgoa.experiments.runner import episode_seeds, tasks_for
 from mission_specs import load_spec
 from tests.support import ROOT
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
-TIMINGS = ("compute_ms", "wall_ms")
 
 
 def _untimed(value):
     """A record without its timing fields, at any depth (an assessment's own compute_ms included)."""
     if isinstance(value, dict):
-        return {k: _untimed(v) for k, v in value.items() if k not in TIMINGS}
+        return {k: _untimed(v) for k, v in value.items() if k not in TIMING_KEYS and k != "cpu_ms"}
     if isinstance(value, list):
         return [_untimed(v) for v in value]
     return value
