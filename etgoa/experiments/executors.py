@@ -37,6 +37,7 @@ QUIET_CLUSTER = {
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.admin.system-monitor.disk": False,
 }
+CHUNK_MAX = 32  # episodes per Dask task at most
 DASK_MISSING = "--scheduler needs Dask distributed: pip install 'etgoa[sweeps]'"
 
 
@@ -125,6 +126,10 @@ def _dask_job(specs: Sequence[MissionSpec], transport_name: str, job) -> tuple[i
     return run_one(transport(transport_name), specs, job)
 
 
+def _dask_chunk(specs, transport_name: str, chunk) -> list[tuple[int, dict]]:
+    return [_dask_job(specs, transport_name, job) for job in chunk]
+
+
 class DaskCluster:
     """A Dask distributed client: to a running scheduler (`tcp://HOST:PORT`), or to a cluster of
     `jobs` single-threaded worker processes started here on loopback (`local`)."""
@@ -177,11 +182,19 @@ class DaskCluster:
         from distributed import KilledWorker, as_completed
 
         run = uuid.uuid4().hex[:8]  # keys unique per batch: the scheduler must not reuse another run's results
-        futures = [self.client.submit(_dask_job, self.specs_ref, self.transport_name, job,
-                                      key=f"etgoa-episode-{run}-{job[0]}", pure=False) for job in jobs]
+        jobs = list(jobs)
+        # episodes travel in chunks: the scheduler's, the client's and each worker's bookkeeping per task
+        # costs CPU the episodes share on small machines (1,600 episodes: 49 s one per task, 43 s in chunks
+        # of 8, 41 s of 32, the pool 34 s); eight chunks per worker or more keep the end of a sweep even
+        # and a dead worker's retry small
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})) or self.jobs)
+        size = max(1, min(CHUNK_MAX, len(jobs) // (8 * workers)))
+        chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+        futures = [self.client.submit(_dask_chunk, self.specs_ref, self.transport_name, chunk,
+                                      key=f"etgoa-episodes-{run}-{chunk[0][0]}", pure=False) for chunk in chunks]
         try:
             for f in as_completed(futures):
-                yield f.result()
+                yield from f.result()
                 f.release()
         except KilledWorker as e:  # the episode outlived more workers than the scheduler allows
             raise SystemExit(f"etgoa experiment: an episode was lost with its workers, sweep abandoned: {e}") from None
