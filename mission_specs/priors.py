@@ -31,16 +31,11 @@ problem is one line naming the file and the field (`PriorError`).
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
+from mission_specs import toml_file
 from mission_specs.schema import Belief, Num, declared
 
 PRIORS_DIR = Path(__file__).parent / "priors"
@@ -90,16 +85,12 @@ def _number(path, where: str, v, check: Num | None = None) -> float:
     return float(v)
 
 
-def _table(path, where: str, v) -> dict:
-    if not isinstance(v, dict):
-        raise PriorError(f"{path}: {where}: expected a table")
-    return v
+def _table(path, where: str, value) -> dict:
+    return toml_file.table(path, where, value, PriorError)
 
 
-def _unknown(path, where: str, t: dict, allowed) -> None:
-    extra = sorted(set(t) - set(allowed))
-    if extra:
-        raise PriorError(f"{path}: {where}.{extra[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
+def _unknown(path, where: str, table: dict, allowed) -> None:
+    toml_file.no_unknown(path, where, table, allowed, PriorError)
 
 
 def resolve_prior(name: str | Path, beside: str | Path | None = None) -> Path:
@@ -125,14 +116,7 @@ def read_prior(path: str | Path) -> Prior:
 @lru_cache(maxsize=32)  # every spec parse names one: the file is read once per change
 def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
     path = Path(name)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise PriorError(f"{path}: cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise PriorError(f"{path}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise PriorError(f"{path}: not TOML: {e}") from None
+    doc = toml_file.read_toml(path, PriorError)
     _unknown(path, "<top>", doc, {"prior", "provenance"})
     if "prior" not in doc:
         raise PriorError(f"{path}: [prior]: missing")

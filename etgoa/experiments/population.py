@@ -18,16 +18,11 @@ episode seeds must not meet: a figure on the test seeds is then one nothing was 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 import mission_specs
+from mission_specs import toml_file
 from etgoa.experiments.runner import episode_seeds
 
 SPLITS = ("training", "test")
@@ -78,16 +73,11 @@ def _int(path, where: str, value, low: int) -> int:
 
 
 def _table(path, where: str, value) -> dict:
-    if not isinstance(value, dict):
-        raise PopulationError(f"{path}: {where}: expected a table")
-    return value
+    return toml_file.table(path, where, value, PopulationError)
 
 
-def _unknown(path, where: str, table: dict, allowed: set) -> None:
-    extra = sorted(set(table) - allowed)
-    if extra:
-        raise PopulationError(f"{path}: {where + '.' if where else ''}{extra[0]}: unknown field "
-                              f"(allowed: {', '.join(sorted(allowed))})")
+def _unknown(path, where: str, table: dict, allowed) -> None:
+    toml_file.no_unknown(path, where, table, allowed, PopulationError)
 
 
 def _seeds(path, split: str, doc: dict) -> Seeds:
@@ -125,14 +115,7 @@ def read_population(path: str | Path) -> Population:
     path = Path(path)
     if not path.exists() and len(path.parts) == 1 and not path.suffix:
         path = Path(mission_specs.__file__).parent / "populations" / f"{path}.toml"
-    try:
-        doc = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise PopulationError(f"{path}: cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise PopulationError(f"{path}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise PopulationError(f"{path}: not TOML: {e}") from None
+    doc = toml_file.read_toml(path, PopulationError)
     _unknown(path, "", doc, _TOP)
     head = _table(path, "[population]", doc.get("population", {}))
     _unknown(path, "population", head, {"description"})
