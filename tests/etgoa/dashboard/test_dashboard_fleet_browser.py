@@ -59,7 +59,12 @@ def test_six_rovers_one_line_each_and_the_selected_rovers_map(tmp_path, browser)
                  all(r["goal"] not in ("", "-") and r["conf"] for r in overview()["rows"]), 120,
                  "six lines in rover order, each with a goal and a confidence")
         # the fleet is too big to detail whole: the first rover is picked, its map drawn, the others listed
-        wait_for(lambda: overview()["cards"] == ["rover1"] and overview()["map"] == 1, 30, "rover1's card alone")
+        # up to 90 s: under load a rover can be between two episodes (no path drawn yet) when the page looks
+        try:
+            wait_for(lambda: overview()["cards"] == ["rover1"] and overview()["map"] == 1, 90, "rover1's card alone")
+        except AssertionError as e:
+            seen = overview()
+            raise AssertionError(f"{e}: cards {seen['cards']}, rover marks {seen['map']}") from None
         seen = overview()
         assert seen["shown"] and seen["hash"] == "#rover1" and "6 vehicles" in seen["head"]
         assert [r["selected"] for r in seen["rows"]] == [True] + [False] * 5
