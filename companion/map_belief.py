@@ -12,8 +12,9 @@ belief keeps, per hazard kind k (crater, dust):
                 kinds) per cell c, where N(c) counts the hazards reported that no map had and V(c)
                 the cells seen, both within `radius` cells of c (a kernel-smoothed Poisson rate:
                 hazards come in clusters, so new ones are likelier where new ones were seen), shrunk
-                toward g = N / V over the whole view with a weight of kappa cells;
-                lambda_k(c) = pi_k lambda(c), pi_k = (1 + n_k) / (2 + n) the kind's share so far
+                toward g = N / V over the whole view with a weight of kappa = min(kappa0, V) cells;
+                lambda_k(c) ~ Gamma(pi_k (2 alpha0 + N(c) + kappa g), beta0 + V(c) + kappa), the kind's
+                part, pi_k = (1 + n_k) / (2 + n) its share so far: Gamma(alpha0, beta0) with nothing seen
 
 A refuted prior hazard in view so lowers the trust in the prior out of view, and new hazards
 in view raise the expected density where the sensor has not looked. A map sample (what the
@@ -49,7 +50,7 @@ class MapPrior:
     unmapped_per_map: float = 0.5  # prior mean of unmapped hazards per kind over the whole grid
     unmapped_strength: float = 20.0  # beta0: the prior rate is worth this many seen cells
     unmapped_radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
-    unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen, everywhere
+    unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen (at most those), everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
@@ -130,9 +131,14 @@ class MapBelief:
             total = {k: self.unmapped_seen[k].sum() for k in KINDS}
             share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n, v, g = self._smoothed()
-            kappa = self.global_weight
-            # lambda_k(c) = pi_k lambda(c): a Gamma scaled by pi_k is a Gamma with rate / pi_k
-            self._rate[kind] = (2.0 * self.alpha0 + n + kappa * g, (self.beta0 + v + kappa) / (2.0 * share))
+            # the rate over the whole view was measured on the cells seen: it is worth no more cells than
+            # those, so with nothing seen it adds nothing and the prior is the fitted Gamma(alpha0, beta0)
+            kappa = min(self.global_weight, float(self.viewed.sum()))
+            # the pooled lambda ~ Gamma(A, B), A = 2 alpha0 + N + kappa g, B = beta0 + V + kappa; the kind's part
+            # is Gamma(pi_k A, B), the law of s lambda for a share s ~ Beta(pi_k A, (1 - pi_k) A) drawn apart from
+            # lambda (beta-gamma algebra): with nothing seen Gamma(alpha0, beta0) per kind, the prior
+            # etgoa prior fit assumes, and once sightings dominate a mean near the kind's own N_k / V
+            self._rate[kind] = (share * (2.0 * self.alpha0 + n + kappa * g), self.beta0 + v + kappa)
             self._rate_key[kind] = key
         return self._rate[kind]
 

@@ -273,3 +273,28 @@ def test_cells_in_view_measured_in_a_box_equal_every_cell_measured():
             reach = float(rng.choice([rng.uniform(0, 20), 12.0, 0.0, float(rng.integers(0, 15))]))
             every = np.hypot(b.cell_xy[:, 0] - x, b.cell_xy[:, 1] - y).reshape(W, H) <= reach
             assert np.array_equal(b._in_view(x, y, reach), every), (W, H, x, y, reach)
+
+
+def test_with_nothing_seen_each_kind_holds_the_fitted_prior_gamma_exactly():
+    """`etgoa prior fit` fits Gamma(alpha0, beta0) per cell and kind; the belief must start from exactly that
+    (the pull toward the rate seen over the view, `unmapped_global_weight`, adds nothing before a cell is seen)."""
+    b = belief([], unmapped_per_map=4.0, unmapped_strength=8.0, unmapped_global_weight=20.0)
+    alpha0 = 4.0 / 900 * 8.0
+    for k in (CRATER, DUST):
+        shape, rate = b.rate(k)
+        assert np.allclose(shape, alpha0) and np.allclose(rate, 8.0)
+        assert b.expected_unmapped(k) == pytest.approx(4.0)  # unmapped_per_map: per kind over the grid
+
+
+def test_many_sightings_of_both_kinds_give_each_kind_near_its_own_seen_rate():
+    """60 craters and 20 dust zones no map had, on 2,500 cells all seen: each kind's mean rate per cell is near
+    its own 0.024 / 0.008, not the pooled 0.032 split twice over (0.048 / 0.016 before the fix)."""
+    rng = np.random.default_rng(3)
+    cells = rng.choice(2500, 80, replace=False)
+    det = [_h(c // 50, c % 50, CRATER if i < 60 else DUST, 0.5) for i, c in enumerate(cells)]
+    b = MapBelief(np.zeros((0, 4)), 100.0, (50, 50), MapPrior(unmapped_strength=1.0))
+    b.update(25, 25, det)
+    assert b.viewed.all()
+    for k, seen in ((CRATER, 60 / 2500), (DUST, 20 / 2500)):
+        shape, rate = b.rate(k)
+        assert (shape / rate).mean() == pytest.approx(seen, rel=0.15)
