@@ -38,6 +38,9 @@ from companion.map_samples import MapSamples, draw, group_placement, hazard_grou
 
 KINDS = (CRATER, DUST)
 BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)
+# new cells (seen, or with sightings) up to which `_near_counts` adds their footprints rather than convolving
+# afresh: a footprint is ~150 cells of a bincount, the two FFTs ~0.1 ms
+NEAR_INCREMENT_MAX = 64
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,7 @@ class MapBelief:
         self.version = 0
         self._rate, self._rate_key = {}, {}
         self._groups_key = self._plan_key = self._reloc_key = self._masks_key = self._smoothed_key = None
+        self._near = None  # (sightings, cells seen, and their counts near each cell) at the last version worked out
 
     # -- what the rest of the core reads
     @property
@@ -141,14 +145,51 @@ class MapBelief:
         same for both kinds: worked out once per version."""
         if self._smoothed_key != self.version:
             seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
-            # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
-            n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
-            v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
+            n, v = self._near_counts(seen)
             # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
             self._smoothed_key, self._smoothed_value = self.version, (n, v, g)
         return self._smoothed_value
+
+    def _near_counts(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sightings and the cells seen within `unmapped_radius` of each cell, (W, H) whole numbers in floats.
+
+        Cells seen and sightings only accumulate, and a step in flight views a crescent of a few dozen new cells:
+        then the last version's counts plus each new cell's kernel footprint (`_footprints`), the same integers
+        as convolving everything afresh (tests/companion/test_map_belief_near_counts.py). Many new cells (the
+        first view, a jump) or anything taken away: the whole convolution again."""
+        last = self._near
+        if last is not None:
+            seen0, viewed0, n0, v0 = last
+            new_seen, new_view = seen - seen0, self.viewed & ~viewed0
+            if not (viewed0 & ~self.viewed).any() and new_seen.min(initial=0.0) >= 0.0:
+                cells_s, cells_v = np.flatnonzero(new_seen), np.flatnonzero(new_view)
+                if len(cells_s) + len(cells_v) <= NEAR_INCREMENT_MAX:
+                    n = n0 + self._footprints(cells_s, new_seen.reshape(-1)[cells_s]) if len(cells_s) else n0
+                    v = v0 + self._footprints(cells_v, None) if len(cells_v) else v0
+                    self._near = (seen, self.viewed.copy(), n, v)
+                    return n, v
+        # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
+        n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
+        v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
+        self._near = (seen, self.viewed.copy(), n, v)
+        return n, v
+
+    def _footprints(self, cells: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+        """(W, H): the kernel centred on each of `cells` (flat indices), times its weight, summed (the 'same'
+        convolution of those cells alone), by one bincount on the grid padded by the kernel's reach."""
+        W, H = self.size
+        kw, kh = self.kernel.shape
+        rx, ry = (kw - 1) // 2, (kh - 1) // 2
+        dx, dy = np.nonzero(self.kernel)
+        kv = self.kernel[dx, dy]
+        Hp = H + kh - 1
+        # cell (x, y) adds kernel[dx, dy] at (x + dx - rx, y + dy - ry): padded by rx, ry, at (x + dx, y + dy)
+        at = ((cells // H)[:, None] + dx[None, :]) * Hp + (cells % H)[:, None] + dy[None, :]
+        w = np.broadcast_to(kv[None, :], at.shape) if weights is None else weights[:, None] * kv[None, :]
+        padded = np.bincount(at.reshape(-1), w.reshape(-1), minlength=(W + kw - 1) * Hp).reshape(W + kw - 1, Hp)
+        return padded[rx:rx + W, ry:ry + H]
 
     def expected_unmapped(self, kind: int) -> float:
         """E[number of unmapped hazards of this kind in the cells not yet seen]."""
@@ -290,12 +331,14 @@ class MapBelief:
 
     def _groups(self):
         """(groups of the unseen prior hazards, each hazard's group among them, the hazards lost in every sample);
-        cached per version."""
-        if self._groups_key != self.version:
+        cached while the unseen prior hazards and the lists of refuted and confirmed ones (which only grow) stay
+        the same: most steps in flight only view new cells."""
+        key = (self.prior_ids.tobytes(), len(self.refuted_ids), len(self.confirmed_ids))
+        if self._groups_key != key:
             groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
             changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
             self._groups_cache = (len(groups), col, np.isin(groups[col], changed))
-            self._groups_key = self.version
+            self._groups_key = key
         return self._groups_cache
 
     def sampled_tables(self, n_maps: int, rng: np.random.Generator):
