@@ -186,9 +186,21 @@ def _moments(pmf: list, z: int) -> tuple[float, float]:
     return upm, lpm
 
 
+SHORT_ROWS = 64  # rollouts per goal up to which Python's sort of a row beats numpy's per-call cost (~4x at 25)
+
+
 def _forecasts(d: np.ndarray, h: np.ndarray, r: np.ndarray, delivered: np.ndarray) -> list[dict]:
-    """`rollout_forecast` of each goal's row, by two sorts for all goals."""
+    """`rollout_forecast` of each goal's row, by two sorts for all goals (short rows: each sorted in Python, the
+    same integers)."""
     G, n = d.shape
+    if n <= SHORT_ROWS:
+        out, at = [], _at(n)
+        for hr, dr, rr, k in zip(h.tolist(), d.tolist(), r.tolist(), delivered.tolist()):
+            hs = sorted(hr)
+            arrived = sorted(x for x, ok in zip(rr, dr) if ok)
+            out.append({"quantiles": list(FORECAST_QUANTILES), "hits": [hs[i] for i in at] if n else None,
+                        "steps_to_goal": [arrived[i] for i in _at(k)] if k else None, "rollouts": n})
+        return out
     hits = np.sort(h, axis=1)[:, _at(n)].tolist() if n else [None] * G
     # undelivered rollouts sorted past every delivered one, so row g's first delivered[g] are its arrivals
     arrived = np.sort(np.where(d, r, _NEVER), axis=1)

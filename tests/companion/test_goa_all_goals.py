@@ -34,7 +34,8 @@ def _cases(seed: int, count: int):
         G, n, B = int(rng.integers(1, 5)), int(rng.choice([1, 2, 3, 7, 10, 25, 30, 1000])), int(rng.integers(1, 12))
         d = rng.random(G * n) < rng.random()
         h = rng.integers(0, B + 1, G * n)
-        r = np.where(d, rng.integers(1, T + 1, G * n), T + 1)
+        # some undelivered rollouts reached all the same (past the budget): their steps are no arrival
+        r = np.where(d | (rng.random(G * n) < 0.3), rng.integers(1, T + 1, G * n), T + 1)
         edges = tuple(sorted(rng.choice(np.arange(10, T), int(rng.integers(1, 9)), replace=False).astype(float)))
         outcomes = [Outcome("delivered"), Outcome("crater_hits", float(rng.integers(1, B + 1))),
                     Outcome("time", float(rng.choice(edges)), edges)]
