@@ -112,7 +112,8 @@ class MapBelief:
         self.version = 0
         self._rate, self._rate_key = {}, {}
         self._groups_key = self._plan_key = self._reloc_key = self._masks_key = self._smoothed_key = None
-        self._near = None  # (sightings, cells seen, and their counts near each cell) at the last version worked out
+        self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
+        self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
 
     # -- what the rest of the core reads
     @property
@@ -160,20 +161,26 @@ class MapBelief:
         as convolving everything afresh (tests/companion/test_map_belief_near_counts.py). Many new cells (the
         first view, a jump) or anything taken away: the whole convolution again."""
         last = self._near
+        viewed = int(self.viewed.sum())
         if last is not None:
-            seen0, viewed0, n0, v0 = last
-            new_seen, new_view = seen - seen0, self.viewed & ~viewed0
-            if not (viewed0 & ~self.viewed).any() and new_seen.min(initial=0.0) >= 0.0:
-                cells_s, cells_v = np.flatnonzero(new_seen), np.flatnonzero(new_view)
-                if len(cells_s) + len(cells_v) <= NEAR_INCREMENT_MAX:
+            seen0, viewed0, count0, n0, v0 = last
+            new_view = np.flatnonzero(self.viewed & ~viewed0)
+            # cells seen only accumulate (update sets them), so none was lost when the new ones make up the count
+            if len(new_view) == viewed - count0:
+                if seen.sum() == seen0.sum():  # sightings only accumulate, each 1: none new
+                    cells_s = np.zeros(0, np.int64)
+                else:
+                    new_seen = seen - seen0
+                    cells_s = np.flatnonzero(new_seen) if new_seen.min() >= 0.0 else None
+                if cells_s is not None and len(cells_s) + len(new_view) <= NEAR_INCREMENT_MAX:
                     n = n0 + self._footprints(cells_s, new_seen.reshape(-1)[cells_s]) if len(cells_s) else n0
-                    v = v0 + self._footprints(cells_v, None) if len(cells_v) else v0
-                    self._near = (seen, self.viewed.copy(), n, v)
+                    v = v0 + self._footprints(new_view, None) if len(new_view) else v0
+                    self._near = (seen, self.viewed.copy(), viewed, n, v)
                     return n, v
         # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
         n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
         v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
-        self._near = (seen, self.viewed.copy(), n, v)
+        self._near = (seen, self.viewed.copy(), viewed, n, v)
         return n, v
 
     def _footprints(self, cells: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
@@ -181,14 +188,16 @@ class MapBelief:
         convolution of those cells alone), by one bincount on the grid padded by the kernel's reach."""
         W, H = self.size
         kw, kh = self.kernel.shape
-        rx, ry = (kw - 1) // 2, (kh - 1) // 2
-        dx, dy = np.nonzero(self.kernel)
-        kv = self.kernel[dx, dy]
         Hp = H + kh - 1
-        # cell (x, y) adds kernel[dx, dy] at (x + dx - rx, y + dy - ry): padded by rx, ry, at (x + dx, y + dy)
-        at = ((cells // H)[:, None] + dx[None, :]) * Hp + (cells % H)[:, None] + dy[None, :]
-        w = np.broadcast_to(kv[None, :], at.shape) if weights is None else weights[:, None] * kv[None, :]
-        padded = np.bincount(at.reshape(-1), w.reshape(-1), minlength=(W + kw - 1) * Hp).reshape(W + kw - 1, Hp)
+        if self._kernel_at is None:
+            # cell (x, y) adds kernel[dx, dy] at (x + dx - rx, y + dy - ry): padded by (rx, ry), at (x + dx, y + dy)
+            dx, dy = np.nonzero(self.kernel)
+            self._kernel_at = dx * Hp + dy, self.kernel[dx, dy]
+        offsets, kv = self._kernel_at
+        at = ((cells // H) * Hp + cells % H)[:, None] + offsets
+        w = np.tile(kv, len(cells)) if weights is None else (weights[:, None] * kv).reshape(-1)
+        padded = np.bincount(at.reshape(-1), w, minlength=(W + kw - 1) * Hp).reshape(W + kw - 1, Hp)
+        rx, ry = (kw - 1) // 2, (kh - 1) // 2
         return padded[rx:rx + W, ry:ry + H]
 
     def expected_unmapped(self, kind: int) -> float:
