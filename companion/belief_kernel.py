@@ -253,7 +253,8 @@ def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) ->
     # the seen hazards are unit 0, the prior ones a sample can keep unit 1 (or their own units), the rest none
     everything = np.concatenate([np.zeros(S, np.int64), np.where(dropped_always, -1, 1)])
     seen_part, prior_part = _base(everything, 2, *s_in, *s_vw, kinds, H, C)
-    base_inside, base_view = seen_part.sum(axis=0), prior_part.sum(axis=0)
+    # int32 as the per-sample tables are: copied into each sample, so half the bytes of a default sum
+    base_inside, base_view = seen_part.sum(axis=0, dtype=np.int32), prior_part.sum(axis=0, dtype=np.int32)
     units = (np.zeros(0, np.int64), np.zeros((0, 2, C), np.int32), np.zeros((0, 2, C), np.int32), seen_part[0],
              prior_part[0])
     if unit_of is not None and len(prior):
