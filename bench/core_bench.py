@@ -3,7 +3,8 @@
 Sections (each can be skipped with --skip NAME):
   paths       the whole 3-goal assessment on the compiled path beside the numpy path (1000 and 25
               rollouts, probabilistic belief fresh and out of date, certain belief, and at 25 a belief
-              changed since the last assessment; one thread and all, interleaved per assessment)
+              changed since the last assessment, and one that has just taken a step's view; one thread
+              and all, interleaved per assessment)
   assessment  3-goal GOA at 1000 rollouts x 250 steps; 25 rollouts vs a per-rollout,
               per-step Python loop over the same transition function (the baseline) and vs
               the authors' reported ~10 s
@@ -21,7 +22,9 @@ Writes JSON (default out/bench.json) and prints a table.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
+import itertools
 import importlib
 import json
 import os
@@ -143,7 +146,10 @@ def bench_paths(report: dict) -> None:
             ("probabilistic_out_of_date_25", "probabilistic", "conditioned", 25, True, False),
             # the belief changed since the last assessment (in flight it has, nearly every step): what the
             # compiled path keeps per belief version is made again
-            ("probabilistic_25_new_belief_version", "probabilistic", "conditioned", 25, False, True)):
+            ("probabilistic_25_new_belief_version", "probabilistic", "conditioned", 25, False, True),
+            # a step in flight: the belief has just viewed the cells one cell away (~20 new ones), each time
+            # from a copy of the same assessed belief (the copy not timed), so what changed is what a step changes
+            ("probabilistic_25_in_flight_step", "probabilistic", "conditioned", 25, False, "step")):
         cores = {}
         for path in ("numpy", "compiled"):
             _, obs, core = _assessed_core(belief, predictive, path == "compiled", rollouts)
@@ -151,9 +157,15 @@ def bench_paths(report: dict) -> None:
                 _make_stale(core, obs)
             cores[path] = core
         out[f"{name}_compiled_first_ms"] = 1e3 * _timeit(lambda: cores["compiled"].assess_now(obs, "bench"), 1, 0)[0]
+        assessed = {id(c): copy.deepcopy(c.belief.map_belief) for c in cores.values()} if fresh == "step" else {}
+        steps = iter(itertools.cycle([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]))
 
         def once(core):
-            if fresh:
+            if fresh == "step":
+                b = core.belief.map_belief = copy.deepcopy(assessed[id(core)])
+                dx, dy = next(steps)
+                assert b.update(obs.x + dx, obs.y + dy, [])
+            elif fresh:
                 core.belief.map_belief.version += 1
             t0 = time.perf_counter()
             core.assess_now(obs, "bench")

@@ -57,7 +57,7 @@ if AVAILABLE:
                     arr[row + yy] += d
 
     @njit(cache=True, inline="always")
-    def _unmapped(cum_h, shape, q, p0, kind, state, cells, counts):
+    def _unmapped(cum_h, shape, rate, h, kind, state, cells, counts):
         """One sample's unmapped hazards of one kind (the module doc): (how many cells, the stream's state), their
         indices among the unseen cells and counts in `cells` and `counts` (U long: the cells strictly increase)."""
         U = cum_h.shape[1]
@@ -76,10 +76,12 @@ if AVAILABLE:
             j = lo
             state += _GAMMA
             u = np.float64(_mix(state) >> np.uint64(11)) * _F53
-            x = p0[kind, j] + u * (1.0 - p0[kind, j])  # the count's CDF beyond P(0): a count >= 1
-            pmf, cdf, n = p0[kind, j], p0[kind, j], 0
+            # P(0) and 1 / (1 + rate) here, not for every unseen cell in `plan`: a few cells are drawn of thousands
+            p0, q = np.exp(-h[kind, j]), 1.0 / (1.0 + rate[kind, j])
+            x = p0 + u * (1.0 - p0)  # the count's CDF beyond P(0): a count >= 1
+            pmf, cdf, n = p0, p0, 0
             while x >= cdf and pmf > 1e-300:
-                pmf *= (shape[kind, j] + n) / (n + 1.0) * q[kind, j]
+                pmf *= (shape[kind, j] + n) / (n + 1.0) * q
                 n += 1
                 cdf += pmf
             cells[k] = j
@@ -90,7 +92,7 @@ if AVAILABLE:
         return k, state
 
     @njit(cache=True)
-    def _draws(prior_in, unit_rep, cum_h, shape, q, p0, unseen, rel_m, rel_cell, rel_kind, seed):
+    def _draws(prior_in, unit_rep, cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, seed):
         """Everything random in M samples' tables beyond prior_in: per sample whether it starts from the seen
         hazards and adds its kept units (else from the shared tables less its dropped ones), which units it
         toggles so, and its extra hazards (unmapped, then relocated) per (sample, kind), as start offsets
@@ -119,7 +121,7 @@ if AVAILABLE:
                 for g in range(n_units):
                     toggled[m, g] = prior_in[m, unit_rep[g]] == add[m]
             for kind in range(2):
-                k, state = _unmapped(cum_h, shape, q, p0, kind, state, cells, counts)
+                k, state = _unmapped(cum_h, shape, rate, h, kind, state, cells, counts)
                 if s + k + (r - r0) > st_cell.shape[0]:
                     cap = 2 * (s + k + (r - r0))
                     grown_c, grown_n = np.empty(cap, np.int64), np.empty(cap, np.int64)
@@ -215,8 +217,8 @@ class TablePlan:
     stamp: tuple  # an unmapped hazard's spans relative to (k, k): (in xs, los, his, view xs, los, his, k)
     cum_h: np.ndarray  # (2, U) cumulative -log P(no unmapped hazard) over the unseen cells
     shape: np.ndarray  # (2, U) Gamma shapes
-    q: np.ndarray  # (2, U) 1 / (1 + rate)
-    p0: np.ndarray  # (2, U) P(no unmapped hazard) per cell
+    rate: np.ndarray  # (2, U) Gamma rates
+    h: np.ndarray  # (2, U) -log P(no unmapped hazard) per cell (P(none) itself is needed only where one is drawn)
     unseen: np.ndarray  # (U,) cells
     hazards_key: tuple = ()  # what the hazard part (all above but the rates) was made from
 
@@ -237,8 +239,7 @@ def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, 
     rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
     h = shape * np.log1p(1.0 / rate)  # -log p0
     return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
-                     part.units, part.stamp, np.cumsum(h, axis=1), shape, 1.0 / (1.0 + rate), np.exp(-h),
-                     np.asarray(unseen, np.int64), key)
+                     part.units, part.stamp, np.cumsum(h, axis=1), shape, rate, h, np.asarray(unseen, np.int64), key)
 
 
 def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
@@ -289,7 +290,7 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
     from companion.sampled_tables import SampledTables
 
     prior_in = np.ascontiguousarray(prior_in)
-    draws = _draws(prior_in, p.units[0], p.cum_h, p.shape, p.q, p.p0, p.unseen, *relocated,
+    draws = _draws(prior_in, p.units[0], p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated,
                    np.uint64(int(rng.integers(0, 2 ** 63))))
     M, C = prior_in.shape[0], p.W * p.H
     out = [np.empty(M * C, np.bool_), np.empty(M * C, np.bool_), np.empty(M * C, np.int32), np.empty(M * C, np.int32)]
