@@ -56,119 +56,47 @@ if AVAILABLE:
                 for yy in range(lo, hi + 1):
                     arr[row + yy] += d
 
-    @njit(cache=True, inline="always")
-    def _unmapped(cum_h, shape, rate, h, kind, state, cells, counts):
-        """One sample's unmapped hazards of one kind (the module doc): (how many cells, the stream's state), their
-        indices among the unseen cells and counts in `cells` and `counts` (U long: the cells strictly increase)."""
-        U = cum_h.shape[1]
-        total = cum_h[kind, U - 1] if U else 0.0
-        state += _GAMMA
-        e = _exp1(state)
-        k = 0
-        while e < total:
-            lo, hi = 0, U - 1  # the first cell with cum_h > e
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if cum_h[kind, mid] > e:
-                    hi = mid
-                else:
-                    lo = mid + 1
-            j = lo
-            state += _GAMMA
-            u = np.float64(_mix(state) >> np.uint64(11)) * _F53
-            # P(0) and 1 / (1 + rate) here, not for every unseen cell in `plan`: a few cells are drawn of thousands
-            p0, q = np.exp(-h[kind, j]), 1.0 / (1.0 + rate[kind, j])
-            x = p0 + u * (1.0 - p0)  # the count's CDF beyond P(0): a count >= 1
-            pmf, cdf, n = p0, p0, 0
-            while x >= cdf and pmf > 1e-300:
-                pmf *= (shape[kind, j] + n) / (n + 1.0) * q
-                n += 1
-                cdf += pmf
-            cells[k] = j
-            counts[k] = max(n, 1)
-            k += 1
-            state += _GAMMA
-            e = cum_h[kind, j] + _exp1(state)
-        return k, state
-
     @njit(cache=True)
-    def _draws(prior_in, unit_rep, cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, seed):
-        """Everything random in M samples' tables beyond prior_in: per sample whether it starts from the seen
-        hazards and adds its kept units (else from the shared tables less its dropped ones), which units it
-        toggles so, and its extra hazards (unmapped, then relocated) per (sample, kind), as start offsets
-        (2 M + 1,), cells and counts."""
-        M = prior_in.shape[0]
+    def _tables(prior_in, varies, pkind, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start,
+                base_inside, base_view, unit_rep, unit_inside, unit_view, seen_inside, seen_view, st_in_xs, st_in_los, st_in_his, st_vw_xs, st_vw_los, st_vw_his, k,
+                cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, W, H, seed,
+                in_crater, in_dust, craters_fov, dust_fov, record):
+        """Both kinds' tables for every sample, (M * C,) each; `record` (M, 2, C), unless empty, gets the
+        unmapped and relocated hazards counted per sample, kind and cell (for the tests).
+
+        With units (hazards kept or dropped together, unit_rep a column of each), a sample starts from the
+        shared tables less its dropped units' tables, or from the seen hazards' plus its kept units', whichever
+        adds fewer; without, from the shared tables less each dropped hazard's spans."""
+        M, P = prior_in.shape
+        C = W * H
         U = unseen.shape[0]
-        n_units = unit_rep.shape[0]
-        add = np.zeros(M, np.bool_)
-        toggled = np.zeros((M, n_units), np.bool_)
-        start = np.zeros(2 * M + 1, np.int64)
-        st_cell = np.empty(64, np.int64)
-        st_n = np.empty(64, np.int64)
-        cells = np.empty(U, np.int64)
-        counts = np.empty(U, np.int64)
+        keep_record = record.shape[0] > 0
+        work = np.empty(C, np.int32)
         state = _mix(seed)
-        r, s = 0, 0
+        r = 0
         for m in range(M):
             r0 = r
             while r < rel_m.shape[0] and rel_m[r] == m:
                 r += 1
-            if n_units:
-                kept = 0
-                for g in range(n_units):
-                    kept += prior_in[m, unit_rep[g]]
-                add[m] = kept < n_units - kept
-                for g in range(n_units):
-                    toggled[m, g] = prior_in[m, unit_rep[g]] == add[m]
-            for kind in range(2):
-                k, state = _unmapped(cum_h, shape, rate, h, kind, state, cells, counts)
-                if s + k + (r - r0) > st_cell.shape[0]:
-                    cap = 2 * (s + k + (r - r0))
-                    grown_c, grown_n = np.empty(cap, np.int64), np.empty(cap, np.int64)
-                    grown_c[:s] = st_cell[:s]
-                    grown_n[:s] = st_n[:s]
-                    st_cell, st_n = grown_c, grown_n
-                for t in range(k):
-                    st_cell[s] = unseen[cells[t]]
-                    st_n[s] = counts[t]
-                    s += 1
-                for t in range(r0, r):
-                    if rel_kind[t] == kind:
-                        st_cell[s] = rel_cell[t]
-                        st_n[s] = 1
-                        s += 1
-                start[2 * m + kind + 1] = s
-        return add, toggled, start, st_cell[:s], st_n[:s]
-
-    @njit(cache=True)
-    def _fill(prior_in, varies, pkind, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start,
-              base_inside, base_view, unit_rep, unit_inside, unit_view, seen_inside, seen_view, st_in_xs, st_in_los,
-              st_in_his, st_vw_xs, st_vw_los, st_vw_his, k, add, toggled, start, st_cell, st_n, W, H,
-              in_crater, in_dust, craters_fov, dust_fov):
-        """Both kinds' tables for every sample, (M * C,) each, from `_draws`' draws.
-
-        With units (hazards kept or dropped together), a sample starts from the shared tables less its dropped
-        units' tables, or from the seen hazards' plus its kept units', whichever adds fewer; without, from the
-        shared tables less each dropped hazard's spans."""
-        M, P = prior_in.shape
-        C = W * H
-        work = np.empty(C, np.int32)
-        n_units = unit_rep.shape[0]
-        for m in range(M):
             for kind in range(2):
                 inside = in_crater if kind == 0 else in_dust
                 view = craters_fov if kind == 0 else dust_fov
                 base = m * C
+                n_units = unit_rep.shape[0]
                 if n_units:
-                    if add[m]:
+                    kept = 0
+                    for g in range(n_units):
+                        kept += prior_in[m, unit_rep[g]]
+                    add = kept < n_units - kept
+                    if add:
                         work[:] = seen_inside[kind]
                         view[base:base + C] = seen_view[kind]
                     else:
                         work[:] = base_inside[kind]
                         view[base:base + C] = base_view[kind]
-                    sign = 1 if add[m] else -1
+                    sign = 1 if add else -1
                     for g in range(n_units):
-                        if toggled[m, g]:
+                        if prior_in[m, unit_rep[g]] == add:
                             ui, uv = unit_inside[g, kind], unit_view[g, kind]
                             for c in range(C):
                                 work[c] += sign * ui[c]
@@ -180,10 +108,41 @@ if AVAILABLE:
                         if varies[j] and pkind[j] == kind and not prior_in[m, j]:
                             _add_spans(work, 0, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H, -1)
                             _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, -1)
-                for t in range(start[2 * m + kind], start[2 * m + kind + 1]):
-                    _stamp(work, 0, st_cell[t], st_in_xs, st_in_los, st_in_his, st_in_xs.shape[0], k, W, H, st_n[t])
-                    _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, st_vw_xs.shape[0], k, W, H,
-                           st_n[t])
+                total = cum_h[kind, U - 1] if U else 0.0
+                state += _GAMMA
+                e = _exp1(state)
+                while e < total:
+                    lo, hi = 0, U - 1  # the first cell with cum_h > e
+                    while lo < hi:
+                        mid = (lo + hi) // 2
+                        if cum_h[kind, mid] > e:
+                            hi = mid
+                        else:
+                            lo = mid + 1
+                    j = lo
+                    state += _GAMMA
+                    u = np.float64(_mix(state) >> np.uint64(11)) * _F53
+                    # P(0) and 1 / (1 + rate) here, not for every unseen cell in `plan`: a few cells are drawn
+                    p0, q = np.exp(-h[kind, j]), 1.0 / (1.0 + rate[kind, j])
+                    x = p0 + u * (1.0 - p0)  # the count's CDF beyond P(0): a count >= 1
+                    pmf, cdf, n = p0, p0, 0
+                    while x >= cdf and pmf > 1e-300:
+                        pmf *= (shape[kind, j] + n) / (n + 1.0) * q
+                        n += 1
+                        cdf += pmf
+                    n = max(n, 1)
+                    _stamp(work, 0, unseen[j], st_in_xs, st_in_los, st_in_his, st_in_xs.shape[0], k, W, H, n)
+                    _stamp(view, base, unseen[j], st_vw_xs, st_vw_los, st_vw_his, st_vw_xs.shape[0], k, W, H, n)
+                    if keep_record:
+                        record[m, kind, unseen[j]] += n
+                    state += _GAMMA
+                    e = cum_h[kind, j] + _exp1(state)
+                for t in range(r0, r):
+                    if rel_kind[t] == kind:
+                        _stamp(work, 0, rel_cell[t], st_in_xs, st_in_los, st_in_his, st_in_xs.shape[0], k, W, H, 1)
+                        _stamp(view, base, rel_cell[t], st_vw_xs, st_vw_los, st_vw_his, st_vw_xs.shape[0], k, W, H, 1)
+                        if keep_record:
+                            record[m, kind, rel_cell[t]] += 1
                 for c in range(C):
                     inside[base + c] = work[c] > 0
 
@@ -289,20 +248,15 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
     With `record`, also the (M, 2, W, H) unmapped and relocated hazards per sample (as `MapSamples` holds them)."""
     from companion.sampled_tables import SampledTables
 
-    prior_in = np.ascontiguousarray(prior_in)
-    draws = _draws(prior_in, p.units[0], p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated,
-                   np.uint64(int(rng.integers(0, 2 ** 63))))
     M, C = prior_in.shape[0], p.W * p.H
     out = [np.empty(M * C, np.bool_), np.empty(M * C, np.bool_), np.empty(M * C, np.int32), np.empty(M * C, np.int32)]
-    _fill(prior_in, p.varies, p.pkind, *p.prior_spans, p.base_inside, p.base_view, *p.units, *p.stamp, *draws, p.W,
-          p.H, *out)
-    t = SampledTables(M, C, *out)
-    if not record:
-        return t
-    _, _, start, st_cell, st_n = draws
-    rec = np.zeros((M * 2, C), np.int32)
-    np.add.at(rec, (np.repeat(np.arange(2 * M), np.diff(start)), st_cell), st_n)
-    return t, rec.reshape(M, 2, p.W, p.H)
+    rec = np.zeros((M, 2, C), np.int32) if record else np.zeros((0, 2, 0), np.int32)
+    _tables(np.ascontiguousarray(prior_in), p.varies, p.pkind, *p.prior_spans, p.base_inside, p.base_view, *p.units,
+            *p.stamp,
+            p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated, p.W, p.H, np.uint64(int(rng.integers(0, 2 ** 63))),
+            *out, rec)
+    t = SampledTables(M, C, out[0], out[1], out[2], out[3])
+    return (t, rec.reshape(M, 2, p.W, p.H)) if record else t
 
 
 def warm() -> None:
