@@ -112,6 +112,7 @@ class MapBelief:
         self.version = 0
         self._rate, self._rate_key = {}, {}
         self._groups_key = self._plan_key = self._reloc_key = self._masks_key = self._smoothed_key = None
+        self._groups_version = None
         self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
         self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
 
@@ -342,7 +343,10 @@ class MapBelief:
         """(groups of the unseen prior hazards, each hazard's group among them, the hazards lost in every sample);
         cached while the unseen prior hazards and the lists of refuted and confirmed ones (which only grow) stay
         the same: most steps in flight only view new cells."""
+        if self._groups_version == self.version:
+            return self._groups_cache
         key = (self.prior_ids.tobytes(), len(self.refuted_ids), len(self.confirmed_ids))
+        self._groups_version = self.version
         if self._groups_key != key:
             groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
             changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
