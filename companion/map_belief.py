@@ -195,9 +195,13 @@ class MapBelief:
             dx, dy = np.nonzero(self.kernel)
             self._kernel_at = dx * Hp + dy, self.kernel[dx, dy]
         offsets, kv = self._kernel_at
-        at = ((cells // H) * Hp + cells % H)[:, None] + offsets
-        w = np.tile(kv, len(cells)) if weights is None else (weights[:, None] * kv).reshape(-1)
-        padded = np.bincount(at.reshape(-1), w, minlength=(W + kw - 1) * Hp).reshape(W + kw - 1, Hp)
+        at = (((cells // H) * Hp + cells % H)[:, None] + offsets).reshape(-1)
+        if weights is None and (kv == 1.0).all():  # the kernel is 0/1: counting is enough (faster than weighing)
+            padded = np.bincount(at, minlength=(W + kw - 1) * Hp)
+        else:
+            w = np.tile(kv, len(cells)) if weights is None else (weights[:, None] * kv).reshape(-1)
+            padded = np.bincount(at, w, minlength=(W + kw - 1) * Hp)
+        padded = padded.reshape(W + kw - 1, Hp)
         rx, ry = (kw - 1) // 2, (kh - 1) // 2
         return padded[rx:rx + W, ry:ry + H]
 
