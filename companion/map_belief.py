@@ -379,9 +379,11 @@ class MapBelief:
             lost, unit_of = np.zeros(len(self.prior_hazards), bool), None
             if self.change_unit == "group" and len(self.prior_hazards):
                 _, unit_of, lost = self._groups()  # a group is kept or dropped whole
-            rates = [tuple(a[unseen] for a in self.rate(k)) for k in KINDS]
+            cells = np.flatnonzero(unseen.reshape(-1))
+            # by index rather than by the mask: the same values, in half the time
+            rates = [tuple(a.reshape(-1)[cells] for a in self.rate(k)) for k in KINDS]
             self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
-                                            self.fov_radius, rates, np.flatnonzero(unseen.reshape(-1)), unit_of,
+                                            self.fov_radius, rates, cells, unit_of,
                                             self._plan if self._plan_key is not None else None)
             self._plan_key = self.version
         return self._plan
