@@ -59,7 +59,7 @@ if AVAILABLE:
     @njit(cache=True)
     def _tables(prior_in, varies, pkind, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start,
                 base_inside, base_view, unit_rep, unit_inside, unit_view, seen_inside, seen_view, st_in_xs, st_in_los, st_in_his, st_vw_xs, st_vw_los, st_vw_his, k,
-                cum_h, shape, q, p0, unseen, rel_m, rel_cell, rel_kind, W, H, seed,
+                cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, W, H, seed,
                 in_crater, in_dust, craters_fov, dust_fov, record):
         """Both kinds' tables for every sample, (M * C,) each; `record` (M, 2, C), unless empty, gets the
         unmapped and relocated hazards counted per sample, kind and cell (for the tests).
@@ -122,10 +122,12 @@ if AVAILABLE:
                     j = lo
                     state += _GAMMA
                     u = np.float64(_mix(state) >> np.uint64(11)) * _F53
-                    x = p0[kind, j] + u * (1.0 - p0[kind, j])  # the count's CDF beyond P(0): a count >= 1
-                    pmf, cdf, n = p0[kind, j], p0[kind, j], 0
+                    # P(0) and 1 / (1 + rate) here, not for every unseen cell in `plan`: a few cells are drawn
+                    p0, q = np.exp(-h[kind, j]), 1.0 / (1.0 + rate[kind, j])
+                    x = p0 + u * (1.0 - p0)  # the count's CDF beyond P(0): a count >= 1
+                    pmf, cdf, n = p0, p0, 0
                     while x >= cdf and pmf > 1e-300:
-                        pmf *= (shape[kind, j] + n) / (n + 1.0) * q[kind, j]
+                        pmf *= (shape[kind, j] + n) / (n + 1.0) * q
                         n += 1
                         cdf += pmf
                     n = max(n, 1)
@@ -174,8 +176,8 @@ class TablePlan:
     stamp: tuple  # an unmapped hazard's spans relative to (k, k): (in xs, los, his, view xs, los, his, k)
     cum_h: np.ndarray  # (2, U) cumulative -log P(no unmapped hazard) over the unseen cells
     shape: np.ndarray  # (2, U) Gamma shapes
-    q: np.ndarray  # (2, U) 1 / (1 + rate)
-    p0: np.ndarray  # (2, U) P(no unmapped hazard) per cell
+    rate: np.ndarray  # (2, U) Gamma rates
+    h: np.ndarray  # (2, U) -log P(no unmapped hazard) per cell (P(none) itself is needed only where one is drawn)
     unseen: np.ndarray  # (U,) cells
     hazards_key: tuple = ()  # what the hazard part (all above but the rates) was made from
 
@@ -196,8 +198,7 @@ def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, 
     rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
     h = shape * np.log1p(1.0 / rate)  # -log p0
     return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
-                     part.units, part.stamp, np.cumsum(h, axis=1), shape, 1.0 / (1.0 + rate), np.exp(-h),
-                     np.asarray(unseen, np.int64), key)
+                     part.units, part.stamp, np.cumsum(h, axis=1), shape, rate, h, np.asarray(unseen, np.int64), key)
 
 
 def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
@@ -212,7 +213,8 @@ def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) ->
     # the seen hazards are unit 0, the prior ones a sample can keep unit 1 (or their own units), the rest none
     everything = np.concatenate([np.zeros(S, np.int64), np.where(dropped_always, -1, 1)])
     seen_part, prior_part = _base(everything, 2, *s_in, *s_vw, kinds, H, C)
-    base_inside, base_view = seen_part.sum(axis=0), prior_part.sum(axis=0)
+    # int32 as the per-sample tables are: copied into each sample, so half the bytes of a default sum
+    base_inside, base_view = seen_part.sum(axis=0, dtype=np.int32), prior_part.sum(axis=0, dtype=np.int32)
     units = (np.zeros(0, np.int64), np.zeros((0, 2, C), np.int32), np.zeros((0, 2, C), np.int32), seen_part[0],
              prior_part[0])
     if unit_of is not None and len(prior):
@@ -251,7 +253,7 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
     rec = np.zeros((M, 2, C), np.int32) if record else np.zeros((0, 2, 0), np.int32)
     _tables(np.ascontiguousarray(prior_in), p.varies, p.pkind, *p.prior_spans, p.base_inside, p.base_view, *p.units,
             *p.stamp,
-            p.cum_h, p.shape, p.q, p.p0, p.unseen, *relocated, p.W, p.H, np.uint64(int(rng.integers(0, 2 ** 63))),
+            p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated, p.W, p.H, np.uint64(int(rng.integers(0, 2 ** 63))),
             *out, rec)
     t = SampledTables(M, C, out[0], out[1], out[2], out[3])
     return (t, rec.reshape(M, 2, p.W, p.H)) if record else t

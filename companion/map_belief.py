@@ -39,6 +39,9 @@ from companion.map_samples import MapSamples, draw, group_placement, hazard_grou
 
 KINDS = (CRATER, DUST)
 BIG_GROUP = 5  # hazards: a group this large is a cluster (smaller ones are strays at its edge)
+# new cells (seen, or with sightings) up to which `_near_counts` adds their footprints rather than convolving
+# afresh: a footprint is ~150 cells of a bincount, the two FFTs ~0.1 ms
+NEAR_INCREMENT_MAX = 64
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,9 @@ class MapBelief:
         self.version = 0
         self._rate, self._rate_key = {}, {}
         self._groups_key = self._plan_key = self._reloc_key = self._masks_key = self._smoothed_key = None
+        self._groups_version = None
+        self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
+        self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
 
     # -- what the rest of the core reads
     @property
@@ -147,14 +153,63 @@ class MapBelief:
         same for both kinds: worked out once per version."""
         if self._smoothed_key != self.version:
             seen = self.unmapped_seen[CRATER] + self.unmapped_seen[DUST]
-            # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
-            n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
-            v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
+            n, v = self._near_counts(seen)
             # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
             self._smoothed_key, self._smoothed_value = self.version, (n, v, g)
         return self._smoothed_value
+
+    def _near_counts(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sightings and the cells seen within `unmapped_radius` of each cell, (W, H) whole numbers in floats.
+
+        Cells seen and sightings only accumulate, and a step in flight views a crescent of a few dozen new cells:
+        then the last version's counts plus each new cell's kernel footprint (`_footprints`), the same integers
+        as convolving everything afresh (tests/companion/test_map_belief_near_counts.py). Many new cells (the
+        first view, a jump) or anything taken away: the whole convolution again."""
+        last = self._near
+        viewed = int(self.viewed.sum())
+        if last is not None:
+            seen0, viewed0, count0, n0, v0 = last
+            new_view = np.flatnonzero(self.viewed & ~viewed0)
+            # cells seen only accumulate (update sets them), so none was lost when the new ones make up the count
+            if len(new_view) == viewed - count0:
+                if seen.sum() == seen0.sum():  # sightings only accumulate, each 1: none new
+                    cells_s = np.zeros(0, np.int64)
+                else:
+                    new_seen = seen - seen0
+                    cells_s = np.flatnonzero(new_seen) if new_seen.min() >= 0.0 else None
+                if cells_s is not None and len(cells_s) + len(new_view) <= NEAR_INCREMENT_MAX:
+                    n = n0 + self._footprints(cells_s, new_seen.reshape(-1)[cells_s]) if len(cells_s) else n0
+                    v = v0 + self._footprints(new_view, None) if len(new_view) else v0
+                    self._near = (seen, self.viewed.copy(), viewed, n, v)
+                    return n, v
+        # no sightings: the convolution is zero everywhere (a third of an assessment's cost at a new version)
+        n = np.maximum(np.rint(_convolve_same(seen, self.kernel)), 0) if seen.any() else np.zeros(seen.shape)
+        v = np.maximum(np.rint(_convolve_same(self.viewed.astype(float), self.kernel)), 0)
+        self._near = (seen, self.viewed.copy(), viewed, n, v)
+        return n, v
+
+    def _footprints(self, cells: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+        """(W, H): the kernel centred on each of `cells` (flat indices), times its weight, summed (the 'same'
+        convolution of those cells alone), by one bincount on the grid padded by the kernel's reach."""
+        W, H = self.size
+        kw, kh = self.kernel.shape
+        Hp = H + kh - 1
+        if self._kernel_at is None:
+            # cell (x, y) adds kernel[dx, dy] at (x + dx - rx, y + dy - ry): padded by (rx, ry), at (x + dx, y + dy)
+            dx, dy = np.nonzero(self.kernel)
+            self._kernel_at = dx * Hp + dy, self.kernel[dx, dy]
+        offsets, kv = self._kernel_at
+        at = (((cells // H) * Hp + cells % H)[:, None] + offsets).reshape(-1)
+        if weights is None and (kv == 1.0).all():  # the kernel is 0/1: counting is enough (faster than weighing)
+            padded = np.bincount(at, minlength=(W + kw - 1) * Hp)
+        else:
+            w = np.tile(kv, len(cells)) if weights is None else (weights[:, None] * kv).reshape(-1)
+            padded = np.bincount(at, w, minlength=(W + kw - 1) * Hp)
+        padded = padded.reshape(W + kw - 1, Hp)
+        rx, ry = (kw - 1) // 2, (kh - 1) // 2
+        return padded[rx:rx + W, ry:ry + H]
 
     def expected_unmapped(self, kind: int) -> float:
         """E[number of unmapped hazards of this kind in the cells not yet seen]."""
@@ -296,12 +351,17 @@ class MapBelief:
 
     def _groups(self):
         """(groups of the unseen prior hazards, each hazard's group among them, the hazards lost in every sample);
-        cached per version."""
-        if self._groups_key != self.version:
+        cached while the unseen prior hazards and the lists of refuted and confirmed ones (which only grow) stay
+        the same: most steps in flight only view new cells."""
+        if self._groups_version == self.version:
+            return self._groups_cache
+        key = (self.prior_ids.tobytes(), len(self.refuted_ids), len(self.confirmed_ids))
+        self._groups_version = self.version
+        if self._groups_key != key:
             groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
             changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
             self._groups_cache = (len(groups), col, np.isin(groups[col], changed))
-            self._groups_key = self.version
+            self._groups_key = key
         return self._groups_cache
 
     def sampled_tables(self, n_maps: int, rng: np.random.Generator):
@@ -325,9 +385,11 @@ class MapBelief:
             lost, unit_of = np.zeros(len(self.prior_hazards), bool), None
             if self.change_unit == "group" and len(self.prior_hazards):
                 _, unit_of, lost = self._groups()  # a group is kept or dropped whole
-            rates = [tuple(a[unseen] for a in self.rate(k)) for k in KINDS]
+            cells = np.flatnonzero(unseen.reshape(-1))
+            # by index rather than by the mask: the same values, in half the time
+            rates = [tuple(a.reshape(-1)[cells] for a in self.rate(k)) for k in KINDS]
             self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
-                                            self.fov_radius, rates, np.flatnonzero(unseen.reshape(-1)), unit_of,
+                                            self.fov_radius, rates, cells, unit_of,
                                             self._plan if self._plan_key is not None else None)
             self._plan_key = self.version
         return self._plan
