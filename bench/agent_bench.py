@@ -85,7 +85,8 @@ class StepTimer:
     completed the frame (read by the link, before its decoding) to the ack handed to the socket.
     """
 
-    def __init__(self):
+    def __init__(self, probe: StageProbe | None = None):
+        self.probe = probe
         self.step_log: list[tuple] = []
         self.mission_latency: list[tuple] = []
         self.from_arrival: list[float] = []
@@ -94,6 +95,8 @@ class StepTimer:
     def frame_started(self, step: int, arrived: float = 0.0) -> None:
         self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
         self._arrived = arrived or self._t0
+        if self.probe is not None:
+            self.probe.frame_started(arrived)
 
     def ack(self, step: int) -> None:
         self._ack_at = time.perf_counter()
@@ -105,7 +108,127 @@ class StepTimer:
         t1 = time.perf_counter()
         before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
         self.from_arrival.append(before_ack + self._t0 - self._arrived)
-        self.step_log.append((step, t1 - self._t0, before_ack, time.thread_time() - self._c0, assessed, goal_changed))
+        cpu = time.thread_time() - self._c0
+        self.step_log.append((step, t1 - self._t0, before_ack, cpu, assessed, goal_changed))
+        if self.probe is not None:
+            self.probe.frame_done(not (assessed or goal_changed), self._ack_at if self._ack_at >= self._t0 else t1, cpu)
+
+
+class StageProbe:
+    """`--stages`: where each step's time goes, from the datagram's read to the ack (bench only: the
+    companion's classes are wrapped for the run and restored after; the product keeps no figures).
+
+    Per plain step, ms from the read of the datagram that completed the frame: `decoded` (its
+    decode_datagram returned), `received` (the link's receive() that read it returned), `routed`
+    (the router took the completing record), `frame` (the episode run's frame hook), `core0` /
+    `core1` (core.update), `act` (the step's work began), `ack` (the ack's hand-off); also the
+    records the same receive() returned, the thread's CPU time of the step and of core.update, and
+    the collections the cyclic GC ran during the step.
+    """
+
+    STAGES = ("decoded", "received", "routed", "frame", "core0", "core1", "act", "ack")
+
+    def __init__(self):
+        self.marks: dict[str, float] = {}
+        self.by_read: dict[float, float] = {}  # arrived -> decode end
+        self.last_receive = (0.0, 0)  # end, records
+        self.gc_runs = 0
+        self.rows: list[tuple] = []
+        self._saved = []
+
+    def _wrap(self, cls, name, before=None, after=None):
+        orig = getattr(cls, name)
+
+        def wrapper(*a, **k):
+            if before:
+                before(*a)
+            r = orig(*a, **k)
+            if after:
+                after(r, *a)
+            return r
+        setattr(cls, name, wrapper)
+        self._saved.append((cls, name, orig))
+
+    def install(self) -> None:
+        import gc
+
+        from companion.core import EtGoaCore
+        from companion.live.actions import Actions
+        from companion.live.router import Router
+        from etgoa_msgs.mavlink.links import UdpLink
+        pc = time.perf_counter
+
+        def decoded(r, link, data, arrived=None):
+            if arrived is not None:
+                self.by_read[arrived] = pc()
+
+        def received(r, link, *a):
+            self.last_receive = (pc(), len(r))
+        self._wrap(UdpLink, "decode_datagram", after=decoded)
+        self._wrap(UdpLink, "receive", after=received)
+        self._wrap(Router, "on_message", before=lambda router, rec: self.marks.__setitem__("routed", pc()))
+        tt = time.thread_time
+
+        def core0(core, obs):
+            self.marks["core0"], self.marks["core_cpu0"] = pc(), tt()
+
+        def core1(r, core, obs):
+            self.marks["core1"], self.marks["core_cpu"] = pc(), tt() - self.marks["core_cpu0"]
+        self._wrap(EtGoaCore, "update", before=core0, after=core1)
+        self._wrap(Actions, "act", before=lambda actions, ep, w: self.marks.__setitem__("act", pc()))
+        self._gc_cb = lambda phase, info: setattr(self, "gc_runs", self.gc_runs + (phase == "start"))
+        gc.callbacks.append(self._gc_cb)
+
+    def uninstall(self) -> None:
+        import gc
+        for cls, name, orig in reversed(self._saved):
+            setattr(cls, name, orig)
+        self._saved.clear()
+        gc.callbacks.remove(self._gc_cb)
+
+    def frame_started(self, arrived: float) -> None:
+        self.marks["frame"] = time.perf_counter()
+        self._routed, self._gc0 = self.marks.get("routed", 0.0), self.gc_runs
+        self._arrived = arrived
+        self._receive = self.last_receive
+        for k in ("core0", "core1", "act", "core_cpu"):
+            self.marks.pop(k, None)
+
+    def frame_done(self, plain: bool, ack_at: float, cpu_s: float) -> None:
+        a = self._arrived
+        if plain and a:
+            m = dict(self.marks, routed=self._routed, ack=ack_at, decoded=self.by_read.get(a, 0.0),
+                     received=self._receive[0])
+            self.rows.append(tuple((m.get(k) or a) * 1e3 - a * 1e3 for k in self.STAGES)
+                             + (cpu_s * 1e3, self.marks.get("core_cpu", 0.0) * 1e3, self._receive[1],
+                                self.gc_runs - self._gc0))
+        self.by_read.clear()
+
+    def report(self, out=sys.stderr) -> dict:
+        """The stage split of the median steps and of the slowest 1 %, and those steps one by one."""
+        if not self.rows:
+            return {}
+        rows = np.asarray(self.rows)
+        total = rows[:, 7]  # read -> ack
+        order = np.argsort(total)
+        slow = order[-max(1, len(order) // 100):]
+        mid = order[len(order) // 4: 3 * len(order) // 4]
+        cols = list(self.STAGES) + ["cpu", "core_cpu", "records", "gc"]
+
+        def deltas(sel):  # mean time in each stage (from the previous mark)
+            marks = rows[sel][:, :8]
+            d = np.diff(np.concatenate([np.zeros((len(marks), 1)), marks], axis=1), axis=1)
+            return {k: round(float(v), 3) for k, v in zip(self.STAGES, d.mean(axis=0))}
+        split = {"steps": len(rows), "middle_half_ms": deltas(mid), "slowest_1pct_ms": deltas(slow),
+                 "slowest_1pct_cpu_ms": round(float(rows[slow][:, 8].mean()), 3),
+                 "middle_half_cpu_ms": round(float(rows[mid][:, 8].mean()), 3),
+                 "slowest_1pct_core_cpu_ms": round(float(rows[slow][:, 9].mean()), 3),
+                 "middle_half_core_cpu_ms": round(float(rows[mid][:, 9].mean()), 3)}
+        print("slowest 1 % of plain steps, ms from the datagram's read (cumulative):", file=out)
+        print("  " + " ".join(f"{c:>8}" for c in cols), file=out)
+        for i in slow:
+            print("  " + " ".join(f"{v:8.3f}" if j < 10 else f"{int(v):8d}" for j, v in enumerate(rows[i])), file=out)
+        return split
 
 
 def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:
@@ -133,9 +256,11 @@ def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[t
     return out, total
 
 
-def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0) -> None:
+def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0,
+                   stages: bool = False) -> None:
     """per_step and mission sections, from `episodes` lockstep episodes (seeds 0, 1, ...), more when
-    fewer than `min_steps` steps without a trigger were seen by then."""
+    fewer than `min_steps` steps without a trigger were seen by then; `stages`: the stage split
+    (StageProbe) too, the slowest 1 % printed on stderr."""
     import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
 
     from companion.feed import Feed
@@ -155,13 +280,16 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
+    probe = StageProbe() if stages else None
+    if probe is not None:
+        probe.install()
     try:
         time.sleep(1.0)  # let the gcs connect and subscribe
         seed = -1
         while seed + 1 < episodes or len(plain) < min_steps:
             seed += 1
             agents: list = []
-            timer = StepTimer()
+            timer = StepTimer(probe)
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
@@ -183,6 +311,8 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
             for dt, assessed in steps:
                 (base_triggered if assessed else base_plain).append(dt)
     finally:
+        if probe is not None:
+            probe.uninstall()
         _stop(gcs)
         feed.close()
     step = latency_summary(plain)
@@ -212,6 +342,8 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
         "mission_target": f"p95 < {TARGET_MISSION_P95_MS} ms (frame arrival -> new mission confirmed)",
         "mission_ok": bool(retarget) and _pct(np.asarray(retarget) * 1e3, 95) < TARGET_MISSION_P95_MS,
     }
+    if probe is not None:
+        report["companion"]["stages"] = probe.report()
 
 
 def _frames(sock, mav, until: float, on_frame) -> None:
@@ -303,9 +435,11 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=0,
                     help="run more episodes until this many steps without a trigger were timed (issue 19: 10000)")
     ap.add_argument("--skip-cpu", action="store_true")
+    ap.add_argument("--stages", action="store_true",
+                    help="time each step's stages (read, decode, routing, core, work, ack); the slowest 1 %% on stderr")
     args = ap.parse_args(argv)
     report: dict = {}
-    bench_lockstep(report, args.episodes, min_steps=args.steps)
+    bench_lockstep(report, args.episodes, min_steps=args.steps, stages=args.stages)
     if not args.skip_cpu:
         bench_cpu(report)
     print(json.dumps(report, indent=2))

@@ -220,3 +220,76 @@ def set_mode_px4(link: VehicleLink, mode: str) -> None:
 def set_mode(link: VehicleLink, mode: str) -> None:
     command(link, mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_BY_NAME[mode],
             what=f"mode {mode}")
+
+
+class Readback:
+    """A mission download that waits for nothing: the answers come through the caller's message
+    loop (`on_message`), the timeouts through `poll(now)`; `items` when done, `error` when not.
+
+    The same exchange as `download`, the same retries and item timeout, but the companion's
+    step never waits for it (the blocking read-back took a median 3.8 ms of the step it ran in).
+    `cancel()` voids it: a read that crossed our own upload says nothing about anyone else's.
+    """
+
+    def __init__(self, link: VehicleLink):
+        self.link = link
+        self.items: list[Waypoint] | None = None
+        self.error: str | None = None
+        self._count: int | None = None
+        self._got: list[Waypoint] = []
+        self._tries = 0
+        self._deadline = 0.0
+        self.active = False
+
+    def start(self, now: float) -> None:
+        self.items, self.error, self._count, self._got, self._tries, self.active = None, None, None, [], 0, True
+        self._send(now)
+
+    def cancel(self) -> None:
+        self.active = False
+        self.items = None
+
+    def _send(self, now: float) -> None:
+        tgt = self.link.target
+        if self._count is None:
+            self.link.send(mav.MAVLink_mission_request_list_message(tgt[0], tgt[1], mav.MAV_MISSION_TYPE_MISSION))
+            self._deadline = now + TIMEOUT_S
+        else:
+            self.link.send(mav.MAVLink_mission_request_int_message(tgt[0], tgt[1], len(self._got),
+                                                                   mav.MAV_MISSION_TYPE_MISSION))
+            self._deadline = now + ITEM_TIMEOUT_S
+
+    def on_message(self, m, now: float) -> None:
+        """MISSION_COUNT / MISSION_ITEM_INT from the autopilot (others are ignored)."""
+        if not self.active or (m.get_srcSystem(), m.get_srcComponent()) != self.link.target \
+                or m.target_component != self.link.link.compid \
+                or getattr(m, "mission_type", 0) != mav.MAV_MISSION_TYPE_MISSION:
+            return
+        t = m.get_type()
+        if t == "MISSION_COUNT" and self._count is None:
+            self._count, self._tries = m.count, 0
+        elif t == "MISSION_ITEM_INT" and self._count is not None and m.seq == len(self._got):
+            self._got.append(Waypoint(m.x / 1e7, m.y / 1e7, m.z, m.command, m.frame))
+            self._tries = 0
+        else:
+            return
+        if len(self._got) == self._count:
+            tgt = self.link.target
+            self.link.send(mav.MAVLink_mission_ack_message(tgt[0], tgt[1], mav.MAV_MISSION_ACCEPTED,
+                                                           mav.MAV_MISSION_TYPE_MISSION))
+            self.items, self.active = self._got, False
+        else:
+            self._send(now)
+
+    def poll(self, now: float) -> None:
+        """Resend what went unanswered; after RETRIES, give up (`error` says what)."""
+        if not self.active or now < self._deadline:
+            return
+        self._tries += 1
+        if self._tries > RETRIES:
+            what = "count" if self._count is None else f"item {len(self._got)}"
+            self.error = (f"mission download ({what}): no answer from system {self.link.target[0]} "
+                          f"after {RETRIES + 1} tries")
+            self.active = False
+            return
+        self._send(now)

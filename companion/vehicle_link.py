@@ -31,6 +31,11 @@ COMPANION_COMPID = mav.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 COMPANION_COMPIDS = range(mav.MAV_COMP_ID_ONBOARD_COMPUTER, mav.MAV_COMP_ID_ONBOARD_COMPUTER4 + 1)  # 191-194
 AUTOPILOT_COMPID = mav.MAV_COMP_ID_AUTOPILOT1  # 1
 HEARTBEAT_PERIOD_S = 1.0
+# a poll stops reading after a datagram with one of these (what a step's frame is made of), so the
+# frame is handled as soon as it is read, not after the telemetry sent behind it is read and
+# decoded too (the SITL's three NAMED_VALUE_INT after every ETGOA_SENSOR: 0.09 ms of each step,
+# before it was even routed); anything else is drained as before, a flood in one poll
+FRAME_TYPES = frozenset({"ETGOA_SENSOR", "ETGOA_DETECTIONS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"})
 LINK_TIMEOUT_S = 2.0  # silence (no message at all) this long is a lost link: declared within 3 s
 
 
@@ -101,7 +106,7 @@ class VehicleLink:
         if not ready and self.link.connected:
             return []  # (a stream link that is not connected yet is kept up by receive() below)
         out = []
-        received = self.link.receive()
+        received = self.link.receive(stop_after=FRAME_TYPES)
         if self.rejections is not None:
             self.rejections.poll(now)
         for rec in received:

@@ -109,6 +109,7 @@ class Companion:
             self.reports.tick()  # the confidence at its steady rate, between assessments too
             if self.streams is not None:
                 self.streams.check(self.link.clock())
+            self.mission.readback.poll(self.link.clock())  # its resends; the answers come as messages
             if rec is not None:
                 self._handle(rec)
         end = time.monotonic() + linger_s

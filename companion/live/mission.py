@@ -46,6 +46,7 @@ class MissionSide:
         self.guided_goal: int | None = None  # reposition: the goal of the target last accepted
         self.mode_set = False  # non-ArduPilot: our mode command was accepted since the last goal
         self.armed_it = False  # this companion armed the vehicle (not the operator)
+        self.readback = mc.Readback(link)  # the periodic read-back (operator.py), answered through the router
 
     def note_autopilot(self, autopilot: int) -> None:
         """The autopilot's first heartbeat fixes how its modes are spelled; later ones cannot change
@@ -61,6 +62,7 @@ class MissionSide:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.view.goals[goal]
         ep.goal_sent()
+        self.readback.cancel()  # begun before our upload, it would report the mission we replace
         if self.goal_by == "reposition":
             mc.reposition(self.link, *self.grid.cell_to_latlon(g.x, g.y))
             self.guided_goal = goal

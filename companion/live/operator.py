@@ -11,7 +11,6 @@ import logging
 
 from companion.live.authority import ACCEPT_COMMAND, COMMAND, Authority, VehicleView
 from companion.live.episode_state import Episode
-from companion.vehicle_link import LinkError
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink.modes import RoverMode
 
@@ -62,23 +61,32 @@ class Operator:
 
     def _mission_replaced(self, ep: Episode) -> str | None:
         """Read our mission back every MISSION_CHECK_S while we drive it: one driving elsewhere is
-        someone else's (the companion uploads only to ep.goal and confirms it)."""
+        someone else's (the companion uploads only to ep.goal and confirms it).
+
+        The read-back does not hold up the step: it is started here, its answers come through the
+        router between frames (mission_client.Readback), and the first frame after it is complete
+        judges it, before that frame's work (a read that crossed our own upload is voided by it).
+        Blocking, it had taken a median 3.8 ms of the step it ran in; now the stand-down comes one
+        frame after the read-back's start at the earliest, in a check made every MISSION_CHECK_S."""
         auth = self.authority
         now = self.link.clock()
-        # not before MISSION_CHECK_S of driving either: the mission was just uploaded and acknowledged,
-        # and a read-back is a transaction the step's ack waits for (2-10 ms measured, one per episode)
-        if auth.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None \
-                or now < max(self.next_mission_check, auth.engaged_at + MISSION_CHECK_S):
+        rb = self.mission.readback
+        if auth.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None:
+            rb.cancel()
             return None
-        self.next_mission_check = now + MISSION_CHECK_S
-        try:
-            goal = self.mission.vehicle_goal()
-        except LinkError as e:
-            log.warning("mission read-back: %s", e)
-            return None
-        if goal == ep.goal:
-            return None
-        return auth.stand_down("mission replaced by the operator", now)
+        if rb.error is not None:
+            log.warning("mission read-back: %s", rb.error)
+            rb.error = None
+        if rb.items is not None:
+            goal = self.mission.goal_of_mission(rb.items)
+            rb.cancel()
+            if goal != ep.goal:
+                return auth.stand_down("mission replaced by the operator", now)
+        # not before MISSION_CHECK_S of driving either: the mission was just uploaded and acknowledged
+        if not rb.active and now >= max(self.next_mission_check, auth.engaged_at + MISSION_CHECK_S):
+            self.next_mission_check = now + MISSION_CHECK_S
+            rb.start(now)
+        return None
 
     def _say_resumed(self, step: int, by: str, how: str) -> None:
         text = f"ETGOA resumed: operator set {how}" if by == "mode" else "ETGOA resumed: operator's acknowledgement"

@@ -39,6 +39,7 @@ class Router:
                          "HEARTBEAT": self._heartbeat, "MISSION_CURRENT": self._mission_current,
                          "MISSION_ITEM_REACHED": self._item_reached, "COMMAND_LONG": self._command,
                          "COMMAND_ACK": self._command_ack,
+                         "MISSION_COUNT": self._readback, "MISSION_ITEM_INT": self._readback,
                          **{t: self._position for t in POSITION_TYPES}}
 
     def on_message(self, rec: Received) -> None:
@@ -137,6 +138,10 @@ class Router:
     def _command_ack(self, ep, m) -> bool:
         if self.streams is not None and m.get_srcComponent() == AUTOPILOT_COMPID:
             self.streams.on_ack(m)  # the answers to our stream requests, which nobody waits for
+        return False
+
+    def _readback(self, ep, m) -> bool:
+        self.mission.readback.on_message(m, self.link.clock())  # the operator's periodic read-back
         return False
 
     def _item_reached(self, ep, m) -> bool:

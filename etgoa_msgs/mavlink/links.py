@@ -35,6 +35,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from etgoa_msgs.mavlink import etgoa as dialect
+from etgoa_msgs.mavlink.frame_decode import FrameDecoder
 from etgoa_msgs.mavlink.received import Received
 from etgoa_msgs.mavlink.signing import REJECTED, SIGNED
 
@@ -166,6 +167,8 @@ class Link:
         # the encoder's signs what we send with this link's link_id and its own sequence.
         self.decoder = dialect.MAVLink(None, self.sysid, self.compid)
         self.encoder = dialect.MAVLink(None, self.sysid, self.compid)
+        # what receives: pymavlink's decode with its per-id answers kept (frame_decode.py), ~3x faster
+        self.frames = FrameDecoder()
         self.signing = None  # a signing.SigningState, set by signing.enable
         self.peer = None  # where send() goes; None = nobody to send to yet
         self.open()
@@ -184,7 +187,9 @@ class Link:
         """True when receive() needs no upkeep beyond a readable fileno (UDP: always)."""
         return True
 
-    def receive(self, budget: int = 256) -> list[Received]:
+    def receive(self, budget: int = 256, stop_after: frozenset[str] = frozenset()) -> list[Received]:
+        """Up to `budget` datagrams (stream links: reads) in arrival order, fewer when one of them
+        held a message of a type in `stop_after` (the rest wait in the socket for the next call)."""
         raise NotImplementedError
 
     def ready_to_send(self) -> bool:
@@ -196,14 +201,14 @@ class Link:
     def valid(self, frame: bytearray) -> bool:
         """The frame passes framing and CRC and its id is known; no counters, no tlog, no signing state."""
         try:
-            return not isinstance(self.decoder.decode(frame), dialect.MAVLink_unknown)
+            return not isinstance(self.frames.decode(frame), dialect.MAVLink_unknown)
         except Exception:  # noqa: BLE001 - whatever pymavlink raises on junk means no
             return False
 
     def _take(self, frame: bytearray, arrived: float) -> Received | bool | None:
         """One candidate frame -> its Received, False (a real frame, refused by signing) or None (not a frame)."""
         try:
-            m = self.decoder.decode(frame)  # framing and CRC only: the decoder holds no key
+            m = self.frames.decode(frame)  # framing and CRC only: signatures are checked below
         except Exception:  # noqa: BLE001 - MAVError, and anything pymavlink raises on hostile input
             self.stats.rx_bad += 1
             return None
@@ -263,8 +268,8 @@ class UdpLink(Link):
     def close(self) -> None:
         self.sock.close()
 
-    def receive(self, budget: int = 256) -> list[Received]:
-        """Drain up to `budget` datagrams; return their frames' records, in arrival order."""
+    def receive(self, budget: int = 256, stop_after: frozenset[str] = frozenset()) -> list[Received]:
+        """Drain up to `budget` datagrams (see Link.receive); return their frames' records, in arrival order."""
         out = []
         for _ in range(budget):
             try:
@@ -280,6 +285,8 @@ class UdpLink(Link):
             if any(r.authentic for r in got):  # an unsigned RADIO_STATUS steers nothing
                 self.peer = addr
             out.extend(got)
+            if stop_after and any(r.msg.get_type() in stop_after for r in got):
+                break
         return out
 
     def decode_datagram(self, data: bytes, arrived: float | None = None) -> list[Received]:

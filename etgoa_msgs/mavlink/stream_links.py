@@ -157,7 +157,7 @@ class StreamLink(Link):
         self.out.clear()
         self._retry_at = time.monotonic() + RETRY_S
 
-    def receive(self, budget: int = 256) -> list[Received]:
+    def receive(self, budget: int = 256, stop_after: frozenset[str] = frozenset()) -> list[Received]:
         self._upkeep()
         if not self.connected:
             return []
@@ -171,7 +171,10 @@ class StreamLink(Link):
             if not data:
                 break
             self.stats.rx_datagrams += 1
-            out.extend(self.framer.feed(data, time.perf_counter()))
+            got = self.framer.feed(data, time.perf_counter())
+            out.extend(got)
+            if stop_after and any(r.msg.get_type() in stop_after for r in got):
+                break
         self._flush()
         return out
 
@@ -301,8 +304,8 @@ class TcpServerLink(_TcpStream):
     def _fd(self):
         return self.listener.fileno() if self.sock is None else self.sock.fileno()
 
-    def receive(self, budget: int = 256) -> list[Received]:
-        out = super().receive(budget)
+    def receive(self, budget: int = 256, stop_after: frozenset[str] = frozenset()) -> list[Received]:
+        out = super().receive(budget, stop_after)
         if out:
             self.hello_by = None
         return out

@@ -69,6 +69,27 @@ def test_datagram_decoding_skips_junk_false_magic_and_truncation():
         link.close()
 
 
+def test_a_receive_stops_after_a_datagram_of_a_frame_type_and_the_rest_waits():
+    """What comes behind a step's frame (telemetry) is read by the next call, not before the frame is handled."""
+    enc = mav.MAVLink(None, 1, 1)
+    hb = mav.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(enc)
+    sensor = mav.MAVLink_etgoa_sensor_message(10, 3, 1.0, 2.0, 0, 0, 0, 0, 0, 0).pack(enc)
+    nvi = mav.MAVLink_named_value_int_message(10, b"craters", 0).pack(enc)
+    link = UdpLink("t", parse_url(f"udpin:127.0.0.1:{free_port()}"), 1)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for d in (hb, sensor, nvi, nvi):
+            tx.sendto(d, ("127.0.0.1", link.endpoint.port))
+        time.sleep(0.1)
+        first = link.receive(stop_after=frozenset({"ETGOA_SENSOR"}))
+        assert [r.msg.get_type() for r in first] == ["HEARTBEAT", "ETGOA_SENSOR"]
+        assert [r.msg.get_type() for r in link.receive(stop_after=frozenset({"ETGOA_SENSOR"}))] == \
+            ["NAMED_VALUE_INT"] * 2
+    finally:
+        tx.close()
+        link.close()
+
+
 def _frames(n, sysid=1):
     enc = mav.MAVLink(None, sysid, 1)
     return [mav.MAVLink_named_value_int_message(i, b"n", i).pack(enc) for i in range(n)]
