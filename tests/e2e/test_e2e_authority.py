@@ -6,6 +6,7 @@ SITL's GCS port over UDP) drives the vehicle beside a real companion process.
   sets no mode; AUTO from the operator resumes it.
 - advise and propose change nothing on the vehicle (mission, mode, arming) until told; the
   operator's MAV_CMD_USER_1 accepts a proposal (a wrong goal is DENIED), and then it drives.
+- a mission the operator uploads is found by the companion's periodic read-back: it stands down.
 - a vehicle that is not the project's SITL gets `advise` by default: no mission upload.
 """
 from __future__ import annotations
@@ -99,6 +100,64 @@ def test_an_operator_hold_mid_run_stands_the_companion_down_until_auto_is_restor
         assert "ETGOA resumed: operator set AUTO" in _texts(gcs, t_hold)
         wait_for(lambda: any(t["step"] > resumed["step"] + 2 and t["mode"] == "AUTO"
                              for t in watch.of("rover1", "telemetry")), 20, "driving again")
+    finally:
+        watch.close()
+
+
+def _mission(gcs) -> list:
+    """The vehicle's mission items, downloaded by the GCS."""
+    n = _mission_count(gcs)
+    items = []
+    for seq in range(n):
+        t = time.monotonic()
+        gcs.conn.mav.mission_request_int_send(1, 1, seq, 0)
+        items.append(wait_for(lambda: next((m for m in gcs.of("MISSION_ITEM_INT", t, compid=1) if m.seq == seq), None),
+                              5, f"MISSION_ITEM_INT {seq}"))
+    gcs.conn.mav.mission_ack_send(1, 1, 0, 0)
+    return items
+
+
+def _upload(gcs, items) -> None:
+    """The operator's own mission, uploaded as any GCS does (MISSION_COUNT, the items asked for, MISSION_ACK)."""
+    t = time.monotonic()
+    gcs.conn.mav.mission_count_send(1, 1, len(items), 0)
+    sent = set()
+    while len(sent) < len(items):
+        req = wait_for(lambda: next((m for m in gcs.of("MISSION_REQUEST_INT", t, compid=1) if m.seq not in sent), None),
+                       5, "MISSION_REQUEST_INT")
+        it = items[req.seq]
+        gcs.conn.mav.mission_item_int_send(1, 1, req.seq, it.frame, it.command, int(req.seq == 1), 1, 0, 0, 0, 0,
+                                           it.x, it.y, it.z, 0)
+        sent.add(req.seq)
+    ack = wait_for(lambda: next(iter(gcs.of("MISSION_ACK", t, compid=1)), None), 5, "MISSION_ACK")
+    assert ack.type == mav.MAV_MISSION_ACCEPTED
+
+
+def test_a_mission_the_operator_uploads_makes_the_companion_stand_down(procs, mavgcs):
+    """The companion reads its mission back every 5 s (answered between frames, no step waits for
+    it); one that drives elsewhere is the operator's: it stands down and leaves it."""
+    onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
+    watch = watch_listening(ep)
+    gcs = mavgcs(gcs_port)
+    try:
+        procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
+        procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 4, seed=SEED)
+        wait_for(lambda: any(t["step"] >= 4 and t["mode"] == "AUTO" for t in watch.of("rover1", "telemetry")),
+                 60, "the companion driving, step 4")
+        ours = _mission(gcs)
+        assert len(ours) == 2
+        theirs = list(ours)
+        theirs[1] = type("Item", (), {"frame": ours[1].frame, "command": ours[1].command, "x": ours[1].x + 3000,
+                                      "y": ours[1].y, "z": ours[1].z})()  # ~33 m north: no goal of the spec
+        t_up = time.monotonic()
+        _upload(gcs, theirs)
+        down = wait_for(lambda: watch.events("rover1", "stand_down"), 15, "stand_down")[0]
+        assert down["detail"]["reason"] == "mission replaced by the operator"
+        wait_for(lambda: "ETGOA standing down: mission replaced by the operator" in _texts(gcs, t_up), 5,
+                 "the stand-down text")
+        wait_for(lambda: any(t["step"] >= down["step"] + 4 for t in watch.of("rover1", "telemetry")), 30,
+                 "four more steps")
+        assert _mission(gcs)[1].x == ours[1].x + 3000  # the operator's mission stays
     finally:
         watch.close()
 
