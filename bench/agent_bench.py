@@ -3,7 +3,8 @@
   per_step        companion processing per step without a trigger, from the frame complete to the
                   lockstep ack handed to the socket (position filter, Observation, core.update,
                   telemetry on zenoh, ack), over lockstep episodes of demo.toml with a real SITL
-                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time, and the
+                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time (the
+                  thread's, to the frame's end with the telemetry after the ack, and to the ack), and the
                   wall time including the ack's sendto (on loopback that call wakes the waiting
                   SITL, which on a busy 2-core machine often runs first: a context switch that is
                   the scheduler's, not the companion's work). Baseline: `core.update` alone,
@@ -17,10 +18,11 @@
                   when the vehicle arms and at the end, VmHWM its peak so far). Baselines: the SITL process over
                   the same interval, and the in-process core's time for the same episode.
 
-    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu]
+    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu] [--stages]
 
   per_step is also given from the arrival of the datagram that completed the frame (read by the
   link, so including its decoding and routing) to the ack: issue 19's "frame in to decision out".
+  `--stages` splits it (StageProbe) and prints the slowest 1 % of the plain steps stage by stage.
 """
 from __future__ import annotations
 
@@ -85,21 +87,26 @@ class StepTimer:
     completed the frame (read by the link, before its decoding) to the ack handed to the socket.
     """
 
-    def __init__(self, probe: StageProbe | None = None):
+    def __init__(self, probe: StageProbe | None = None, cpu: bool = True):
         self.probe = probe
+        # the thread's CPU clock is a system call, inside the measured window; on a loaded machine
+        # such a call is where the scheduler takes the CPU away (see `--no-cpu-clock`)
+        self._cpu = time.thread_time if cpu else _no_clock
         self.step_log: list[tuple] = []
         self.mission_latency: list[tuple] = []
         self.from_arrival: list[float] = []
-        self._t0 = self._c0 = self._ack_at = self._arrived = 0.0
+        self._t0 = self._c0 = self._ack_at = self._ack_cpu = self._arrived = 0.0
+        self.cpu_to_ack: list[float] = []
 
     def frame_started(self, step: int, arrived: float = 0.0) -> None:
-        self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
+        self._t0, self._c0, self._ack_at = time.perf_counter(), self._cpu(), 0.0
         self._arrived = arrived or self._t0
         if self.probe is not None:
             self.probe.frame_started(arrived)
 
     def ack(self, step: int) -> None:
         self._ack_at = time.perf_counter()
+        self._ack_cpu = self._cpu()
 
     def mission_confirmed(self, step: int, arrived: float) -> None:
         self.mission_latency.append((step, time.perf_counter() - (arrived or self._t0)))
@@ -108,10 +115,25 @@ class StepTimer:
         t1 = time.perf_counter()
         before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
         self.from_arrival.append(before_ack + self._t0 - self._arrived)
-        cpu = time.thread_time() - self._c0
+        cpu = self._cpu() - self._c0
         self.step_log.append((step, t1 - self._t0, before_ack, cpu, assessed, goal_changed))
+        self.cpu_to_ack.append((self._ack_cpu if self._ack_at >= self._t0 else self._cpu()) - self._c0)
         if self.probe is not None:
             self.probe.frame_done(not (assessed or goal_changed), self._ack_at if self._ack_at >= self._t0 else t1, cpu)
+
+
+def _no_clock() -> float:
+    return 0.0
+
+
+def wall_clock_in_core() -> None:
+    """Experiment (`--core-wall-clock`): the core's two CPU-time reads per update (process_time,
+    for its watch_cpu_ms) read the wall clock instead, in this process only, to measure what those
+    system calls cost the step on a loaded machine. The product is not changed by it."""
+    import types
+
+    import companion.core as core
+    core.time = types.SimpleNamespace(**{**vars(time), "process_time": time.perf_counter})
 
 
 class StageProbe:
@@ -128,7 +150,8 @@ class StageProbe:
 
     STAGES = ("decoded", "received", "routed", "frame", "core0", "core1", "act", "ack")
 
-    def __init__(self):
+    def __init__(self, cpu: bool = True):
+        self.cpu = cpu
         self.marks: dict[str, float] = {}
         self.by_read: dict[float, float] = {}  # arrived -> decode end
         self.last_receive = (0.0, 0)  # end, records
@@ -167,7 +190,7 @@ class StageProbe:
         self._wrap(UdpLink, "decode_datagram", after=decoded)
         self._wrap(UdpLink, "receive", after=received)
         self._wrap(Router, "on_message", before=lambda router, rec: self.marks.__setitem__("routed", pc()))
-        tt = time.thread_time
+        tt = time.thread_time if self.cpu else _no_clock
 
         def core0(core, obs):
             self.marks["core0"], self.marks["core_cpu0"] = pc(), tt()
@@ -257,7 +280,7 @@ def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[t
 
 
 def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0,
-                   stages: bool = False) -> None:
+                   stages: bool = False, cpu_clock: bool = True) -> None:
     """per_step and mission sections, from `episodes` lockstep episodes (seeds 0, 1, ...), more when
     fewer than `min_steps` steps without a trigger were seen by then; `stages`: the stage split
     (StageProbe) too, the slowest 1 % printed on stderr."""
@@ -276,11 +299,11 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
     plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
-    plain_from_arrival = []
+    plain_from_arrival, plain_cpu_to_ack = [], []
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
-    probe = StageProbe() if stages else None
+    probe = StageProbe(cpu_clock) if stages else None
     if probe is not None:
         probe.install()
     try:
@@ -289,12 +312,12 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
         while seed + 1 < episodes or len(plain) < min_steps:
             seed += 1
             agents: list = []
-            timer = StepTimer(probe)
+            timer = StepTimer(probe, cpu_clock)
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival in zip(timer.step_log,
-                                                                                         timer.from_arrival):
+            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival, cpu_ack in zip(
+                    timer.step_log, timer.from_arrival, timer.cpu_to_ack):
                 if goal_changed:
                     changed.append(dt)
                 elif assessed:
@@ -303,6 +326,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
                     plain.append(before_ack)
                     plain_with_send.append(dt)
                     plain_cpu.append(cpu)
+                    plain_cpu_to_ack.append(cpu_ack)
                     plain_from_arrival.append(from_arrival)
             for step, dt in timer.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
@@ -323,6 +347,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
         "per_step_no_trigger_cpu": latency_summary(plain_cpu),
+        "per_step_no_trigger_cpu_to_ack": latency_summary(plain_cpu_to_ack),
         "per_step_no_trigger_from_arrival": arrival,
         "per_step_no_trigger_over_10ms": int(sum(1 for v in plain_from_arrival if v * 1e3 > ISSUE19_STEP_MAX_MS)),
         "issue19_target": f"p99 <= {ISSUE19_STEP_P99_MS} ms and no step over {ISSUE19_STEP_MAX_MS} ms "
@@ -435,11 +460,19 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=0,
                     help="run more episodes until this many steps without a trigger were timed (issue 19: 10000)")
     ap.add_argument("--skip-cpu", action="store_true")
+    ap.add_argument("--no-cpu-clock", action="store_true",
+                    help="read no CPU clock inside the timed window (no CPU figures): each read is a system call")
+    ap.add_argument("--core-wall-clock", action="store_true",
+                    help="experiment: the core's CPU-time reads read the wall clock (wall_clock_in_core)")
     ap.add_argument("--stages", action="store_true",
                     help="time each step's stages (read, decode, routing, core, work, ack); the slowest 1 %% on stderr")
     args = ap.parse_args(argv)
     report: dict = {}
-    bench_lockstep(report, args.episodes, min_steps=args.steps, stages=args.stages)
+    if args.core_wall_clock:
+        wall_clock_in_core()
+    bench_lockstep(report, args.episodes, min_steps=args.steps, stages=args.stages, cpu_clock=not args.no_cpu_clock)
+    report["companion"]["clocks"] = {"cpu_clock_in_window": not args.no_cpu_clock,
+                                     "core_wall_clock_experiment": args.core_wall_clock}
     if not args.skip_cpu:
         bench_cpu(report)
     print(json.dumps(report, indent=2))
