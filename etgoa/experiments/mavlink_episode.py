@@ -43,6 +43,21 @@ def _tail(f, n: int = 800) -> str:
     return f.read().decode("utf-8", "replace")[-n:]
 
 
+def _sitl_gone(proc, deadline: float, every_s: float = 0.1):
+    """The companion loop's `stop`: the SITL exited, or the episode's time is up. The loop asks at
+    every message, mid-step too; `proc.poll()` is a system call (wait4), where a loaded machine
+    takes the CPU away, so the process is asked at most every `every_s`."""
+    next_poll = [0.0]
+
+    def stop() -> bool:
+        now = time.monotonic()
+        if now >= next_poll[0]:
+            next_poll[0] = now + every_s
+            proc.poll()
+        return proc.returncode is not None or now > deadline
+    return stop
+
+
 def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, sysid: int = 1,
                         timeout_s: float = 120.0, feed=None, keep_agent: list | None = None,
                         on_start=None, hooks=None) -> dict:
@@ -72,8 +87,7 @@ def run_episode_mavlink(spec: MissionSpec, policies, strategy: str, seed: int, s
     try:
         if on_start:
             on_start(proc)
-        outcome = agent.run(timeout_s=min(timeout_s, 30.0), linger_s=0.2,
-                            stop=lambda: proc.poll() is not None or time.monotonic() > deadline)
+        outcome = agent.run(timeout_s=min(timeout_s, 30.0), linger_s=0.2, stop=_sitl_gone(proc, deadline))
         if agent.outcome is None:
             why = (f"the SITL exited with code {proc.returncode}" if proc.poll() is not None
                    else f"no end after {timeout_s:.0f} s")
