@@ -122,12 +122,17 @@ class Hostile:
             self.sent["messages"] += 1
 
     def start(self, what, count: int, rate_hz: float) -> None:
-        """Call `what` `count` times at `rate_hz`, in a thread, once the vehicle's first frame is seen."""
+        """Call `what` `count` times at `rate_hz`, in a thread, once the vehicle's first frame is seen.
+
+        On a schedule (call i at start + i / rate_hz), not a sleep after each call: on a loaded
+        machine the calls themselves take time, and sleeping a full period after each fell behind
+        (2,809 of 3,000 sent before a 5 s episode ended, at load 17)."""
         def run():
             while self.last is None and not self._stop.is_set():
                 time.sleep(0.01)
-            for _ in range(count):
-                if self._stop.wait(1.0 / rate_hz):
+            t0 = time.monotonic()
+            for i in range(count):
+                if self._stop.wait(max(0.0, t0 + (i + 1) / rate_hz - time.monotonic())):
                     return
                 what()
         t = threading.Thread(target=run, daemon=True)
