@@ -3,7 +3,8 @@
   per_step        companion processing per step without a trigger, from the frame complete to the
                   lockstep ack handed to the socket (position filter, Observation, core.update,
                   telemetry on zenoh, ack), over lockstep episodes of demo.toml with a real SITL
-                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time, and the
+                  process and a real `etgoa gcs` subscribed to the feed; also its CPU time (the
+                  thread's, to the frame's end with the telemetry after the ack, and to the ack), and the
                   wall time including the ack's sendto (on loopback that call wakes the waiting
                   SITL, which on a busy 2-core machine often runs first: a context switch that is
                   the scheduler's, not the companion's work). Baseline: `core.update` alone,
@@ -17,10 +18,11 @@
                   when the vehicle arms and at the end, VmHWM its peak so far). Baselines: the SITL process over
                   the same interval, and the in-process core's time for the same episode.
 
-    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu]
+    python -m bench.agent_bench [--episodes N] [--steps 10000] [--skip-cpu] [--stages]
 
   per_step is also given from the arrival of the datagram that completed the frame (read by the
   link, so including its decoding and routing) to the ack: issue 19's "frame in to decision out".
+  `--stages` splits it (StageProbe) and prints the slowest 1 % of the plain steps stage by stage.
 """
 from __future__ import annotations
 
@@ -85,18 +87,26 @@ class StepTimer:
     completed the frame (read by the link, before its decoding) to the ack handed to the socket.
     """
 
-    def __init__(self):
+    def __init__(self, probe: StageProbe | None = None, cpu: bool = True):
+        self.probe = probe
+        # the thread's CPU clock is a system call, inside the measured window; on a loaded machine
+        # such a call is where the scheduler takes the CPU away (see `--no-cpu-clock`)
+        self._cpu = time.thread_time if cpu else _no_clock
         self.step_log: list[tuple] = []
         self.mission_latency: list[tuple] = []
         self.from_arrival: list[float] = []
-        self._t0 = self._c0 = self._ack_at = self._arrived = 0.0
+        self._t0 = self._c0 = self._ack_at = self._ack_cpu = self._arrived = 0.0
+        self.cpu_to_ack: list[float] = []
 
     def frame_started(self, step: int, arrived: float = 0.0) -> None:
-        self._t0, self._c0, self._ack_at = time.perf_counter(), time.thread_time(), 0.0
+        self._t0, self._c0, self._ack_at = time.perf_counter(), self._cpu(), 0.0
         self._arrived = arrived or self._t0
+        if self.probe is not None:
+            self.probe.frame_started(arrived)
 
     def ack(self, step: int) -> None:
         self._ack_at = time.perf_counter()
+        self._ack_cpu = self._cpu()
 
     def mission_confirmed(self, step: int, arrived: float) -> None:
         self.mission_latency.append((step, time.perf_counter() - (arrived or self._t0)))
@@ -105,7 +115,143 @@ class StepTimer:
         t1 = time.perf_counter()
         before_ack = (self._ack_at if self._ack_at >= self._t0 else t1) - self._t0
         self.from_arrival.append(before_ack + self._t0 - self._arrived)
-        self.step_log.append((step, t1 - self._t0, before_ack, time.thread_time() - self._c0, assessed, goal_changed))
+        cpu = self._cpu() - self._c0
+        self.step_log.append((step, t1 - self._t0, before_ack, cpu, assessed, goal_changed))
+        self.cpu_to_ack.append((self._ack_cpu if self._ack_at >= self._t0 else self._cpu()) - self._c0)
+        if self.probe is not None:
+            self.probe.frame_done(not (assessed or goal_changed), self._ack_at if self._ack_at >= self._t0 else t1, cpu)
+
+
+def _no_clock() -> float:
+    return 0.0
+
+
+def wall_clock_in_core() -> None:
+    """Experiment (`--core-wall-clock`): the core's two CPU-time reads per update (process_time,
+    for its watch_cpu_ms) read the wall clock instead, in this process only, to measure what those
+    system calls cost the step on a loaded machine. The product is not changed by it."""
+    import types
+
+    import companion.core as core
+    core.time = types.SimpleNamespace(**{**vars(time), "process_time": time.perf_counter})
+
+
+class StageProbe:
+    """`--stages`: where each step's time goes, from the datagram's read to the ack (bench only: the
+    companion's classes are wrapped for the run and restored after; the product keeps no figures).
+
+    Per plain step, ms from the read of the datagram that completed the frame: `decoded` (its
+    decode_datagram returned), `received` (the link's receive() that read it returned), `routed`
+    (the router took the completing record), `frame` (the episode run's frame hook), `core0` /
+    `core1` (core.update), `act` (the step's work began), `ack` (the ack's hand-off); also the
+    records the same receive() returned, the thread's CPU time of the step and of core.update, and
+    the collections the cyclic GC ran during the step.
+    """
+
+    STAGES = ("decoded", "received", "routed", "frame", "core0", "core1", "act", "ack")
+
+    def __init__(self, cpu: bool = True):
+        self.cpu = cpu
+        self.marks: dict[str, float] = {}
+        self.by_read: dict[float, float] = {}  # arrived -> decode end
+        self.last_receive = (0.0, 0)  # end, records
+        self.gc_runs = 0
+        self.rows: list[tuple] = []
+        self._saved = []
+
+    def _wrap(self, cls, name, before=None, after=None):
+        orig = getattr(cls, name)
+
+        def wrapper(*a, **k):
+            if before:
+                before(*a)
+            r = orig(*a, **k)
+            if after:
+                after(r, *a)
+            return r
+        setattr(cls, name, wrapper)
+        self._saved.append((cls, name, orig))
+
+    def install(self) -> None:
+        import gc
+
+        from companion.core import EtGoaCore
+        from companion.live.actions import Actions
+        from companion.live.router import Router
+        from etgoa_msgs.mavlink.links import UdpLink
+        pc = time.perf_counter
+
+        def decoded(r, link, data, arrived=None):
+            if arrived is not None:
+                self.by_read[arrived] = pc()
+
+        def received(r, link, *a):
+            self.last_receive = (pc(), len(r))
+        self._wrap(UdpLink, "decode_datagram", after=decoded)
+        self._wrap(UdpLink, "receive", after=received)
+        self._wrap(Router, "on_message", before=lambda router, rec: self.marks.__setitem__("routed", pc()))
+        tt = time.thread_time if self.cpu else _no_clock
+
+        def core0(core, obs):
+            self.marks["core0"], self.marks["core_cpu0"] = pc(), tt()
+
+        def core1(r, core, obs):
+            self.marks["core1"], self.marks["core_cpu"] = pc(), tt() - self.marks["core_cpu0"]
+        self._wrap(EtGoaCore, "update", before=core0, after=core1)
+        self._wrap(Actions, "act", before=lambda actions, ep, w: self.marks.__setitem__("act", pc()))
+        self._gc_cb = lambda phase, info: setattr(self, "gc_runs", self.gc_runs + (phase == "start"))
+        gc.callbacks.append(self._gc_cb)
+
+    def uninstall(self) -> None:
+        import gc
+        for cls, name, orig in reversed(self._saved):
+            setattr(cls, name, orig)
+        self._saved.clear()
+        gc.callbacks.remove(self._gc_cb)
+
+    def frame_started(self, arrived: float) -> None:
+        self.marks["frame"] = time.perf_counter()
+        self._routed, self._gc0 = self.marks.get("routed", 0.0), self.gc_runs
+        self._arrived = arrived
+        self._receive = self.last_receive
+        for k in ("core0", "core1", "act", "core_cpu"):
+            self.marks.pop(k, None)
+
+    def frame_done(self, plain: bool, ack_at: float, cpu_s: float) -> None:
+        a = self._arrived
+        if plain and a:
+            m = dict(self.marks, routed=self._routed, ack=ack_at, decoded=self.by_read.get(a, 0.0),
+                     received=self._receive[0])
+            self.rows.append(tuple((m.get(k) or a) * 1e3 - a * 1e3 for k in self.STAGES)
+                             + (cpu_s * 1e3, self.marks.get("core_cpu", 0.0) * 1e3, self._receive[1],
+                                self.gc_runs - self._gc0))
+        self.by_read.clear()
+
+    def report(self, out=sys.stderr) -> dict:
+        """The stage split of the median steps and of the slowest 1 %, and those steps one by one."""
+        if not self.rows:
+            return {}
+        rows = np.asarray(self.rows)
+        total = rows[:, 7]  # read -> ack
+        order = np.argsort(total)
+        slow = order[-max(1, len(order) // 100):]
+        mid = order[len(order) // 4: 3 * len(order) // 4]
+        cols = list(self.STAGES) + ["cpu", "core_cpu", "records", "gc"]
+
+        def deltas(sel):  # mean time in each stage (from the previous mark)
+            marks = rows[sel][:, :8]
+            d = np.diff(np.concatenate([np.zeros((len(marks), 1)), marks], axis=1), axis=1)
+            return {k: round(float(v), 3) for k, v in zip(self.STAGES, d.mean(axis=0))}
+        split = {"steps": len(rows), "middle_half_ms": deltas(mid), "slowest_1pct_ms": deltas(slow),
+                 "slowest_1pct_cpu_ms": round(float(rows[slow][:, 8].mean()), 3),
+                 "middle_half_cpu_ms": round(float(rows[mid][:, 8].mean()), 3),
+                 "slowest_1pct_core_cpu_ms": round(float(rows[slow][:, 9].mean()), 3),
+                 "middle_half_core_cpu_ms": round(float(rows[mid][:, 9].mean()), 3)}
+        print("slowest 1 % of plain steps, ms from the datagram's read (cumulative):", file=out)
+        print("  " + " ".join(f"{c:>8}" for c in cols), file=out)
+        for i in slow:
+            print("  " + " ".join(f"{v:8.3f}" if j < 10 else f"{int(v):8d}" for j, v in enumerate(rows[i])), file=out)
+        return split
 
 
 def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[tuple[float, bool]], float]:
@@ -133,9 +279,11 @@ def in_process_updates(spec, policies, strategy: str, seed: int) -> tuple[list[t
     return out, total
 
 
-def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0) -> None:
+def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min_steps: int = 0,
+                   stages: bool = False, cpu_clock: bool = True) -> None:
     """per_step and mission sections, from `episodes` lockstep episodes (seeds 0, 1, ...), more when
-    fewer than `min_steps` steps without a trigger were seen by then."""
+    fewer than `min_steps` steps without a trigger were seen by then; `stages`: the stage split
+    (StageProbe) too, the slowest 1 % printed on stderr."""
     import zenoh  # noqa: F401  (the feed needs it; fail here, not mid-run)
 
     from companion.feed import Feed
@@ -151,22 +299,25 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
     plain, plain_with_send, plain_cpu, triggered, changed, compute = [], [], [], [], [], []
-    plain_from_arrival = []
+    plain_from_arrival, plain_cpu_to_ack = [], []
     base_plain, base_triggered = [], []
     retarget, initial = [], []
     outcomes = []
+    probe = StageProbe(cpu_clock) if stages else None
+    if probe is not None:
+        probe.install()
     try:
         time.sleep(1.0)  # let the gcs connect and subscribe
         seed = -1
         while seed + 1 < episodes or len(plain) < min_steps:
             seed += 1
             agents: list = []
-            timer = StepTimer()
+            timer = StepTimer(probe, cpu_clock)
             summary = run_episode_mavlink(spec, policies, "etgoa", seed, feed=feed, keep_agent=agents, hooks=timer)
             agent = agents[0]
             outcomes.append(summary["delivered"])
-            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival in zip(timer.step_log,
-                                                                                         timer.from_arrival):
+            for (step, dt, before_ack, cpu, assessed, goal_changed), from_arrival, cpu_ack in zip(
+                    timer.step_log, timer.from_arrival, timer.cpu_to_ack):
                 if goal_changed:
                     changed.append(dt)
                 elif assessed:
@@ -175,6 +326,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
                     plain.append(before_ack)
                     plain_with_send.append(dt)
                     plain_cpu.append(cpu)
+                    plain_cpu_to_ack.append(cpu_ack)
                     plain_from_arrival.append(from_arrival)
             for step, dt in timer.mission_latency:
                 (initial if step == 0 else retarget).append(dt)
@@ -183,6 +335,8 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
             for dt, assessed in steps:
                 (base_triggered if assessed else base_plain).append(dt)
     finally:
+        if probe is not None:
+            probe.uninstall()
         _stop(gcs)
         feed.close()
     step = latency_summary(plain)
@@ -193,6 +347,7 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
         "delivered": sum(outcomes),
         "per_step_no_trigger": step,
         "per_step_no_trigger_cpu": latency_summary(plain_cpu),
+        "per_step_no_trigger_cpu_to_ack": latency_summary(plain_cpu_to_ack),
         "per_step_no_trigger_from_arrival": arrival,
         "per_step_no_trigger_over_10ms": int(sum(1 for v in plain_from_arrival if v * 1e3 > ISSUE19_STEP_MAX_MS)),
         "issue19_target": f"p99 <= {ISSUE19_STEP_P99_MS} ms and no step over {ISSUE19_STEP_MAX_MS} ms "
@@ -212,6 +367,8 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
         "mission_target": f"p95 < {TARGET_MISSION_P95_MS} ms (frame arrival -> new mission confirmed)",
         "mission_ok": bool(retarget) and _pct(np.asarray(retarget) * 1e3, 95) < TARGET_MISSION_P95_MS,
     }
+    if probe is not None:
+        report["companion"]["stages"] = probe.report()
 
 
 def _frames(sock, mav, until: float, on_frame) -> None:
@@ -303,9 +460,19 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=0,
                     help="run more episodes until this many steps without a trigger were timed (issue 19: 10000)")
     ap.add_argument("--skip-cpu", action="store_true")
+    ap.add_argument("--no-cpu-clock", action="store_true",
+                    help="read no CPU clock inside the timed window (no CPU figures): each read is a system call")
+    ap.add_argument("--core-wall-clock", action="store_true",
+                    help="experiment: the core's CPU-time reads read the wall clock (wall_clock_in_core)")
+    ap.add_argument("--stages", action="store_true",
+                    help="time each step's stages (read, decode, routing, core, work, ack); the slowest 1 %% on stderr")
     args = ap.parse_args(argv)
     report: dict = {}
-    bench_lockstep(report, args.episodes, min_steps=args.steps)
+    if args.core_wall_clock:
+        wall_clock_in_core()
+    bench_lockstep(report, args.episodes, min_steps=args.steps, stages=args.stages, cpu_clock=not args.no_cpu_clock)
+    report["companion"]["clocks"] = {"cpu_clock_in_window": not args.no_cpu_clock,
+                                     "core_wall_clock_experiment": args.core_wall_clock}
     if not args.skip_cpu:
         bench_cpu(report)
     print(json.dumps(report, indent=2))
