@@ -58,9 +58,9 @@ def describe(name: str, results: list, delta: dict) -> dict:
     for kind, k in Counter(a.trigger for a in every).most_common():
         xs = [a for a in every if a.trigger == kind]
         q = np.percentile([a.step for a in xs], [10, 50, 90])
+        goal = "" if kind == "initial" else f", changed the goal {np.mean([a.chosen != a.previous for a in xs]):.2f}"
         print(f"  {kind:9s} {k / n:.2f} an episode, steps {q[0]:.0f}/{q[1]:.0f}/{q[2]:.0f} (10/50/90 %), "
-              f"CPU {np.mean([a.cpu_ms for a in xs]):.2f} ms, horizon {np.mean([a.steps for a in xs]):.0f}, "
-              (f"changed the goal {np.mean([a.chosen != a.previous for a in xs]):.2f}" if kind != "initial" else ""))
+              f"CPU {np.mean([a.cpu_ms for a in xs]):.2f} ms, horizon {np.mean([a.steps for a in xs]):.0f}{goal}")
     fired = Counter("+".join(sorted(m for m, v in a.evidence.items() if v >= 1.0 / delta[m]))
                     for a in every if a.trigger == "surprise")
     if fired:
