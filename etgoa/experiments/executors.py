@@ -57,14 +57,19 @@ _RUN: Callable | None = None
 def warm_worker(threads: int | None) -> None:
     """Load the compiled kernels before the first episode, so no episode's compute time holds a compile.
 
+    Every kernel an assessment calls, as companion.warmup does: left to a worker's first episode, the
+    belief's and the experience buffer's cost it 7 s of CPU on a cold cache (the frontier's episode 0
+    on 2026-12-23), which that episode's CPU then carries.
     threads=1 where the executor already fills the cores with one worker process each."""
-    from companion import map_kernel, rollout_kernel
+    from companion import belief_kernel, experience, map_kernel, rollout_kernel
 
     if threads is not None:
         rollout_kernel.use_threads(threads)
     if rollout_kernel.compiled_path():
         rollout_kernel.warm()
         map_kernel.warm()
+        belief_kernel.warm()
+        experience.warm()
 
 
 def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:

@@ -71,3 +71,23 @@ def test_parallel_equals_serial(specs):
     parallel = runner.run_tasks(specs, tasks, jobs=2, progress=False)
     assert strip(serial) == strip(parallel)
     assert [r["seed"] for r in serial] == [t.seed for t in tasks]
+
+
+def test_a_warmed_worker_has_every_assessment_kernel_compiled():
+    """A worker's first episode must not pay for a compile: after warm_worker the belief's and the
+    experience buffer's kernels hold their signatures (checked in a fresh process, so no other test's
+    episode has compiled them first)."""
+    import subprocess
+    import sys
+
+    code = ("from etgoa.experiments.executors import warm_worker\n"
+            "from companion import belief_kernel, experience, rollout_kernel\n"
+            "assert rollout_kernel.compiled_path(), 'numpy path: nothing to warm'\n"
+            "warm_worker(None)\n"
+            "print(len(belief_kernel._tables.signatures), len(belief_kernel._base.signatures),"
+            " len(experience._gather.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    if "numpy path" in out.stderr:
+        pytest.skip("the compiled path is not available here")
+    assert out.returncode == 0, out.stderr
+    assert all(int(n) > 0 for n in out.stdout.split()), out.stdout
