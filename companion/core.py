@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,6 +88,9 @@ class EtGoaCore:
     policies: np.ndarray
     rng: np.random.Generator
     strategy: str | None = None
+    # the CPU clock that accounts the watching between assessments (watch_cpu_ms), for the compute frontier; None
+    # in flight: a CPU clock is a system call, and under load the scheduler takes the core there, mid-step
+    watch_clock: Callable[[], float] | None = time.process_time
     model: Model = field(init=False)
 
     def __post_init__(self):
@@ -132,9 +136,13 @@ class EtGoaCore:
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
-        c0 = time.process_time()
-        si, trigger = self._watch(obs)
-        self.watch_cpu_ms += (time.process_time() - c0) * 1e3
+        clock = self.watch_clock
+        if clock is None:
+            si, trigger = self._watch(obs)
+        else:
+            c0 = clock()
+            si, trigger = self._watch(obs)
+            self.watch_cpu_ms += (clock() - c0) * 1e3
         if trigger is None:
             return Decision(obs.step, self.goal, False, si)
         rec = self._assess(obs, trigger, si)
@@ -289,10 +297,11 @@ def _conditioned(predictive) -> bool:
     return _CONDITIONED[kind]
 
 
-def new_core(view: AgentView, policies, strategy: str | None, agent_seed: int) -> EtGoaCore:
+def new_core(view: AgentView, policies, strategy: str | None, agent_seed: int,
+             watch_clock: Callable[[], float] | None = time.process_time) -> EtGoaCore:
     """The core whose draws come from `agent_seed`, in the agent's own stream domain (no truth stream).
 
     The experiments and the companion pass the episode's number, so a strategy meets the same
     draws in-process and over MAVLink; that number keys nothing of the truth in the agent's domain.
     """
-    return EtGoaCore(view, policies, agent_rng(agent_seed), strategy)
+    return EtGoaCore(view, policies, agent_rng(agent_seed), strategy, watch_clock)

@@ -104,7 +104,8 @@ class EpisodeRun:
         """An episode's first frame: assess from scratch (t = 0) or resume a vehicle already on its way
         (`mission_goal`: the goal of the mission read back from it)."""
         ep, st = self.ep, self.settings
-        ep.begin(new_core(self.view, st.policies, st.strategy, st.seed), mission_goal)
+        # no CPU accounting of the watching in flight (EtGoaCore.watch_clock): nothing reads it here
+        ep.begin(new_core(self.view, st.policies, st.strategy, st.seed, watch_clock=None), mission_goal)
         self.episodes += 1
         dec = ep.core.reset(obs, st.chart, trigger="resume" if resume else "initial",
                             goal=mission_goal)

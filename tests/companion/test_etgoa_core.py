@@ -211,3 +211,32 @@ def test_outlook_stays_quiet_when_the_agreeing_rollouts_deliver_or_when_off():
     assert core.update(_seen(obs, 0)).assessment is None
     core, obs = _outlook_core("off")
     assert core.update(_seen(obs, 3)).assessment is None
+
+
+def test_the_watching_clock_accounts_every_step_and_none_changes_nothing():
+    # in flight the companion builds its core with watch_clock=None (a CPU clock is a system call mid-step):
+    # the decisions must be the same as with the experiments' clock, and only the clock's run is accounted
+    ticks = []
+
+    def clock():
+        ticks.append(None)
+        return 0.001 * len(ticks)
+
+    runs = {}
+    for name, watch in (("clocked", clock), ("none", None)):
+        spec = small_spec(strategy="etgoa")
+        pol = straight_policies(spec)
+        core = EtGoaCore(spec, pol, np.random.default_rng(3), "etgoa", watch)
+        world = DeliveryWorld(spec, pol)
+        obs, dec = start(core, world, seed=5)
+        decisions, steps = [(dec.goal, dec.trigger)], 0
+        while not obs.reached and steps < 60:
+            obs = world.step(dec.goal)
+            dec = core.update(obs)
+            decisions.append((dec.goal, dec.trigger, tuple(sorted(dec.si.items()))))
+            steps += 1
+        runs[name] = (decisions, steps, core.watch_cpu_ms)
+    (clocked, n, clocked_ms), (plain, _, plain_ms) = runs["clocked"], runs["none"]
+    assert clocked == plain and n >= 5
+    assert len(ticks) == 2 * n and clocked_ms == pytest.approx(n * 1.0)  # each step read the clock twice, 1 ms apart
+    assert plain_ms == 0.0
