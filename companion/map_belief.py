@@ -28,6 +28,7 @@ success probability carry the map's uncertainty. Conjugate counts keep each upda
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -73,11 +74,13 @@ class MapBelief:
         self.fov_radius = fov_radius
         self.size = size
         W, H = size
-        self.cell_xy = np.stack(np.meshgrid(np.arange(W), np.arange(H), indexing="ij"), -1).reshape(-1, 2)
         self.prior_hazards = h  # (P, 4) not yet seen
         self.origin = h.copy()  # the a-priori map as given, and each hazard's group in it
         self.prior_ids = np.arange(len(h))  # row of origin each unseen prior hazard is
-        self.group = hazard_groups(h, prior.group_link)
+        anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
+        # _origin_keys: the matching keys of origin's rows (a prior row's key never changes)
+        self.cell_xy, self.group, self._placement, self._origin_keys = _map_structure(h, prior.group_link, anchors,
+                                                                                      size)
         self.refuted_ids: list[int] = []  # a-priori hazards a view showed are not where the map says
         self.confirmed_ids: list[int] = []  # a-priori hazards a view showed where the map says
         self.change_unit = prior.change_unit
@@ -85,9 +88,8 @@ class MapBelief:
         self.relocate = prior.relocate
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
-        anchors = np.zeros((0, 2)) if anchors is None else np.asarray(anchors, float).reshape(-1, 2)
-        self._placement = group_placement(h, self.group, anchors, self.cell_xy)
         self.seen = np.zeros((0, 4))
+        self._seen_keys = (self.seen, [])  # (the seen array, its rows' keys): re-keyed when `seen` is replaced
         # a bound no world reaches (hazards are at least a cell wide) but a sensor reporting hazards that
         # are not there would pass by thousands: past it the oldest sightings are forgotten, counted
         self.max_seen, self.forgotten = 2 * W * H, 0
@@ -167,11 +169,16 @@ class MapBelief:
         det = np.asarray(detections, float).reshape(-1, 4)
         fov = self.fov_radius
         changed = False
-        # cells whose centre would be in view: their emptiness is evidence about the density
-        newly = self._in_view(x, y, self.typical_r + fov) & ~self.viewed & (not blind)
-        if newly.any():
-            self.viewed |= newly
-            changed = True
+        # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
+        # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
+        if not blind:
+            box = self._view_box(x, y, self.typical_r + fov)
+            if box is not None:
+                sx, sy, near = box
+                newly = near & ~self.viewed[sx, sy]
+                if newly.any():
+                    self.viewed[sx, sy] |= newly
+                    changed = True
         used = np.zeros(len(det), bool)
         pool = _Pool(det, used)
         # a-priori hazards in view: confirmed if reported, refuted if not
@@ -182,9 +189,10 @@ class MapBelief:
             if in_view.any():
                 rows, ids = p[in_view], self.prior_ids[in_view]
                 unseen = np.zeros(len(rows), bool)
-                for i, (row, j) in enumerate(zip(rows, pool.take_all(rows))):
-                    self.a[int(row[3])] += j >= 0
-                    self.b[int(row[3])] += j < 0 and not blind
+                keys = [self._origin_keys[i] for i in ids.tolist()]
+                for i, (kind, j) in enumerate(zip(rows[:, 3].astype(int).tolist(), pool.take_all(keys))):
+                    self.a[kind] += j >= 0
+                    self.b[kind] += j < 0 and not blind
                     if j >= 0:
                         confirmed.append(det[j])
                         self.confirmed_ids.append(int(ids[i]))
@@ -196,15 +204,22 @@ class MapBelief:
                 changed = True
         # seen hazards in view must be reported again; one that is not has gone
         s = self.seen
-        keep = np.ones(len(s), bool)
+        keep = None
         if len(s):
             in_view = np.flatnonzero(np.hypot(s[:, 0] - x, s[:, 1] - y) <= s[:, 2] + fov)
-            for i, j in zip(in_view, pool.take_all(s[in_view])):
-                if j < 0 and not blind:
-                    keep[i] = False
-                    self.vanished += 1
-                    self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
-        unmapped = det[~used]
+            if len(in_view):
+                if self._seen_keys[0] is not s:
+                    self._seen_keys = (s, hazard_keys(s))
+                keys = self._seen_keys[1]
+                in_view = in_view.tolist()
+                for i, j in zip(in_view, pool.take_all([keys[i] for i in in_view])):
+                    if j < 0 and not blind:
+                        if keep is None:
+                            keep = np.ones(len(s), bool)
+                        keep[i] = False
+                        self.vanished += 1
+                        self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
+        unmapped = det[~used] if len(det) else det
         W, H = self.size
         if len(unmapped):  # rint rounds half to even, as round() did per row
             cx = np.clip(np.rint(unmapped[:, 0]), 0, W - 1).astype(int)
@@ -216,29 +231,53 @@ class MapBelief:
                     np.add.at(self.unmapped_seen[k], (cx[of_k], cy[of_k]), 1.0)
                     # a hazard the map lacks shows it out of date as one it wrongly has
                     self.b[k] += float(of_k.sum())
-        if len(unmapped) or not keep.all():
+        if len(unmapped) or keep is not None:
             changed = True
-        self.seen = np.vstack([s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
-        if len(self.seen) > self.max_seen:
-            self.forgotten += len(self.seen) - self.max_seen
-            self.seen = self.seen[-self.max_seen:]
+        if keep is not None or confirmed or len(unmapped):  # else the seen hazards stand as they were
+            self.seen = np.vstack([s if keep is None else s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
+            if len(self.seen) > self.max_seen:
+                self.forgotten += len(self.seen) - self.max_seen
+                self.seen = self.seen[-self.max_seen:]
         if changed:
             self.version += 1
         return changed
 
-    def _in_view(self, x: float, y: float, reach: float) -> np.ndarray:
-        """(W, H): cells whose centre is within `reach` of (x, y). Only the box around it is measured
-        (a cell outside it is more than a cell farther): the same floats as measuring every cell,
-        for a tenth of the work on a 50 x 50 map."""
+    def _view_box(self, x: float, y: float, reach: float):
+        """(x slice, y slice, mask) of the cells whose centre is within `reach` of (x, y), over the box around
+        it (a cell outside the box is more than a cell farther), or None when the box is empty: the same floats
+        as measuring every cell."""
         W, H = self.size
-        out = np.zeros(self.size, bool)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(reach)):
-            return out
+            return None
         x0, x1 = max(0, math.floor(x - reach) - 1), min(W, math.ceil(x + reach) + 2)
         y0, y1 = max(0, math.floor(y - reach) - 1), min(H, math.ceil(y + reach) + 2)
-        if x0 < x1 and y0 < y1:
-            dx, dy = np.arange(x0, x1)[:, None] - x, np.arange(y0, y1)[None, :] - y
-            out[x0:x1, y0:y1] = np.hypot(dx, dy) <= reach
+        if not (x0 < x1 and y0 < y1):
+            return None
+        if float(x).is_integer() and float(y).is_integer():
+            # from a cell's centre the offsets are whole numbers: one disk of them, cut to the box, holds the
+            # same comparisons of the same floats as measuring the box afresh
+            disk, K = self._disk(reach)
+            ix, iy = int(x), int(y)
+            if x0 - ix >= -K and x1 - ix <= K + 1 and y0 - iy >= -K and y1 - iy <= K + 1:
+                return slice(x0, x1), slice(y0, y1), disk[x0 - ix + K:x1 - ix + K, y0 - iy + K:y1 - iy + K]
+        dx, dy = np.arange(x0, x1)[:, None] - x, np.arange(y0, y1)[None, :] - y
+        return slice(x0, x1), slice(y0, y1), np.hypot(dx, dy) <= reach
+
+    def _disk(self, reach: float) -> tuple[np.ndarray, int]:
+        """(mask over whole-number offsets -K..K per axis: |offset| <= reach, K): kept per reach."""
+        cache = self.__dict__.setdefault("_disks", {})
+        if reach not in cache:
+            K = math.ceil(reach) + 2
+            d = np.arange(-K, K + 1)
+            cache[reach] = (np.hypot(d[:, None], d[None, :]) <= reach, K)
+        return cache[reach]
+
+    def _in_view(self, x: float, y: float, reach: float) -> np.ndarray:
+        """(W, H): cells whose centre is within `reach` of (x, y), measured over `_view_box` only."""
+        out = np.zeros(self.size, bool)
+        box = self._view_box(x, y, reach)
+        if box is not None:
+            out[box[0], box[1]] = box[2]
         return out
 
     # -- sampling maps for the rollouts
@@ -471,6 +510,30 @@ class MapBelief:
                 cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive)
 
 
+_STRUCTURE: "OrderedDict[tuple, tuple]" = OrderedDict()  # `_map_structure`'s, least recently used first
+STRUCTURE_MAPS = 64
+
+
+def _map_structure(h: np.ndarray, link: float, anchors: np.ndarray, size: tuple[int, int]) -> tuple:
+    """(every cell's (x, y), each hazard's group, `group_placement`, its rows' `hazard_keys`) of an a-priori map:
+    what a belief learns of
+    the map before any step, a function of the map alone. Kept for the maps met lately: every strategy of an
+    experiment starts episode i from the same chart. Each belief gets its own copies."""
+    key = (h.shape, h.tobytes(), float(link), anchors.shape, anchors.tobytes(), tuple(size))
+    hit = _STRUCTURE.get(key)
+    if hit is None:
+        W, H = size
+        cell_xy = np.stack(np.meshgrid(np.arange(W), np.arange(H), indexing="ij"), -1).reshape(-1, 2)
+        group = hazard_groups(h, link)
+        hit = _STRUCTURE[key] = (cell_xy, group, group_placement(h, group, anchors, cell_xy), hazard_keys(h))
+        if len(_STRUCTURE) > STRUCTURE_MAPS:
+            _STRUCTURE.popitem(last=False)
+    else:
+        _STRUCTURE.move_to_end(key)
+    cell_xy, group, placement, keys = hit  # the keys are tuples in a list no belief changes: shared
+    return cell_xy.copy(), group.copy(), None if placement is None else tuple(a.copy() for a in placement), keys
+
+
 def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     """a convolved with an odd kernel, cropped to a's shape (scipy's fftconvolve 'same', in numpy: the
     onboard install has no scipy). The sums are counts, which the callers round."""
@@ -491,15 +554,17 @@ class _Pool:
     def __init__(self, det: np.ndarray, used: np.ndarray):
         self.used = used
         self.free: dict[tuple, list[int]] = {}
-        for j, key in enumerate(hazard_keys(det)):
+        for j, key in enumerate(hazard_keys(det) if len(det) else ()):
             self.free.setdefault(key, []).append(j)
         for v in self.free.values():
             v.reverse()  # pop() takes the lowest index first
 
-    def take_all(self, rows: np.ndarray) -> list[int]:
-        """For each row in order, the index of a free equal detection (now used), or -1."""
+    def take_all(self, keys: list[tuple]) -> list[int]:
+        """For each row's key (`hazard_keys`) in order, the index of a free equal detection (now used), or -1."""
+        if not self.free:
+            return [-1] * len(keys)
         out = []
-        for key in hazard_keys(rows):
+        for key in keys:
             js = self.free.get(key)
             j = js.pop() if js else -1
             if j >= 0:

@@ -119,6 +119,9 @@ class ConditionedPredictions:
     weights: np.ndarray  # (N,)
     bandwidth: float = 1.0
     si: SurpriseIndex = ExactSI()
+    # (k, the weights it was made of, their product with step k's alive mask, its sum): a step asks for the
+    # same product four times (covers, one SI per marginal, absorb), and the weights change only in absorb
+    _step_w: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @classmethod
     def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI(),
@@ -132,10 +135,17 @@ class ConditionedPredictions:
         return int(self.alive.shape[0])
 
     def _w(self, k: int) -> np.ndarray:
-        return self.weights * self.alive[k - 1]
+        return self._w_sum(k)[0]
+
+    def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
+        c = self._step_w
+        if c is None or c[0] != k or c[1] is not self.weights:
+            w = self.weights * self.alive[k - 1]
+            c = self._step_w = (k, self.weights, w, w.sum())
+        return c[2], c[3]
 
     def covers(self, k: int) -> bool:
-        return 1 <= k <= self.horizon and self._w(k).sum() > 1e-300
+        return 1 <= k <= self.horizon and self._w_sum(k)[1] > 1e-300
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
         return self.si.weighted(self.values[marginal][k - 1], self._w(k), value)

@@ -18,7 +18,7 @@ from mission_specs.model.kernel import (
     MapTables,
     detections,
     greedy_action_towards,
-    transition,
+    transition_one,
 )
 from mission_specs.model.observation import Observation
 from mission_specs.model.seeds import truth_streams
@@ -55,6 +55,8 @@ class DeliveryWorld:
         # Events are drawn now, from the map stream, so they do not depend on the path taken.
         self.event_maps = [(e, materialise(e.hazards, self.spec.world, self.spec.goals, map_rng)) for e in self.spec.events]
         self.spawned = self._draw_spawns(map_rng)  # step -> (K, 4): random appearances, drawn now for the same reason
+        # the steps anything is scheduled for: most steps have none, and then there is nothing to look through
+        self._event_steps = {e.step for e, _ in self.event_maps} | set(self.spawned)
         self._set_map(self.initial_hazards)
         sx, sy = self.spec.world.start
         self.t = 0
@@ -93,6 +95,8 @@ class DeliveryWorld:
     def apply_events(self, step: int) -> list:
         """Apply the events scheduled for `step`; hazards covering the vehicle's cell are not placed."""
         fired = []
+        if step not in self._event_steps:
+            return fired
         for ev, drawn in self.event_maps:
             if ev.step != step:
                 continue
@@ -154,9 +158,9 @@ class DeliveryWorld:
         crater_hit = False
         v = self.spec.truth_vehicle
         if a is not None:
-            c = transition(np.array([self.cell]), np.array([a]), u[:1], u[1:], self.tables.in_dust,
-                           self.next_cell, v.action_noise, v.dust_slip)
-            self.cell = int(c[0])
+            u_act, u_dust = u.tolist()
+            self.cell = transition_one(self.cell, a, u_act, u_dust, self.tables.in_dust, self.next_cell,
+                                       v.action_noise, v.dust_slip)
             crater_hit = bool(self.tables.in_crater[self.cell])
             self.hits += int(crater_hit)
         self.broken = self.hits >= v.breaking_hits

@@ -32,7 +32,8 @@ def hazard_keys(rows) -> list[tuple]:
 
 
 def as_hazards(arr: np.ndarray) -> tuple[Hazard, ...]:
-    return tuple(Hazard(KIND_NAME[int(k)], float(x), float(y), float(r)) for x, y, r, k in arr)
+    # tolist(): Python floats of the same values, without a numpy scalar per field
+    return tuple(Hazard(KIND_NAME[int(k)], x, y, r) for x, y, r, k in np.asarray(arr, float).tolist())
 
 
 def _clip_round(xy: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -10,6 +10,7 @@ caller from its own seeded generator, which is what makes batch == scalar testab
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,8 @@ class Grid:
         return int(x) * self.height + int(y)
 
     def xy(self, c):
+        if type(c) is int:  # one cell, as a step asks: Python's divmod, the same quotient and remainder
+            return divmod(c, self.height)
         return np.divmod(c, self.height)
 
     def cell_xy(self) -> np.ndarray:
@@ -43,12 +46,23 @@ class Grid:
         return np.column_stack([xs, ys]).astype(float)
 
     def next_cell_table(self) -> np.ndarray:
-        """(C, 4) successor of each cell under each action; moves off the grid stay put."""
+        """(C, 4) successor of each cell under each action; moves off the grid stay put. Made once per grid size
+        (every episode's world and core asks for it), each caller given its own copy."""
+        key = (self.width, self.height)
+        if key not in _NEXT_CELL:
+            _NEXT_CELL[key] = self._next_cell_table()
+        return _NEXT_CELL[key].copy()
+
+    def _next_cell_table(self) -> np.ndarray:
         xy = self.cell_xy().astype(np.int64)
         nxt = xy[:, None, :] + ACTIONS[None, :, :]
         nxt[..., 0] = np.clip(nxt[..., 0], 0, self.width - 1)
         nxt[..., 1] = np.clip(nxt[..., 1], 0, self.height - 1)
         return (nxt[..., 0] * self.height + nxt[..., 1]).astype(np.int32)
+
+
+_NEXT_CELL: dict[tuple[int, int], np.ndarray] = {}
+_TABLES: "OrderedDict[tuple, tuple]" = OrderedDict()  # MapTables.build's, least recently used first
 
 
 @dataclass
@@ -67,9 +81,26 @@ class MapTables:
     dust_fov: np.ndarray
 
     CHUNK_ELEMENTS = 1 << 21  # cells x hazards per block: bounds memory whatever the map (~50 MB of temporaries)
+    # Tables of the maps built lately, by the map's bytes: in an experiment every strategy and both environments
+    # start episode i from one map (the paired design), so a process meets each map several times
+    CACHE_MAPS = 256
 
     @classmethod
     def build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> "MapTables":
+        h = np.ascontiguousarray(hazards, float)
+        key = (grid.width, grid.height, float(fov_radius), h.shape, h.tobytes())
+        hit = _TABLES.get(key)
+        if hit is None:
+            hit = _TABLES[key] = cls._build(grid, hazards, fov_radius)
+            if len(_TABLES) > cls.CACHE_MAPS:
+                _TABLES.popitem(last=False)
+        else:
+            _TABLES.move_to_end(key)
+        # each caller its own arrays (the cache's are never handed out), and the hazards it passed
+        return cls(hazards, *(a.copy() for a in hit))
+
+    @classmethod
+    def _build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> tuple:
         W, H = grid.width, grid.height
         xs, ys = np.arange(W, dtype=float)[:, None], np.arange(H, dtype=float)[:, None]
         tables = {}
@@ -92,7 +123,7 @@ class MapTables:
                     fov[sl] = np.count_nonzero(d <= r + fov_radius, axis=1)
             tables[kind] = inside, fov
         (in_crater, cfov), (in_dust, dfov) = tables[CRATER], tables[DUST]
-        return cls(hazards, in_crater, in_dust, cfov, dfov)
+        return in_crater, in_dust, cfov, dfov
 
 
 def noise_offsets(u, p):
@@ -135,6 +166,24 @@ def transition(cells, actions, u_act, u_dust, in_dust, next_cell, action_noise, 
     """
     return step_cells(cells, actions, noise_offsets(u_act, action_noise), noise_offsets(u_dust, dust_slip),
                       in_dust, next_cell)
+
+
+def noise_offset_one(u: float, p: float) -> int:
+    """`noise_offsets` of one uniform against one probability, in Python floats: the same IEEE operations
+    (u < p, then u * (3 / p) truncated), so the same offset, without a dozen array calls per step."""
+    if p <= 1e-300 or not u < p:
+        return 0
+    return min(int(u * (3.0 / p)), 2) + 1
+
+
+def transition_one(cell: int, action: int, u_act: float, u_dust: float, in_dust: np.ndarray, next_cell: np.ndarray,
+                   action_noise: float, dust_slip: float) -> int:
+    """`transition` for one vehicle (the truth world's N = 1), in scalars: the same cell from the same uniforms
+    (tests/model/test_kernel_scalar.py holds the two equal)."""
+    a = action + noise_offset_one(u_act, action_noise)
+    if in_dust[cell]:
+        a += noise_offset_one(u_dust, dust_slip)
+    return int(next_cell[cell, a & (N_ACTIONS - 1)])
 
 
 def greedy_action_towards(x: int, y: int, tx: int, ty: int) -> int:
