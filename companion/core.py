@@ -95,12 +95,13 @@ class EtGoaCore:
         self.model = Model.for_spec(self.view, self.policies)
         self.names = list(self.view.goal_table.names)
         self.delta = dict(a.delta)
+        # compiled or numpy: the same rule and distributions (tests/companion/test_rollout_kernel.py); the
+        # watching between assessments the same floats (tests/companion/test_watch_kernel.py)
+        self.model.compiled = compiled_path()
         # each family chosen once, from the spec; past here nothing asks which kind it holds
         self.new_belief = belief_for(self.view, self.model)
-        self.new_predictive = predictive_for(a)
+        self.new_predictive = predictive_for(a, self.model.compiled)
         self.trigger = trigger_for(a)
-        # compiled or numpy: the same rule and distributions (tests/companion/test_rollout_kernel.py)
-        self.model.compiled = compiled_path()
         self.simulate = rollouts_for(self.model.compiled)
 
     # -- life cycle

@@ -162,12 +162,69 @@ class ConditionedPredictions:
         self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
 
 
-def predictive_for(assessment) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
+class CompiledConditionedPredictions(ConditionedPredictions):
+    """`ConditionedPredictions` on the compiled path (`companion.watch_kernel`): the same weights and SIs, bit for
+    bit, from compiled loops instead of a few dozen numpy calls per step. Exact SI only (the Gaussian reads
+    moments, which the numpy class works out in a handful of calls)."""
+
+    @classmethod
+    def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI(),
+                     bandwidth=1.0):
+        p = super().from_samples(samples, alive, si, bandwidth)
+        p.alive = np.ascontiguousarray(p.alive, np.bool_)
+        p.values = {m: np.ascontiguousarray(v) for m, v in p.values.items()}
+        p._table = np.ones(0)
+        return p
+
+    def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
+        from companion.watch_kernel import step_weights
+
+        c = self._step_w
+        if c is None or c[0] != k or c[1] is not self.weights:
+            w, total = step_weights(self.weights, self.alive[k - 1])
+            c = self._step_w = (k, self.weights, w, total)
+        return c[2], c[3]
+
+    def surprise(self, k: int, marginal: str, value: int) -> float:
+        from companion.watch_kernel import si_exact
+
+        w, total = self._w_sum(k)
+        return si_exact(self.values[marginal][k - 1], w, total, int(value))
+
+    def _exp_table(self, reach: int) -> np.ndarray:
+        """exp(-d / bandwidth) for d = 0..reach, by numpy's exp of the same numbers the numpy absorb divides."""
+        if len(self._table) <= reach:
+            self._table = np.exp(-np.arange(max(reach + 1, 2 * len(self._table), 64)) / self.bandwidth)
+        return self._table
+
+    def absorb(self, k: int, observed: dict[str, int]) -> None:
+        from companion.watch_kernel import absorbed
+
+        if not self.covers(k):
+            return
+        es = np.array([int(e) for e in observed.values()], np.int64)
+        rows = np.stack([self.values[m][k - 1] for m in observed]) if len(es) else np.zeros((0, self.alive.shape[1]),
+                                                                                           np.int64)
+        if len(es) and (es.min() < 0 or rows.min() < 0):  # off the table's whole numbers: the numpy rule
+            return ConditionedPredictions.absorb(self, k, observed)
+        table = self._exp_table(int(max(es.max(), rows.max())) if len(es) else 0)
+        w, total = absorbed(rows, es, self.alive[k - 1], max(self.alive.shape[1], 1), table)
+        # no particle explains it at all: keep the step's survivors rather than divide by zero
+        if total > 1e-300:
+            self.weights = w / total
+        else:
+            w_k, t_k = self._w_sum(k)
+            self.weights = w_k / t_k
+
+
+def predictive_for(assessment, compiled: bool = False) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
     """How each assessment's rollouts become the predictive the spec's [assessment] names (predictive,
-    si_method, gaussian_sigma_floor, bandwidth): a maker of one from (samples, alive)."""
+    si_method, gaussian_sigma_floor, bandwidth): a maker of one from (samples, alive). `compiled`: the
+    conditioned one with the exact SI watches on the compiled path (`CompiledConditionedPredictions`)."""
     si = si_for(assessment.si_method, assessment.gaussian_sigma_floor)
     if assessment.predictive == "conditioned":
-        return partial(ConditionedPredictions.from_samples, si=si, bandwidth=assessment.bandwidth)
+        kind = CompiledConditionedPredictions if compiled and isinstance(si, ExactSI) else ConditionedPredictions
+        return partial(kind.from_samples, si=si, bandwidth=assessment.bandwidth)
     if assessment.predictive == "marginal":
         return partial(PredictionTables.from_samples, si=si)
     raise ValueError(f"unknown predictive {assessment.predictive!r}")

@@ -58,13 +58,14 @@ def warm_worker(threads: int | None) -> None:
     """Load the compiled kernels before the first episode, so no episode's compute time holds a compile.
 
     threads=1 where the executor already fills the cores with one worker process each."""
-    from companion import map_kernel, rollout_kernel
+    from companion import map_kernel, rollout_kernel, watch_kernel
 
     if threads is not None:
         rollout_kernel.use_threads(threads)
     if rollout_kernel.compiled_path():
         rollout_kernel.warm()
         map_kernel.warm()
+        watch_kernel.warm()
 
 
 def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
