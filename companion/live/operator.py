@@ -11,6 +11,7 @@ import logging
 
 from companion.live.authority import ACCEPT_COMMAND, COMMAND, Authority, VehicleView
 from companion.live.episode_state import Episode
+from companion.vehicle_link import LinkError
 from etgoa_msgs.mavlink import etgoa as mav
 from etgoa_msgs.mavlink.modes import RoverMode
 
@@ -55,9 +56,33 @@ class Operator:
             return
         reason = auth.check(v) or self._mission_replaced(ep)
         if reason is not None:
-            self.reports.text(mav.MAV_SEVERITY_NOTICE, f"ETGOA standing down: {reason}")
-            self.reports.event("stand_down", step, reason=reason, authority=auth.kind)
-            log.warning("standing down at step %d: %s (assessing and reporting only)", step, reason)
+            self._said_standing_down(step, reason)
+
+    def _said_standing_down(self, step: int, reason: str) -> None:
+        self.reports.text(mav.MAV_SEVERITY_NOTICE, f"ETGOA standing down: {reason}")
+        self.reports.event("stand_down", step, reason=reason, authority=self.authority.kind)
+        log.warning("standing down at step %d: %s (assessing and reporting only)", step, reason)
+
+    def still_ours(self, ep: Episode, step: int) -> bool:
+        """Right before we replace our mission with another goal's: is the one on the vehicle still ours?
+
+        The periodic read-back leaves up to MISSION_CHECK_S in which a mission the operator uploaded
+        would be overwritten by our next re-target, the very thing yielding must not do; one read here
+        (a few ms, on a step that assessed anyway) closes that window but for the read's own length.
+        A read that fails says nothing either way: we re-target, and the periodic check stays."""
+        if self.authority.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None:
+            return True
+        self.mission.readback.cancel()
+        try:
+            goal = self.mission.vehicle_goal()
+        except LinkError as e:
+            log.warning("mission read-back before re-targeting: %s", e)
+            return True
+        if goal == ep.goal:
+            return True
+        self._said_standing_down(step, self.authority.stand_down("mission replaced by the operator",
+                                                                 self.link.clock()))
+        return False
 
     def _mission_replaced(self, ep: Episode) -> str | None:
         """Read our mission back every MISSION_CHECK_S while we drive it: one driving elsewhere is

@@ -135,7 +135,9 @@ def _upload(gcs, items) -> None:
 
 def test_a_mission_the_operator_uploads_makes_the_companion_stand_down(procs, mavgcs):
     """The companion reads its mission back every 5 s (answered between frames, no step waits for
-    it); one that drives elsewhere is the operator's: it stands down and leaves it."""
+    it) and once more right before it re-targets; one that drives elsewhere is the operator's: it
+    stands down and leaves it. (On this seed the companion re-targets at step 11, before the first
+    periodic read: without the read before re-targeting it overwrote the operator's mission.)"""
     onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)

@@ -31,16 +31,22 @@ def _decisions(spec, policies, seed):
 
 @pytest.fixture(scope="module")
 def telling_seed():
-    """The first demo seed whose decisions differ between the grid policy and straight lines: found,
-    not pinned, so that the replay below can only agree if the run really drove and modelled lines."""
+    """The first demo seed whose decisions, with the rover driving straight lines, differ between an agent
+    that models the lines and one that models the grid policy: found, not pinned, so that the replay below
+    (the run's observations, the record's navigation or not) can only agree if the run really drove and
+    modelled lines, and can only disagree without it because the model's navigation matters on that seed
+    (a seed that differed only by what the truth drove would replay alike either way)."""
     spec = load_spec(ROOT / "mission_specs" / "demo.toml")
-    straight = dataclasses.replace(spec, vehicle=dataclasses.replace(spec.vehicle, navigation="straight"))
+    lines = dataclasses.replace(spec.truth_vehicle, navigation="straight")
+    straight = dataclasses.replace(spec, vehicle=dataclasses.replace(spec.vehicle, navigation="straight"),
+                                   truth=lines)
+    grid_model = dataclasses.replace(spec, truth=lines)
     policies = spec_policies(spec)
     for seed in range(30):
         want = _decisions(straight, policies, seed)
-        if _decisions(spec, policies, seed) != want:
+        if _decisions(grid_model, policies, seed) != want:
             return seed, want
-    pytest.fail("no demo seed of 30 decides differently when driving straight")
+    pytest.fail("no demo seed of 30 decides differently, driving straight, when the model drives the grid policy")
 
 
 def test_navigation_reaches_both_processes_and_replay_applies_it(telling_seed, tmp_path):
