@@ -352,9 +352,15 @@ function overviewAges() {  // the last assessment's age, so a vehicle that stopp
   }
 }
 
+// the vehicle autoSelect picked, not the user: while it stands, a vehicle listed before it that is heard
+// only later (a fleet's lines arrive in any order) takes its place; a click or an address ends it
+let autoPicked = null;
 function autoSelect() {  // a fleet too big to show whole: detail the first vehicle
-  if (selected() || lines.size <= AUTO_ALL) return;
+  const current = selected();
+  if (lines.size <= AUTO_ALL || (current && current !== autoPicked)) return;
   const first = Array.from(lines.keys()).sort(byName)[0];
+  if (first === current) return;
+  autoPicked = first;
   history.replaceState(null, "", "#" + encodeURIComponent(first));
   connect();
 }
@@ -384,7 +390,7 @@ function overviewSnapshot(all) {
 document.addEventListener("click", ev => {
   if (ev.target && ev.target.id === "show-all") { ev.preventDefault(); history.replaceState(null, "", location.pathname); connect(); }
 });
-window.addEventListener("hashchange", () => connect());
+window.addEventListener("hashchange", () => { autoPicked = null; connect(); });
 setInterval(overviewAges, 1000);
 
 setInterval(ages, 1000);
