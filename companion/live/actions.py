@@ -70,9 +70,9 @@ class Actions:
         to the operator (propose) or reported as advice (advise); a stand-down only reports it."""
         auth = self.authority
         if dec.goal != ep.goal:
-            if auth.may_send(dec.goal) and not self.operator.still_ours(ep, dec.step):
-                return  # the operator's mission stays; we assess and report only from here
             if auth.may_send(dec.goal):
+                if not self.operator.still_ours(ep, dec.step):
+                    return  # the operator's mission stays; we assess and report only from here
                 self.send_goal(ep, dec.goal, w)
                 ep.confirm_goal(dec.goal)
                 auth.sent(dec.goal)

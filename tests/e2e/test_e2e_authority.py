@@ -68,15 +68,20 @@ def _unchanged_for(gcs, seconds: float) -> None:
     assert _mission_count(gcs) == 1
 
 
+def _driving_at_step_4(procs, onboard: int, gcs_port: int, ep: str, watch) -> None:
+    """The demo's companion (its feed on `ep`) and a lockstep SITL at 4x, once the companion drives it."""
+    procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
+    procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 4, seed=SEED)
+    wait_for(lambda: any(t["step"] >= 4 and t["mode"] == "AUTO" for t in watch.of("rover1", "telemetry")),
+             60, "the companion driving, step 4")
+
+
 def test_an_operator_hold_mid_run_stands_the_companion_down_until_auto_is_restored(procs, mavgcs):
     onboard, gcs_port, ep = free_port(), free_port(), free_tcp_endpoint()
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     try:
-        procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
-        procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 4, seed=SEED)
-        wait_for(lambda: any(t["step"] >= 4 and t["mode"] == "AUTO" for t in watch.of("rover1", "telemetry")),
-                 60, "the companion driving, step 4")
+        _driving_at_step_4(procs, onboard, gcs_port, ep, watch)
         assert _command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, HOLD).result == mav.MAV_RESULT_ACCEPTED
         t_hold = time.monotonic()
         down = wait_for(lambda: watch.events("rover1", "stand_down"), 10, "stand_down")[0]
@@ -142,10 +147,7 @@ def test_a_mission_the_operator_uploads_makes_the_companion_stand_down(procs, ma
     watch = watch_listening(ep)
     gcs = mavgcs(gcs_port)
     try:
-        procs.companion(DEMO, onboard, "rover1", seed=SEED, zenoh=peer_connect(ep))
-        procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 4, seed=SEED)
-        wait_for(lambda: any(t["step"] >= 4 and t["mode"] == "AUTO" for t in watch.of("rover1", "telemetry")),
-                 60, "the companion driving, step 4")
+        _driving_at_step_4(procs, onboard, gcs_port, ep, watch)
         ours = _mission(gcs)
         assert len(ours) == 2
         theirs = list(ours)
