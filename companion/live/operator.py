@@ -73,13 +73,16 @@ class Operator:
         if self.authority.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None:
             return True
         self.mission.readback.cancel()
-        try:
-            goal = self.mission.vehicle_goal()
-        except LinkError as e:
-            log.warning("mission read-back before re-targeting: %s", e)
-            return True
-        if goal == ep.goal:
-            return True
+        # a disagreement is read once more before it counts: on a lossy link a read can cross the late
+        # answers of the cancelled periodic one, and a false stand-down gives the vehicle up for nothing
+        for _ in range(2):
+            try:
+                goal = self.mission.vehicle_goal()
+            except LinkError as e:
+                log.warning("mission read-back before re-targeting: %s", e)
+                return True
+            if goal == ep.goal:
+                return True
         self._said_standing_down(step, self.authority.stand_down("mission replaced by the operator",
                                                                  self.link.clock()))
         return False
