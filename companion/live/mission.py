@@ -61,7 +61,7 @@ class MissionSide:
     def send_goal(self, ep: Episode, goal: int) -> None:
         """Make `goal` the vehicle's mission: upload [home, goal], then make item 1 current."""
         g = self.view.goals[goal]
-        ep.goal_sent()
+        ep.goal_sent(goal)
         self.readback.cancel()  # begun before our upload, it would report the mission we replace
         if self.goal_by == "reposition":
             mc.reposition(self.link, *self.grid.cell_to_latlon(g.x, g.y))

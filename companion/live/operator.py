@@ -69,27 +69,27 @@ class Operator:
         The periodic read-back leaves up to MISSION_CHECK_S in which a mission the operator uploaded
         would be overwritten by our next re-target, the very thing yielding must not do; one read here
         (a few ms, on a step that assessed anyway) closes that window but for the read's own length.
-        A read that fails says nothing either way: we re-target, and the periodic check stays."""
+        A read that fails says nothing either way: we re-target, and the periodic check stays. A retried
+        re-target reads back our own new mission when the vehicle took the upload but its ack or the
+        make-current's went missing (CI at 30 % loss stood down so): that one is ours too."""
         if self.authority.engaged_at is None or self.mission.goal_by != "mission" or ep.goal is None:
             return True
         self.mission.readback.cancel()
-        # a disagreement is read once more before it counts: on a lossy link a read can cross the late
-        # answers of the cancelled periodic one, and a false stand-down gives the vehicle up for nothing
-        for _ in range(2):
-            try:
-                goal = self.mission.vehicle_goal()
-            except LinkError as e:
-                log.warning("mission read-back before re-targeting: %s", e)
-                return True
-            if goal == ep.goal:
-                return True
+        try:
+            goal = self.mission.vehicle_goal()
+        except LinkError as e:
+            log.warning("mission read-back before re-targeting: %s", e)
+            return True
+        if ep.ours(goal):
+            return True
         self._said_standing_down(step, self.authority.stand_down("mission replaced by the operator",
                                                                  self.link.clock()))
         return False
 
     def _mission_replaced(self, ep: Episode) -> str | None:
         """Read our mission back every MISSION_CHECK_S while we drive it: one driving elsewhere is
-        someone else's (the companion uploads only to ep.goal and confirms it).
+        someone else's (the companion uploads only to ep.goal and confirms it, or to a goal whose upload
+        or make-current went unanswered, which the vehicle may have taken all the same: ep.ours).
 
         The read-back does not hold up the step: it is started here, its answers come through the
         router between frames (mission_client.Readback), and the first frame after it is complete
@@ -108,7 +108,7 @@ class Operator:
         if rb.items is not None:
             goal = self.mission.goal_of_mission(rb.items)
             rb.cancel()
-            if goal != ep.goal:
+            if not ep.ours(goal):
                 return auth.stand_down("mission replaced by the operator", now)
         # not before MISSION_CHECK_S of driving either: the mission was just uploaded and acknowledged
         if not rb.active and now >= max(self.next_mission_check, auth.engaged_at + MISSION_CHECK_S):

@@ -12,10 +12,11 @@ import re
 import pytest
 
 from etgoa.experiments.inprocess_episode import run_episode
+from etgoa_msgs.mavlink import etgoa as mav
 from mission_specs.model.policies import spec_policies
 from mission_specs import load_spec
 from tests.support.e2e import DEMO, free_port
-from tests.support.hostile import CountForger, Hostile
+from tests.support.hostile import AckDropper, CountForger, Hostile
 from tests.support.udp_proxy import Faults, UdpProxy
 
 pytestmark = pytest.mark.integration
@@ -105,3 +106,14 @@ def test_forged_hazard_counts_are_refused_and_change_no_decision(procs, tmp_path
           f"{len(triples)} assessments (in-process {len(reference['triples'])})")
     _check_same_episode(out, triples, reference)
     assert "dust zones in view" in out
+
+
+def test_a_retarget_whose_make_current_went_unanswered_is_still_ours(procs, tmp_path, reference):
+    # the vehicle accepted the re-target's upload, but every ack of its make-current was lost (seen in CI
+    # at 30 % loss): the retried step reads back our own new mission, and once took it for an operator's
+    assert len(reference["triples"]) > 1 and reference["triples"][1][2] != reference["triples"][0][2]
+    dropper = AckDropper(mav.MAV_CMD_DO_SET_MISSION_CURRENT, first=2, n=4)  # the first is the start's
+    out, triples, _, _ = _episode(procs, tmp_path, rewrite=dropper)
+    assert dropper.dropped == 4 and "set mission current 1: no answer" in out, out[-3000:]
+    _check_same_episode(out, triples, reference)
+    assert "standing down" not in out

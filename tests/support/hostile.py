@@ -176,3 +176,28 @@ class CountForger:
         m = mav.MAVLink(None, s.get_srcSystem(), s.get_srcComponent())
         m.seq = s.get_seq()
         return out.pack(m)
+
+
+class AckDropper:
+    """Drops the vehicle's COMMAND_ACKs to `command` numbered `first` .. `first + n - 1` (1-based):
+    a radio that loses exactly the answers one exchange waits for, so it fails after the vehicle
+    has done what was asked."""
+
+    def __init__(self, command: int, first: int, n: int):
+        self.command, self.first, self.n = command, first, n
+        self.parser = mav.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.seen = self.dropped = 0
+
+    def __call__(self, data: bytes) -> bytes | None:
+        try:
+            msgs = self.parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001  (not ours to judge: pass it on as it came)
+            return data
+        if len(msgs) != 1 or msgs[0].get_type() != "COMMAND_ACK" or msgs[0].command != self.command:
+            return data
+        self.seen += 1
+        if self.first <= self.seen < self.first + self.n:
+            self.dropped += 1
+            return None
+        return data

@@ -4,7 +4,7 @@ Datagrams either way may be lost, duplicated, delayed and reordered, each by its
 draw, so a run is reproducible in what the proxy decides (not in the kernel's timing). `tap`
 sees every datagram the vehicle sends (before the faults), e.g. for a hostile sender that
 needs the vehicle's current step; `rewrite` may replace it (a man in the middle on an unsigned
-link), after the tap. `cut` set is the radio out of range: nothing passes either way (counted).
+link), after the tap, or drop it (None: counted as `rewritten_out`). `cut` set is the radio out of range: nothing passes either way (counted).
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ class UdpProxy:
         self.companion_side.bind(("127.0.0.1", 0))
         self.companion = ("127.0.0.1", companion_port)
         self.vehicle: tuple | None = None
-        self.counts = {"in": 0, "lost": 0, "duplicated": 0, "reordered": 0, "cut": 0}
+        self.counts = {"in": 0, "lost": 0, "duplicated": 0, "reordered": 0, "cut": 0, "rewritten_out": 0}
         self.cut = threading.Event()
         self._queue: list = []  # (release time, n, socket, data, address)
         self._n = 0
@@ -81,6 +81,9 @@ class UdpProxy:
                         self.tap(data)
                     if self.rewrite:
                         data = self.rewrite(data)
+                        if data is None:
+                            self.counts["rewritten_out"] += 1
+                            continue
                     self._schedule(self.companion_side, data, self.companion)
                 elif self.vehicle is not None:
                     self._schedule(self.vehicle_side, data, self.vehicle)
