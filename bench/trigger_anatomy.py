@@ -28,6 +28,7 @@ import numpy as np
 
 from etgoa.experiments.inprocess_episode import run_episode
 from etgoa.experiments.inprocess_transport import policies_for
+from etgoa.experiments.population import held_out_seeds
 from etgoa.experiments.runner import episode_seed
 from mission_specs import resolve
 from mission_specs.load import load_spec
@@ -95,8 +96,9 @@ def main(argv=None) -> None:
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--period", type=int, default=10)
     args = ap.parse_args(argv)
-    if args.seed in (7001, 42):
-        ap.error(f"--seed {args.seed} is a test seed: this reads training seeds only")
+    held_out = held_out_seeds()
+    if args.seed in held_out:
+        ap.error(f"--seed {args.seed} is a test seed ({held_out[args.seed]}): this reads training seeds only")
     spec = load_spec(resolve(args.spec))
     recs = records(spec, args.period, args.seed, args.episodes)
     delta = spec.assessment.delta

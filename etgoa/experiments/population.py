@@ -140,3 +140,19 @@ def read_population(path: str | Path) -> Population:
         raise PopulationError(f"{path}: test.seed: its episode seeds meet the training's ({len(shared)} shared, "
                               f"e.g. {min(shared)}): choose seeds apart")
     return Population(path, description, members, training, test)
+
+
+REPORTED_SEED = 42  # the run seed Experiments 1 and 2 report (README, docs/experiments.md)
+
+
+def shipped_populations() -> list[Population]:
+    return [read_population(p) for p in sorted((Path(mission_specs.__file__).parent / "populations").glob("*.toml"))]
+
+
+def held_out_seeds() -> dict[int, str]:
+    """Run seeds nothing may be chosen on, each with where it is declared: every shipped population's
+    test seed and the seed the experiments report. A tool that chooses or tunes refuses them."""
+    out = {REPORTED_SEED: "the seed Experiments 1 and 2 report"}
+    for p in shipped_populations():
+        out.setdefault(p.test.seed, f"{p.path.name} test.seed")
+    return out

@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+from etgoa.experiments.population import REPORTED_SEED, held_out_seeds, shipped_populations
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -14,11 +16,19 @@ def _run(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.mark.parametrize("seed", ["7001", "42"])
+def test_the_held_out_seeds_are_every_shipped_populations_test_seed_and_the_reported_one():
+    pops = shipped_populations()
+    assert len(pops) >= 2
+    assert set(held_out_seeds()) == {p.test.seed for p in pops} | {REPORTED_SEED}
+    assert not {p.training.seed for p in pops} & set(held_out_seeds())
+
+
+@pytest.mark.parametrize("seed", sorted(held_out_seeds()))
 def test_a_test_seed_is_refused_in_one_line(seed):
-    p = _run("--seed", seed, "--episodes", "1")
+    p = _run("--seed", str(seed), "--episodes", "1")
     assert p.returncode == 2
-    assert f"--seed {seed} is a test seed" in p.stderr.strip().splitlines()[-1]
+    line = p.stderr.strip().splitlines()[-1]
+    assert f"--seed {seed} is a test seed ({held_out_seeds()[seed]})" in line, line
 
 
 def test_a_short_run_counts_what_fired():
