@@ -78,10 +78,10 @@ def timeline(assessments: list[dict], steps: list[dict], delta: dict, names: lis
 
 def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
     """The hazards detected at any step, the rover's path, goals, start and where the run ended."""
-    from matplotlib.patches import Circle
 
     from etgoa.experiments.figures import (
         draw_goals,
+        draw_hazards,
         map_legend_handles,
         new_figure,
         outlined,
@@ -92,13 +92,9 @@ def run_map(view, frames: list, end: dict, title: str, path: Path) -> Path:
     fig = new_figure(6.4, 5.6)
     ax = fig.add_subplot()
     ax.set_facecolor("#3a3a3a")
-    seen = {(h.kind, h.x, h.y, h.r) for _, hazards in frames for h in hazards}
-    for kind, x, y, r in sorted(seen):
-        if kind == "dust":
-            ax.add_patch(Circle((x, y), r, fc="#4a90d9", ec="#1f4e8c", alpha=0.45, lw=0.5, zorder=1))
-    for kind, x, y, r in sorted(seen):
-        if kind != "dust":
-            ax.add_patch(Circle((x, y), r, fc="white", ec="#d62728", lw=1.0, alpha=0.9, zorder=2))
+    seen = sorted({(h.kind, h.x, h.y, h.r) for _, hazards in frames for h in hazards})
+    draw_hazards(ax, [(x, y, r) for kind, x, y, r in seen if kind == "dust"],
+                 [(x, y, r) for kind, x, y, r in seen if kind != "dust"])
     P = np.array([(s.x, s.y) for s, _ in frames], float)
     if len(P) > 1:
         ax.plot(P[:, 0], P[:, 1], color="#ffd54f", lw=1.4, zorder=3)

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib import patheffects
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.collections import PatchCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 from scipy import stats
@@ -142,15 +143,21 @@ def confidence(arms: Mapping[str, dict], events: Sequence[int], path: Path) -> P
     return save_figure(fig, path)
 
 
+def draw_hazards(ax, dust, craters) -> None:
+    """Dust zones under craters, each kind one collection of (x, y, r) circles: a patch apiece made the
+    axes re-measure its limits per circle and the save measure each again (most of a map figure's time)."""
+    for circles, style in ((dust, dict(fc="#4a90d9", ec="#1f4e8c", alpha=0.45, lw=0.5, zorder=1)),
+                           (craters, dict(fc="white", ec="#d62728", lw=1.0, alpha=0.9, zorder=2))):
+        if len(circles):
+            ax.add_collection(PatchCollection([Circle((x, y), r) for x, y, r in circles], match_original=False,
+                                              **style), autolim=False)
+
+
 def _draw_map(ax, m: ExampleMap, phase) -> None:
     W, H = m.size
     ax.set_facecolor("#3a3a3a")
-    for x, y, r, kind in phase.hazards:
-        if int(kind) == DUST:
-            ax.add_patch(Circle((x, y), r, fc="#4a90d9", ec="#1f4e8c", alpha=0.45, lw=0.5))
-    for x, y, r, kind in phase.hazards:
-        if int(kind) == CRATER:
-            ax.add_patch(Circle((x, y), r, fc="white", ec="#d62728", lw=1.0, alpha=0.9))
+    draw_hazards(ax, [(x, y, r) for x, y, r, kind in phase.hazards if int(kind) == DUST],
+                 [(x, y, r) for x, y, r, kind in phase.hazards if int(kind) == CRATER])
     if len(phase.path) > 1:
         ax.plot(phase.path[:, 0], phase.path[:, 1], color="#ffd54f", lw=1.2, zorder=3)
     rx, ry = phase.rover
