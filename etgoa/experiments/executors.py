@@ -85,6 +85,23 @@ def _pool_job(job) -> tuple[int, dict]:
     return run_one(_RUN, _SPECS, job)
 
 
+def _pool_jobs(jobs) -> list[tuple[int, dict]]:
+    return [run_one(_RUN, _SPECS, job) for job in jobs]
+
+
+def same_world(jobs: Iterable) -> list[list]:
+    """The jobs in runs that share a world (spec and episode seed), in the order each world first appears.
+
+    Every strategy of an experiment starts episode i from the same world (the paired design), and a
+    process keeps the tables of the maps it met (MapTables' cache, the belief's): one worker running a
+    world's strategies back to back builds them once. Handed out one job at a time, the two workers of a
+    pool had each built nearly every map of a run (Experiment 1: about 6 ms a truth map)."""
+    runs: dict[tuple, list] = {}
+    for job in jobs:
+        runs.setdefault((job[1].spec, job[1].seed), []).append(job)
+    return list(runs.values())
+
+
 class LocalPool:
     """`jobs` spawned worker processes, or this process for jobs <= 1 (spawn, not fork: a
     transport may hold sockets or runtimes that do not survive a fork)."""
@@ -113,7 +130,7 @@ class LocalPool:
     def map_unordered(self, jobs: Iterable) -> Iterator[tuple[int, dict]]:
         if self.pool is None:
             return map(_pool_job, jobs)
-        return self.pool.imap_unordered(_pool_job, list(jobs), chunksize=1)
+        return (r for done in self.pool.imap_unordered(_pool_jobs, same_world(jobs), chunksize=1) for r in done)
 
 
 _WARMED = False  # per Dask worker process: its first job loads the kernels outside the episode's timing
@@ -188,7 +205,7 @@ class DaskCluster:
         from distributed import KilledWorker, as_completed
 
         run = uuid.uuid4().hex[:8]  # keys unique per batch: the scheduler must not reuse another run's results
-        jobs = list(jobs)
+        jobs = [job for world in same_world(jobs) for job in world]  # a chunk holds whole worlds where it can
         # episodes travel in chunks: the scheduler's, the client's and each worker's bookkeeping per task
         # costs CPU the episodes share on small machines (1,600 episodes: 49 s one per task, 43 s in chunks
         # of 8, 41 s of 32, the pool 34 s); eight chunks per worker or more keep the end of a sweep even

@@ -91,3 +91,16 @@ def test_a_warmed_worker_has_every_assessment_kernel_compiled():
         pytest.skip("the compiled path is not available here")
     assert out.returncode == 0, out.stderr
     assert all(int(n) > 0 for n in out.stdout.split()), out.stdout
+
+
+def test_a_pool_gets_each_world_whole_in_the_order_worlds_first_appear():
+    from etgoa.experiments.executors import same_world
+
+    seeds = runner.episode_seeds(4, 3)
+    jobs = list(enumerate(runner.tasks_for([(0, "goa"), (1, "etgoa"), (0, "etgoa"), (1, "random")], seeds)))
+    worlds = same_world(jobs)
+    assert sorted(j for w in worlds for j, _ in w) == list(range(len(jobs)))  # every job once
+    assert [(w[0][1].spec, w[0][1].seed) for w in worlds] == [(0, s) for s in seeds] + [(1, s) for s in seeds]
+    for w in worlds:
+        assert {(t.spec, t.seed) for _, t in w} == {(w[0][1].spec, w[0][1].seed)}
+        assert [t.strategy for _, t in w] == (["goa", "etgoa"] if w[0][1].spec == 0 else ["etgoa", "random"])
