@@ -102,28 +102,75 @@ class MapTables:
     @classmethod
     def _build(cls, grid: Grid, hazards: np.ndarray, fov_radius: float) -> tuple:
         W, H = grid.width, grid.height
-        xs, ys = np.arange(W, dtype=float)[:, None], np.arange(H, dtype=float)[:, None]
         tables = {}
         for kind in (CRATER, DUST):
-            # One kind at a time, and dx^2 + dy^2 from a row's and a column's squares: the same floats
-            # as summing a (cells, K, 2) array of squared offsets (what this did before: 8x slower,
-            # and most of a simulated episode's world time), so the tables are bit-identical.
             h = hazards[hazards[:, 3].astype(int) == kind] if len(hazards) else hazards.reshape(0, 4)
-            inside = np.zeros(grid.n_cells, bool)
-            fov = np.zeros(grid.n_cells, np.int32)
-            if len(h):
-                r = h[:, 2]
-                dx2, dy2 = (xs - h[None, :, 0]) ** 2, (ys - h[None, :, 1]) ** 2  # (W, K), (H, K)
-                rows = max(1, cls.CHUNK_ELEMENTS // (H * len(h)))  # grid columns per block
-                for lo in range(0, W, rows):
-                    hi = min(W, lo + rows)
-                    d = np.sqrt(dx2[lo:hi, None, :] + dy2[None, :, :]).reshape(-1, len(h))  # cells x * H + y
-                    sl = slice(lo * H, hi * H)
-                    inside[sl] = (d < r).any(axis=1)
-                    fov[sl] = np.count_nonzero(d <= r + fov_radius, axis=1)
-            tables[kind] = inside, fov
+            inside = np.zeros((W, H), np.int32)
+            fov = np.zeros((W, H), np.int32)
+            # a block of hazards at a time: (columns x hazards) arrays, bounded whatever the map
+            block = max(1, cls.CHUNK_ELEMENTS // max(W, 1))
+            for lo in range(0, len(h), block):
+                part = h[lo:lo + block]
+                inside += _disk_counts(part, part[:, 2], W, H, strict=True)
+                fov += _disk_counts(part, part[:, 2] + fov_radius, W, H, strict=False)
+            tables[kind] = inside.reshape(-1) > 0, fov.reshape(-1)
         (in_crater, cfov), (in_dust, dfov) = tables[CRATER], tables[DUST]
         return in_crater, in_dust, cfov, dfov
+
+
+def _disk_counts(h: np.ndarray, reach: np.ndarray, W: int, H: int, strict: bool) -> np.ndarray:
+    """(W, H) how many of the hazards `h` have each cell within `reach`: d < reach (strict) or d <= reach,
+    with d = sqrt((x - hx)^2 + (y - hy)^2) evaluated in exactly those floats, so every cell's answer is the
+    one measuring every cell against every hazard gives (what this did before: 4x slower at 120 hazards on
+    50 x 50 cells, 4.5 ms a map; tests/mission_specs/test_map_tables.py holds the two equal).
+
+    In a column the cells within reach of a hazard are one run of rows (d grows with |y - hy|, and each
+    float operation rounds monotonically): estimated from hy -+ sqrt(reach^2 - dx^2), then each end moved
+    until the exact comparison says it is the end, and the runs counted by a difference array."""
+    if not len(h):
+        return np.zeros((W, H), np.int32)
+    hx, hy = h[None, :, 0], h[None, :, 1]
+    dx2 = (np.arange(W, dtype=float)[:, None] - hx) ** 2  # (W, K), as the whole-grid form had it
+    R = np.broadcast_to(reach[None, :], dx2.shape)
+
+    def within(y):
+        with np.errstate(invalid="ignore"):
+            d = np.sqrt(dx2 + (y - hy) ** 2)
+        return d < R if strict else d <= R
+
+    with np.errstate(invalid="ignore"):
+        half = np.sqrt(np.maximum(R * R - dx2, 0.0))
+    top = np.float64(H + 1)  # rows past the grid's either side stand for "beyond": bounded, never NaN
+    lo = np.clip(np.ceil(hy - half), -1.0, top)
+    hi = np.clip(np.floor(hy + half), -2.0, top)
+    while True:  # shrink each end to the first row inside, then grow it while the next row is inside too
+        move = (lo <= hi) & ~within(lo)
+        if not move.any():
+            break
+        lo = np.where(move, lo + 1, lo)
+    while True:
+        move = (hi >= lo) & ~within(hi)
+        if not move.any():
+            break
+        hi = np.where(move, hi - 1, hi)
+    while True:
+        move = within(lo - 1) & (lo - 1 >= -1)
+        if not move.any():
+            break
+        lo = np.where(move, lo - 1, lo)
+        hi = np.where(move & (hi < lo), lo, hi)  # an empty run that grows down starts at its new row
+    while True:
+        move = within(hi + 1) & (hi + 1 <= top)
+        if not move.any():
+            break
+        hi = np.where(move, hi + 1, hi)
+        lo = np.where(move & (lo > hi), hi, lo)
+    lo, hi = np.maximum(lo, 0).astype(np.int64), np.minimum(hi, H - 1).astype(np.int64)
+    cols = np.broadcast_to(np.arange(W)[:, None], lo.shape)
+    run = lo <= hi
+    starts = np.bincount((cols[run] * (H + 1) + lo[run]), minlength=W * (H + 1))
+    ends = np.bincount((cols[run] * (H + 1) + hi[run] + 1), minlength=W * (H + 1))
+    return np.cumsum((starts - ends).reshape(W, H + 1), axis=1)[:, :H].astype(np.int32)
 
 
 def noise_offsets(u, p):
