@@ -68,7 +68,7 @@ class Episode:
     final: Observation | None = None  # the observation that ended the episode
     decisions: list = field(default_factory=list)  # {step, goal, trigger} per assessment
     goals_per_step: list = field(default_factory=list)  # the decided goal at each step
-    unconfirmed_goal: int | None = None  # sent to the vehicle, not yet confirmed (mission.py, operator.py)
+    unconfirmed: set = field(default_factory=set)  # goals sent since the last confirmed one (mission.py, operator.py)
 
     # ---- intake.py: which frames are believed
     def hold_first(self, m) -> None:
@@ -95,13 +95,13 @@ class Episode:
     def goal_sent(self, goal: int) -> None:
         """A new goal goes to the vehicle: a MISSION_ITEM_REACHED from before is not of it, and until it
         is confirmed the vehicle may hold either mission (an upload it accepted whose ack, or whose
-        make-current, we never heard)."""
+        make-current, we never heard; after two such re-targets, any of them)."""
         self.goal_item_reached = False
-        self.unconfirmed_goal = goal
+        self.unconfirmed.add(goal)
 
     def ours(self, goal: int | None) -> bool:
         """Could a mission to `goal`, read back from the vehicle, be one we put there?"""
-        return goal is not None and goal in (self.goal, self.unconfirmed_goal)
+        return goal is not None and (goal == self.goal or goal in self.unconfirmed)
 
     # ---- steps.py
     def position_estimator(self, make):
@@ -129,7 +129,8 @@ class Episode:
     # ---- episode_run.py, actions.py, resync.py
     def confirm_goal(self, goal: int | None) -> None:
         """The vehicle's mission is known to drive to `goal` (sent and confirmed, or read back)."""
-        self.goal, self.unconfirmed_goal = goal, None
+        self.goal = goal
+        self.unconfirmed.clear()
 
     # ---- actions.py: carrying out a step's work
     def working_on(self, w: StepWork) -> None:

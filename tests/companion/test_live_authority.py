@@ -102,3 +102,16 @@ def test_a_restart_proven_by_the_vehicle_starts_afresh():
 def test_unknown_authority_is_refused():
     with pytest.raises(ValueError, match="advise, propose, command"):
         Authority("takeover")
+
+
+def test_a_mission_read_back_is_ours_if_we_confirmed_it_or_sent_it_since():
+    from companion.live.episode_state import Episode
+
+    ep = Episode()
+    ep.confirm_goal(0)
+    assert ep.ours(0) and not ep.ours(1) and not ep.ours(None)
+    ep.goal_sent(1)  # accepted by the vehicle perhaps, its ack lost
+    ep.goal_sent(2)  # the next re-target, lost before the vehicle took it
+    assert ep.ours(0) and ep.ours(1) and ep.ours(2)  # the vehicle may hold any of them
+    ep.confirm_goal(2)
+    assert ep.ours(2) and not ep.ours(1) and not ep.ours(0)  # from here only the confirmed one is ours
