@@ -83,8 +83,8 @@ def belief_for(view: AgentView, model: Model) -> Callable[[np.ndarray], Belief]:
     prior, size = MapPrior.of(b), (model.grid.width, model.grid.height)
 
     def fresh(known_hazards: np.ndarray) -> ProbabilisticBelief:
-        motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength) \
-            if b.motion == "learnt" else None
+        motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength,
+                              b.motion_shift, b.motion_dust_shift) if b.motion == "learnt" else None
         return ProbabilisticBelief(MapBelief(known_hazards, v.fov_radius, size, prior, view.goal_table.xy), motion,
                                    b.map_samples)
     return fresh

@@ -12,12 +12,16 @@ so each is a Bernoulli rate with a conjugate Beta posterior,
     p_a ~ Beta(n0 p_a0 + slips_out, n0 (1 - p_a0) + kept_out)
     s_d ~ Beta(n0 s_d0 + slips_dust, n0 (1 - s_d0) + kept_dust)
 
-with the prior means (p_a0, s_d0) from the spec's [vehicle] table and n0 pseudo-observations.
+with the prior means (p_a0, s_d0) from the spec's [vehicle] table, each moved by a shift on the
+log-odds scale (`shifted`; the prior fit learns it from a population whose truths slip otherwise
+than their specs say, 0 keeps [vehicle]'s value), and n0 pseudo-observations.
 A rollout's model draws (p_a, s_d) and inverts the second line: p_d = (s_d - p_a) / (1 - 4 p_a / 3).
 Moves the grid edge blocks tell nothing (a slip into the edge and a kept move can look alike
 only when the commanded move is itself blocked), so those steps are not counted.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -33,9 +37,20 @@ def dust_slip_from_total(s_d, p_a):
     return np.clip((np.asarray(s_d) - p_a) / denom, 0.0, 1.0)
 
 
+def shifted(p: float, shift: float) -> float:
+    """p moved by `shift` on the log-odds scale; 0 and 1 (a spec's "never" and "always") stay put."""
+    if shift == 0.0 or not 0.0 < p < 1.0:
+        return float(p)
+    return float(1.0 / (1.0 + math.exp(-(math.log(p / (1.0 - p)) + shift))))
+
+
 class MotionBelief:
-    def __init__(self, action_noise: float, dust_slip: float, strength: float = 20.0, dust_strength: float | None = None):
-        s0 = float(dust_total_slip(action_noise, dust_slip))
+    def __init__(self, action_noise: float, dust_slip: float, strength: float = 20.0, dust_strength: float | None = None,
+                 shift: float = 0.0, dust_shift: float = 0.0):
+        # the dust centre is the spec's total slip shifted, not the total slip of a shifted action_noise:
+        # the fit reads each rate's truths apart
+        s0 = shifted(float(dust_total_slip(action_noise, dust_slip)), dust_shift)
+        action_noise = shifted(float(action_noise), shift)
         dust_strength = strength if dust_strength is None else dust_strength
         # a spec may say "never slips" (0) or "always" (1): a Beta needs both counts above zero,
         # so half a pseudo-observation keeps the other outcome possible

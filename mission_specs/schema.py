@@ -270,6 +270,10 @@ class Belief:
     motion: str = text("learnt", MOTION_MODELS)  # fixed: the [vehicle] noise values as they are
     motion_strength: float = num(12.0, 0, 1e9, lo_open=True)  # pseudo-observations behind [vehicle]
     motion_dust_strength: float = num(3.0, 0, 1e9, lo_open=True)  # the same for the slip inside dust
+    # log-odds added to [vehicle]'s values to centre the priors: a population whose truths slip more than
+    # their specs say is learnt by the prior fit (0: centred on [vehicle], as before the centres were fitted)
+    motion_shift: float = num(0.0, -20, 20)  # on action_noise
+    motion_dust_shift: float = num(0.0, -20, 20)  # on the total slip inside dust (motion_belief.dust_total_slip)
     prior: str = text("shipped")  # the prior file the values this table leaves out come from (mission_specs.priors)
     prior_path: str = ""  # that file, resolved (set by the reader)
     explicit: frozenset = frozenset()  # the fields this spec's [belief] set itself: they win over the prior file's

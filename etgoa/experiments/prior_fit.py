@@ -16,8 +16,11 @@ stream) is read for
               belief's per-cell Gamma(alpha0, beta0) by maximum marginal likelihood of the counts, each
               negative binomial over the mission's cells (etgoa/experiments/gamma_poisson.py; moments
               gave beta0 = 100 cells where the likelihood gives 20 on the shipped population)
-    motion    the truth's slip against the spec's [vehicle] value across the training specs: the
-              Beta pseudo-counts n0 = E[p (1 - p)] / E[(p_truth - p_spec)^2] - 1, outside dust and in it
+    motion    the truth's slip against the spec's [vehicle] value across the training specs, outside dust
+              and (total slip) in it: the centre, a shift d of the spec's value on the log-odds scale
+              such that the prior means c = expit(logit(p_spec) + d) average to the truths' mean, then
+              the Beta pseudo-counts by moments about it, n0 = E[c (1 - c)] / E[(p_truth - c)^2] - 1
+              (`motion_centre`; before the centres were fitted, c = p_spec and a bias counted as spread)
 
 Each mission counts with its spec's population weight over the episodes run of it. Only the training
 split's seeds are read (asserted against the test split's).
@@ -46,6 +49,7 @@ from etgoa.experiments.progress import Progress
 COMPONENTS = ("near_goals", "near_sightings", "uniform")
 STRENGTH_FLOOR = 0.5  # pseudo-observations: a Beta needs both counts above zero (as MotionBelief floors them)
 STRENGTH_CAP = 1e4  # a population that never varies (every spec's truth = its model) gives no finite moment
+SHIFT_CAP = 20.0  # log-odds: [belief] motion_shift's bound
 SIGHT_UNIFORM = 0.01  # the sightings component's share spread over every cell: none is impossible
 
 
@@ -183,6 +187,44 @@ def _moments(pairs) -> tuple[float, float]:
     return m, float((w * (x - m) ** 2).sum() / w.sum())
 
 
+def _expit(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def motion_centre(w: np.ndarray, p_spec: np.ndarray, p_truth: np.ndarray) -> tuple[float, float]:
+    """(shift, n0): the log-odds shift d of the specs' values whose prior means c = expit(logit(p_spec) + d)
+    average (at weights w) to the truths' mean, and the Beta strength by moments about c.
+
+    Specs at 0 or 1 ("never", "always") are not moved by a shift (`motion_belief.shifted`); with every spec
+    there, or the truths' mean out of the moved specs' reach, d is 0."""
+    w = np.asarray(w, float) / np.sum(w)
+    p0, pt = np.asarray(p_spec, float), np.asarray(p_truth, float)
+    inner = (p0 > 0.0) & (p0 < 1.0)
+    target = float((w * pt).sum())
+
+    def centres(d):
+        c = p0.copy()
+        c[inner] = _expit(np.log(p0[inner] / (1.0 - p0[inner])) + d)
+        return c
+    d = 0.0
+    lo, hi = -SHIFT_CAP, SHIFT_CAP
+    if inner.any() and float((w * centres(lo)).sum()) <= target <= float((w * centres(hi)).sum()):
+        for _ in range(200):  # the weighted mean of the centres rises with d: bisection
+            mid = 0.5 * (lo + hi)
+            if float((w * centres(mid)).sum()) < target:
+                lo = mid
+            else:
+                hi = mid
+        d = 0.5 * (lo + hi)
+        if abs(d) < 1e-12:  # truths on their specs: bisection's rounding, not a shift
+            d = 0.0
+    c = centres(d)
+    spread = float((w * (pt - c) ** 2).sum())
+    within = float((w * c * (1.0 - c)).sum())
+    n0 = within / spread - 1.0 if spread > 0 else STRENGTH_CAP
+    return float(d), float(np.clip(n0, 1.0, STRENGTH_CAP))
+
+
 def estimate(t: Tally) -> tuple[dict, dict]:
     """([prior] values by [belief] name, [prior.stale]) from the tally."""
     values: dict = {}
@@ -200,14 +242,11 @@ def estimate(t: Tally) -> tuple[dict, dict]:
     values["unmapped_per_map"] = float(max(mu, 1e-3))
     values["unmapped_strength"] = float(np.clip(beta0, 1e-3, 1e9))
     if t.motion:
-        for name, cols in (("motion_strength", (1, 2)), ("motion_dust_strength", (3, 4))):
+        for strength, shift, cols in (("motion_strength", "motion_shift", (1, 2)),
+                                      ("motion_dust_strength", "motion_dust_shift", (3, 4))):
             w = np.array([r[0] for r in t.motion])
-            p0 = np.array([r[cols[0]] for r in t.motion])
-            pt = np.array([r[cols[1]] for r in t.motion])
-            spread = float((w * (pt - p0) ** 2).sum() / w.sum())
-            within = float((w * p0 * (1.0 - p0)).sum() / w.sum())
-            n0 = within / spread - 1.0 if spread > 0 else STRENGTH_CAP
-            values[name] = float(np.clip(n0, 1.0, STRENGTH_CAP))
+            d, n0 = motion_centre(w, np.array([r[cols[0]] for r in t.motion]), np.array([r[cols[1]] for r in t.motion]))
+            values[strength], values[shift] = n0, d
     pi = em_weights(t.landings)
     for c, p in zip(COMPONENTS, pi):
         values[f"place_{c}"] = float(p)

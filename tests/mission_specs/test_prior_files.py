@@ -50,6 +50,7 @@ def _write(tmp_path, text, name="p.toml"):
     ("[prior]\n" + FIT_PROVENANCE.replace('split = "training"', 'split = "test"'), "provenance.split: a prior is fitted on the training"),
     ("[prior]\n" + FIT_PROVENANCE.replace('seed = 11\n', ''), "provenance.seed: missing"),
     ("[prior]\n[provenance]\nmethod = 'guess'\n", "provenance.method: expected one of"),
+    ("[prior]\nmotion_dust_shift = 25\n" + FIT_PROVENANCE, "prior.motion_dust_shift: must be >= -20"),
 ])
 def test_a_bad_prior_file_is_one_line_naming_the_file_and_the_field(tmp_path, text, field):
     p = _write(tmp_path, text)
@@ -108,3 +109,37 @@ def test_the_default_prior_is_the_fitted_shipped_file_not_a_hand_set_rule():
     assert any(getattr(b, k) != v for k, v in hand.items())
     # the schema's own fallback assumes nothing of where hazards land
     assert (Belief().place_near_goals, Belief().place_uniform, Belief().relocate_near) == (0.0, 1.0, "")
+
+
+def test_the_motion_centres_come_from_the_prior_file_and_a_file_without_them_keeps_vehicle(tmp_path):
+    """A prior's log-odds shifts move the motion belief's prior means off [vehicle]'s values; a prior file
+    written before the centres were fitted (no shift fields) gives the belief it gave then."""
+    import math
+
+    import numpy as np
+
+    from companion.belief import belief_for
+    from companion.motion_belief import dust_total_slip
+    from companion.rollouts import Model
+    from tests.support.specs import small_spec, straight_policies
+
+    spec = small_spec(belief="probabilistic", action_noise=0.1, dust_slip=0.5)
+    s0 = float(dust_total_slip(0.1, 0.5))
+
+    def motion(prior_text):
+        p = _write(tmp_path, prior_text, "motion.toml")
+        sp = with_prior(spec, p)
+        return sp.belief, belief_for(sp, Model.for_spec(sp, straight_policies(sp)))(np.zeros((0, 4))).motion
+
+    def expit(x):
+        return 1.0 / (1.0 + math.exp(-x))
+
+    b, m = motion("[prior]\nmotion_strength = 10\nmotion_dust_strength = 4\nmotion_shift = 0.5\n"
+                  "motion_dust_shift = 1.0\n" + FIT_PROVENANCE)
+    assert (b.motion_shift, b.motion_dust_shift) == (0.5, 1.0)
+    assert m.action_noise == pytest.approx(expit(math.log(0.1 / 0.9) + 0.5), rel=1e-12)
+    assert m.dust[0] / sum(m.dust) == pytest.approx(expit(math.log(s0 / (1 - s0)) + 1.0), rel=1e-12)
+    assert sum(m.out) == pytest.approx(10) and sum(m.dust) == pytest.approx(4)
+    b, m = motion("[prior]\nmotion_strength = 10\nmotion_dust_strength = 4\n" + FIT_PROVENANCE)
+    assert (b.motion_shift, b.motion_dust_shift) == (0.0, 0.0)
+    assert m.out == [1.0, 9.0] and m.dust[0] / sum(m.dust) == pytest.approx(s0, rel=1e-12)

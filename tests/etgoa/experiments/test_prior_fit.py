@@ -1,5 +1,8 @@
 """`etgoa prior fit` recovers what the truth is known to do on populations built for it, reads the training
 split only, and writes a prior file the loader takes back with its provenance."""
+import math
+
+import numpy as np
 import pytest
 
 from etgoa.experiments import prior_fit
@@ -36,9 +39,39 @@ def test_the_stale_rate_is_the_population_share_of_changing_worlds_and_motion_fo
     assert stale["rate"] == pytest.approx(0.75)
     assert values["prior_trust"] < 0.5  # three worlds in four lose their chart at step 10 of 100
     assert values["motion_strength"] == prior_fit.STRENGTH_CAP  # every truth's slip is its spec's own
+    assert values["motion_shift"] == 0.0 and values["motion_dust_shift"] == 0.0
     mism = prior_fit.fit(_population(tmp_path, {"experiment1_static": 1, "mismatch_truth_noise": 1}), 2, False)[0]
-    # truth 0.25 against the model's 0.1 in half the specs: E[p(1-p)] / E[d^2] - 1 = 0.09 / 0.01125 - 1 = 7
-    assert mism["motion_strength"] == pytest.approx(7.0, rel=1e-6)
+    # truth 0.25 against the model's 0.1 in half the specs: the centre moves to their mean 0.175, and the
+    # strength is the moments' about it, E[c(1-c)] / E[(p - c)^2] - 1 = 0.144375 / 0.005625 - 1
+    assert mism["motion_shift"] == pytest.approx(math.log(0.175 / 0.825) - math.log(0.1 / 0.9), rel=1e-9)
+    assert mism["motion_strength"] == pytest.approx(0.144375 / 0.005625 - 1.0, rel=1e-6)
+    assert mism["motion_dust_shift"] > 0.0  # more actuation slip is more total slip in dust too
+
+
+def test_the_motion_fit_recovers_a_known_shift_of_the_centres():
+    """Specs whose truths are drawn around their [vehicle] values moved by a known log-odds shift: the fit
+    gives the shift back, and the strength of the draws, not the bias counted as spread (what the fit did
+    before it fitted centres: no shift, and strengths of 7.4 and 1.8 for these draws' 30 and 10)."""
+    rng = np.random.default_rng(7)
+    t = prior_fit.Tally()
+    for _ in range(4000):
+        p0 = rng.uniform(0.05, 0.3)
+        s0 = rng.uniform(0.4, 0.6)
+        c, cd = (1.0 / (1.0 + math.exp(-(math.log(p / (1 - p)) + d))) for p, d in ((p0, 0.6), (s0, 1.2)))
+        t.motion.append((1.0, p0, rng.beta(30 * c, 30 * (1 - c)), s0, rng.beta(10 * cd, 10 * (1 - cd))))
+    t.trust, t.cells, t.unmapped = [(1.0, 0.9)], [(1.0, 900)], [(1.0, 0)]
+    values, _ = prior_fit.estimate(t)
+    assert values["motion_shift"] == pytest.approx(0.6, abs=0.03)
+    assert values["motion_dust_shift"] == pytest.approx(1.2, abs=0.05)
+    assert values["motion_strength"] == pytest.approx(30, rel=0.1)
+    assert values["motion_dust_strength"] == pytest.approx(10, rel=0.1)
+
+
+def test_the_motion_centre_leaves_never_and_always_in_place():
+    # a spec saying "never slips" is not moved by a shift (motion_belief.shifted): the rest carry the mean
+    d, _ = prior_fit.motion_centre(np.ones(2), np.array([0.0, 0.1]), np.array([0.0, 0.2]))
+    assert d == pytest.approx(math.log(0.2 / 0.8) - math.log(0.1 / 0.9))
+    assert prior_fit.motion_centre(np.ones(2), np.array([0.0, 1.0]), np.array([0.1, 0.9]))[0] == 0.0
 
 
 def test_the_fit_reads_the_training_seeds_only(tmp_path, monkeypatch):
