@@ -118,6 +118,7 @@ class MapBelief:
         self._groups_version = None
         self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
         self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
+        self._buffers = None  # the compiled path's last tables, changed in place by the next draw (`belief_kernel`)
 
     # -- what the rest of the core reads
     @property
@@ -414,7 +415,9 @@ class MapBelief:
             inputs = self._relocation_inputs()
             if inputs is not None:
                 relocated = map_kernel.relocated(*self._relocation_masks(prior_in, inputs), rng)
-        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng)
+        if self._buffers is None:
+            self._buffers = belief_kernel.TableBuffers()
+        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng, buffers=self._buffers)
 
     def _table_plan(self):
         if self._plan_key != self.version:

@@ -3,6 +3,7 @@ hazard change units, fresh and out-of-date beliefs), and its sparse draw of unma
 numpy path's Gamma-Poisson distribution per cell and in total."""
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -107,3 +108,33 @@ def test_the_comparison_sees_a_flattened_hazard(monkeypatch):
         return p
     monkeypatch.setattr(belief_kernel, "plan", restart)
     assert _compare(shape, rate) > Z
+
+
+@pytest.mark.parametrize("change_unit", ["group", "hazard"])
+@pytest.mark.parametrize("stale", [False, True])
+def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale):
+    """The buffers a belief keeps between draws, changed where the next draw differs, hold what a draw made from
+    nothing holds: over draws of one belief version, of versions that only viewed new cells, and past a view that
+    changed the hazards themselves (a new plan's base)."""
+    b = _belief(change_unit, stale)
+    buffers = belief_kernel.TableBuffers()
+    rng = np.random.default_rng(11)
+    steps = [(0, 0), (0, 0), (1, 0), (1, 1), (0, 0), "sighting", (2, 1), (0, 0)]
+    changed_in_place = 0
+    for step in steps:
+        if step == "sighting":  # hazards the map did not have: the hazard part of the plan is made again
+            b.update(20.0, 20.0, np.array([[21.0, 20.0, 2.0, 1.0]]))
+        elif step != (0, 0):
+            b.update(5.0 + step[0], 5.0 + step[1], [])
+        p = b._table_plan()
+        prior_in = b._draw_prior_in(25, rng)
+        moved = belief_kernel.NO_RELOCATION
+        if b.out_of_date and b._relocation_inputs() is not None:
+            moved = map_kernel.relocated(*b._relocation_masks(prior_in, b._relocation_inputs()), rng)
+        seed_rng = np.random.default_rng(int(rng.integers(2 ** 32)))
+        changed_in_place += buffers.holds(p, 25)
+        got = belief_kernel.sampled_tables(p, prior_in, moved, copy.deepcopy(seed_rng), buffers=buffers)
+        ref = belief_kernel.sampled_tables(p, prior_in, moved, seed_rng)
+        for f in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
+            assert np.array_equal(getattr(ref, f), getattr(got, f)), (step, f)
+    assert changed_in_place >= 5
