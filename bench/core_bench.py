@@ -130,12 +130,13 @@ def bench_paths(report: dict) -> None:
     if not rollout_kernel.AVAILABLE:
         report["paths"] = {"skipped": "numba not installed (pip install 'etgoa[fast]')"}
         return
-    from companion import belief_kernel, experience
+    from companion import belief_kernel, experience, goa_kernel
 
     rollout_kernel.warm()
     map_kernel.warm()
     belief_kernel.warm()
     experience.warm()
+    goa_kernel.warm()
     all_threads = rollout_kernel.threads()
     out = {"threads": all_threads, "load_average_before": os.getloadavg()[0]}
     for name, belief, predictive, rollouts, stale, fresh in (

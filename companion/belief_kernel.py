@@ -5,8 +5,16 @@ then `companion.map_kernel.sampled_tables` stamps every sample's hazards afresh.
 was most of an assessment. Here what does not change between assessments of one belief version is
 worked out once (`TablePlan`): the tables of the seen hazards plus every prior hazard a sample can
 keep, each prior hazard's row spans, the stamp of an unmapped hazard, and the cumulative hazard of
-the unseen cells. Per sample the kernel then copies the shared tables, takes out the spans of the
-prior hazards the sample dropped, and stamps in its unmapped and relocated hazards.
+the unseen cells. A sample's tables are those shared ones less the prior hazards (or units of them)
+the sample dropped, plus its unmapped and relocated hazards.
+
+What is written, and when. The rollouts read only whether a cell is inside a crater or dust; those
+tables are kept between draws (`TableBuffers`) and changed where the new draw differs from the last
+(the units kept in one and not the other, the last draw's hazards out, this one's in): a few dozen
+cells a sample rather than all of them. The counts in view are read only along the chosen goal's
+rollouts, for the experience buffer: with few rollouts they are worked out at the cells those
+rollouts visit (`DrawnTables.samples`), with many every sample's tables are made whole first. The
+same integers whichever way (tests/companion/test_belief_kernel.py).
 
 Unmapped hazards, drawn sparsely. Per unseen cell j the count is Poisson(Gamma(shape_j, rate_j)),
 P(0) = p0_j = (rate_j / (1 + rate_j))^shape_j, independently over cells. With h_j = -log p0_j and
@@ -19,11 +27,13 @@ rather than one per unseen cell (tests/companion/test_belief_kernel.py).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from companion.rollout_kernel import AVAILABLE
+from companion.sampled_tables import SampledTables
 
 if AVAILABLE:
     from numba import njit
@@ -131,47 +141,42 @@ if AVAILABLE:
         return t
 
     @njit(cache=True)
-    def _tables(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, vw_xs, vw_los,
-                vw_his, vw_start, base_inside, base_view, unit_rep, ui_ptr, ui_idx, ui_val, uv_ptr, uv_idx, uv_val,
-                st_in_xs, st_in_los, st_in_his, st_vw_xs, st_vw_los, st_vw_his, k, stamp_cost, W, H,
-                st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust, craters_fov, dust_fov):
-        """Both kinds' tables of every sample, (M * C,) each, with the inside counts they come from `counts`
-        (M * 2 * C,): from the units (or, without units, the prior hazards) sample m keeps, prior_in, and the
+    def _tables(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, base_inside,
+                unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost, W, H,
+                st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust):
+        """Both kinds' inside tables of every sample, (M * C,) each, and the counts they come from `counts`
+        (M * 2 * C,): from the units (without units, the prior hazards) sample m keeps, prior_in, and the
         hazards drawn for it (`_draw`'s st_*).
 
         A sample's tables are either made from the shared ones (the plan's base: the seen hazards and every
         prior hazard a sample can keep) less what it dropped plus what was drawn for it, or, unless `fresh`,
-        changed from the last draw's tables the arrays still hold (old_in, old_*): the units kept in one draw
-        and not the other, the last draw's hazards out and this one's in, so only the cells those touch are
-        written. The same integers either way; the second wherever it touches fewer cells."""
+        changed from the last draw's the arrays still hold (old_in, old_*): the units kept in one draw and not
+        the other, the last draw's hazards out and this one's in, so only the cells those touch are written.
+        The same integers either way; the second wherever it touches fewer cells."""
         M, P = prior_in.shape
         C = W * H
         n_units = unit_rep.shape[0]
-        n_in, n_vw = st_in_xs.shape[0], st_vw_xs.shape[0]
+        n_in = st_in_xs.shape[0]
         for m in range(M):
             for kind in range(2):
                 inside = in_crater if kind == 0 else in_dust
-                view = craters_fov if kind == 0 else dust_fov
                 slot = m * 2 + kind
                 vbase, cbase = m * C, slot * C
                 rebuild = fresh
-                if not rebuild:  # the cells a change would touch, against a new copy's 3 C
+                if not rebuild:  # the cells a change would touch, against a new copy's
                     cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
                     for g in range(n_units):
                         if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
-                            q = g * 2 + kind
-                            cost += ui_ptr[q + 1] - ui_ptr[q] + uv_ptr[q + 1] - uv_ptr[q]
+                            cost += ui_ptr[g * 2 + kind + 1] - ui_ptr[g * 2 + kind]
                     for j in range(P if n_units == 0 else 0):
                         if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
                             cost += hz_cost[j]
-                    rebuild = cost > 2 * C
+                    rebuild = 2 * cost > C
                 if rebuild:
                     counts[cbase:cbase + C] = base_inside[kind]
-                    view[vbase:vbase + C] = base_view[kind]
                 else:
                     for t in range(old_start[slot], old_start[slot + 1]):  # the last draw's hazards out
                         _stamp(counts, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, -old_n[t])
-                        _stamp(view, vbase, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
                 # what this sample keeps otherwise than the tables it starts from (the base keeps everything)
                 for g in range(n_units):
                     now = prior_in[m, unit_rep[g]]
@@ -181,20 +186,16 @@ if AVAILABLE:
                     q = g * 2 + kind
                     for e in range(ui_ptr[q], ui_ptr[q + 1]):
                         counts[cbase + ui_idx[e]] += d * ui_val[e]
-                    for e in range(uv_ptr[q], uv_ptr[q + 1]):
-                        view[vbase + uv_idx[e]] += d * uv_val[e]
                 for j in range(P if n_units == 0 else 0):
                     if not varies[j] or pkind[j] != kind:
                         continue
                     now = prior_in[m, j]
                     if (now if rebuild else now == old_in[m, j]):
                         continue
-                    d = 1 if now else -1
-                    _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H, d)
-                    _add_spans(view, vbase, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, d)
+                    _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H,
+                               1 if now else -1)
                 for t in range(st_start[slot], st_start[slot + 1]):  # this draw's hazards in
                     _stamp(counts, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, st_n[t])
-                    _stamp(view, vbase, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
                 if rebuild:
                     for c in range(C):
                         inside[vbase + c] = counts[cbase + c] > 0
@@ -217,6 +218,102 @@ if AVAILABLE:
                                W, H)
 
     @njit(cache=True)
+    def _views(prior_in, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr, uv_idx,
+               uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n, craters_fov, dust_fov):
+        """Both kinds' counts in view of every sample, (M * C,) each, whole: the shared ones less what the sample
+        dropped, plus its drawn hazards' stamps."""
+        M, P = prior_in.shape
+        C = W * H
+        n_units = unit_rep.shape[0]
+        n_vw = st_vw_xs.shape[0]
+        for m in range(M):
+            for kind in range(2):
+                view = craters_fov if kind == 0 else dust_fov
+                slot, base = m * 2 + kind, m * C
+                view[base:base + C] = base_view[kind]
+                for g in range(n_units):
+                    if not prior_in[m, unit_rep[g]]:
+                        q = g * 2 + kind
+                        for e in range(uv_ptr[q], uv_ptr[q + 1]):
+                            view[base + uv_idx[e]] -= uv_val[e]
+                for j in range(P if n_units == 0 else 0):
+                    if varies[j] and pkind[j] == kind and not prior_in[m, j]:
+                        _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, -1)
+                for t in range(st_start[slot], st_start[slot + 1]):
+                    _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
+
+    @njit(cache=True)
+    def _gather(path, col0, n, map_off, base_view, prior_in, varies, pkind, unit_rep, unit_view, hazard_view,
+                st_start, st_cell, st_n, mask, k, cell_x, cell_y, W, H, reach_step, final_hits, done_step, breaking,
+                steps, craters, dust, alive):
+        """`experience.samples` of rollouts col0..col0 + n - 1 with the counts in view worked out at the cells they
+        visit, from what `_views` would have made there: the shared count, less the dropped units' (unit_view
+        (U, 2, C)) or hazards' (hazard_view (P, C)), plus the drawn hazards whose view stamp (mask) covers it."""
+        C = W * H
+        M, P = prior_in.shape
+        n_units = unit_rep.shape[0]
+        w = 2 * k + 1
+        # per rollout: its sample, its last step seen, the units (or hazards) its sample dropped
+        m_of, last = np.empty(n, np.int64), np.empty(n, np.int64)
+        d_start = np.zeros(n + 1, np.int64)
+        dropped = np.empty(n * max(n_units, P), np.int64)
+        nd = 0
+        for c in range(n):
+            i = col0 + c
+            m = map_off[i] // C if map_off.shape[0] else 0
+            m_of[c] = m
+            ended = reach_step[i] <= steps or final_hits[i] >= breaking
+            last[c] = done_step[i] - (1 if ended else 0)
+            if n_units:
+                for g in range(n_units):
+                    if not prior_in[m, unit_rep[g]]:
+                        dropped[nd] = g
+                        nd += 1
+            else:
+                for j in range(P):
+                    if varies[j] and not prior_in[m, j]:
+                        dropped[nd] = j
+                        nd += 1
+            d_start[c + 1] = nd
+        # past the last rollout's end every row is the one before, and no rollout is seen
+        k_end = 0
+        for c in range(n):
+            k_end = max(k_end, min(done_step[col0 + c], steps))
+        prev = np.full(n, -1, np.int64)
+        vc, vd = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        for kk in range(k_end):  # step by step, the rollouts side by side: each output row written in one run
+            for c in range(n):
+                cell = path[col0 + c, kk]
+                if cell != prev[c]:  # a rollout that ended stays on its cell
+                    prev[c] = cell
+                    x, y = cell_x[cell], cell_y[cell]  # looked up: a 64-bit division costs more than the rest
+                    m = m_of[c]
+                    for kind in range(2):
+                        v = base_view[kind, cell]
+                        for e in range(d_start[c], d_start[c + 1]):
+                            if n_units:
+                                v -= unit_view[dropped[e], kind, cell]
+                            elif pkind[dropped[e]] == kind:
+                                v -= hazard_view[dropped[e], cell]
+                        slot = m * 2 + kind
+                        for t in range(st_start[slot], st_start[slot + 1]):
+                            dx = x - cell_x[st_cell[t]] + k
+                            dy = y - cell_y[st_cell[t]] + k
+                            if 0 <= dx < w and 0 <= dy < w and mask[dx, dy]:
+                                v += st_n[t]
+                        if kind == 0:
+                            vc[c] = v
+                        else:
+                            vd[c] = v
+                craters[kk, c] = vc[c]
+                dust[kk, c] = vd[c]
+                alive[kk, c] = kk + 1 <= last[c]
+        for kk in range(k_end, steps):  # every rollout takes a first step, so k_end > 0 unless steps = 0
+            craters[kk] = vc
+            dust[kk] = vd
+            alive[kk] = False
+
+    @njit(cache=True)
     def _base(unit, n_units, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start, kinds, H, C):
         """(n_units, 2, C) inside counts and in-view counts of the rows of each unit (-1: none)."""
         inside = np.zeros((n_units, 2, C), np.int32)
@@ -228,6 +325,17 @@ if AVAILABLE:
                 _add_spans(inside[g, kd], 0, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H, 1)
                 _add_spans(view[g, kd], 0, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1)
         return inside, view
+
+    @njit(cache=True)
+    def _hazard_views(vw_xs, vw_los, vw_his, vw_start, H, C):
+        """(P, C) whether each prior hazard is in view from each cell."""
+        P = vw_start.shape[0] - 1
+        out = np.zeros((P, C), np.bool_)
+        for j in range(P):
+            for s in range(vw_start[j], vw_start[j + 1]):
+                for y in range(vw_los[s], vw_his[s] + 1):
+                    out[j, vw_xs[s] * H + y] = True
+        return out
 
 
 @dataclass
@@ -243,9 +351,14 @@ class TablePlan:
     base_view: np.ndarray  # (2, C) int32: the same, in view
     units: tuple  # (a column of each unit (U,), then per unit and kind (slot u * 2 + kind) its non-zero inside
     #               counts (pointers, cells, counts) and in-view counts (pointers, cells, counts)); no units: empty
-    hz_cost: np.ndarray  # (P,) cells a prior hazard's spans cover, inside and in view
+    unit_view: np.ndarray  # (U, 2, C) int32 each unit's counts in view (for looking cells up)
+    hazard_view: np.ndarray  # without units: (P, C) bool whether each prior hazard is in view from the cell
+    hz_cost: np.ndarray  # (P,) cells inside a prior hazard
     stamp: tuple  # an unmapped hazard's spans relative to (k, k): (in xs, los, his, view xs, los, his, k)
-    stamp_cost: int  # cells its stamp covers, inside and in view
+    stamp_cost: int  # cells inside its stamp
+    view_mask: np.ndarray  # (2k + 1, 2k + 1) bool: its view stamp
+    cell_x: np.ndarray  # (C,) each cell's x
+    cell_y: np.ndarray  # (C,) and y
     cum_h: np.ndarray  # (2, U) cumulative -log P(no unmapped hazard) over the unseen cells
     shape: np.ndarray  # (2, U) Gamma shapes
     rate: np.ndarray  # (2, U) Gamma rates
@@ -269,9 +382,8 @@ def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, 
     shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
     rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
     h = shape * np.log1p(1.0 / rate)  # -log p0
-    return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
-                     part.units, part.hz_cost, part.stamp, part.stamp_cost, np.cumsum(h, axis=1), shape, rate, h,
-                     np.asarray(unseen, np.int64), key)
+    return dataclasses.replace(part, cum_h=np.cumsum(h, axis=1), shape=shape, rate=rate, h=h,
+                               unseen=np.asarray(unseen, np.int64), hazards_key=key)
 
 
 def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
@@ -286,35 +398,39 @@ def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) ->
     # the seen hazards are unit 0, the prior ones a sample can keep unit 1 (or their own units), the rest none
     everything = np.concatenate([np.zeros(S, np.int64), np.where(dropped_always, -1, 1)])
     seen_part, prior_part = _base(everything, 2, *s_in, *s_vw, kinds, H, C)
-    # int32 as the per-sample tables are: copied into each sample, so half the bytes of a default sum
     base_inside, base_view = seen_part.sum(axis=0, dtype=np.int32), prior_part.sum(axis=0, dtype=np.int32)
-    units = (np.zeros(0, np.int64),) + _sparse(np.zeros((0, 2, C), np.int32)) + _sparse(np.zeros((0, 2, C), np.int32))
+    none = np.zeros((0, 2, C), np.int32)
+    units, unit_view = (np.zeros(0, np.int64),) + _sparse(none) + _sparse(none), none
     if unit_of is not None and len(prior):
         ids, rep, unit = np.unique(np.where(dropped_always, -1, unit_of), return_index=True, return_inverse=True)
         keep = ids >= 0
         renumber = np.cumsum(keep) - 1
         unit = np.where(keep[unit], renumber[unit], -1)
-        u_in, u_vw = _base(np.concatenate([np.full(S, -1, np.int64), unit]), int(keep.sum()), *s_in, *s_vw,
-                           kinds, H, C)
-        units = (rep[keep].astype(np.int64),) + _sparse(u_in) + _sparse(u_vw)
+        u_in, unit_view = _base(np.concatenate([np.full(S, -1, np.int64), unit]), int(keep.sum()), *s_in, *s_vw,
+                                kinds, H, C)
+        units = (rep[keep].astype(np.int64),) + _sparse(u_in) + _sparse(unit_view)
     # the prior rows' spans, renumbered from 0
     prior_spans = []
     for xs, los, his, start in (s_in, s_vw):
         b = start[S]
         prior_spans.extend([xs[b:start[-1]], los[b:start[-1]], his[b:start[-1]], start[S:] - b])
+    hazard_view = np.zeros((0, C), np.bool_) if len(units[0]) else _hazard_views(*prior_spans[4:], H, C)
+    _, los, his, start = prior_spans[:4]
+    hz_cost = np.zeros(len(prior), np.int64)
+    if len(los):
+        hz_cost = np.bincount(np.repeat(np.arange(len(prior)), np.diff(start)), weights=his - los + 1,
+                              minlength=len(prior)).astype(np.int64)
     k = int(np.ceil(unmapped_r + fov)) + 1
     centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
     st_in = _all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1)
     st_vw = _all_spans(centre, float(fov), False, 2 * k + 1, 2 * k + 1)
     stamp = tuple(a[:st[3][1]] for st in (st_in, st_vw) for a in st[:3]) + (k,)
-    stamp_cost = int((stamp[2] - stamp[1] + 1).sum() + (stamp[5] - stamp[4] + 1).sum())
-    hz_cost = np.zeros(len(prior), np.int64)
-    for _, los, his, start in (prior_spans[:4], prior_spans[4:]):
-        if len(los):
-            hz_cost += np.bincount(np.repeat(np.arange(len(prior)), np.diff(start)), weights=his - los + 1,
-                                   minlength=len(prior)).astype(np.int64)
+    view_mask = np.zeros((2 * k + 1, 2 * k + 1), np.bool_)
+    for x, lo, hi in zip(*stamp[3:6]):
+        view_mask[x, lo:hi + 1] = True
     return TablePlan(W, H, prior[:, 3].astype(np.int64), ~dropped_always, tuple(prior_spans), base_inside, base_view,
-                     units, hz_cost, stamp, stamp_cost, None, None, None, None, None)
+                     units, unit_view, hazard_view, hz_cost, stamp, int((stamp[2] - stamp[1] + 1).sum()), view_mask,
+                     np.arange(C, dtype=np.int64) // H, np.arange(C, dtype=np.int64) % H, None, None, None, None, None)
 
 
 def _sparse(dense: np.ndarray) -> tuple:
@@ -329,14 +445,13 @@ NO_RELOCATION = (np.zeros(0, np.int64),) * 3
 
 
 class TableBuffers:
-    """One belief's last draw of tables, kept so that the next draw writes only the cells where it differs
-    (`_tables`): at 25 rollouts copying every sample's tables whole was a third of an assessment. The
-    `SampledTables` a draw returns are these arrays: valid until the next draw into the same buffers."""
+    """One belief's last draw of inside tables, kept so that the next draw writes only the cells where it
+    differs (`_tables`): at 25 rollouts copying every sample's tables whole was a third of an assessment."""
 
     def __init__(self):
         self.base = None  # the plan's base_inside the arrays were made against (a new hazard part: made afresh)
         self.M = -1
-        self.st = self.old = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self.draws = 0  # how many draws the arrays have held: a `DrawnTables` reads only its own
 
     def holds(self, p: TablePlan, M: int) -> bool:
         return self.base is p.base_inside and self.M == M
@@ -344,8 +459,7 @@ class TableBuffers:
     def allocate(self, p: TablePlan, M: int) -> None:
         C = p.W * p.H
         self.base, self.M = p.base_inside, M
-        self.tables = (np.empty(M * C, np.bool_), np.empty(M * C, np.bool_), np.empty(M * C, np.int32),
-                       np.empty(M * C, np.int32))
+        self.inside = (np.empty(M * C, np.bool_), np.empty(M * C, np.bool_))
         self.counts = np.empty(M * 2 * C, np.int32)
         self.prior_in = np.zeros((M, len(p.varies)), np.bool_)
         cap = max(64, 8 * M)
@@ -353,14 +467,63 @@ class TableBuffers:
         self.old = (np.zeros(2 * M + 1, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64))
 
 
+class DrawnTables(SampledTables):
+    """The `SampledTables` of one draw from the belief: the inside tables are `TableBuffers`' arrays (valid until
+    the next draw into them), the counts in view are made on first read, or looked up along the rollouts that
+    need them (`samples`), which at 25 rollouts reads a few hundred cells rather than making 25 x C."""
+
+    def __init__(self, p: TablePlan, buffers: TableBuffers):
+        self.n_maps, self.n_cells = buffers.M, p.W * p.H
+        self.in_crater, self.in_dust = buffers.inside
+        self.plan, self.buffers, self.draw = p, buffers, buffers.draws
+        self._views = None
+
+    def _check(self) -> TableBuffers:
+        if self.buffers.draws != self.draw:
+            raise RuntimeError("belief_kernel.DrawnTables: the buffers hold a later draw than these tables")
+        return self.buffers
+
+    def _made(self):
+        if self._views is None:
+            b, p = self._check(), self.plan
+            M, C = self.n_maps, self.n_cells
+            self._views = (np.empty(M * C, np.int32), np.empty(M * C, np.int32))
+            _views(b.prior_in, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0], *p.units[4:],
+                   *p.stamp[3:], p.W, p.H, *b.old, *self._views)
+        return self._views
+
+    @property
+    def craters_fov(self) -> np.ndarray:
+        return self._made()[0]
+
+    @property
+    def dust_fov(self) -> np.ndarray:
+        return self._made()[1]
+
+    def samples(self, ro, j: int, steps: int, breaking_hits: int):
+        """`experience.samples` on these tables: the counts in view looked up at the cells the rollouts visit
+        while they are fewer than half the cells `_views` would write, else from the tables made whole."""
+        from companion import experience
+
+        n = ro.n
+        path = ro.path.T
+        if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or not path.flags.c_contiguous:
+            return experience.samples(ro, j, self, steps, breaking_hits, True, lookup=False)
+        b, p = self._check(), self.plan
+        craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)
+        alive = np.empty((steps, n), np.bool_)
+        _gather(path, j * n, n, ro.map_offset, p.base_view, b.prior_in, p.varies, p.pkind, p.units[0], p.unit_view,
+                p.hazard_view, *b.old, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step, ro.final_hits,
+                ro.done_step, int(breaking_hits), int(steps), craters, dust, alive)
+        return {"craters": craters, "dust": dust}, alive
+
+
 def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random.Generator, record: bool = False,
                    buffers: TableBuffers | None = None):
-    """The `SampledTables` of M samples: prior_in (M, P) the prior hazards each keeps, `relocated` (sample, cell,
+    """The `DrawnTables` of M samples: prior_in (M, P) the prior hazards each keeps, `relocated` (sample, cell,
     kind) arrays of the moved hazards in sample order, one draw of `rng` for the unmapped hazards' stream.
     With `record`, also the (M, 2, W, H) unmapped and relocated hazards per sample (as `MapSamples` holds them).
     `buffers`: the last draw's, changed in place where this one differs (the same tables as made afresh)."""
-    from companion.sampled_tables import SampledTables
-
     M, C = prior_in.shape[0], p.W * p.H
     b = TableBuffers() if buffers is None else buffers
     fresh = not b.holds(p, M)
@@ -375,11 +538,12 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
         b.st = (b.st[0], np.empty(2 * n, np.int64), np.empty(2 * n, np.int64))
         rec[:] = 0
     prior_in = np.ascontiguousarray(prior_in, np.bool_)
-    _tables(prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans, p.base_inside, p.base_view,
-            *p.units, *p.stamp, p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.tables)
-    b.st, b.old = b.old, b.st
+    _tables(prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside,
+            *p.units[:4], *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside)
+    b.st, b.old = b.old, b.st  # `old` now holds this draw's hazards
     b.prior_in[:] = prior_in
-    t = SampledTables(M, C, *b.tables)
+    b.draws += 1
+    t = DrawnTables(p, b)
     return (t, rec.reshape(M, 2, p.W, p.H)) if record else t
 
 
@@ -387,8 +551,18 @@ def warm() -> None:
     """Compile (or load from the cache) the kernels on a tiny map."""
     if not AVAILABLE:
         return
+    from companion.rollouts import Rollouts
+
     one = np.array([[1.0, 1.0, 1.0, 0.0]])
     rates = [(np.full(8, 0.1), np.full(8, 2.0))] * 2
+    path = np.zeros((1, 3), np.int32)
+    i64 = np.ones(1, np.int64)
+    ro = Rollouts(np.zeros(1, np.int64), 1, path.T, np.zeros(1, bool), i64, i64, i64, np.zeros(1, np.int32))
     for unit_of in (None, np.zeros(1, np.int64)):
         p = plan(np.zeros((0, 4)), one, np.zeros(1, bool), (3, 3), 1.0, 1.0, rates, np.arange(1, 9), unit_of)
-        sampled_tables(p, np.ones((1, 1), bool), NO_RELOCATION, np.random.default_rng(0), record=True)
+        buffers = TableBuffers()
+        for _ in range(2):
+            t, _ = sampled_tables(p, np.ones((1, 1), bool), NO_RELOCATION, np.random.default_rng(0), record=True,
+                                  buffers=buffers)
+            t.samples(ro, 0, 3, 5)
+        t.craters_fov

@@ -258,7 +258,7 @@ class EtGoaCore:
             self.model.policies = navigation_policies(self.model.grid, self.view.goal_table.xy, origins,
                                                       self.policies, self.view.vehicle.navigation)
         ro = self.simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
-        results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits)
+        results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits, self.model.compiled)
         chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
         # experience buffer: the chosen goal's predicted FOV counts, step by step, while each rollout runs
         cols = ro.columns(chosen)

@@ -37,8 +37,12 @@ if AVAILABLE:
                     alive[k, c] = k + 1 <= last[c - b0]
 
 
-def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool = False):
-    """({"craters": (T, n), "dust": (T, n)} predicted counts in view, alive (T, n)) of goal column j's rollouts."""
+def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool = False, lookup: bool = True):
+    """({"craters": (T, n), "dust": (T, n)} predicted counts in view, alive (T, n)) of goal column j's rollouts.
+    Tables drawn straight from the belief (`belief_kernel.DrawnTables`) look the counts up where the rollouts
+    went, unless `lookup` is False."""
+    if compiled and lookup and hasattr(tables, "samples"):
+        return tables.samples(ro, j, steps, breaking_hits)
     if compiled and AVAILABLE and ro.path.T.flags.c_contiguous:
         n = ro.n
         craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)

@@ -24,6 +24,7 @@ import numpy as np
 
 from mission_specs import Outcome
 
+from companion import goa_kernel
 from companion.rollouts import Rollouts
 
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))
@@ -146,21 +147,29 @@ def _at(size: int) -> list[int]:
     return [max(math.ceil(q * size - 1e-9) - 1, 0) for q in FORECAST_QUANTILES]
 
 
-def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:
+def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int,
+                 compiled: bool = False) -> list[GoalAssessment]:
     """Every goal's outcomes at once, (G, n) arrays a few numpy calls each: the same numbers as scoring goal by
     goal (`outcome_classes`, `partial_moments` and `rollout_forecast` on its columns), whose per-call cost was a
-    third of a 25-rollout assessment."""
+    third of a 25-rollout assessment. `compiled`: the counts and quantiles from one compiled loop
+    (`companion.goa_kernel`), the same integers, so the same floats."""
     G, n = len(ro.goals), ro.n
-    d = ro.delivered.reshape(G, n)
-    h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
-    row = np.arange(G)[:, None]
-    pmfs = []
-    for oc in outcomes:
-        ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
-        counts = np.bincount((ranks + K * row).reshape(-1), minlength=G * K)[:G * K].reshape(G, K)
-        pmfs.append(((counts / max(n, 1)).tolist(), z))
-    delivered = np.count_nonzero(d, axis=1)
-    forecasts = _forecasts(d, h, r, delivered)
+    if compiled and n and goa_kernel.AVAILABLE:
+        pmfs, delivered, hits, steps = goa_kernel.scores(ro, outcomes, breaking_hits, FORECAST_QUANTILES)
+        forecasts = [{"quantiles": list(FORECAST_QUANTILES), "hits": h, "steps_to_goal": s, "rollouts": n}
+                     for h, s in zip(hits, steps)]
+    else:
+        d = ro.delivered.reshape(G, n)
+        h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
+        row = np.arange(G)[:, None]
+        pmfs = []
+        for oc in outcomes:
+            ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
+            counts = np.bincount((ranks + K * row).reshape(-1), minlength=G * K)[:G * K].reshape(G, K)
+            pmfs.append(((counts / max(n, 1)).tolist(), z))
+        delivered = np.count_nonzero(d, axis=1)
+        forecasts = _forecasts(d, h, r, delivered)
+        delivered = delivered.tolist()
     out = []
     for j, g in enumerate(ro.goals.tolist()):
         results = []
@@ -168,7 +177,7 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
             upm, lpm = _moments(pmf[j], z)
             conf = map_confidence(upm, lpm, mapping)
             results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(pmf[j]), z, upm, lpm))
-        out.append(GoalAssessment(g, names[g], int(delivered[j]) / n if n else 0.0, tuple(results), forecasts[j]))
+        out.append(GoalAssessment(g, names[g], delivered[j] / n if n else 0.0, tuple(results), forecasts[j]))
     return out
 
 

@@ -21,7 +21,7 @@ log = logging.getLogger("companion.warmup")
 def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
     """Compile or load the kernels, then assess once from the start, on a throwaway generator and the
     a-priori map `chart` (any episode's: only the shapes matter); the times."""
-    from companion import belief_kernel, experience, map_kernel, rollout_kernel, watch_kernel
+    from companion import belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, watch_kernel
     from companion.core import EtGoaCore
 
     t0 = time.perf_counter()
@@ -31,6 +31,7 @@ def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
         map_kernel.warm()
         belief_kernel.warm()
         experience.warm()
+        goa_kernel.warm()
         watch_kernel.warm()
     t1 = time.perf_counter()
     core = EtGoaCore(view, policies, np.random.default_rng(0), "etgoa")

@@ -42,7 +42,28 @@ def _cases(seed: int, count: int):
         yield Rollouts(np.arange(G), n, None, d, h, r, r), [f"goal {i}" for i in range(G)], outcomes, B
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("mapping", ["margin", "expit", "tanh"])
-def test_all_goals_at_once_equal_goal_by_goal(mapping):
+def test_all_goals_at_once_equal_goal_by_goal(mapping, compiled):
+    """Both paths: numpy's reductions over (G, n) arrays and the compiled loop (`companion.goa_kernel`)."""
+    if compiled:
+        pytest.importorskip("numba")
     for ro, names, outcomes, B in _cases(1, 600):
-        assert goa.assess_goals(ro, names, outcomes, mapping, B) == _goal_by_goal(ro, names, outcomes, mapping, B)
+        got = goa.assess_goals(ro, names, outcomes, mapping, B, compiled)
+        assert got == _goal_by_goal(ro, names, outcomes, mapping, B)
+        # the same Python types as well as values (the forecasts go out as JSON)
+        assert all(type(v) is int for a in got for k in ("hits", "steps_to_goal") for v in a.forecast[k] or [])
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_forecast_quantiles_are_numpy_inverted_cdf_on_distinct_values(compiled):
+    """Arrival steps all different, so a quantile one position off shows (the cases above have many ties)."""
+    if compiled:
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(3)
+    for n in (7, 10, 25, 30, 60, 70):
+        r = rng.permutation(np.arange(1, n + 1)) * 3
+        ro = Rollouts(np.arange(1), n, None, np.ones(n, bool), np.zeros(n, np.int64), r, r)
+        got = goa.assess_goals(ro, ["g"], [Outcome("delivered")], "margin", 5, compiled)[0].forecast
+        want = np.quantile(r, goa.FORECAST_QUANTILES, method="inverted_cdf").astype(int).tolist()
+        assert got["steps_to_goal"] == want, n
