@@ -27,7 +27,6 @@ rather than one per unseen cell (tests/companion/test_belief_kernel.py).
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -314,6 +313,26 @@ if AVAILABLE:
             alive[kk] = False
 
     @njit(cache=True)
+    def _rates(n, v, cells, c0, c1, beta0, kappa, share0, share1, shape, rate, h, cum_h):
+        """`MapBelief.rate`'s (shape, rate) at the unseen cells for both kinds, -log P(no unmapped hazard) and its
+        running sum: the same operations in the same order as its numpy (A = 2 alpha0 + n + kappa g, then
+        pi_k A; B = beta0 + v + kappa; shape log1p(1 / B); a running sum), so the same doubles."""
+        run0, run1 = 0.0, 0.0
+        for j in range(cells.shape[0]):
+            c = cells[j]
+            pooled = c0 + n[c] + c1
+            r = beta0 + v[c] + kappa
+            lg = np.log1p(1.0 / r)
+            s0, s1 = share0 * pooled, share1 * pooled
+            shape[0, j], shape[1, j] = s0, s1
+            rate[0, j], rate[1, j] = r, r
+            h0, h1 = s0 * lg, s1 * lg
+            h[0, j], h[1, j] = h0, h1
+            run0 += h0
+            run1 += h1
+            cum_h[0, j], cum_h[1, j] = run0, run1
+
+    @njit(cache=True)
     def _base(unit, n_units, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start, kinds, H, C):
         """(n_units, 2, C) inside counts and in-view counts of the rows of each unit (-1: none)."""
         inside = np.zeros((n_units, 2, C), np.int32)
@@ -367,23 +386,43 @@ class TablePlan:
     hazards_key: tuple = ()  # what the hazard part (all above but the rates) was made from
 
 
+def rate_tables(n: np.ndarray, v: np.ndarray, cells: np.ndarray, alpha0: float, beta0: float, kappa: float, g: float,
+                shares) -> tuple:
+    """(shape, rate, h, cum_h), each (2, U), of the map belief's rates at the flat unseen `cells`, from the counts
+    near each cell n, v (flat), the prior (alpha0, beta0), the view's weight kappa and rate g, the kinds' shares
+    (`MapBelief.rate`'s formula: tests/companion/test_belief_kernel.py checks the two give the same doubles)."""
+    U = len(cells)
+    out = tuple(np.empty((2, U)) for _ in range(4))
+    _rates(np.ascontiguousarray(n, np.float64), np.ascontiguousarray(v, np.float64), np.asarray(cells, np.int64),
+           2.0 * float(alpha0), float(kappa) * float(g), float(beta0), float(kappa), float(shares[0]),
+           float(shares[1]), *out)
+    return out
+
+
 def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, unmapped_r: float, fov: float,
          rates, unseen: np.ndarray, unit_of: np.ndarray | None = None, previous: TablePlan | None = None) -> TablePlan:
     """The shared part of one belief version's tables: hazards (K, 4), `dropped_always` (P,) prior hazards no
-    sample keeps, `rates` per kind (shape, rate) over the unseen cells, `unit_of` (P,) which unit of hazards
-    kept or dropped together each prior hazard is in (None: each on its own). The hazard part is taken from
-    `previous` when made from the same hazards: most steps only view new cells, which changes the rates alone."""
+    sample keeps, `rates` per kind (shape, rate) over the unseen cells, or `rate_tables`' four arrays, `unit_of`
+    (P,) which unit of hazards kept or dropped together each prior hazard is in (None: each on its own). The
+    hazard part is taken from `previous` when made from the same hazards: most steps only view new cells, which
+    changes the rates alone."""
     key = (seen.tobytes(), prior.tobytes(), dropped_always.tobytes(), None if unit_of is None else unit_of.tobytes(),
            tuple(size), float(unmapped_r), float(fov))
     if previous is not None and previous.hazards_key == key:
         part = previous
     else:
         part = _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of)
-    shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
-    rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
-    h = shape * np.log1p(1.0 / rate)  # -log p0
-    return dataclasses.replace(part, cum_h=np.cumsum(h, axis=1), shape=shape, rate=rate, h=h,
-                               unseen=np.asarray(unseen, np.int64), hazards_key=key)
+    if len(rates) == 4:
+        shape, rate, h, cum_h = rates
+    else:
+        shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
+        rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
+        h = shape * np.log1p(1.0 / rate)  # -log p0
+        cum_h = np.cumsum(h, axis=1)
+    return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
+                     part.units, part.unit_view, part.hazard_view, part.hz_cost, part.stamp, part.stamp_cost,
+                     part.view_mask, part.cell_x, part.cell_y, cum_h, shape, rate, h, np.asarray(unseen, np.int64),
+                     key)
 
 
 def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
@@ -558,6 +597,7 @@ def warm() -> None:
     path = np.zeros((1, 3), np.int32)
     i64 = np.ones(1, np.int64)
     ro = Rollouts(np.zeros(1, np.int64), 1, path.T, np.zeros(1, bool), i64, i64, i64, np.zeros(1, np.int32))
+    rate_tables(np.zeros(9), np.zeros(9), np.arange(1, 9), 0.1, 2.0, 1.0, 0.0, (0.5, 0.5))
     for unit_of in (None, np.zeros(1, np.int64)):
         p = plan(np.zeros((0, 4)), one, np.zeros(1, bool), (3, 3), 1.0, 1.0, rates, np.arange(1, 9), unit_of)
         buffers = TableBuffers()

@@ -134,22 +134,29 @@ class MapBelief:
         """The Gamma posterior (shape, rate) of lambda_k per cell, each (W, H); cached per version."""
         key = (kind, self.version)
         if self._rate_key.get(kind) != key:
-            # sightings of either kind count toward both: craters and dust zones come together
-            # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
-            # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
-            total = {k: self.unmapped_seen[k].sum() for k in KINDS}
-            share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n, v, g = self._smoothed()
-            # the rate over the whole view was measured on the cells seen: it is worth no more cells than
-            # those, so with nothing seen it adds nothing and the prior is the fitted Gamma(alpha0, beta0)
-            kappa = min(self.global_weight, float(self.viewed.sum()))
-            # the pooled lambda ~ Gamma(A, B), A = 2 alpha0 + N + kappa g, B = beta0 + V + kappa; the kind's part
-            # is Gamma(pi_k A, B), the law of s lambda for a share s ~ Beta(pi_k A, (1 - pi_k) A) drawn apart from
-            # lambda (beta-gamma algebra): with nothing seen Gamma(alpha0, beta0) per kind, the prior
-            # etgoa prior fit assumes, and once sightings dominate a mean near the kind's own N_k / V
-            self._rate[kind] = (share * (2.0 * self.alpha0 + n + kappa * g), self.beta0 + v + kappa)
+            pooled, rate = self._pooled(n, v, g)
+            self._rate[kind] = (self._shares()[kind] * pooled, rate)
             self._rate_key[kind] = key
         return self._rate[kind]
+
+    def _shares(self) -> dict:
+        # sightings of either kind count toward both: craters and dust zones come together
+        # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
+        # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
+        total = {k: self.unmapped_seen[k].sum() for k in KINDS}
+        return {k: (1.0 + total[k]) / (2.0 + total[CRATER] + total[DUST]) for k in KINDS}
+
+    def _pooled(self, n, v, g) -> tuple:
+        """(A, B) of the pooled rate's Gamma at the cells n, v are of (`rate` has the kind's shape pi_k A)."""
+        # the rate over the whole view was measured on the cells seen: it is worth no more cells than
+        # those, so with nothing seen it adds nothing and the prior is the fitted Gamma(alpha0, beta0)
+        kappa = min(self.global_weight, float(self.viewed.sum()))
+        # the pooled lambda ~ Gamma(A, B), A = 2 alpha0 + N + kappa g, B = beta0 + V + kappa; the kind's part
+        # is Gamma(pi_k A, B), the law of s lambda for a share s ~ Beta(pi_k A, (1 - pi_k) A) drawn apart from
+        # lambda (beta-gamma algebra): with nothing seen Gamma(alpha0, beta0) per kind, the prior
+        # etgoa prior fit assumes, and once sightings dominate a mean near the kind's own N_k / V
+        return 2.0 * self.alpha0 + n + kappa * g, self.beta0 + v + kappa
 
     def _smoothed(self) -> tuple:
         """(sightings within `unmapped_radius` of each cell, cells seen within it, sightings per cell seen), the
@@ -428,8 +435,11 @@ class MapBelief:
             if self.change_unit == "group" and len(self.prior_hazards):
                 _, unit_of, lost = self._groups()  # a group is kept or dropped whole
             cells = np.flatnonzero(unseen.reshape(-1))
-            # by index rather than by the mask: the same values, in half the time
-            rates = [tuple(a.reshape(-1)[cells] for a in self.rate(k)) for k in KINDS]
+            n, v, g = self._smoothed()
+            kappa = min(self.global_weight, float(self.viewed.sum()))
+            shares = self._shares()
+            rates = belief_kernel.rate_tables(n.reshape(-1), v.reshape(-1), cells, self.alpha0, self.beta0, kappa, g,
+                                              (shares[CRATER], shares[DUST]))
             self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
                                             self.fov_radius, rates, cells, unit_of,
                                             self._plan if self._plan_key is not None else None)

@@ -138,3 +138,23 @@ def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale):
         for f in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
             assert np.array_equal(getattr(ref, f), getattr(got, f)), (step, f)
     assert changed_in_place >= 5
+
+
+def test_the_plans_rates_are_the_beliefs_rates_to_the_bit():
+    """The compiled plan works the Gamma rates out at the unseen cells itself (`rate_tables`): the same doubles
+    as `MapBelief.rate` there, and its -log P(none) and running sum the numpy ones, over views with and without
+    sightings no map had."""
+    b = _belief("group", True)
+    views = [(5.0, 5.0, []), (9.0, 6.0, []), (20.0, 20.0, [[21.0, 20.0, 2.0, 1.0], [18.0, 22.0, 2.0, 0.0]]),
+             (21.0, 22.0, []), (30.0, 8.0, [[31.0, 9.0, 2.0, 0.0]])]
+    for x, y, seen in views:
+        b.update(x, y, np.array(seen).reshape(-1, 4))
+        p = b._table_plan()
+        cells = np.flatnonzero(~b.viewed.reshape(-1))
+        assert np.array_equal(p.unseen, cells)
+        for k in (0, 1):
+            shape, rate = (a.reshape(-1)[cells] for a in b.rate(k))
+            assert np.array_equal(p.shape[k], shape) and np.array_equal(p.rate[k], rate), k
+            h = shape * np.log1p(1.0 / rate)
+            assert np.array_equal(p.h[k], h) and np.array_equal(p.cum_h[k], np.cumsum(h)), k
+    assert b.unmapped_seen[0].any() and b.unmapped_seen[1].any()
