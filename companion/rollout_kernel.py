@@ -144,11 +144,11 @@ NO_UNIFORMS = np.zeros((2, 0, 0), np.float32)
 
 def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, seed: int,
         uniforms: np.ndarray | None = None, parallel: bool | None = None):
-    """G * n rollouts as arrays: (path (N, T), delivered, final_hits, reach_step, done_step, map_off)."""
-    goals = np.asarray(goals, np.int64)
+    """G * n rollouts as arrays: (path (N, T), delivered, final_hits, reach_step, done_step, map_off (int32, the
+    numpy path's dtype; None with one map))."""
     C = model.grid.n_cells
     M = 0 if model.sampled is None else model.sampled.n_maps
-    goal_off, map_of, map_off = _layout(tuple(goals.tolist()), n, M, C)
+    goal_off, map_of, map_off, map_off32 = _layout(tuple(np.asarray(goals).tolist()), n, M, C)
     N = len(goal_off)
     if model.sampled is None:
         t = model.tables
@@ -161,8 +161,8 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
     path = np.empty((N, steps), np.int32)
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
-    if parallel is None:
-        parallel = threads() > 1 and N * steps >= PARALLEL_MIN_STEPS and (not LOAD_AWARE or _core_to_spare())
+    if parallel is None:  # the step count first: asking numba for its threads costs more than a small batch's glue
+        parallel = N * steps >= PARALLEL_MIN_STEPS and threads() > 1 and (not LOAD_AWARE or _core_to_spare())
     fn = _rollouts_parallel if parallel else _rollouts_serial
     # the dtypes the model holds anyway (no copies), and the ones `warm` compiles for
     fn(np.int64(cell), np.int64(hits), goal_off, map_off, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
@@ -170,7 +170,7 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
        _flat(t.in_crater, np.bool_), np.int64(model.breaking_hits), np.int64(steps), np.int64(budget),
        np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
        path, delivered, final_hits, reach_step, done_step)
-    return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off)
+    return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off32)
 
 
 _load_checked = [0.0, True]  # (when, answer): the load average changes over seconds, not per batch
@@ -204,11 +204,13 @@ def _layout(goals: tuple, n: int, M: int, C: int):
         map_off = (map_of * C).astype(np.int64)
         if len(_layouts) > 64:  # a long-lived process that met many shapes
             _layouts.clear()
-        _layouts[key] = goal_off, map_of, map_off
+        _layouts[key] = goal_off, map_of, map_off, map_off.astype(np.int32)
     return _layouts[key]
 
 
 def _flat(a: np.ndarray, dtype) -> np.ndarray:
+    if isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous:
+        return a.ravel()  # a view: the model's tables are held in these dtypes already
     return np.ascontiguousarray(np.asarray(a).reshape(-1), dtype)
 
 
@@ -248,10 +250,10 @@ def simulate_compiled(model, cell: int, hits: int, goals, n: int, steps: int, bu
     from companion.rollouts import Rollouts
 
     seed = 0 if uniforms is not None else int(rng.integers(0, 2 ** 63))
+    goals = np.asarray(goals, np.int64)
     path, delivered, final_hits, reach_step, done_step, map_off = run(model, cell, hits, goals, n, steps, budget,
                                                                       seed, uniforms, parallel)
-    map_off = None if map_off is None else map_off.astype(np.int32)
-    return Rollouts(np.asarray(goals, np.int64), n, path.T, delivered, final_hits, reach_step, done_step, map_off)
+    return Rollouts(goals, n, path.T, delivered, final_hits, reach_step, done_step, map_off)
 
 
 _announced: set = set()
