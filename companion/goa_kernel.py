@@ -72,11 +72,14 @@ if AVAILABLE:
 
 
 _coded: dict = {}
+_last: list = [None, None, None]  # (outcomes, breaking hits, codes): a mission asks with the same tuple each time
 
 
 def _codes(outcomes, breaking_hits: int):
     """(codes, edges, edge_start, classes per outcome, z* per outcome) of a tuple of outcomes: the same for every
     assessment of a mission, so made once."""
+    if _last[0] is outcomes and _last[1] == breaking_hits:  # hashing the outcomes cost more than the loop
+        return _last[2]
     key = (tuple(outcomes), int(breaking_hits))
     if key not in _coded:
         from companion.goa import outcome_classes
@@ -99,6 +102,8 @@ def _codes(outcomes, breaking_hits: int):
         if len(_coded) > 64:
             _coded.clear()
         _coded[key] = (np.array(codes, np.int64), np.array(edges, np.float64), np.array(start, np.int64), ks, zs)
+    if isinstance(outcomes, tuple):  # immutable: the same object is the same outcomes
+        _last[:] = [outcomes, breaking_hits, _coded[key]]
     return _coded[key]
 
 
