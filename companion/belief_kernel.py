@@ -552,8 +552,8 @@ class DrawnTables(SampledTables):
         craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)
         alive = np.empty((steps, n), np.bool_)
         _gather(path, j * n, n, ro.map_offset, p.base_view, b.prior_in, p.varies, p.pkind, p.units[0], p.unit_view,
-                p.hazard_view, *b.old, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step, ro.final_hits,
-                ro.done_step, int(breaking_hits), int(steps), craters, dust, alive)
+                p.hazard_view, *b.old, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step,
+                ro.final_hits, ro.done_step, int(breaking_hits), int(steps), craters, dust, alive)
         return {"craters": craters, "dust": dust}, alive
 
 

@@ -224,4 +224,6 @@ def choose_goal(assessments: list[GoalAssessment], goal_xy: np.ndarray, x: float
     """argmax of delivery confidence; ties go to the closest goal, then the lowest index."""
     best = max(a.confidence for a in assessments)
     tied = [a.goal for a in assessments if a.confidence >= best - 1e-12]
+    if len(tied) == 1:  # no tie to break: the distances are not needed
+        return tied[0]
     return min(tied, key=lambda g: (math.hypot(goal_xy[g, 0] - x, goal_xy[g, 1] - y), g))

@@ -116,7 +116,8 @@ def scores(ro, outcomes, breaking_hits: int, quantiles) -> tuple:
     n_delivered = np.empty(G, np.int64)
     Q = len(quantiles)
     hits_q, steps_q = np.empty((G, Q), np.int64), np.empty((G, Q), np.int64)
-    _scores(np.asarray(ro.delivered, np.bool_), np.asarray(ro.final_hits, np.int64), np.asarray(ro.reach_step, np.int64), n, codes, edges, start, int(breaking_hits),
+    _scores(np.asarray(ro.delivered, np.bool_), np.asarray(ro.final_hits, np.int64),
+            np.asarray(ro.reach_step, np.int64), n, codes, edges, start, int(breaking_hits),
             np.asarray(quantiles, np.float64), counts, n_delivered, hits_q, steps_q)
     # the numpy path divides int64 counts by n in float64: Python's int / int is the same correctly rounded double
     pmfs = [([[c / n for c in row[:K]] for row in counts[o].tolist()], zs[o]) for o, K in enumerate(ks)]

@@ -386,7 +386,8 @@ class MapBelief:
                 rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
                                n_maps)
                 np.less(u, rho[:, None], out=prior_in)
-                prior_in[:, lost] = False
+                if self._groups_lost:  # a boolean mask assignment costs as much as the draw
+                    prior_in[:, lost] = False
         else:
             kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
             for k in KINDS:
@@ -408,6 +409,7 @@ class MapBelief:
             groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
             changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
             self._groups_cache = (len(groups), col, np.isin(groups[col], changed))
+            self._groups_lost = bool(self._groups_cache[2].any())
             self._groups_key = key
         return self._groups_cache
 

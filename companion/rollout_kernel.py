@@ -68,10 +68,12 @@ if AVAILABLE:
         return next_cell[c * 4 + (a & 3)]
 
     @njit(cache=True, inline="always")
-    def _one(i, start, hits0, goal_off, map_off, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
+    def _one(i, start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
              in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step, done_step):
-        """Rollout i to its first end; uniforms[0] empty means draw them from rollout i's own stream."""
+        """Rollout i to its first end; uniforms[0] empty means draw them from rollout i's own stream. Its motion
+        noise is entry noise_of[i] of (pa, inv_a, pd, inv_d): its map's."""
         state = _mix(seed + np.uint64(i) * _GAMMA)
+        e = noise_of[i]
         given = uniforms.shape[1] > 0
         c, h, k = start, hits0, 0
         reached, broke = False, False
@@ -83,7 +85,7 @@ if AVAILABLE:
                 z = _mix(state)
                 ua = np.float32(z >> np.uint64(40)) * _F24
                 ud = np.float32((z >> np.uint64(16)) & np.uint64(0xFFFFFF)) * _F24
-            c = _step(c, policy[goal_off[i] + c], ua, ud, pa[i], inv_a[i], pd[i], inv_d[i],
+            c = _step(c, policy[goal_off[i] + c], ua, ud, pa[e], inv_a[e], pd[e], inv_d[e],
                       in_dust[map_off[i] + c], next_cell)
             k += 1
             path[i, k - 1] = c
@@ -99,20 +101,22 @@ if AVAILABLE:
         done_step[i] = k
 
     @njit(cache=True)
-    def _rollouts_serial(start, hits0, goal_off, map_off, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
-                         in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
-                         done_step):
+    def _rollouts_serial(start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
+                         in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits,
+                         reach_step, done_step):
         for i in range(goal_off.shape[0]):
-            _one(i, start, hits0, goal_off, map_off, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
-                 in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step, done_step)
+            _one(i, start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
+                 in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
+                 done_step)
 
     @njit(cache=True, parallel=True)
-    def _rollouts_parallel(start, hits0, goal_off, map_off, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
-                           in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits,
-                           reach_step, done_step):
+    def _rollouts_parallel(start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach,
+                           next_cell, in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered,
+                           final_hits, reach_step, done_step):
         for i in prange(goal_off.shape[0]):
-            _one(i, start, hits0, goal_off, map_off, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
-                 in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step, done_step)
+            _one(i, start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
+                 in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
+                 done_step)
 
 
 def threads() -> int:
@@ -140,6 +144,17 @@ def noise_inputs(p, N: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 NO_UNIFORMS = np.zeros((2, 0, 0), np.float32)
+_scalar: dict = {}
+
+
+def _scalar_noise(p_a: float, p_d: float) -> tuple:
+    """`noise_inputs` of one map's (p_a, p_d), one entry each: kept per pair (a mission has one or two)."""
+    key = (float(p_a), float(p_d))
+    if key not in _scalar:
+        if len(_scalar) > 64:
+            _scalar.clear()
+        _scalar[key] = tuple(a[:1] for p in key for a in noise_inputs(p, 1))
+    return _scalar[key]
 
 
 def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, seed: int,
@@ -150,14 +165,14 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
     M = 0 if model.sampled is None else model.sampled.n_maps
     goal_off, map_of, map_off, map_off32 = _layout(tuple(np.asarray(goals).tolist()), n, M, C)
     N = len(goal_off)
+    # (p, 3 / p) in float32 per map (one entry with one map), read through each rollout's map (`map_of`)
     if model.sampled is None:
         t = model.tables
-        pa, inv_a = noise_inputs(model.action_noise, N)
-        pd, inv_d = noise_inputs(model.dust_slip, N)
-    else:  # rollout i of every goal drives sampled map i mod M, as in `simulate`; (p, 3 / p) per map, then spread
+        pa, inv_a, pd, inv_d = _scalar_noise(model.action_noise, model.dust_slip)
+    else:
         t = model.sampled
-        pa, inv_a = (a[map_of] for a in noise_inputs(model.noise[0], M))
-        pd, inv_d = (a[map_of] for a in noise_inputs(model.noise[1], M))
+        p, inv = noise_inputs(np.asarray(model.noise, np.float64), M)  # both noises at once: (2, M) each
+        pa, pd, inv_a, inv_d = p[0], p[1], inv[0], inv[1]
     path = np.empty((N, steps), np.int32)
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
@@ -165,7 +180,7 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
         parallel = N * steps >= PARALLEL_MIN_STEPS and threads() > 1 and (not LOAD_AWARE or _core_to_spare())
     fn = _rollouts_parallel if parallel else _rollouts_serial
     # the dtypes the model holds anyway (no copies), and the ones `warm` compiles for
-    fn(np.int64(cell), np.int64(hits), goal_off, map_off, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
+    fn(np.int64(cell), np.int64(hits), goal_off, map_off, map_of, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
        _flat(model.reach, np.bool_), _flat(model.next_cell, np.int32), _flat(t.in_dust, np.bool_),
        _flat(t.in_crater, np.bool_), np.int64(model.breaking_hits), np.int64(steps), np.int64(budget),
        np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
