@@ -155,21 +155,25 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
     (`companion.goa_kernel`), the same integers, so the same floats."""
     G, n = len(ro.goals), ro.n
     if compiled and n and goa_kernel.AVAILABLE:
-        pmfs, delivered, hits, steps = goa_kernel.scores(ro, outcomes, breaking_hits, FORECAST_QUANTILES)
-        forecasts = [{"quantiles": list(FORECAST_QUANTILES), "hits": h, "steps_to_goal": s, "rollouts": n}
-                     for h, s in zip(hits, steps)]
-    else:
-        d = ro.delivered.reshape(G, n)
-        h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
-        row = np.arange(G)[:, None]
-        pmfs = []
-        for oc in outcomes:
-            ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
-            counts = np.bincount((ranks + K * row).reshape(-1), minlength=G * K)[:G * K].reshape(G, K)
-            pmfs.append(((counts / max(n, 1)).tolist(), z))
-        delivered = np.count_nonzero(d, axis=1)
-        forecasts = _forecasts(d, h, r, delivered)
-        delivered = delivered.tolist()
+        classes, delivered, hits, steps = goa_kernel.scores(ro, outcomes, breaking_hits, FORECAST_QUANTILES)
+        out = []
+        for j, g in enumerate(ro.goals.tolist()):
+            results = tuple(_outcome(oc.name, counts[j], n, z, mapping) for oc, (counts, z) in zip(outcomes, classes))
+            forecast = {"quantiles": list(FORECAST_QUANTILES), "hits": hits[j], "steps_to_goal": steps[j],
+                        "rollouts": n}
+            out.append(GoalAssessment(g, names[g], delivered[j] / n, results, forecast))
+        return out
+    d = ro.delivered.reshape(G, n)
+    h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
+    row = np.arange(G)[:, None]
+    pmfs = []
+    for oc in outcomes:
+        ranks, K, z = outcome_classes(oc, d, h, r, breaking_hits)
+        counts = np.bincount((ranks + K * row).reshape(-1), minlength=G * K)[:G * K].reshape(G, K)
+        pmfs.append(((counts / max(n, 1)).tolist(), z))
+    delivered = np.count_nonzero(d, axis=1)
+    forecasts = _forecasts(d, h, r, delivered)
+    delivered = delivered.tolist()
     out = []
     for j, g in enumerate(ro.goals.tolist()):
         results = []
@@ -179,6 +183,25 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
             results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(pmf[j]), z, upm, lpm))
         out.append(GoalAssessment(g, names[g], delivered[j] / n if n else 0.0, tuple(results), forecasts[j]))
     return out
+
+
+_OUTCOMES: dict = {}
+
+
+def _outcome(name: str, counts: tuple, n: int, z: int, mapping: str) -> OutcomeAssessment:
+    """One outcome's assessment from its class counts over n rollouts, as the numpy path makes it (its int64
+    counts divided by n in float64: Python's int / int is the same correctly rounded double). A few rollouts fall
+    into few patterns of counts, and the assessment is immutable, so one is kept per pattern."""
+    key = (name, counts, n, z, mapping)
+    hit = _OUTCOMES.get(key)
+    if hit is None:
+        pmf = [c / n for c in counts]
+        upm, lpm = _moments(pmf, z)
+        conf = map_confidence(upm, lpm, mapping)
+        if len(_OUTCOMES) > 4096:
+            _OUTCOMES.clear()
+        hit = _OUTCOMES[key] = OutcomeAssessment(name, conf, label(conf), tuple(pmf), z, upm, lpm)
+    return hit
 
 
 def _moments(pmf: list, z: int) -> tuple[float, float]:

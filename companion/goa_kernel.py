@@ -108,8 +108,8 @@ def _codes(outcomes, breaking_hits: int):
 
 
 def scores(ro, outcomes, breaking_hits: int, quantiles) -> tuple:
-    """(pmfs: per outcome (rows of per-goal class probabilities as lists, z*), delivered per goal, per goal the
-    hits' quantiles, per goal the arrivals' quantiles or None) of rollouts `ro` (n >= 1)."""
+    """(per outcome (rows of per-goal class counts as tuples, z*), delivered per goal, per goal the hits'
+    quantiles, per goal the arrivals' quantiles or None) of rollouts `ro` (n >= 1)."""
     codes, edges, start, ks, zs = _codes(outcomes, breaking_hits)
     G, n = len(ro.goals), ro.n
     counts = np.empty((len(codes), G, max(ks)), np.int64)
@@ -119,11 +119,10 @@ def scores(ro, outcomes, breaking_hits: int, quantiles) -> tuple:
     _scores(np.asarray(ro.delivered, np.bool_), np.asarray(ro.final_hits, np.int64),
             np.asarray(ro.reach_step, np.int64), n, codes, edges, start, int(breaking_hits),
             np.asarray(quantiles, np.float64), counts, n_delivered, hits_q, steps_q)
-    # the numpy path divides int64 counts by n in float64: Python's int / int is the same correctly rounded double
-    pmfs = [([[c / n for c in row[:K]] for row in counts[o].tolist()], zs[o]) for o, K in enumerate(ks)]
+    classes = [([tuple(row[:K]) for row in counts[o].tolist()], zs[o]) for o, K in enumerate(ks)]
     delivered = n_delivered.tolist()
     steps = [s if k else None for s, k in zip(steps_q.tolist(), delivered)]
-    return pmfs, delivered, hits_q.tolist(), steps
+    return classes, delivered, hits_q.tolist(), steps
 
 
 def warm() -> None:
