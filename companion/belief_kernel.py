@@ -217,27 +217,53 @@ if AVAILABLE:
                                W, H)
 
     @njit(cache=True)
-    def _views(prior_in, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr, uv_idx,
-               uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n, craters_fov, dust_fov):
+    def _views(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr,
+               uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n, old_start, old_cell,
+               old_n, craters_fov, dust_fov):
         """Both kinds' counts in view of every sample, (M * C,) each, whole: the shared ones less what the sample
-        dropped, plus its drawn hazards' stamps."""
+        dropped, plus its drawn hazards' stamps; unless `fresh`, changed from the draw they were last made for
+        (old_in, old_*) as `_tables` changes the inside tables, wherever that writes fewer cells."""
         M, P = prior_in.shape
         C = W * H
         n_units = unit_rep.shape[0]
         n_vw = st_vw_xs.shape[0]
+        stamp_cost = 0
+        for s in range(n_vw):
+            stamp_cost += st_vw_his[s] - st_vw_los[s] + 1
         for m in range(M):
             for kind in range(2):
                 view = craters_fov if kind == 0 else dust_fov
                 slot, base = m * 2 + kind, m * C
-                view[base:base + C] = base_view[kind]
+                rebuild = fresh
+                if not rebuild:
+                    cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
+                    for g in range(n_units):
+                        if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                            cost += uv_ptr[g * 2 + kind + 1] - uv_ptr[g * 2 + kind]
+                    for j in range(P if n_units == 0 else 0):
+                        if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                            cost += 2 * (vw_start[j + 1] - vw_start[j]) * k
+                    rebuild = cost > C
+                if rebuild:
+                    view[base:base + C] = base_view[kind]
+                else:
+                    for t in range(old_start[slot], old_start[slot + 1]):
+                        _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
                 for g in range(n_units):
-                    if not prior_in[m, unit_rep[g]]:
-                        q = g * 2 + kind
-                        for e in range(uv_ptr[q], uv_ptr[q + 1]):
-                            view[base + uv_idx[e]] -= uv_val[e]
+                    now = prior_in[m, unit_rep[g]]
+                    if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                        continue
+                    d = 1 if now else -1
+                    q = g * 2 + kind
+                    for e in range(uv_ptr[q], uv_ptr[q + 1]):
+                        view[base + uv_idx[e]] += d * uv_val[e]
                 for j in range(P if n_units == 0 else 0):
-                    if varies[j] and pkind[j] == kind and not prior_in[m, j]:
-                        _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, -1)
+                    if not varies[j] or pkind[j] != kind:
+                        continue
+                    now = prior_in[m, j]
+                    if (now if rebuild else now == old_in[m, j]):
+                        continue
+                    _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
                 for t in range(st_start[slot], st_start[slot + 1]):
                     _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
 
@@ -500,6 +526,9 @@ class TableBuffers:
         self.base, self.M = p.base_inside, M
         self.inside = (np.empty(M * C, np.bool_), np.empty(M * C, np.bool_))
         self.counts = np.empty(M * 2 * C, np.int32)
+        # the counts in view, made whole only when asked for (`DrawnTables._made`), of the draw `views_of` holds
+        self.views, self.views_in = None, None
+        self.views_of = (np.zeros(2 * M + 1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
         self.prior_in = np.zeros((M, len(p.varies)), np.bool_)
         cap = max(64, 8 * M)
         self.st = (np.zeros(2 * M + 1, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64))
@@ -523,12 +552,19 @@ class DrawnTables(SampledTables):
         return self.buffers
 
     def _made(self):
+        b = self._check()  # the view arrays are the buffers' too: only this draw's may read them
         if self._views is None:
-            b, p = self._check(), self.plan
-            M, C = self.n_maps, self.n_cells
-            self._views = (np.empty(M * C, np.int32), np.empty(M * C, np.int32))
-            _views(b.prior_in, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0], *p.units[4:],
-                   *p.stamp[3:], p.W, p.H, *b.old, *self._views)
+            p = self.plan
+            fresh = b.views is None
+            if fresh:
+                M, C = self.n_maps, self.n_cells
+                b.views = (np.empty(M * C, np.int32), np.empty(M * C, np.int32))
+                b.views_in = np.zeros_like(b.prior_in)
+            _views(b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
+                   *p.units[4:], *p.stamp[3:], p.W, p.H, *b.old, *b.views_of, *b.views)
+            b.views_in[:] = b.prior_in
+            b.views_of = tuple(a.copy() for a in b.old)  # the hazards the views now hold (`old` is reused)
+            self._views = b.views
         return self._views
 
     @property
