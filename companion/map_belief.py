@@ -119,6 +119,7 @@ class MapBelief:
         self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
         self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
         self._buffers = None  # the compiled path's last tables, changed in place by the next draw (`belief_kernel`)
+        self._ood_key, self._ood = None, False  # version, whether a sighting no map had was made by then
 
     # -- what the rest of the core reads
     @property
@@ -452,7 +453,12 @@ class MapBelief:
     def out_of_date(self) -> bool:
         """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
         found that no map had."""
-        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
+        if bool(self.refuted_ids) or self.vanished > 0:
+            return True
+        # the sightings change only with the version (as the rates, cached by it too): scanning them is the cost
+        if self._ood_key != self.version:
+            self._ood_key, self._ood = self.version, any(v.any() for v in self.unmapped_seen.values())
+        return self._ood
 
     def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator, compiled: bool = False) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
