@@ -5,8 +5,16 @@ then `companion.map_kernel.sampled_tables` stamps every sample's hazards afresh.
 was most of an assessment. Here what does not change between assessments of one belief version is
 worked out once (`TablePlan`): the tables of the seen hazards plus every prior hazard a sample can
 keep, each prior hazard's row spans, the stamp of an unmapped hazard, and the cumulative hazard of
-the unseen cells. Per sample the kernel then copies the shared tables, takes out the spans of the
-prior hazards the sample dropped, and stamps in its unmapped and relocated hazards.
+the unseen cells. A sample's tables are those shared ones less the prior hazards (or units of them)
+the sample dropped, plus its unmapped and relocated hazards.
+
+What is written, and when. The rollouts read only whether a cell is inside a crater or dust; those
+tables are kept between draws (`TableBuffers`) and changed where the new draw differs from the last
+(the units kept in one and not the other, the last draw's hazards out, this one's in): a few dozen
+cells a sample rather than all of them. The counts in view are read only along the chosen goal's
+rollouts, for the experience buffer: with few rollouts they are worked out at the cells those
+rollouts visit (`DrawnTables.samples`), with many every sample's tables are made whole first. The
+same integers whichever way (tests/companion/test_belief_kernel.py).
 
 Unmapped hazards, drawn sparsely. Per unseen cell j the count is Poisson(Gamma(shape_j, rate_j)),
 P(0) = p0_j = (rate_j / (1 + rate_j))^shape_j, independently over cells. With h_j = -log p0_j and
@@ -24,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.rollout_kernel import AVAILABLE
+from companion.sampled_tables import SampledTables
 
 if AVAILABLE:
     from numba import njit
@@ -56,58 +65,40 @@ if AVAILABLE:
                 for yy in range(lo, hi + 1):
                     arr[row + yy] += d
 
-    @njit(cache=True)
-    def _tables(prior_in, varies, pkind, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start,
-                base_inside, base_view, unit_rep, unit_inside, unit_view, seen_inside, seen_view, st_in_xs, st_in_los, st_in_his, st_vw_xs, st_vw_los, st_vw_his, k,
-                cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, W, H, seed,
-                in_crater, in_dust, craters_fov, dust_fov, record):
-        """Both kinds' tables for every sample, (M * C,) each; `record` (M, 2, C), unless empty, gets the
-        unmapped and relocated hazards counted per sample, kind and cell (for the tests).
+    @njit(cache=True, inline="always")
+    def _inside_at(inside, counts, vbase, cbase, cell, xs, los, his, n_spans, k, W, H):
+        """inside = counts > 0 over an unmapped hazard's inside stamp on `cell` (clipped as `_stamp` clips)."""
+        x, y = cell // H, cell % H
+        for s in range(n_spans):
+            cx = x + xs[s] - k
+            if 0 <= cx < W:
+                lo, hi = max(y + los[s] - k, 0), min(y + his[s] - k, H - 1)
+                for yy in range(lo, hi + 1):
+                    inside[vbase + cx * H + yy] = counts[cbase + cx * H + yy] > 0
 
-        With units (hazards kept or dropped together, unit_rep a column of each), a sample starts from the
-        shared tables less its dropped units' tables, or from the seen hazards' plus its kept units', whichever
-        adds fewer; without, from the shared tables less each dropped hazard's spans."""
-        M, P = prior_in.shape
-        C = W * H
+    @njit(cache=True, inline="always")
+    def _inside_spans(inside, counts, vbase, cbase, xs, los, his, b, e, H):
+        for s in range(b, e):
+            row = xs[s] * H
+            for y in range(los[s], his[s] + 1):
+                inside[vbase + row + y] = counts[cbase + row + y] > 0
+
+    @njit(cache=True)
+    def _draw(M, cum_h, shape, rate, h, unseen, rel_m, rel_cell, rel_kind, seed, st_start, st_cell, st_n, record):
+        """Every sample's unmapped and relocated hazards, slot m * 2 + kind from st_start[slot] in st_cell / st_n;
+        returns how many. Past the arrays' length nothing is written: the caller grows them and draws again, the
+        same hazards from the same seed. `record` (M, 2, C), unless empty, counts them per sample, kind and cell."""
         U = unseen.shape[0]
+        cap = st_cell.shape[0]
         keep_record = record.shape[0] > 0
-        work = np.empty(C, np.int32)
         state = _mix(seed)
-        r = 0
+        r, t = 0, 0
         for m in range(M):
             r0 = r
             while r < rel_m.shape[0] and rel_m[r] == m:
                 r += 1
             for kind in range(2):
-                inside = in_crater if kind == 0 else in_dust
-                view = craters_fov if kind == 0 else dust_fov
-                base = m * C
-                n_units = unit_rep.shape[0]
-                if n_units:
-                    kept = 0
-                    for g in range(n_units):
-                        kept += prior_in[m, unit_rep[g]]
-                    add = kept < n_units - kept
-                    if add:
-                        work[:] = seen_inside[kind]
-                        view[base:base + C] = seen_view[kind]
-                    else:
-                        work[:] = base_inside[kind]
-                        view[base:base + C] = base_view[kind]
-                    sign = 1 if add else -1
-                    for g in range(n_units):
-                        if prior_in[m, unit_rep[g]] == add:
-                            ui, uv = unit_inside[g, kind], unit_view[g, kind]
-                            for c in range(C):
-                                work[c] += sign * ui[c]
-                                view[base + c] += sign * uv[c]
-                else:
-                    work[:] = base_inside[kind]
-                    view[base:base + C] = base_view[kind]
-                    for j in range(P):  # the prior hazards this sample dropped
-                        if varies[j] and pkind[j] == kind and not prior_in[m, j]:
-                            _add_spans(work, 0, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H, -1)
-                            _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, -1)
+                st_start[m * 2 + kind] = t
                 total = cum_h[kind, U - 1] if U else 0.0
                 state += _GAMMA
                 e = _exp1(state)
@@ -131,20 +122,241 @@ if AVAILABLE:
                         n += 1
                         cdf += pmf
                     n = max(n, 1)
-                    _stamp(work, 0, unseen[j], st_in_xs, st_in_los, st_in_his, st_in_xs.shape[0], k, W, H, n)
-                    _stamp(view, base, unseen[j], st_vw_xs, st_vw_los, st_vw_his, st_vw_xs.shape[0], k, W, H, n)
-                    if keep_record:
-                        record[m, kind, unseen[j]] += n
+                    if t < cap:
+                        st_cell[t], st_n[t] = unseen[j], n
+                        if keep_record:
+                            record[m, kind, unseen[j]] += n
+                    t += 1
                     state += _GAMMA
                     e = cum_h[kind, j] + _exp1(state)
-                for t in range(r0, r):
-                    if rel_kind[t] == kind:
-                        _stamp(work, 0, rel_cell[t], st_in_xs, st_in_los, st_in_his, st_in_xs.shape[0], k, W, H, 1)
-                        _stamp(view, base, rel_cell[t], st_vw_xs, st_vw_los, st_vw_his, st_vw_xs.shape[0], k, W, H, 1)
-                        if keep_record:
-                            record[m, kind, rel_cell[t]] += 1
-                for c in range(C):
-                    inside[base + c] = work[c] > 0
+                for s in range(r0, r):
+                    if rel_kind[s] == kind:
+                        if t < cap:
+                            st_cell[t], st_n[t] = rel_cell[s], 1
+                            if keep_record:
+                                record[m, kind, rel_cell[s]] += 1
+                        t += 1
+        st_start[2 * M] = t
+        return t
+
+    @njit(cache=True)
+    def _tables(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, base_inside,
+                unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost, W, H,
+                st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust):
+        """Both kinds' inside tables of every sample, (M * C,) each, and the counts they come from `counts`
+        (M * 2 * C,): from the units (without units, the prior hazards) sample m keeps, prior_in, and the
+        hazards drawn for it (`_draw`'s st_*).
+
+        A sample's tables are either made from the shared ones (the plan's base: the seen hazards and every
+        prior hazard a sample can keep) less what it dropped plus what was drawn for it, or, unless `fresh`,
+        changed from the last draw's the arrays still hold (old_in, old_*): the units kept in one draw and not
+        the other, the last draw's hazards out and this one's in, so only the cells those touch are written.
+        The same integers either way; the second wherever it touches fewer cells."""
+        M, P = prior_in.shape
+        C = W * H
+        n_units = unit_rep.shape[0]
+        n_in = st_in_xs.shape[0]
+        for m in range(M):
+            for kind in range(2):
+                inside = in_crater if kind == 0 else in_dust
+                slot = m * 2 + kind
+                vbase, cbase = m * C, slot * C
+                rebuild = fresh
+                if not rebuild:  # the cells a change would touch, against a new copy's
+                    cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
+                    for g in range(n_units):
+                        if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                            cost += ui_ptr[g * 2 + kind + 1] - ui_ptr[g * 2 + kind]
+                    for j in range(P if n_units == 0 else 0):
+                        if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                            cost += hz_cost[j]
+                    rebuild = 2 * cost > C
+                if rebuild:
+                    counts[cbase:cbase + C] = base_inside[kind]
+                else:
+                    for t in range(old_start[slot], old_start[slot + 1]):  # the last draw's hazards out
+                        _stamp(counts, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, -old_n[t])
+                # what this sample keeps otherwise than the tables it starts from (the base keeps everything)
+                for g in range(n_units):
+                    now = prior_in[m, unit_rep[g]]
+                    if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                        continue
+                    d = 1 if now else -1
+                    q = g * 2 + kind
+                    for e in range(ui_ptr[q], ui_ptr[q + 1]):
+                        counts[cbase + ui_idx[e]] += d * ui_val[e]
+                for j in range(P if n_units == 0 else 0):
+                    if not varies[j] or pkind[j] != kind:
+                        continue
+                    now = prior_in[m, j]
+                    if (now if rebuild else now == old_in[m, j]):
+                        continue
+                    _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H,
+                               1 if now else -1)
+                for t in range(st_start[slot], st_start[slot + 1]):  # this draw's hazards in
+                    _stamp(counts, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, st_n[t])
+                if rebuild:
+                    for c in range(C):
+                        inside[vbase + c] = counts[cbase + c] > 0
+                    continue
+                # inside again where a count changed
+                for g in range(n_units):
+                    if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                        q = g * 2 + kind
+                        for e in range(ui_ptr[q], ui_ptr[q + 1]):
+                            inside[vbase + ui_idx[e]] = counts[cbase + ui_idx[e]] > 0
+                for j in range(P if n_units == 0 else 0):
+                    if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                        _inside_spans(inside, counts, vbase, cbase, in_xs, in_los, in_his, in_start[j],
+                                      in_start[j + 1], H)
+                for t in range(old_start[slot], old_start[slot + 1]):
+                    _inside_at(inside, counts, vbase, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
+                               W, H)
+                for t in range(st_start[slot], st_start[slot + 1]):
+                    _inside_at(inside, counts, vbase, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
+                               W, H)
+
+    @njit(cache=True)
+    def _views(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr,
+               uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n, old_start, old_cell,
+               old_n, craters_fov, dust_fov):
+        """Both kinds' counts in view of every sample, (M * C,) each, whole: the shared ones less what the sample
+        dropped, plus its drawn hazards' stamps; unless `fresh`, changed from the draw they were last made for
+        (old_in, old_*) as `_tables` changes the inside tables, wherever that writes fewer cells."""
+        M, P = prior_in.shape
+        C = W * H
+        n_units = unit_rep.shape[0]
+        n_vw = st_vw_xs.shape[0]
+        stamp_cost = 0
+        for s in range(n_vw):
+            stamp_cost += st_vw_his[s] - st_vw_los[s] + 1
+        for m in range(M):
+            for kind in range(2):
+                view = craters_fov if kind == 0 else dust_fov
+                slot, base = m * 2 + kind, m * C
+                rebuild = fresh
+                if not rebuild:
+                    cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
+                    for g in range(n_units):
+                        if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                            cost += uv_ptr[g * 2 + kind + 1] - uv_ptr[g * 2 + kind]
+                    for j in range(P if n_units == 0 else 0):
+                        if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                            cost += 2 * (vw_start[j + 1] - vw_start[j]) * k
+                    rebuild = cost > C
+                if rebuild:
+                    view[base:base + C] = base_view[kind]
+                else:
+                    for t in range(old_start[slot], old_start[slot + 1]):
+                        _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
+                for g in range(n_units):
+                    now = prior_in[m, unit_rep[g]]
+                    if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                        continue
+                    d = 1 if now else -1
+                    q = g * 2 + kind
+                    for e in range(uv_ptr[q], uv_ptr[q + 1]):
+                        view[base + uv_idx[e]] += d * uv_val[e]
+                for j in range(P if n_units == 0 else 0):
+                    if not varies[j] or pkind[j] != kind:
+                        continue
+                    now = prior_in[m, j]
+                    if (now if rebuild else now == old_in[m, j]):
+                        continue
+                    _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
+                for t in range(st_start[slot], st_start[slot + 1]):
+                    _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
+
+    @njit(cache=True)
+    def _gather(path, col0, n, map_off, base_view, prior_in, varies, pkind, unit_rep, unit_view, hazard_view,
+                st_start, st_cell, st_n, mask, k, cell_x, cell_y, W, H, reach_step, final_hits, done_step, breaking,
+                steps, craters, dust, alive):
+        """`experience.samples` of rollouts col0..col0 + n - 1 with the counts in view worked out at the cells they
+        visit, from what `_views` would have made there: the shared count, less the dropped units' (unit_view
+        (U, 2, C)) or hazards' (hazard_view (P, C)), plus the drawn hazards whose view stamp (mask) covers it."""
+        C = W * H
+        M, P = prior_in.shape
+        n_units = unit_rep.shape[0]
+        w = 2 * k + 1
+        # per rollout: its sample, its last step seen, the units (or hazards) its sample dropped
+        m_of, last = np.empty(n, np.int64), np.empty(n, np.int64)
+        d_start = np.zeros(n + 1, np.int64)
+        dropped = np.empty(n * max(n_units, P), np.int64)
+        nd = 0
+        for c in range(n):
+            i = col0 + c
+            m = map_off[i] // C if map_off.shape[0] else 0
+            m_of[c] = m
+            ended = reach_step[i] <= steps or final_hits[i] >= breaking
+            last[c] = done_step[i] - (1 if ended else 0)
+            if n_units:
+                for g in range(n_units):
+                    if not prior_in[m, unit_rep[g]]:
+                        dropped[nd] = g
+                        nd += 1
+            else:
+                for j in range(P):
+                    if varies[j] and not prior_in[m, j]:
+                        dropped[nd] = j
+                        nd += 1
+            d_start[c + 1] = nd
+        # past the last rollout's end every row is the one before, and no rollout is seen
+        k_end = 0
+        for c in range(n):
+            k_end = max(k_end, min(done_step[col0 + c], steps))
+        prev = np.full(n, -1, np.int64)
+        vc, vd = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        for kk in range(k_end):  # step by step, the rollouts side by side: each output row written in one run
+            for c in range(n):
+                cell = path[col0 + c, kk]
+                if cell != prev[c]:  # a rollout that ended stays on its cell
+                    prev[c] = cell
+                    x, y = cell_x[cell], cell_y[cell]  # looked up: a 64-bit division costs more than the rest
+                    m = m_of[c]
+                    for kind in range(2):
+                        v = base_view[kind, cell]
+                        for e in range(d_start[c], d_start[c + 1]):
+                            if n_units:
+                                v -= unit_view[dropped[e], kind, cell]
+                            elif pkind[dropped[e]] == kind:
+                                v -= hazard_view[dropped[e], cell]
+                        slot = m * 2 + kind
+                        for t in range(st_start[slot], st_start[slot + 1]):
+                            dx = x - cell_x[st_cell[t]] + k
+                            dy = y - cell_y[st_cell[t]] + k
+                            if 0 <= dx < w and 0 <= dy < w and mask[dx, dy]:
+                                v += st_n[t]
+                        if kind == 0:
+                            vc[c] = v
+                        else:
+                            vd[c] = v
+                craters[kk, c] = vc[c]
+                dust[kk, c] = vd[c]
+                alive[kk, c] = kk + 1 <= last[c]
+        for kk in range(k_end, steps):  # every rollout takes a first step, so k_end > 0 unless steps = 0
+            craters[kk] = vc
+            dust[kk] = vd
+            alive[kk] = False
+
+    @njit(cache=True)
+    def _rates(n, v, cells, c0, c1, beta0, kappa, share0, share1, shape, rate, h, cum_h):
+        """`MapBelief.rate`'s (shape, rate) at the unseen cells for both kinds, -log P(no unmapped hazard) and its
+        running sum: the same operations in the same order as its numpy (A = 2 alpha0 + n + kappa g, then
+        pi_k A; B = beta0 + v + kappa; shape log1p(1 / B); a running sum), so the same doubles."""
+        run0, run1 = 0.0, 0.0
+        for j in range(cells.shape[0]):
+            c = cells[j]
+            pooled = c0 + n[c] + c1
+            r = beta0 + v[c] + kappa
+            lg = np.log1p(1.0 / r)
+            s0, s1 = share0 * pooled, share1 * pooled
+            shape[0, j], shape[1, j] = s0, s1
+            rate[0, j], rate[1, j] = r, r
+            h0, h1 = s0 * lg, s1 * lg
+            h[0, j], h[1, j] = h0, h1
+            run0 += h0
+            run1 += h1
+            cum_h[0, j], cum_h[1, j] = run0, run1
 
     @njit(cache=True)
     def _base(unit, n_units, in_xs, in_los, in_his, in_start, vw_xs, vw_los, vw_his, vw_start, kinds, H, C):
@@ -159,6 +371,17 @@ if AVAILABLE:
                 _add_spans(view[g, kd], 0, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1)
         return inside, view
 
+    @njit(cache=True)
+    def _hazard_views(vw_xs, vw_los, vw_his, vw_start, H, C):
+        """(P, C) whether each prior hazard is in view from each cell."""
+        P = vw_start.shape[0] - 1
+        out = np.zeros((P, C), np.bool_)
+        for j in range(P):
+            for s in range(vw_start[j], vw_start[j + 1]):
+                for y in range(vw_los[s], vw_his[s] + 1):
+                    out[j, vw_xs[s] * H + y] = True
+        return out
+
 
 @dataclass
 class TablePlan:
@@ -171,9 +394,16 @@ class TablePlan:
     prior_spans: tuple  # (xs, los, his, start) inside, then in view, of the prior hazards
     base_inside: np.ndarray  # (2, C) int32: seen hazards and the prior hazards a sample can keep, inside counts
     base_view: np.ndarray  # (2, C) int32: the same, in view
-    units: tuple  # (a column of each unit (U,), per-unit inside counts (U, 2, C), in view (U, 2, C), the seen
-    #               hazards' inside counts (2, C), in view (2, C)); no units: empty
+    units: tuple  # (a column of each unit (U,), then per unit and kind (slot u * 2 + kind) its non-zero inside
+    #               counts (pointers, cells, counts) and in-view counts (pointers, cells, counts)); no units: empty
+    unit_view: np.ndarray  # (U, 2, C) int32 each unit's counts in view (for looking cells up)
+    hazard_view: np.ndarray  # without units: (P, C) bool whether each prior hazard is in view from the cell
+    hz_cost: np.ndarray  # (P,) cells inside a prior hazard
     stamp: tuple  # an unmapped hazard's spans relative to (k, k): (in xs, los, his, view xs, los, his, k)
+    stamp_cost: int  # cells inside its stamp
+    view_mask: np.ndarray  # (2k + 1, 2k + 1) bool: its view stamp
+    cell_x: np.ndarray  # (C,) each cell's x
+    cell_y: np.ndarray  # (C,) and y
     cum_h: np.ndarray  # (2, U) cumulative -log P(no unmapped hazard) over the unseen cells
     shape: np.ndarray  # (2, U) Gamma shapes
     rate: np.ndarray  # (2, U) Gamma rates
@@ -182,23 +412,43 @@ class TablePlan:
     hazards_key: tuple = ()  # what the hazard part (all above but the rates) was made from
 
 
+def rate_tables(n: np.ndarray, v: np.ndarray, cells: np.ndarray, alpha0: float, beta0: float, kappa: float, g: float,
+                shares) -> tuple:
+    """(shape, rate, h, cum_h), each (2, U), of the map belief's rates at the flat unseen `cells`, from the counts
+    near each cell n, v (flat), the prior (alpha0, beta0), the view's weight kappa and rate g, the kinds' shares
+    (`MapBelief.rate`'s formula: tests/companion/test_belief_kernel.py checks the two give the same doubles)."""
+    U = len(cells)
+    out = tuple(np.empty((2, U)) for _ in range(4))
+    _rates(np.ascontiguousarray(n, np.float64), np.ascontiguousarray(v, np.float64), np.asarray(cells, np.int64),
+           2.0 * float(alpha0), float(kappa) * float(g), float(beta0), float(kappa), float(shares[0]),
+           float(shares[1]), *out)
+    return out
+
+
 def plan(seen: np.ndarray, prior: np.ndarray, dropped_always: np.ndarray, size, unmapped_r: float, fov: float,
          rates, unseen: np.ndarray, unit_of: np.ndarray | None = None, previous: TablePlan | None = None) -> TablePlan:
     """The shared part of one belief version's tables: hazards (K, 4), `dropped_always` (P,) prior hazards no
-    sample keeps, `rates` per kind (shape, rate) over the unseen cells, `unit_of` (P,) which unit of hazards
-    kept or dropped together each prior hazard is in (None: each on its own). The hazard part is taken from
-    `previous` when made from the same hazards: most steps only view new cells, which changes the rates alone."""
+    sample keeps, `rates` per kind (shape, rate) over the unseen cells, or `rate_tables`' four arrays, `unit_of`
+    (P,) which unit of hazards kept or dropped together each prior hazard is in (None: each on its own). The
+    hazard part is taken from `previous` when made from the same hazards: most steps only view new cells, which
+    changes the rates alone."""
     key = (seen.tobytes(), prior.tobytes(), dropped_always.tobytes(), None if unit_of is None else unit_of.tobytes(),
            tuple(size), float(unmapped_r), float(fov))
     if previous is not None and previous.hazards_key == key:
         part = previous
     else:
         part = _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of)
-    shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
-    rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
-    h = shape * np.log1p(1.0 / rate)  # -log p0
+    if len(rates) == 4:
+        shape, rate, h, cum_h = rates
+    else:
+        shape = np.ascontiguousarray(np.stack([r[0] for r in rates]), float).reshape(2, -1)
+        rate = np.ascontiguousarray(np.stack([r[1] for r in rates]), float).reshape(2, -1)
+        h = shape * np.log1p(1.0 / rate)  # -log p0
+        cum_h = np.cumsum(h, axis=1)
     return TablePlan(part.W, part.H, part.pkind, part.varies, part.prior_spans, part.base_inside, part.base_view,
-                     part.units, part.stamp, np.cumsum(h, axis=1), shape, rate, h, np.asarray(unseen, np.int64), key)
+                     part.units, part.unit_view, part.hazard_view, part.hz_cost, part.stamp, part.stamp_cost,
+                     part.view_mask, part.cell_x, part.cell_y, cum_h, shape, rate, h, np.asarray(unseen, np.int64),
+                     key)
 
 
 def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) -> TablePlan:
@@ -213,49 +463,162 @@ def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) ->
     # the seen hazards are unit 0, the prior ones a sample can keep unit 1 (or their own units), the rest none
     everything = np.concatenate([np.zeros(S, np.int64), np.where(dropped_always, -1, 1)])
     seen_part, prior_part = _base(everything, 2, *s_in, *s_vw, kinds, H, C)
-    # int32 as the per-sample tables are: copied into each sample, so half the bytes of a default sum
     base_inside, base_view = seen_part.sum(axis=0, dtype=np.int32), prior_part.sum(axis=0, dtype=np.int32)
-    units = (np.zeros(0, np.int64), np.zeros((0, 2, C), np.int32), np.zeros((0, 2, C), np.int32), seen_part[0],
-             prior_part[0])
+    none = np.zeros((0, 2, C), np.int32)
+    units, unit_view = (np.zeros(0, np.int64),) + _sparse(none) + _sparse(none), none
     if unit_of is not None and len(prior):
         ids, rep, unit = np.unique(np.where(dropped_always, -1, unit_of), return_index=True, return_inverse=True)
         keep = ids >= 0
         renumber = np.cumsum(keep) - 1
         unit = np.where(keep[unit], renumber[unit], -1)
-        u_in, u_vw = _base(np.concatenate([np.full(S, -1, np.int64), unit]), int(keep.sum()), *s_in, *s_vw,
-                           kinds, H, C)
-        units = (rep[keep].astype(np.int64), u_in, u_vw, seen_part[0], prior_part[0])
+        u_in, unit_view = _base(np.concatenate([np.full(S, -1, np.int64), unit]), int(keep.sum()), *s_in, *s_vw,
+                                kinds, H, C)
+        units = (rep[keep].astype(np.int64),) + _sparse(u_in) + _sparse(unit_view)
     # the prior rows' spans, renumbered from 0
     prior_spans = []
     for xs, los, his, start in (s_in, s_vw):
         b = start[S]
         prior_spans.extend([xs[b:start[-1]], los[b:start[-1]], his[b:start[-1]], start[S:] - b])
+    hazard_view = np.zeros((0, C), np.bool_) if len(units[0]) else _hazard_views(*prior_spans[4:], H, C)
+    _, los, his, start = prior_spans[:4]
+    hz_cost = np.zeros(len(prior), np.int64)
+    if len(los):
+        hz_cost = np.bincount(np.repeat(np.arange(len(prior)), np.diff(start)), weights=his - los + 1,
+                              minlength=len(prior)).astype(np.int64)
     k = int(np.ceil(unmapped_r + fov)) + 1
     centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
     st_in = _all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1)
     st_vw = _all_spans(centre, float(fov), False, 2 * k + 1, 2 * k + 1)
     stamp = tuple(a[:st[3][1]] for st in (st_in, st_vw) for a in st[:3]) + (k,)
+    view_mask = np.zeros((2 * k + 1, 2 * k + 1), np.bool_)
+    for x, lo, hi in zip(*stamp[3:6]):
+        view_mask[x, lo:hi + 1] = True
     return TablePlan(W, H, prior[:, 3].astype(np.int64), ~dropped_always, tuple(prior_spans), base_inside, base_view,
-                     units, stamp, None, None, None, None, None)
+                     units, unit_view, hazard_view, hz_cost, stamp, int((stamp[2] - stamp[1] + 1).sum()), view_mask,
+                     np.arange(C, dtype=np.int64) // H, np.arange(C, dtype=np.int64) % H, None, None, None, None, None)
+
+
+def _sparse(dense: np.ndarray) -> tuple:
+    """(U, 2, C) counts as (pointers (2U + 1,), cells, counts) of their non-zero entries, slot u * 2 + kind."""
+    rows = dense.reshape(-1, dense.shape[-1])
+    nz = rows != 0
+    ptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
+    return ptr, np.nonzero(nz)[1].astype(np.int64), rows[nz].astype(np.int32)
 
 
 NO_RELOCATION = (np.zeros(0, np.int64),) * 3
 
 
-def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random.Generator, record: bool = False):
-    """The `SampledTables` of M samples: prior_in (M, P) the prior hazards each keeps, `relocated` (sample, cell,
-    kind) arrays of the moved hazards in sample order, one draw of `rng` for the unmapped hazards' stream.
-    With `record`, also the (M, 2, W, H) unmapped and relocated hazards per sample (as `MapSamples` holds them)."""
-    from companion.sampled_tables import SampledTables
+class TableBuffers:
+    """One belief's last draw of inside tables, kept so that the next draw writes only the cells where it
+    differs (`_tables`): at 25 rollouts copying every sample's tables whole was a third of an assessment."""
 
+    def __init__(self):
+        self.base = None  # the plan's base_inside the arrays were made against (a new hazard part: made afresh)
+        self.M = -1
+        self.draws = 0  # how many draws the arrays have held: a `DrawnTables` reads only its own
+
+    def holds(self, p: TablePlan, M: int) -> bool:
+        return self.base is p.base_inside and self.M == M
+
+    def allocate(self, p: TablePlan, M: int) -> None:
+        C = p.W * p.H
+        self.base, self.M = p.base_inside, M
+        self.inside = (np.empty(M * C, np.bool_), np.empty(M * C, np.bool_))
+        self.counts = np.empty(M * 2 * C, np.int32)
+        # the counts in view, made whole only when asked for (`DrawnTables._made`), of the draw `views_of` holds
+        self.views, self.views_in = None, None
+        self.views_of = (np.zeros(2 * M + 1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self.prior_in = np.zeros((M, len(p.varies)), np.bool_)
+        cap = max(64, 8 * M)
+        self.st = (np.zeros(2 * M + 1, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64))
+        self.old = (np.zeros(2 * M + 1, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64))
+
+
+class DrawnTables(SampledTables):
+    """The `SampledTables` of one draw from the belief: the inside tables are `TableBuffers`' arrays (valid until
+    the next draw into them), the counts in view are made on first read, or looked up along the rollouts that
+    need them (`samples`), which at 25 rollouts reads a few hundred cells rather than making 25 x C."""
+
+    def __init__(self, p: TablePlan, buffers: TableBuffers):
+        self.n_maps, self.n_cells = buffers.M, p.W * p.H
+        self.in_crater, self.in_dust = buffers.inside
+        self.plan, self.buffers, self.draw = p, buffers, buffers.draws
+        self._views = None
+
+    def _check(self) -> TableBuffers:
+        if self.buffers.draws != self.draw:
+            raise RuntimeError("belief_kernel.DrawnTables: the buffers hold a later draw than these tables")
+        return self.buffers
+
+    def _made(self):
+        b = self._check()  # the view arrays are the buffers' too: only this draw's may read them
+        if self._views is None:
+            p = self.plan
+            fresh = b.views is None
+            if fresh:
+                M, C = self.n_maps, self.n_cells
+                b.views = (np.empty(M * C, np.int32), np.empty(M * C, np.int32))
+                b.views_in = np.zeros_like(b.prior_in)
+            _views(b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
+                   *p.units[4:], *p.stamp[3:], p.W, p.H, *b.old, *b.views_of, *b.views)
+            b.views_in[:] = b.prior_in
+            b.views_of = tuple(a.copy() for a in b.old)  # the hazards the views now hold (`old` is reused)
+            self._views = b.views
+        return self._views
+
+    @property
+    def craters_fov(self) -> np.ndarray:
+        return self._made()[0]
+
+    @property
+    def dust_fov(self) -> np.ndarray:
+        return self._made()[1]
+
+    def samples(self, ro, j: int, steps: int, breaking_hits: int):
+        """`experience.samples` on these tables: the counts in view looked up at the cells the rollouts visit
+        while they are fewer than half the cells `_views` would write, else from the tables made whole."""
+        from companion import experience
+
+        n = ro.n
+        path = ro.path.T
+        if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or not path.flags.c_contiguous:
+            return experience.samples(ro, j, self, steps, breaking_hits, True, lookup=False)
+        b, p = self._check(), self.plan
+        craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)
+        alive = np.empty((steps, n), np.bool_)
+        _gather(path, j * n, n, ro.map_offset, p.base_view, b.prior_in, p.varies, p.pkind, p.units[0], p.unit_view,
+                p.hazard_view, *b.old, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step,
+                ro.final_hits, ro.done_step, int(breaking_hits), int(steps), craters, dust, alive)
+        return {"craters": craters, "dust": dust}, alive
+
+
+def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random.Generator, record: bool = False,
+                   buffers: TableBuffers | None = None):
+    """The `DrawnTables` of M samples: prior_in (M, P) the prior hazards each keeps, `relocated` (sample, cell,
+    kind) arrays of the moved hazards in sample order, one draw of `rng` for the unmapped hazards' stream.
+    With `record`, also the (M, 2, W, H) unmapped and relocated hazards per sample (as `MapSamples` holds them).
+    `buffers`: the last draw's, changed in place where this one differs (the same tables as made afresh)."""
     M, C = prior_in.shape[0], p.W * p.H
-    out = [np.empty(M * C, np.bool_), np.empty(M * C, np.bool_), np.empty(M * C, np.int32), np.empty(M * C, np.int32)]
+    b = TableBuffers() if buffers is None else buffers
+    fresh = not b.holds(p, M)
+    if fresh:
+        b.allocate(p, M)
+    seed = np.uint64(int(rng.integers(0, 2 ** 63)))
     rec = np.zeros((M, 2, C), np.int32) if record else np.zeros((0, 2, 0), np.int32)
-    _tables(np.ascontiguousarray(prior_in), p.varies, p.pkind, *p.prior_spans, p.base_inside, p.base_view, *p.units,
-            *p.stamp,
-            p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated, p.W, p.H, np.uint64(int(rng.integers(0, 2 ** 63))),
-            *out, rec)
-    t = SampledTables(M, C, out[0], out[1], out[2], out[3])
+    while True:
+        n = _draw(M, p.cum_h, p.shape, p.rate, p.h, p.unseen, *relocated, seed, *b.st, rec)
+        if n <= len(b.st[1]):
+            break
+        b.st = (b.st[0], np.empty(2 * n, np.int64), np.empty(2 * n, np.int64))
+        rec[:] = 0
+    prior_in = np.ascontiguousarray(prior_in, np.bool_)
+    _tables(prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside,
+            *p.units[:4], *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside)
+    b.st, b.old = b.old, b.st  # `old` now holds this draw's hazards
+    b.prior_in[:] = prior_in
+    b.draws += 1
+    t = DrawnTables(p, b)
     return (t, rec.reshape(M, 2, p.W, p.H)) if record else t
 
 
@@ -263,8 +626,19 @@ def warm() -> None:
     """Compile (or load from the cache) the kernels on a tiny map."""
     if not AVAILABLE:
         return
+    from companion.rollouts import Rollouts
+
     one = np.array([[1.0, 1.0, 1.0, 0.0]])
     rates = [(np.full(8, 0.1), np.full(8, 2.0))] * 2
+    path = np.zeros((1, 3), np.int32)
+    i64 = np.ones(1, np.int64)
+    ro = Rollouts(np.zeros(1, np.int64), 1, path.T, np.zeros(1, bool), i64, i64, i64, np.zeros(1, np.int32))
+    rate_tables(np.zeros(9), np.zeros(9), np.arange(1, 9), 0.1, 2.0, 1.0, 0.0, (0.5, 0.5))
     for unit_of in (None, np.zeros(1, np.int64)):
         p = plan(np.zeros((0, 4)), one, np.zeros(1, bool), (3, 3), 1.0, 1.0, rates, np.arange(1, 9), unit_of)
-        sampled_tables(p, np.ones((1, 1), bool), NO_RELOCATION, np.random.default_rng(0), record=True)
+        buffers = TableBuffers()
+        for _ in range(2):
+            t, _ = sampled_tables(p, np.ones((1, 1), bool), NO_RELOCATION, np.random.default_rng(0), record=True,
+                                  buffers=buffers)
+            t.samples(ro, 0, 3, 5)
+        t.craters_fov

@@ -24,6 +24,7 @@ import numpy as np
 
 from mission_specs import Outcome
 
+from companion import goa_kernel
 from companion.rollouts import Rollouts
 
 LABELS = ((0.9, "highly likely"), (0.6, "likely"), (0.4, "about even"), (0.1, "unlikely"), (0.0, "highly unlikely"))
@@ -146,11 +147,22 @@ def _at(size: int) -> list[int]:
     return [max(math.ceil(q * size - 1e-9) - 1, 0) for q in FORECAST_QUANTILES]
 
 
-def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int) -> list[GoalAssessment]:
+def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int,
+                 compiled: bool = False) -> list[GoalAssessment]:
     """Every goal's outcomes at once, (G, n) arrays a few numpy calls each: the same numbers as scoring goal by
     goal (`outcome_classes`, `partial_moments` and `rollout_forecast` on its columns), whose per-call cost was a
-    third of a 25-rollout assessment."""
+    third of a 25-rollout assessment. `compiled`: the counts and quantiles from one compiled loop
+    (`companion.goa_kernel`), the same integers, so the same floats."""
     G, n = len(ro.goals), ro.n
+    if compiled and n and goa_kernel.AVAILABLE:
+        classes, delivered, hits, steps = goa_kernel.scores(ro, outcomes, breaking_hits, FORECAST_QUANTILES)
+        out = []
+        for j, g in enumerate(ro.goals.tolist()):
+            results = tuple(_outcome(oc.name, counts[j], n, z, mapping) for oc, (counts, z) in zip(outcomes, classes))
+            forecast = {"quantiles": list(FORECAST_QUANTILES), "hits": hits[j], "steps_to_goal": steps[j],
+                        "rollouts": n}
+            out.append(GoalAssessment(g, names[g], delivered[j] / n, results, forecast))
+        return out
     d = ro.delivered.reshape(G, n)
     h, r = ro.final_hits.reshape(G, n), ro.reach_step.reshape(G, n)
     row = np.arange(G)[:, None]
@@ -161,6 +173,7 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
         pmfs.append(((counts / max(n, 1)).tolist(), z))
     delivered = np.count_nonzero(d, axis=1)
     forecasts = _forecasts(d, h, r, delivered)
+    delivered = delivered.tolist()
     out = []
     for j, g in enumerate(ro.goals.tolist()):
         results = []
@@ -168,8 +181,27 @@ def assess_goals(ro: Rollouts, names, outcomes, mapping: str, breaking_hits: int
             upm, lpm = _moments(pmf[j], z)
             conf = map_confidence(upm, lpm, mapping)
             results.append(OutcomeAssessment(oc.name, conf, label(conf), tuple(pmf[j]), z, upm, lpm))
-        out.append(GoalAssessment(g, names[g], int(delivered[j]) / n if n else 0.0, tuple(results), forecasts[j]))
+        out.append(GoalAssessment(g, names[g], delivered[j] / n if n else 0.0, tuple(results), forecasts[j]))
     return out
+
+
+_OUTCOMES: dict = {}
+
+
+def _outcome(name: str, counts: tuple, n: int, z: int, mapping: str) -> OutcomeAssessment:
+    """One outcome's assessment from its class counts over n rollouts, as the numpy path makes it (its int64
+    counts divided by n in float64: Python's int / int is the same correctly rounded double). A few rollouts fall
+    into few patterns of counts, and the assessment is immutable, so one is kept per pattern."""
+    key = (name, counts, n, z, mapping)
+    hit = _OUTCOMES.get(key)
+    if hit is None:
+        pmf = [c / n for c in counts]
+        upm, lpm = _moments(pmf, z)
+        conf = map_confidence(upm, lpm, mapping)
+        if len(_OUTCOMES) > 4096:
+            _OUTCOMES.clear()
+        hit = _OUTCOMES[key] = OutcomeAssessment(name, conf, label(conf), tuple(pmf), z, upm, lpm)
+    return hit
 
 
 def _moments(pmf: list, z: int) -> tuple[float, float]:
@@ -215,4 +247,6 @@ def choose_goal(assessments: list[GoalAssessment], goal_xy: np.ndarray, x: float
     """argmax of delivery confidence; ties go to the closest goal, then the lowest index."""
     best = max(a.confidence for a in assessments)
     tied = [a.goal for a in assessments if a.confidence >= best - 1e-12]
+    if len(tied) == 1:  # no tie to break: the distances are not needed
+        return tied[0]
     return min(tied, key=lambda g: (math.hypot(goal_xy[g, 0] - x, goal_xy[g, 1] - y), g))

@@ -118,6 +118,8 @@ class MapBelief:
         self._groups_version = None
         self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
         self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
+        self._buffers = None  # the compiled path's last tables, changed in place by the next draw (`belief_kernel`)
+        self._ood_key, self._ood = None, False  # version, whether a sighting no map had was made by then
 
     # -- what the rest of the core reads
     @property
@@ -133,22 +135,29 @@ class MapBelief:
         """The Gamma posterior (shape, rate) of lambda_k per cell, each (W, H); cached per version."""
         key = (kind, self.version)
         if self._rate_key.get(kind) != key:
-            # sightings of either kind count toward both: craters and dust zones come together
-            # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
-            # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
-            total = {k: self.unmapped_seen[k].sum() for k in KINDS}
-            share = (1.0 + total[kind]) / (2.0 + total[CRATER] + total[DUST])
             n, v, g = self._smoothed()
-            # the rate over the whole view was measured on the cells seen: it is worth no more cells than
-            # those, so with nothing seen it adds nothing and the prior is the fitted Gamma(alpha0, beta0)
-            kappa = min(self.global_weight, float(self.viewed.sum()))
-            # the pooled lambda ~ Gamma(A, B), A = 2 alpha0 + N + kappa g, B = beta0 + V + kappa; the kind's part
-            # is Gamma(pi_k A, B), the law of s lambda for a share s ~ Beta(pi_k A, (1 - pi_k) A) drawn apart from
-            # lambda (beta-gamma algebra): with nothing seen Gamma(alpha0, beta0) per kind, the prior
-            # etgoa prior fit assumes, and once sightings dominate a mean near the kind's own N_k / V
-            self._rate[kind] = (share * (2.0 * self.alpha0 + n + kappa * g), self.beta0 + v + kappa)
+            pooled, rate = self._pooled(n, v, g)
+            self._rate[kind] = (self._shares()[kind] * pooled, rate)
             self._rate_key[kind] = key
         return self._rate[kind]
+
+    def _shares(self) -> dict:
+        # sightings of either kind count toward both: craters and dust zones come together
+        # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
+        # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
+        total = {k: self.unmapped_seen[k].sum() for k in KINDS}
+        return {k: (1.0 + total[k]) / (2.0 + total[CRATER] + total[DUST]) for k in KINDS}
+
+    def _pooled(self, n, v, g) -> tuple:
+        """(A, B) of the pooled rate's Gamma at the cells n, v are of (`rate` has the kind's shape pi_k A)."""
+        # the rate over the whole view was measured on the cells seen: it is worth no more cells than
+        # those, so with nothing seen it adds nothing and the prior is the fitted Gamma(alpha0, beta0)
+        kappa = min(self.global_weight, float(self.viewed.sum()))
+        # the pooled lambda ~ Gamma(A, B), A = 2 alpha0 + N + kappa g, B = beta0 + V + kappa; the kind's part
+        # is Gamma(pi_k A, B), the law of s lambda for a share s ~ Beta(pi_k A, (1 - pi_k) A) drawn apart from
+        # lambda (beta-gamma algebra): with nothing seen Gamma(alpha0, beta0) per kind, the prior
+        # etgoa prior fit assumes, and once sightings dominate a mean near the kind's own N_k / V
+        return 2.0 * self.alpha0 + n + kappa * g, self.beta0 + v + kappa
 
     def _smoothed(self) -> tuple:
         """(sightings within `unmapped_radius` of each cell, cells seen within it, sightings per cell seen), the
@@ -378,7 +387,8 @@ class MapBelief:
                 rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
                                n_maps)
                 np.less(u, rho[:, None], out=prior_in)
-                prior_in[:, lost] = False
+                if self._groups_lost:  # a boolean mask assignment costs as much as the draw
+                    prior_in[:, lost] = False
         else:
             kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
             for k in KINDS:
@@ -400,6 +410,7 @@ class MapBelief:
             groups, col = np.unique(self.group[self.prior_ids], return_inverse=True)
             changed = np.setdiff1d(self.group[self.refuted_ids], self.group[self.confirmed_ids])
             self._groups_cache = (len(groups), col, np.isin(groups[col], changed))
+            self._groups_lost = bool(self._groups_cache[2].any())
             self._groups_key = key
         return self._groups_cache
 
@@ -414,7 +425,9 @@ class MapBelief:
             inputs = self._relocation_inputs()
             if inputs is not None:
                 relocated = map_kernel.relocated(*self._relocation_masks(prior_in, inputs), rng)
-        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng)
+        if self._buffers is None:
+            self._buffers = belief_kernel.TableBuffers()
+        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng, buffers=self._buffers)
 
     def _table_plan(self):
         if self._plan_key != self.version:
@@ -425,8 +438,11 @@ class MapBelief:
             if self.change_unit == "group" and len(self.prior_hazards):
                 _, unit_of, lost = self._groups()  # a group is kept or dropped whole
             cells = np.flatnonzero(unseen.reshape(-1))
-            # by index rather than by the mask: the same values, in half the time
-            rates = [tuple(a.reshape(-1)[cells] for a in self.rate(k)) for k in KINDS]
+            n, v, g = self._smoothed()
+            kappa = min(self.global_weight, float(self.viewed.sum()))
+            shares = self._shares()
+            rates = belief_kernel.rate_tables(n.reshape(-1), v.reshape(-1), cells, self.alpha0, self.beta0, kappa, g,
+                                              (shares[CRATER], shares[DUST]))
             self._plan = belief_kernel.plan(self.seen, self.prior_hazards, lost, self.size, self.typical_r,
                                             self.fov_radius, rates, cells, unit_of,
                                             self._plan if self._plan_key is not None else None)
@@ -437,7 +453,12 @@ class MapBelief:
     def out_of_date(self) -> bool:
         """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
         found that no map had."""
-        return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
+        if bool(self.refuted_ids) or self.vanished > 0:
+            return True
+        # the sightings change only with the version (as the rates, cached by it too): scanning them is the cost
+        if self._ood_key != self.version:
+            self._ood_key, self._ood = self.version, any(v.any() for v in self.unmapped_seen.values())
+        return self._ood
 
     def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator, compiled: bool = False) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.
