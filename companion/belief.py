@@ -35,8 +35,8 @@ class Belief(Protocol):
     def out_of_date(self) -> bool:
         """Whether what the sensor reported has contradicted the a-priori map so far."""
 
-    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
-        """Fold one step's detections in (`blind`: the sensor may have missed some); True if it changed."""
+    def update(self, x: float, y: float, detections, blind: bool = False, step: int | None = None) -> bool:
+        """Fold step `step`'s detections in (`blind`: the sensor may have missed some); True if it changed."""
 
     def load(self, model: Model, rng: np.random.Generator) -> None:
         """Give the model what the next assessment's rollouts drive through."""
@@ -58,8 +58,8 @@ class ProbabilisticBelief:
     def out_of_date(self) -> bool:
         return self.map_belief.out_of_date
 
-    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
-        return self.map_belief.update(x, y, detections, blind)
+    def update(self, x: float, y: float, detections, blind: bool = False, step: int | None = None) -> bool:
+        return self.map_belief.update(x, y, detections, blind, step)
 
     def load(self, model: Model, rng: np.random.Generator) -> None:
         M = self.n_maps

@@ -33,11 +33,11 @@ class BeliefMap:
             model.set_map(self.hazards)
             self._loaded = self.version
 
-    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
+    def update(self, x: float, y: float, detections, blind: bool = False, step: int | None = None) -> bool:
         """Fold one step's detections (Hazard objects or a (D, 4) array) in; True if the map changed.
 
         `blind`: the sensor may have missed hazards this step (in dust), so believed hazards in view
-        that were not reported stay; reported ones are added."""
+        that were not reported stay; reported ones are added. `step` is not read: this map has no time."""
         det = (detections if isinstance(detections, np.ndarray) else as_array(detections)).reshape(-1, 4)
         h = self.hazards
         in_view = np.hypot(h[:, 0] - x, h[:, 1] - y) <= h[:, 2] + self.fov_radius

@@ -123,7 +123,7 @@ class EtGoaCore:
         # process CPU of watching for a trigger (SIs, the trigger, the outlook, absorbing the step):
         # with the assessments' cpu_ms, what deciding when to re-assess costs (the compute frontier)
         self.watch_cpu_ms = 0.0
-        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
+        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs), obs.step)
         if self.strategy == "random":
             previous = self.goal
             self.goal = int(self.rng.integers(len(self.view.goals)))
@@ -134,7 +134,7 @@ class EtGoaCore:
     def update(self, obs: Observation) -> Decision:
         """One observation in, one decision out."""
         self._learn_motion(obs)
-        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs))
+        self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs), obs.step)
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
         clock = self.watch_clock

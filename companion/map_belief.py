@@ -36,6 +36,7 @@ import numpy as np
 
 from mission_specs.model.hazards import CRATER, DUST, as_array, hazard_keys
 
+from companion.chart_state import ChartState
 from companion.map_samples import MapSamples, draw, group_placement, hazard_groups
 
 KINDS = (CRATER, DUST)
@@ -64,6 +65,12 @@ class MapPrior:
     place_near_sightings: float = 0.0
     place_uniform: float = 1.0
     change_unit: str = "group"  # what an out-of-date map loses or moves: whole groups, or hazards one by one
+    # the chart's two states (`ChartState`): 0 keeps one time-invariant trust, Beta(prior_trust, ...)
+    change_rate: float = 0.0
+    change_step_lo: int = 0
+    change_step_hi: int = 0
+    changed_trust: float = 0.5
+    changed_trust_strength: float = 2.0
 
     @classmethod
     def of(cls, belief) -> "MapPrior":
@@ -93,6 +100,12 @@ class MapBelief:
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
         self.seen = np.zeros((0, 4))
+        self.seen_origin = np.zeros(0, int)  # each seen row's row of origin, -1 for hazards no map had
+        # the chart's two states (companion.chart_state), or None: one time-invariant trust
+        self.chart_state = ChartState(len(h), prior.change_rate, prior.change_step_lo, prior.change_step_hi,
+                                      prior.changed_trust, prior.changed_trust_strength) \
+            if prior.change_rate > 0.0 else None
+        self.step = -1  # the last step folded in
         self._seen_keys = (self.seen, [])  # (the seen array, its rows' keys): re-keyed when `seen` is replaced
         # a bound no world reaches (hazards are at least a cell wide) but a sensor reporting hazards that
         # are not there would pass by thousands: past it the oldest sightings are forgotten, counted
@@ -219,8 +232,10 @@ class MapBelief:
         return float((shape / rate)[~self.viewed].sum())
 
     # -- in-situ update
-    def update(self, x: float, y: float, detections, blind: bool = False) -> bool:
+    def update(self, x: float, y: float, detections, blind: bool = False, step: int | None = None) -> bool:
         """Fold one step's detections in; True if anything the samples depend on changed.
+
+        `step`: the mission's step (None: the one after the last), which the chart's two states read.
 
         `blind`: the sensor may have missed hazards this step (the rover is in dust and the model
         says dust hides some), so only what it reported counts: nothing in view is refuted and no
@@ -230,6 +245,8 @@ class MapBelief:
         det = np.asarray(detections, float).reshape(-1, 4)
         fov = self.fov_radius
         changed = False
+        self.step = self.step + 1 if step is None else int(step)
+        seen_again, refutations = [], 0  # of the chart, for the chart's two states
         # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
         # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
         if not blind:
@@ -245,6 +262,7 @@ class MapBelief:
         # a-priori hazards in view: confirmed if reported, refuted if not
         p = self.prior_hazards
         confirmed = []
+        n_confirmed = len(self.confirmed_ids)
         if len(p):
             in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
             if in_view.any():
@@ -259,6 +277,7 @@ class MapBelief:
                         self.confirmed_ids.append(int(ids[i]))
                     elif not blind:
                         self.refuted_ids.append(int(ids[i]))
+                        refutations += 1
                     unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
                 self.prior_hazards = np.vstack([p[~in_view], rows[unseen]])
                 self.prior_ids = np.concatenate([self.prior_ids[~in_view], ids[unseen]])
@@ -274,13 +293,17 @@ class MapBelief:
                 keys = self._seen_keys[1]
                 in_view = in_view.tolist()
                 for i, j in zip(in_view, pool.take_all([keys[i] for i in in_view])):
+                    if j >= 0 and self.seen_origin[i] >= 0:
+                        seen_again.append(int(self.seen_origin[i]))
                     if j < 0 and not blind:
+                        refutations += 1
                         if keep is None:
                             keep = np.ones(len(s), bool)
                         keep[i] = False
                         self.vanished += 1
                         self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         unmapped = det[~used] if len(det) else det
+        new_ids = np.array(self.confirmed_ids[n_confirmed:], int)
         W, H = self.size
         if len(unmapped):  # rint rounds half to even, as round() did per row
             cx = np.clip(np.rint(unmapped[:, 0]), 0, W - 1).astype(int)
@@ -296,9 +319,14 @@ class MapBelief:
             changed = True
         if keep is not None or confirmed or len(unmapped):  # else the seen hazards stand as they were
             self.seen = np.vstack([s if keep is None else s[keep], np.array(confirmed).reshape(-1, 4), unmapped])
+            o = self.seen_origin
+            self.seen_origin = np.concatenate([o if keep is None else o[keep], new_ids, np.full(len(unmapped), -1)])
             if len(self.seen) > self.max_seen:
                 self.forgotten += len(self.seen) - self.max_seen
                 self.seen = self.seen[-self.max_seen:]
+                self.seen_origin = self.seen_origin[-self.max_seen:]
+        if self.chart_state is not None:
+            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations)
         if changed:
             self.version += 1
         return changed
@@ -358,7 +386,7 @@ class MapBelief:
                 lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
                 counts[:, unseen] = rng.poisson(lam)
             unmapped[k] = counts
-        if self.out_of_date:
+        if self._relocating:
             self._relocate(prior_in, unmapped, rng, compiled)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
@@ -374,17 +402,21 @@ class MapBelief:
                 n_groups, col, lost = self._groups()
                 u = rng.random((n_maps, n_groups))[:, col]
                 # one trust for both kinds: an event moves a cluster's craters and its dust together
-                a0, b0 = self.a0, self.b0
-                rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
-                               n_maps)
+                if self.chart_state is not None:
+                    rho = self.chart_state.draw_rho(n_maps, rng)
+                else:
+                    a0, b0 = self.a0, self.b0
+                    rho = rng.beta(a0 + sum(self.a[k] - a0 for k in KINDS), b0 + sum(self.b[k] - b0 for k in KINDS),
+                                   n_maps)
                 np.less(u, rho[:, None], out=prior_in)
                 prior_in[:, lost] = False
         else:
             kinds = self.prior_hazards[:, 3].astype(int) if P else np.zeros(0, int)
+            shared = self.chart_state.draw_rho(n_maps, rng) if self.chart_state is not None else None
             for k in KINDS:
                 cols = kinds == k
                 if cols.any():
-                    rho = rng.beta(self.a[k], self.b[k], n_maps)
+                    rho = rng.beta(self.a[k], self.b[k], n_maps) if shared is None else shared
                     prior_in[:, cols] = rng.random((n_maps, int(cols.sum()))) < rho[:, None]
         return prior_in
 
@@ -410,7 +442,7 @@ class MapBelief:
 
         prior_in = self._draw_prior_in(n_maps, rng)
         relocated = belief_kernel.NO_RELOCATION
-        if self.out_of_date:
+        if self._relocating:
             inputs = self._relocation_inputs()
             if inputs is not None:
                 relocated = map_kernel.relocated(*self._relocation_masks(prior_in, inputs), rng)
@@ -438,6 +470,13 @@ class MapBelief:
         """Whether a view has shown the map wrong: an a-priori hazard refuted, a seen one gone, or one
         found that no map had."""
         return bool(self.refuted_ids) or self.vanished > 0 or any(v.any() for v in self.unmapped_seen.values())
+
+    @property
+    def _relocating(self) -> bool:
+        """Whether a sample's missing groups may lie elsewhere: once a view showed the map out of date, or, with
+        the chart's two states, in any sample whose chart has changed (the fit saw changes move groups before
+        any view showed them: a map dropped without moving them would be easier than any world)."""
+        return self.chart_state is not None or self.out_of_date
 
     def _relocate(self, prior_in: np.ndarray, unmapped: dict, rng: np.random.Generator, compiled: bool = False) -> None:
         """Put each sample's missing a-priori hazards elsewhere, a group (cluster) at a time.

@@ -262,6 +262,13 @@ class Belief:
     relocate: float = num(0.5, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
+    # when the chart goes stale (companion.map_belief, "the chart's two states"); change_rate 0: the trust is
+    # time-invariant, prior_trust alone, as before these were fitted
+    change_rate: float = num(0.0, 0, 1)  # prior P(the chart loses hazards at some step of the mission)
+    change_step_lo: int = num(0, 0, 100_000, integer=True)  # that step, uniform over lo..hi
+    change_step_hi: int = num(0, 0, 100_000, integer=True)
+    changed_trust: float = num(0.5, 0, 0.999, lo_open=True)  # once changed: prior mean P(a chart group is still there)
+    changed_trust_strength: float = num(2.0, 0, 1e6, lo_open=True)  # its weight in confirmations
     # where a moved group lands: a mixture of three generic components, weights normally from the prior file
     place_near_goals: float = num(0.0, 0, 1)  # near the goals, at the distances the map's groups lie from them
     place_near_sightings: float = num(0.0, 0, 1)  # near the hazards seen that no map had

@@ -7,6 +7,10 @@ stream) is read for
     stale     whether the map changes within the episode, and the step of the first change
     trust     rho_i, the share of the chart's hazards still in the truth, averaged over the episode's
               steps; Beta(a, b) over missions by moments (prior_trust = mean, strength = a + b)
+    change    the chart's two states (companion/chart_state.py): the share of missions whose chart loses
+              hazards (change_rate), the 10 % and 90 % quantiles of the step of the first loss
+              (change_step_lo, _hi), and the chart's share still there from that step on, averaged over
+              those steps; Beta over the changed missions by moments (changed_trust, _strength)
     relocate  of the chart's groups a change removes, the share for which new groups appear
     placement where each new group (hazards no chart had, grouped as the belief groups them) lands:
               the mixture weights of the belief's three components fitted by EM on the landing cells'
@@ -59,6 +63,7 @@ class Tally:
 
     stale: list = field(default_factory=list)  # (weight, stale?, first change step or None)
     trust: list = field(default_factory=list)  # (weight, rho_i)
+    change: list = field(default_factory=list)  # (weight, step of the chart's first loss or None, share after it)
     lost_groups: float = 0.0  # weighted
     moved_groups: float = 0.0
     landings: list = field(default_factory=list)  # (weight, likelihoods (3,))
@@ -102,10 +107,19 @@ def tally_mission(t: Tally, spec: MissionSpec, world: DeliveryWorld, weight: flo
     # trust: the chart's share still there, step by step (a change at step s holds from s on); spawns
     # only add, so only events count here
     share, last, prev = 0.0, 0, 1.0
+    loss, after = None, 0.0  # the first step the chart lost hazards, its share summed over the steps since
     for step, now in changes:
         share += prev * (step - last)
+        if loss is not None:
+            after += prev * (step - last)
         last, prev = step, (_kept(chart_n, now) / len(chart)) if len(chart) else 1.0
+        if loss is None and prev < 1.0:
+            loss = step
     share += prev * (steps - last)
+    if loss is not None:
+        after += prev * (steps - last)
+    if len(chart):
+        t.change.append((weight, loss, after / max(steps - loss, 1) if loss is not None else None))
     firsts = [s for s, now in changes if now != chart_n] + ([min(spawned)] if spawned else [])
     first = min(firsts) if firsts else None
     t.stale.append((weight, first is not None, first))
@@ -247,6 +261,16 @@ def estimate(t: Tally) -> tuple[dict, dict]:
             w = np.array([r[0] for r in t.motion])
             d, n0 = motion_centre(w, np.array([r[cols[0]] for r in t.motion]), np.array([r[cols[1]] for r in t.motion]))
             values[strength], values[shift] = n0, d
+    if t.change:
+        w_all = sum(w for w, _, _ in t.change)
+        lost = [(w, s, a) for w, s, a in t.change if s is not None]
+        values["change_rate"] = float(sum(w for w, _, _ in lost) / w_all)
+        if lost:
+            values["change_step_lo"], values["change_step_hi"] = _quantiles([(w, s) for w, s, _ in lost], (0.1, 0.9))
+            m, v = _moments([(w, a) for w, _, a in lost])
+            values["changed_trust"] = float(np.clip(m, 1e-3, 0.999))
+            values["changed_trust_strength"] = float(np.clip(m * (1.0 - m) / v - 1.0 if v > 0 else STRENGTH_CAP,
+                                                             STRENGTH_FLOOR, STRENGTH_CAP))
     pi = em_weights(t.landings)
     for c, p in zip(COMPONENTS, pi):
         values[f"place_{c}"] = float(p)
@@ -254,11 +278,15 @@ def estimate(t: Tally) -> tuple[dict, dict]:
     steps = [(w, s) for w, st, s in t.stale if st]
     stale = {"rate": float(sum(w for w, _ in steps) / w_all) if w_all else 0.0, "landings": len(t.landings)}
     if steps:
-        order = sorted(steps, key=lambda p: p[1])
-        cum = np.cumsum([w for w, _ in order]) / sum(w for w, _ in order)
-        stale["step_quantiles"] = [int(order[min(int(np.searchsorted(cum, q)), len(order) - 1)][1])
-                                   for q in (0.1, 0.5, 0.9)]
+        stale["step_quantiles"] = _quantiles(steps, (0.1, 0.5, 0.9))
     return values, stale
+
+
+def _quantiles(pairs, qs) -> list[int]:
+    """The weighted quantiles qs of (weight, step) pairs, each a step of them."""
+    order = sorted(pairs, key=lambda p: p[1])
+    cum = np.cumsum([w for w, _ in order]) / sum(w for w, _ in order)
+    return [int(order[min(int(np.searchsorted(cum, q)), len(order) - 1)][1]) for q in qs]
 
 
 def fit(pop: Population, episodes: int | None = None, progress: bool = True) -> tuple[dict, dict, int]:
@@ -338,7 +366,7 @@ def write(out: Path, pop: Population, values: dict, stale: dict, episodes: int, 
     lines += [f"{k} = {_toml_value(v)}" for k, v in values.items() if not k.startswith("place_")]
     lines += ["", "[prior.placement]"]
     lines += [f"{c} = {_toml_value(values[f'place_{c}'])}" for c in COMPONENTS]
-    lines += ["", "[prior.stale]  # what the fit saw; the belief reads prior_trust"]
+    lines += ["", "[prior.stale]  # what the fit saw of any change, spawns included; the belief reads change_*"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in stale.items()]
     seeds = pop.seeds("training")
     prov = {"method": "fit", "population": _shown_path(pop.path),

@@ -107,3 +107,26 @@ def test_the_comparison_sees_a_flattened_hazard(monkeypatch):
         return p
     monkeypatch.setattr(belief_kernel, "plan", restart)
     assert _compare(shape, rate) > Z
+
+
+def test_with_the_charts_two_states_a_map_not_yet_out_of_date_moves_its_dropped_groups_on_both_paths():
+    """Past the change step with nothing seen, the maps whose chart changed drop its groups and move them
+    (`MapBelief._relocating`): the compiled tables are still the FFT build of what was drawn."""
+    spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
+    view = AgentView.of(spec)
+    prior = MapPrior.of(dataclasses.replace(view.belief, change_rate=0.5, change_step_lo=1, change_step_hi=1,
+                                            changed_trust=0.05, changed_trust_strength=1.0))
+    b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height), prior,
+                  view.goal_table.xy)
+    b.update(0.0, 0.0, [], step=5)
+    assert not b.out_of_date and b._relocating
+    rng = np.random.default_rng(6)
+    prior_in = b._draw_prior_in(25, rng)
+    assert (~prior_in).any() and prior_in.all(axis=1).any()  # some maps changed, some not
+    moved = map_kernel.relocated(*b._relocation_masks(prior_in, b._relocation_inputs()), rng)
+    assert len(moved[0])
+    got, rec = belief_kernel.sampled_tables(b._table_plan(), prior_in, moved, rng, record=True)
+    s = MapSamples(25, b.seen.copy(), b.prior_hazards.copy(), prior_in, {0: rec[:, 0], 1: rec[:, 1]}, b.typical_r)
+    ref = SampledTables.build(Grid(*b.size), s, b.fov_radius)
+    for f in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
+        assert np.array_equal(getattr(ref, f), getattr(got, f)), f
