@@ -104,3 +104,29 @@ def test_a_fitted_prior_file_with_the_change_fields_round_trips(tmp_path):
                  'changed_trust_strength = 0.5\n\n[provenance]\nmethod = "hand-set"\n')
     b = _belief(**read_prior(f).values)
     assert b.chart_state is not None and list(b.chart_state.taus) == [10]
+
+
+def _far_cluster(n: int, spacing: float) -> np.ndarray:
+    """n craters no map had, in a row `spacing` cells apart, in the grid's far corner."""
+    return np.array([[90.0 - i * spacing, 90.0, 1.0, 0.0] for i in range(n)])
+
+
+def test_a_new_group_found_after_the_change_step_raises_p_changed_and_scattered_finds_do_not():
+    groups = dict(TWO_STATES, changed_new_groups=2.0, unchanged_new_groups=0.1)
+    cluster, scattered, none = _belief(**groups), _belief(**groups), _belief(**groups)
+    for t in range(14):
+        none.update(*FAR, [], step=t)
+        cluster.update(*FAR, [], step=t)
+        scattered.update(*FAR, [], step=t)
+    c, s = _far_cluster(6, 1.0), _far_cluster(6, 10.0)  # 6 linked within group_link 4, or 6 apart
+    cluster.update(float(c[:, 0].mean()), 90.0, c, step=14)
+    scattered.update(float(s[:, 0].mean()), 90.0, s, step=14)
+    none.update(*FAR, [], step=14)
+    assert none.chart_state.p_changed() == scattered.chart_state.p_changed()
+    assert cluster.chart_state.p_changed() > 0.6 > none.chart_state.p_changed()
+    # the same group found before the change step says nothing of it
+    early = _belief(**groups)
+    early.update(float(c[:, 0].mean()), 90.0, c, step=2)
+    for t in range(3, 15):
+        early.update(*FAR, [], step=t)
+    assert early.chart_state.p_changed() == none.chart_state.p_changed()
