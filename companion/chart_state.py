@@ -11,10 +11,11 @@ support, and "never" (no change within the mission); the likelihood of what was 
     a refutation at a step >= tau             counts against it (Beta-binomial, so a group kept whole
                                               or lost whole is not counted as independent hazards)
     a refutation before tau, or with "never"  CONTRADICTION_ODDS each: the chart was wrong unchanged
-    a new group found at a step >= tau        (G1 + G0) / G0 each, G1 and G0 the fitted big groups no map
-                                              had per mission with the chart changed and not: a group is
-                                              BIG_GROUP or more hazards found that no map had, within
-                                              `group_link` of each other, found when its BIG_GROUP-th is
+    N hazards no map had found at steps >= tau, over the V cells first seen at those steps:
+                                              Poisson, mu0 + mu1 per cell changed, mu0 not (the fitted
+                                              `unchanged_new_per_cell`, `changed_new_per_cell`): a factor
+                                              ((mu0 + mu1) / mu0)^N exp(-mu1 V). Moved clusters found say
+                                              "changed", many cells seen empty since tau say "not"
 
 Each chart hazard counts once, at the last step it was seen (in view and reported), so a cluster seen
 again after tau says the chart held. Under tau > now the chart is unchanged now: the same likelihood
@@ -26,9 +27,6 @@ import math
 
 import numpy as np
 
-from companion.map_samples import hazard_groups
-
-BIG_GROUP = 5  # hazards: as companion.map_belief counts a cluster (smaller ones are strays, or single spawns)
 # P(a chart hazard in view is not reported although the chart holds): sensors and charts are not
 # perfect, so one refutation does not prove a change (not fitted: the shipped charts are exact)
 CONTRADICTION_ODDS = 0.05
@@ -36,7 +34,7 @@ CONTRADICTION_ODDS = 0.05
 
 class ChartState:
     def __init__(self, n_chart: int, rate: float, step_lo: int, step_hi: int, trust: float, strength: float,
-                 changed_groups: float = 0.0, unchanged_groups: float = 0.0, link: float = 4.0):
+                 changed_per_cell: float = 0.0, unchanged_per_cell: float = 0.0):
         lo, hi = int(step_lo), int(max(step_lo, step_hi))
         self.taus = np.arange(lo, hi + 1)
         self.log_prior = np.log(np.append(np.full(len(self.taus), rate / len(self.taus)), 1.0 - rate)
@@ -45,36 +43,24 @@ class ChartState:
         self.last_seen = np.full(n_chart, -1)  # step each chart hazard was last seen in view and reported
         self.refuted_at: list[int] = []  # the step of each refutation (an a-priori hazard or a seen one gone)
         self.step = -1
-        # log of a new group's likelihood ratio, changed against not (0: groups found are no evidence)
-        self.group_log_ratio = math.log((changed_groups + unchanged_groups) / unchanged_groups) \
-            if changed_groups > 0.0 and unchanged_groups > 0.0 else 0.0
-        self.link = link
-        self.sighted = np.zeros((0, 2))  # hazards found that no map had, and the step of each
-        self.sighted_at = np.zeros(0, int)
+        # the Poisson rates of hazards no map had per cell: mu0 with the chart unchanged, mu0 + mu1 changed
+        self.mu0, self.mu1 = unchanged_per_cell, max(changed_per_cell - unchanged_per_cell, 0.0)
+        self.finds = self.mu0 > 0.0 and self.mu1 > 0.0  # else finds are no evidence of a change
+        self.found_at: list[tuple[int, int, int]] = []  # (step, hazards no map had found, cells first seen)
         self._key = self._value = None
 
-    def see(self, step: int, confirmed_ids, refutations: int, sightings=()) -> None:
+    def see(self, step: int, confirmed_ids, refutations: int, found: int = 0, first_seen: int = 0) -> None:
         self.step = max(self.step, int(step))
         if len(confirmed_ids):
             self.last_seen[np.asarray(confirmed_ids, int)] = step
         self.refuted_at += [int(step)] * int(refutations)
-        if self.group_log_ratio and len(sightings):
-            self.sighted = np.vstack([self.sighted, np.asarray(sightings, float).reshape(-1, 2)])
-            self.sighted_at = np.append(self.sighted_at, np.full(len(sightings), int(step)))
-
-    def _groups_found(self) -> np.ndarray:
-        """The step each big group of hazards no map had was found (its BIG_GROUP-th hazard)."""
-        if len(self.sighted) < BIG_GROUP:
-            return np.zeros(0, int)
-        label = hazard_groups(self.sighted, self.link)
-        sizes = np.bincount(label)
-        return np.array([np.sort(self.sighted_at[label == g])[BIG_GROUP - 1] for g in np.flatnonzero(sizes >= BIG_GROUP)],
-                        int)
+        if self.finds and (found or first_seen):
+            self.found_at.append((int(step), int(found), int(first_seen)))
 
     def posterior(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P(each hypothesis), whether the chart has changed by now under it, the changed state's Beta (a, b) under
         it), hypotheses the support's taus then "never"; cached while nothing new was seen."""
-        key = (self.step, len(self.refuted_at), int(self.last_seen.sum()), len(self.sighted))
+        key = (self.step, len(self.refuted_at), int(self.last_seen.sum()), len(self.found_at))
         if self._key == key:
             return self._value
         ref = np.array(self.refuted_at, int)
@@ -84,10 +70,12 @@ class ChartState:
         R = (ref[None, :] >= taus[:, None]).sum(axis=1) if len(ref) else np.zeros(len(taus), int)
         E = len(ref) - R
         a, b = self.a_c + C, self.b_c + R
-        found = self._groups_found()
-        G = (found[None, :] >= taus[:, None]).sum(axis=1) if len(found) else np.zeros(len(taus), int)
-        log_like = (E * math.log(CONTRADICTION_ODDS) + _log_beta(a, b) - _log_beta(self.a_c, self.b_c)
-                    + G * self.group_log_ratio)
+        log_like = E * math.log(CONTRADICTION_ODDS) + _log_beta(a, b) - _log_beta(self.a_c, self.b_c)
+        if self.found_at:
+            f = np.array(self.found_at)
+            since = f[None, :, 0] >= taus[:, None]
+            N, V = (since * f[None, :, 1]).sum(axis=1), (since * f[None, :, 2]).sum(axis=1)
+            log_like = log_like + N * math.log1p(self.mu1 / self.mu0) - self.mu1 * V
         log_like = np.append(log_like, len(ref) * math.log(CONTRADICTION_ODDS))
         lp = self.log_prior + log_like
         p = np.exp(lp - lp.max())

@@ -71,8 +71,8 @@ class MapPrior:
     change_step_hi: int = 0
     changed_trust: float = 0.5
     changed_trust_strength: float = 2.0
-    changed_new_groups: float = 0.0  # big groups no map had per mission, with the chart changed and not
-    unchanged_new_groups: float = 0.0
+    changed_new_per_cell: float = 0.0  # hazards no map had per cell, with the chart changed and not
+    unchanged_new_per_cell: float = 0.0
 
     @classmethod
     def of(cls, belief) -> "MapPrior":
@@ -105,8 +105,8 @@ class MapBelief:
         self.seen_origin = np.zeros(0, int)  # each seen row's row of origin, -1 for hazards no map had
         # the chart's two states (companion.chart_state), or None: one time-invariant trust
         self.chart_state = ChartState(len(h), prior.change_rate, prior.change_step_lo, prior.change_step_hi,
-                                      prior.changed_trust, prior.changed_trust_strength, prior.changed_new_groups,
-                                      prior.unchanged_new_groups, prior.group_link) \
+                                      prior.changed_trust, prior.changed_trust_strength, prior.changed_new_per_cell,
+                                      prior.unchanged_new_per_cell) \
             if prior.change_rate > 0.0 else None
         self.step = -1  # the last step folded in
         self._seen_keys = (self.seen, [])  # (the seen array, its rows' keys): re-keyed when `seen` is replaced
@@ -249,7 +249,7 @@ class MapBelief:
         fov = self.fov_radius
         changed = False
         self.step = self.step + 1 if step is None else int(step)
-        seen_again, refutations = [], 0  # of the chart, for the chart's two states
+        seen_again, refutations, first_seen = [], 0, 0  # of the chart and cells first seen, for the chart's two states
         # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
         # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
         if not blind:
@@ -258,6 +258,7 @@ class MapBelief:
                 sx, sy, near = box
                 newly = near & ~self.viewed[sx, sy]
                 if newly.any():
+                    first_seen = int(newly.sum())
                     self.viewed[sx, sy] |= newly
                     changed = True
         used = np.zeros(len(det), bool)
@@ -329,7 +330,7 @@ class MapBelief:
                 self.seen = self.seen[-self.max_seen:]
                 self.seen_origin = self.seen_origin[-self.max_seen:]
         if self.chart_state is not None:
-            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, unmapped[:, :2])
+            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, len(unmapped), first_seen)
         if changed:
             self.version += 1
         return changed

@@ -269,10 +269,10 @@ class Belief:
     change_step_hi: int = num(0, 0, 100_000, integer=True)
     changed_trust: float = num(0.5, 0, 0.999, lo_open=True)  # once changed: prior mean P(a chart group is still there)
     changed_trust_strength: float = num(2.0, 0, 1e6, lo_open=True)  # its weight in confirmations
-    # new groups of hazards (BIG_GROUP or more, no map had them) per mission, with the chart changed and not: a
-    # group found says "changed" by their ratio; 0 for either: the groups found say nothing of the chart
-    changed_new_groups: float = num(0.0, 0, 1e6)
-    unchanged_new_groups: float = num(0.0, 0, 1e6)
+    # hazards no map had per cell, with the chart changed and not: what the sensor finds since tau, against the
+    # cells it first saw since, weighs the two states as Poisson counts; 0 for either: finds say nothing of the chart
+    changed_new_per_cell: float = num(0.0, 0, 1e6)
+    unchanged_new_per_cell: float = num(0.0, 0, 1e6)
     # where a moved group lands: a mixture of three generic components, weights normally from the prior file
     place_near_goals: float = num(0.0, 0, 1)  # near the goals, at the distances the map's groups lie from them
     place_near_sightings: float = num(0.0, 0, 1)  # near the hazards seen that no map had

@@ -11,9 +11,9 @@ stream) is read for
               hazards (change_rate), the 10 % and 90 % quantiles of the step of the first loss
               (change_step_lo, _hi), and the chart's share still there from that step on, averaged over
               those steps; Beta over the changed missions by moments (changed_trust, _strength); the
-              groups of BIG_GROUP or more hazards no chart had (events' and spawns' together, grouped as
-              the belief groups them) per mission, changed and not (changed_new_groups,
-              unchanged_new_groups: the latter with half a group in one pseudo-mission, so never 0)
+              hazards no chart had (events' and spawns' together) per cell, changed missions and not
+              (changed_new_per_cell, unchanged_new_per_cell: the latter with half a hazard in one
+              pseudo-mission, so never 0)
     relocate  of the chart's groups a change removes, the share for which new groups appear
     placement where each new group (hazards no chart had, grouped as the belief groups them) lands:
               the mixture weights of the belief's three components fitted by EM on the landing cells'
@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.chart_state import BIG_GROUP
 from companion.map_samples import group_placement, hazard_groups
 from companion.motion_belief import dust_total_slip
 from mission_specs import load_spec
@@ -68,7 +67,7 @@ class Tally:
     stale: list = field(default_factory=list)  # (weight, stale?, first change step or None)
     trust: list = field(default_factory=list)  # (weight, rho_i)
     change: list = field(default_factory=list)  # (weight, step of the chart's first loss or None, share after it,
-    #                                              big groups of hazards no chart had)
+    #                                              hazards no chart had per cell)
     lost_groups: float = 0.0  # weighted
     moved_groups: float = 0.0
     landings: list = field(default_factory=list)  # (weight, likelihoods (3,))
@@ -140,10 +139,8 @@ def tally_mission(t: Tally, spec: MissionSpec, world: DeliveryWorld, weight: flo
     final_n = changes[-1][1] if changes else chart_n
     lost_rows = _rows({k: n - min(n, final_n.get(k, 0)) for k, n in chart_n.items()})
     spawn_rows = np.vstack(list(spawned.values())) if spawned else np.zeros((0, 4))
-    if len(chart):  # the big groups no chart had, as the belief's two states count them
-        found = np.vstack([new_rows, spawn_rows])
-        sizes = np.bincount(hazard_groups(found, belief.group_link)) if len(found) else np.zeros(0, int)
-        t.change[-1] = t.change[-1][:3] + (int((sizes >= BIG_GROUP).sum()),)
+    if len(chart):  # the hazards no chart had per cell, as the belief's two states count them
+        t.change[-1] = t.change[-1][:3] + ((len(new_rows) + len(spawn_rows)) / (W * H),)
     chart_groups = hazard_groups(chart, belief.group_link)
     lost_keys = set(hazard_keys(lost_rows))
     lost_g = {int(g) for g, key in zip(chart_groups, hazard_keys(chart)) if key in lost_keys}
@@ -276,11 +273,12 @@ def estimate(t: Tally) -> tuple[dict, dict]:
         values["change_rate"] = float(sum(w for w, _, _ in lost) / w_all)
         kept = [(w, g) for w, s, _, g in t.change if s is None]
         if lost and kept:
-            values["changed_new_groups"] = float(sum(w * g for w, s, _, g in t.change if s is not None)
-                                                 / sum(w for w, _, _ in lost))
+            values["changed_new_per_cell"] = float(sum(w * g for w, s, _, g in t.change if s is not None)
+                                                   / sum(w for w, _, _ in lost))
             w_bar = sum(w for w, _ in kept) / len(kept)
-            values["unchanged_new_groups"] = float((sum(w * g for w, g in kept) + 0.5 * w_bar)
-                                                   / (sum(w for w, _ in kept) + w_bar))
+            cells = t.cells[-1][1]
+            values["unchanged_new_per_cell"] = float((sum(w * g for w, g in kept) + 0.5 / cells * w_bar)
+                                                     / (sum(w for w, _ in kept) + w_bar))
         if lost:
             values["change_step_lo"], values["change_step_hi"] = _quantiles([(w, s) for w, s, _ in lost], (0.1, 0.9))
             m, v = _moments([(w, a) for w, _, a in lost])

@@ -106,27 +106,41 @@ def test_a_fitted_prior_file_with_the_change_fields_round_trips(tmp_path):
     assert b.chart_state is not None and list(b.chart_state.taus) == [10]
 
 
-def _far_cluster(n: int, spacing: float) -> np.ndarray:
-    """n craters no map had, in a row `spacing` cells apart, in the grid's far corner."""
-    return np.array([[90.0 - i * spacing, 90.0, 1.0, 0.0] for i in range(n)])
+def _far_cluster(n: int) -> np.ndarray:
+    """n craters no map had, a cell apart, in the grid's far corner."""
+    return np.array([[45.0 - i, 45.0, 1.0, 0.0] for i in range(n)])
 
 
-def test_a_new_group_found_after_the_change_step_raises_p_changed_and_scattered_finds_do_not():
-    groups = dict(TWO_STATES, changed_new_groups=2.0, unchanged_new_groups=0.1)
-    cluster, scattered, none = _belief(**groups), _belief(**groups), _belief(**groups)
+def test_hazards_no_map_had_found_after_the_change_step_raise_p_changed_and_before_it_do_not():
+    finds = dict(TWO_STATES, changed_new_per_cell=0.04, unchanged_new_per_cell=0.005)
+    found, none = _belief(**finds), _belief(**finds)
     for t in range(14):
         none.update(*FAR, [], step=t)
-        cluster.update(*FAR, [], step=t)
-        scattered.update(*FAR, [], step=t)
-    c, s = _far_cluster(6, 1.0), _far_cluster(6, 10.0)  # 6 linked within group_link 4, or 6 apart
-    cluster.update(float(c[:, 0].mean()), 90.0, c, step=14)
-    scattered.update(float(s[:, 0].mean()), 90.0, s, step=14)
+        found.update(*FAR, [], step=t)
+    c = _far_cluster(6)
+    found.update(42.0, 45.0, c, step=14)
     none.update(*FAR, [], step=14)
-    assert none.chart_state.p_changed() == scattered.chart_state.p_changed()
-    assert cluster.chart_state.p_changed() > 0.6 > none.chart_state.p_changed()
-    # the same group found before the change step says nothing of it
-    early = _belief(**groups)
-    early.update(float(c[:, 0].mean()), 90.0, c, step=2)
+    assert found.chart_state.p_changed() > 0.9 and abs(none.chart_state.p_changed() - 0.2) < 1e-9
+    # the same finds before the change step say nothing of it
+    early = _belief(**finds)
+    early.update(*FAR, [], step=0)
+    early.update(42.0, 45.0, c, step=2)
+    later = _belief(**finds)
+    later.update(*FAR, [], step=0)
+    later.update(42.0, 45.0, [], step=2)
     for t in range(3, 15):
         early.update(*FAR, [], step=t)
-    assert early.chart_state.p_changed() == none.chart_state.p_changed()
+        later.update(*FAR, [], step=t)
+    assert abs(early.chart_state.p_changed() - later.chart_state.p_changed()) < 1e-12
+    # many cells first seen since the change step, empty, say the chart held
+    empty = _belief(**finds)
+    for t in range(10):
+        empty.update(*FAR, [], step=t)
+    o, fov = empty.origin, empty.fov_radius
+    clear = [(x, y) for x in range(0, empty.size[0], 6) for y in range(0, empty.size[1], 6)
+             if (np.hypot(o[:, 0] - x, o[:, 1] - y) > o[:, 2] + fov + 1).all()]
+    assert len(clear) >= 10
+    for t, (x, y) in enumerate(clear[:10], start=10):  # views away from every a-priori hazard: nothing refuted
+        empty.update(float(x), float(y), [], step=t)
+    assert not empty.refuted_ids
+    assert empty.chart_state.p_changed() < 0.2 - 0.05
