@@ -38,6 +38,12 @@ def test_the_stale_rate_is_the_population_share_of_changing_worlds_and_motion_fo
     values, stale, _ = prior_fit.fit(pop, 5, False)
     assert stale["rate"] == pytest.approx(0.75)
     assert values["prior_trust"] < 0.5  # three worlds in four lose their chart at step 10 of 100
+    # the chart's two states: the same worlds, the loss's step, and the changed chart's share (a replaced map
+    # keeps few of the chart's hazards); the changed worlds find more hazards no chart had than the static one
+    assert values["change_rate"] == pytest.approx(0.75)
+    assert (values["change_step_lo"], values["change_step_hi"]) == (10, 10)
+    assert values["changed_trust"] < 0.2
+    assert values["changed_new_per_cell"] > 5 * values["unchanged_new_per_cell"] > 0.0
     assert values["motion_strength"] == prior_fit.STRENGTH_CAP  # every truth's slip is its spec's own
     assert values["motion_shift"] == 0.0 and values["motion_dust_shift"] == 0.0
     mism = prior_fit.fit(_population(tmp_path, {"experiment1_static": 1, "mismatch_truth_noise": 1}), 2, False)[0]
