@@ -11,11 +11,14 @@ support, and "never" (no change within the mission); the likelihood of what was 
     a refutation at a step >= tau             counts against it (Beta-binomial, so a group kept whole
                                               or lost whole is not counted as independent hazards)
     a refutation before tau, or with "never"  CONTRADICTION_ODDS each: the chart was wrong unchanged
-    N hazards no map had found at steps >= tau, over the V cells first seen at those steps:
-                                              Poisson, mu0 + mu1 per cell changed, mu0 not (the fitted
-                                              `unchanged_new_per_cell`, `changed_new_per_cell`): a factor
-                                              ((mu0 + mu1) / mu0)^N exp(-mu1 V). Moved clusters found say
-                                              "changed", many cells seen empty since tau say "not"
+    N hazards no map had found at steps >= tau
+                                              ((mu0 + mu1) / mu0)^N, mu0 + mu1 and mu0 the fitted hazards
+                                              no chart had per cell, changed and not (`changed_new_per_cell`,
+                                              `unchanged_new_per_cell`): the Poisson ratio of the finds. The
+                                              cells seen empty are not counted (their exp(-mu1 V) took the
+                                              change from rovers that had not yet reached the moved
+                                              clusters: those land near the goals, not uniformly;
+                                              docs/experiments.md, candidate 3)
 
 Each chart hazard counts once, at the last step it was seen (in view and reported), so a cluster seen
 again after tau says the chart held. Under tau > now the chart is unchanged now: the same likelihood
@@ -46,16 +49,16 @@ class ChartState:
         # the Poisson rates of hazards no map had per cell: mu0 with the chart unchanged, mu0 + mu1 changed
         self.mu0, self.mu1 = unchanged_per_cell, max(changed_per_cell - unchanged_per_cell, 0.0)
         self.finds = self.mu0 > 0.0 and self.mu1 > 0.0  # else finds are no evidence of a change
-        self.found_at: list[tuple[int, int, int]] = []  # (step, hazards no map had found, cells first seen)
+        self.found_at: list[tuple[int, int]] = []  # (step, hazards no map had found)
         self._key = self._value = None
 
-    def see(self, step: int, confirmed_ids, refutations: int, found: int = 0, first_seen: int = 0) -> None:
+    def see(self, step: int, confirmed_ids, refutations: int, found: int = 0) -> None:
         self.step = max(self.step, int(step))
         if len(confirmed_ids):
             self.last_seen[np.asarray(confirmed_ids, int)] = step
         self.refuted_at += [int(step)] * int(refutations)
-        if self.finds and (found or first_seen):
-            self.found_at.append((int(step), int(found), int(first_seen)))
+        if self.finds and found:
+            self.found_at.append((int(step), int(found)))
 
     def posterior(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P(each hypothesis), whether the chart has changed by now under it, the changed state's Beta (a, b) under
@@ -74,8 +77,7 @@ class ChartState:
         if self.found_at:
             f = np.array(self.found_at)
             since = f[None, :, 0] >= taus[:, None]
-            N, V = (since * f[None, :, 1]).sum(axis=1), (since * f[None, :, 2]).sum(axis=1)
-            log_like = log_like + N * math.log1p(self.mu1 / self.mu0) - self.mu1 * V
+            log_like = log_like + (since * f[None, :, 1]).sum(axis=1) * math.log1p(self.mu1 / self.mu0)
         log_like = np.append(log_like, len(ref) * math.log(CONTRADICTION_ODDS))
         lp = self.log_prior + log_like
         p = np.exp(lp - lp.max())

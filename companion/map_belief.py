@@ -249,7 +249,7 @@ class MapBelief:
         fov = self.fov_radius
         changed = False
         self.step = self.step + 1 if step is None else int(step)
-        seen_again, refutations, first_seen = [], 0, 0  # of the chart and cells first seen, for the chart's two states
+        seen_again, refutations = [], 0  # of the chart, for the chart's two states
         # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
         # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
         if not blind:
@@ -258,7 +258,6 @@ class MapBelief:
                 sx, sy, near = box
                 newly = near & ~self.viewed[sx, sy]
                 if newly.any():
-                    first_seen = int(newly.sum())
                     self.viewed[sx, sy] |= newly
                     changed = True
         used = np.zeros(len(det), bool)
@@ -330,7 +329,7 @@ class MapBelief:
                 self.seen = self.seen[-self.max_seen:]
                 self.seen_origin = self.seen_origin[-self.max_seen:]
         if self.chart_state is not None:
-            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, len(unmapped), first_seen)
+            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, len(unmapped))
         if changed:
             self.version += 1
         return changed

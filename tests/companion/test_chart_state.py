@@ -132,15 +132,3 @@ def test_hazards_no_map_had_found_after_the_change_step_raise_p_changed_and_befo
         early.update(*FAR, [], step=t)
         later.update(*FAR, [], step=t)
     assert abs(early.chart_state.p_changed() - later.chart_state.p_changed()) < 1e-12
-    # many cells first seen since the change step, empty, say the chart held
-    empty = _belief(**finds)
-    for t in range(10):
-        empty.update(*FAR, [], step=t)
-    o, fov = empty.origin, empty.fov_radius
-    clear = [(x, y) for x in range(0, empty.size[0], 6) for y in range(0, empty.size[1], 6)
-             if (np.hypot(o[:, 0] - x, o[:, 1] - y) > o[:, 2] + fov + 1).all()]
-    assert len(clear) >= 10
-    for t, (x, y) in enumerate(clear[:10], start=10):  # views away from every a-priori hazard: nothing refuted
-        empty.update(float(x), float(y), [], step=t)
-    assert not empty.refuted_ids
-    assert empty.chart_state.p_changed() < 0.2 - 0.05
