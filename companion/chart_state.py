@@ -11,15 +11,14 @@ support, and "never" (no change within the mission); the likelihood of what was 
     a refutation at a step >= tau             counts against it (Beta-binomial, so a group kept whole
                                               or lost whole is not counted as independent hazards)
     a refutation before tau, or with "never"  CONTRADICTION_ODDS each: the chart was wrong unchanged
-    hazards no map had found at steps >= tau, and the cells first seen at those steps: a Poisson
-                                              process, mu0 per cell unchanged (`unchanged_new_per_cell`),
-                                              mu0 + M d(c) changed, M = (`changed_new_per_cell` - mu0) x cells
-                                              the hazards a change brings and d the belief's own placement
-                                              density of where they land (near the goals as the chart's
-                                              groups lie from them, and uniform, at the prior file's
-                                              weights): a factor prod_finds (1 + M d(c) / mu0) x
-                                              exp(-M sum_{cells first seen} d(c)). Finds by the goals say
-                                              "changed", the goals' surroundings seen empty say "not"
+    N hazards no map had found at steps >= tau
+                                              ((mu0 + mu1) / mu0)^N, mu0 + mu1 and mu0 the fitted hazards
+                                              no chart had per cell, changed and not (`changed_new_per_cell`,
+                                              `unchanged_new_per_cell`): the Poisson ratio of the finds. The
+                                              cells seen empty are not counted (their exp(-mu1 V) took the
+                                              change from rovers that had not yet reached the moved
+                                              clusters: those land near the goals, not uniformly;
+                                              docs/experiments.md, candidate 3)
 
 Each chart hazard counts once, at the last step it was seen (in view and reported), so a cluster seen
 again after tau says the chart held. Under tau > now the chart is unchanged now: the same likelihood
@@ -38,7 +37,7 @@ CONTRADICTION_ODDS = 0.05
 
 class ChartState:
     def __init__(self, n_chart: int, rate: float, step_lo: int, step_hi: int, trust: float, strength: float,
-                 changed_per_cell: float = 0.0, unchanged_per_cell: float = 0.0, density: np.ndarray | None = None):
+                 changed_per_cell: float = 0.0, unchanged_per_cell: float = 0.0):
         lo, hi = int(step_lo), int(max(step_lo, step_hi))
         self.taus = np.arange(lo, hi + 1)
         self.log_prior = np.log(np.append(np.full(len(self.taus), rate / len(self.taus)), 1.0 - rate)
@@ -47,26 +46,19 @@ class ChartState:
         self.last_seen = np.full(n_chart, -1)  # step each chart hazard was last seen in view and reported
         self.refuted_at: list[int] = []  # the step of each refutation (an a-priori hazard or a seen one gone)
         self.step = -1
-        # the Poisson intensities of hazards no map had: mu0 per cell with the chart unchanged, mu0 + M d(c) changed
-        self.density = density
-        self.mu0 = unchanged_per_cell
-        self.M = max(changed_per_cell - unchanged_per_cell, 0.0) * (len(density) if density is not None else 0)
-        self.finds = self.mu0 > 0.0 and self.M > 0.0  # else finds are no evidence of a change
-        self.found_at: list[tuple[int, float]] = []  # (step, log-intensity ratio of a find, or -M d of cells seen)
+        # the Poisson rates of hazards no map had per cell: mu0 with the chart unchanged, mu0 + mu1 changed
+        self.mu0, self.mu1 = unchanged_per_cell, max(changed_per_cell - unchanged_per_cell, 0.0)
+        self.finds = self.mu0 > 0.0 and self.mu1 > 0.0  # else finds are no evidence of a change
+        self.found_at: list[tuple[int, int]] = []  # (step, hazards no map had found)
         self._key = self._value = None
 
-    def see(self, step: int, confirmed_ids, refutations: int, found_cells=(), first_seen_cells=()) -> None:
-        """Step `step`'s evidence: chart hazards seen (origin rows), refutations, and the flat cells of the hazards
-        no map had found and of the cells first seen."""
+    def see(self, step: int, confirmed_ids, refutations: int, found: int = 0) -> None:
         self.step = max(self.step, int(step))
         if len(confirmed_ids):
             self.last_seen[np.asarray(confirmed_ids, int)] = step
         self.refuted_at += [int(step)] * int(refutations)
-        if self.finds and (len(found_cells) or len(first_seen_cells)):
-            d = self.density
-            w = float(np.log1p(self.M * d[np.asarray(found_cells, int)] / self.mu0).sum()) \
-                - self.M * float(d[np.asarray(first_seen_cells, int)].sum())
-            self.found_at.append((int(step), w))
+        if self.finds and found:
+            self.found_at.append((int(step), int(found)))
 
     def posterior(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P(each hypothesis), whether the chart has changed by now under it, the changed state's Beta (a, b) under
@@ -85,7 +77,7 @@ class ChartState:
         if self.found_at:
             f = np.array(self.found_at)
             since = f[None, :, 0] >= taus[:, None]
-            log_like = log_like + (since * f[None, :, 1]).sum(axis=1)
+            log_like = log_like + (since * f[None, :, 1]).sum(axis=1) * math.log1p(self.mu1 / self.mu0)
         log_like = np.append(log_like, len(ref) * math.log(CONTRADICTION_ODDS))
         lp = self.log_prior + log_like
         p = np.exp(lp - lp.max())

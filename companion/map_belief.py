@@ -106,7 +106,7 @@ class MapBelief:
         # the chart's two states (companion.chart_state), or None: one time-invariant trust
         self.chart_state = ChartState(len(h), prior.change_rate, prior.change_step_lo, prior.change_step_hi,
                                       prior.changed_trust, prior.changed_trust_strength, prior.changed_new_per_cell,
-                                      prior.unchanged_new_per_cell, self._landing_density()) \
+                                      prior.unchanged_new_per_cell) \
             if prior.change_rate > 0.0 else None
         self.step = -1  # the last step folded in
         self._seen_keys = (self.seen, [])  # (the seen array, its rows' keys): re-keyed when `seen` is replaced
@@ -134,19 +134,6 @@ class MapBelief:
         self._groups_version = None
         self._near = None  # (sightings, cells seen, how many, their counts near each cell) at the last version
         self._kernel_at = None  # the kernel's cells as offsets on the padded grid, and their weights
-
-    def _landing_density(self) -> np.ndarray:
-        """(W x H,) where the belief's placement puts a moved group, before anything is seen: the near-goals
-        component (the mixture over anchors `_relocate` draws from) and the uniform one, at their prior weights
-        (the sightings component, with nothing seen, is the uniform rate)."""
-        C = self.size[0] * self.size[1]
-        w = self.placement_weights.copy()
-        uniform = np.full(C, 1.0 / C)
-        if self._placement is None or w.sum() <= 0.0:
-            return uniform
-        w /= w.sum()
-        near = self._placement[0].sum(axis=0)
-        return w[0] * near / near.sum() + (1.0 - w[0]) * uniform
 
     # -- what the rest of the core reads
     @property
@@ -262,7 +249,7 @@ class MapBelief:
         fov = self.fov_radius
         changed = False
         self.step = self.step + 1 if step is None else int(step)
-        seen_again, refutations, first_seen = [], 0, np.zeros(0, int)  # for the chart's two states
+        seen_again, refutations = [], 0  # of the chart, for the chart's two states
         # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
         # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
         if not blind:
@@ -271,9 +258,6 @@ class MapBelief:
                 sx, sy, near = box
                 newly = near & ~self.viewed[sx, sy]
                 if newly.any():
-                    if self.chart_state is not None:
-                        bx, by = np.nonzero(newly)
-                        first_seen = (bx + sx.start) * self.size[1] + by + sy.start
                     self.viewed[sx, sy] |= newly
                     changed = True
         used = np.zeros(len(det), bool)
@@ -324,11 +308,9 @@ class MapBelief:
         unmapped = det[~used] if len(det) else det
         new_ids = np.array(self.confirmed_ids[n_confirmed:], int)
         W, H = self.size
-        found_cells = np.zeros(0, int)
         if len(unmapped):  # rint rounds half to even, as round() did per row
             cx = np.clip(np.rint(unmapped[:, 0]), 0, W - 1).astype(int)
             cy = np.clip(np.rint(unmapped[:, 1]), 0, H - 1).astype(int)
-            found_cells = cx * H + cy
             kinds = unmapped[:, 3].astype(int)
             for k in KINDS:
                 of_k = kinds == k
@@ -347,7 +329,7 @@ class MapBelief:
                 self.seen = self.seen[-self.max_seen:]
                 self.seen_origin = self.seen_origin[-self.max_seen:]
         if self.chart_state is not None:
-            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, found_cells, first_seen)
+            self.chart_state.see(self.step, new_ids.tolist() + seen_again, refutations, len(unmapped))
         if changed:
             self.version += 1
         return changed

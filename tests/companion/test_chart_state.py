@@ -132,18 +132,3 @@ def test_hazards_no_map_had_found_after_the_change_step_raise_p_changed_and_befo
         early.update(*FAR, [], step=t)
         later.update(*FAR, [], step=t)
     assert abs(early.chart_state.p_changed() - later.chart_state.p_changed()) < 1e-12
-    # the goals' surroundings seen empty since the change step say the chart held, far corners barely
-    near_goals, far = _belief(**finds), _belief(**finds)
-    o, fov = near_goals.origin, near_goals.fov_radius
-    clear = [(x, y) for x in range(0, near_goals.size[0], 3) for y in range(0, near_goals.size[1], 3)
-             if (np.hypot(o[:, 0] - x, o[:, 1] - y) > o[:, 2] + fov + 1).all()]
-    d = near_goals._landing_density().reshape(near_goals.size)
-    clear.sort(key=lambda c: -d[c])
-    for b, cells in ((near_goals, clear[:8]), (far, clear[-8:])):
-        for t in range(10):
-            b.update(*FAR, [], step=t)
-        for t, (x, y) in enumerate(cells, start=10):  # away from every a-priori hazard: nothing refuted
-            b.update(float(x), float(y), [], step=t)
-        assert not b.refuted_ids
-    assert near_goals.chart_state.p_changed() < far.chart_state.p_changed() <= 0.2
-    assert near_goals.chart_state.p_changed() < 0.15
