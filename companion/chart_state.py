@@ -20,6 +20,10 @@ support, and "never" (no change within the mission); the likelihood of what was 
                                               clusters: those land near the goals, not uniformly;
                                               docs/experiments.md, candidate 3)
 
+Not the default: no shipped prior file sets `change_rate`, because none of the five variants measured
+on the training seeds (docs/experiments.md, "A map that goes stale at a known time") met the decision
+rule; this is the fourth, the one with the best pooled figures.
+
 Each chart hazard counts once, at the last step it was seen (in view and reported), so a cluster seen
 again after tau says the chart held. Under tau > now the chart is unchanged now: the same likelihood
 as "never" until tau comes, which is why P(changed by now) rises with the step before any evidence.

@@ -269,8 +269,8 @@ class Belief:
     change_step_hi: int = num(0, 0, 100_000, integer=True)
     changed_trust: float = num(0.5, 0, 0.999, lo_open=True)  # once changed: prior mean P(a chart group is still there)
     changed_trust_strength: float = num(2.0, 0, 1e6, lo_open=True)  # its weight in confirmations
-    # hazards no map had per cell, with the chart changed and not: what the sensor finds since tau, against the
-    # cells it first saw since, weighs the two states as Poisson counts; 0 for either: finds say nothing of the chart
+    # hazards no map had per cell, with the chart changed and not: each one the sensor finds since tau weighs
+    # "changed at tau" by their Poisson ratio; 0 for either: finds say nothing of the chart
     changed_new_per_cell: float = num(0.0, 0, 1e6)
     unchanged_new_per_cell: float = num(0.0, 0, 1e6)
     # where a moved group lands: a mixture of three generic components, weights normally from the prior file
