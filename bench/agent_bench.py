@@ -293,8 +293,15 @@ def bench_lockstep(report: dict, episodes: int = 20, spec_path: Path = DEMO, min
     from mission_specs import load_spec
     from etgoa_msgs.ports import free_tcp_endpoint
 
+    from companion.warmup import warm
+    from mission_specs.model.agent_view import AgentView
+    from mission_specs.model.chart import a_priori_map
+
     spec = load_spec(spec_path)
     policies = spec_policies(spec)
+    # as `etgoa companion` does before its first frame: without it the first episode's step 1 loaded the
+    # watch kernels (16-20 ms, the one plain step over 10 ms of every run: a compile the product never has)
+    warm(AgentView.of(spec), policies, a_priori_map(spec, 0))
     endpoint = free_tcp_endpoint()
     feed = Feed(make_config("peer", listen=[endpoint]), "bench")
     gcs = _gcs_process(endpoint)
