@@ -11,13 +11,14 @@ import argparse
 import re
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from etgoa.experiments import calibration_experiment, difficulty, frontier, in_mission, performance, report
 from etgoa.experiments.common import CSV_COLUMNS, load_specs
 from etgoa.experiments.executors import LOCAL_CLUSTER
 from etgoa.experiments.files import write_csv, write_json
-from etgoa.experiments.runner import TRANSPORTS
+from etgoa.experiments.runner import TRANSPORTS, episode_seeds
 from etgoa.experiments.stats import ALPHA
 from mission_specs.priors import PriorError
 from mission_specs import BELIEFS, MAPPINGS, PREDICTIVES, SI_METHODS, TRIGGERS, SpecError
@@ -174,19 +175,24 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     common = dict(episodes=episodes, seed=args.seed, jobs=args.jobs, transport=args.transport,
                   progress=not args.no_progress, scheduler=args.scheduler)
-    try:
-        if module is performance:
-            results, rows = performance.run(specs, performance.Settings(
-                calibration_episodes=calibration_default(episodes) if args.calibration_episodes is None
-                else args.calibration_episodes, **common))
-            columns = CSV_COLUMNS
-        else:
-            results, rows = difficulty.run(specs, difficulty.Settings(**common))
-            columns = difficulty.csv_columns(results)
-    except ValueError as e:
-        print(f"etgoa experiment {args.experiment}: {e}", file=sys.stderr)
-        return 2
-    results["figures"] = module.write_figures(results, specs, out)
+    # The example map needs no results: its episode, its drawing and matplotlib's imports (2-3 s of one
+    # core) run beside the workers' episodes instead of after them
+    with ThreadPoolExecutor(1, thread_name_prefix="map-figure") as beside:
+        map_figure = beside.submit(module.map_figure, specs, episode_seeds(args.seed, episodes)[0], out)
+        try:
+            if module is performance:
+                results, rows = performance.run(specs, performance.Settings(
+                    calibration_episodes=calibration_default(episodes) if args.calibration_episodes is None
+                    else args.calibration_episodes, **common))
+                columns = CSV_COLUMNS
+            else:
+                results, rows = difficulty.run(specs, difficulty.Settings(**common))
+                columns = difficulty.csv_columns(results)
+        except ValueError as e:
+            map_figure.cancel()
+            print(f"etgoa experiment {args.experiment}: {e}", file=sys.stderr)
+            return 2
+        results["figures"] = module.result_figures(results, out) + map_figure.result()
     results["timing"]["total_s"] = round(time.perf_counter() - t0, 3)
     write_json(out / "results.json", results)
     write_csv(out / "episodes.csv", rows, columns)

@@ -17,7 +17,6 @@ from typing import Sequence
 
 from etgoa.experiments import same_information, verdicts
 from etgoa.experiments.common import assessment_settings
-from etgoa.experiments.figures import reliability_by_k_figure, save_figure
 from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
@@ -64,6 +63,8 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
 
 def reliability_figure(name: str, by_k: dict, path_stem: Path) -> list[str]:
     """One reliability diagram per spec, a panel per k (figures.reliability_by_k_figure)."""
+    from etgoa.experiments.figures import reliability_by_k_figure, save_figure  # matplotlib: not before the run
+
     save_figure(reliability_by_k_figure(name, by_k), path_stem.with_suffix(".png"))
     return [path_stem.with_suffix(".png").name, path_stem.with_suffix(".svg").name]
 

@@ -13,6 +13,7 @@ from mission_specs import MissionSpec, load_spec
 
 SHIPPED = mission_specs.shipped()  # name -> path of the specs installed with the package
 
+STRATEGY_LABELS = {"random": "random", "goa": "GOA", "etgoa": "ET-GOA", "periodic": "periodic"}
 CSV_COLUMNS = ["group", "strategy", "episode", "seed", "delivered", "broken", "steps", "hits", "goal",
                "assessments", "trigger_steps", "triggers", "compute_ms", "wall_ms", "initial_success_probability"]
 

@@ -13,7 +13,6 @@ from typing import Sequence
 
 import numpy as np
 
-from etgoa.experiments import figures
 from etgoa.experiments.common import (
     CSV_COLUMNS,
     SHIPPED,
@@ -120,9 +119,17 @@ def csv_columns(results: dict) -> list[str]:
     return CSV_COLUMNS + [f"{k}_{p}" for p in results["points"] for k in ("confidence", "step")]
 
 
-def write_figures(results: dict, specs: Sequence[MissionSpec], out: Path) -> list[str]:
+def map_figure(specs: Sequence[MissionSpec], seed: int, out: Path) -> list[str]:
+    """Fig. 1 for both arms (the episode of `seed`, the run's first): needs no results, so it can be drawn
+    while the episodes run."""
+    from etgoa.experiments import figures  # matplotlib: a second of imports no worker waits for
+
+    return figures.file_names([figures.example_maps([example_map(s, seed, STRATEGY) for s in specs], out / "map.png")])
+
+
+def result_figures(results: dict, out: Path) -> list[str]:
+    """Fig. 3, confidence over time per arm."""
+    from etgoa.experiments import figures
+
     traces = {arm: a["trace"] for arm, a in results["arms"].items()}
-    made = [figures.confidence(traces, results["events"], out / "confidence.png"),
-            figures.example_maps([example_map(s, results["episode_seeds"][0], STRATEGY) for s in specs],
-                                 out / "map.png")]
-    return [name for p in made for name in (p.name, p.with_suffix(".svg").name)]  # each PNG has its SVG
+    return figures.file_names([figures.confidence(traces, results["events"], out / "confidence.png")])

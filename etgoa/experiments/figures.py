@@ -17,10 +17,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 from scipy import stats
 
+from etgoa.experiments.common import STRATEGY_LABELS
 from etgoa.experiments.maps import ExampleMap
+from etgoa.experiments.stats import wilson
 from mission_specs.model.hazards import CRATER, DUST
 
-STRATEGY_LABELS = {"random": "random", "goa": "GOA", "etgoa": "ET-GOA", "periodic": "periodic"}
 STRATEGY_COLORS = {"random": "#9e9e9e", "goa": "#1f77b4", "etgoa": "#d62728", "periodic": "#2ca02c"}
 ARM_COLORS = ["#1f77b4", "#ff7f0e"]  # the paper: easy->hard->easy blue, hard->easy->hard orange
 
@@ -41,6 +42,11 @@ def save_figure(fig: Figure, path: Path) -> Path:
     return path
 
 
+def file_names(made: Sequence[Path]) -> list[str]:
+    """The files `save_figure` wrote for each PNG: it and its SVG."""
+    return [name for p in made for name in (p.name, p.with_suffix(".svg").name)]
+
+
 def outlined(color: str = "black", width: float = 2.5) -> list:
     """A text outline, so labels stay readable over any hazard."""
     return [patheffects.withStroke(linewidth=width, foreground=color)]
@@ -53,17 +59,6 @@ def mean_ci(mean, sd_pop, n, level: float = 0.95):
         t = np.where(n >= 2, stats.t.ppf(0.5 + level / 2, np.maximum(n - 1, 1)), np.nan)
         half = t * sd_pop / np.sqrt(np.maximum(n - 1, 1))  # sd (ddof 1) / sqrt(n) = sd_pop / sqrt(n - 1)
     return mean - half, mean + half
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson interval of a proportion k / n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (c - h, c + h)
 
 
 def deliveries(envs: Mapping[str, Mapping[str, dict]], path: Path) -> Path:

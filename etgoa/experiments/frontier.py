@@ -27,9 +27,8 @@ from typing import Sequence
 import numpy as np
 
 from etgoa.experiments.common import RunSettings, group_name
-from etgoa.experiments.figures import wilson
 from etgoa.experiments.runner import EpisodeRunner, Task, episode_seeds
-from etgoa.experiments.stats import ALPHA, mcnemar, significant
+from etgoa.experiments.stats import ALPHA, mcnemar, significant, wilson
 from mission_specs import MissionSpec
 
 EVIDENCE_DELTAS = (0.002, 0.01, 0.05, 0.2, 0.5)  # evidence 500 (rare) .. 2 (about every surprising step)

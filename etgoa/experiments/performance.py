@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from etgoa.experiments import figures
 from etgoa.experiments.calibration import calibration
 from etgoa.experiments.common import (
     SHIPPED,
@@ -108,15 +107,24 @@ def run(specs: Sequence[MissionSpec], cfg: Settings) -> tuple[dict, list[dict]]:
     return results, rows
 
 
-def write_figures(results: dict, specs: Sequence[MissionSpec], out: Path) -> list[str]:
-    made = [figures.deliveries(results["environments"], out / "deliveries.png")]
-    # the example map: the dynamic environment shows both maps (episode 0, ET-GOA)
+def map_figure(specs: Sequence[MissionSpec], seed: int, out: Path) -> list[str]:
+    """Fig. 1, the example map: the dynamic environment shows both maps (ET-GOA's episode of `seed`, the run's
+    first). It needs no results, so it can be drawn while the episodes run."""
+    from etgoa.experiments import figures  # matplotlib: a second of imports no worker waits for
+
     envs = [group_name(s) for s in specs]
     spec = specs[envs.index("dynamic")] if "dynamic" in envs else specs[0]
-    made.append(figures.example_maps([example_map(spec, results["episode_seeds"][0], "etgoa")], out / "map.png"))
+    return figures.file_names([figures.example_maps([example_map(spec, seed, "etgoa")], out / "map.png")])
+
+
+def result_figures(results: dict, out: Path) -> list[str]:
+    """Fig. 2, the deliveries, and the reliability diagram of the initial assessment when it was run."""
+    from etgoa.experiments import figures
+
+    made = [figures.deliveries(results["environments"], out / "deliveries.png")]
     cal = results.get("calibration")
     if cal:
         made.append(figures.reliability(cal["table"], cal["ece"],
                                         f"GOA, static, t = 0: {cal['episodes']} episodes, "
                                         f"{cal['rollouts']} rollouts", out / "reliability.png"))
-    return [name for p in made for name in (p.name, p.with_suffix(".svg").name)]  # each PNG has its SVG
+    return figures.file_names(made)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from etgoa.experiments import verdicts
-from etgoa.experiments.figures import STRATEGY_LABELS
+from etgoa.experiments.common import STRATEGY_LABELS
 
 NOISE_NOTE = (
     "The world model M is the truth's own transition function (`sitl_sim.world.transition`) with the "

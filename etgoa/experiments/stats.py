@@ -13,10 +13,28 @@ import warnings
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy import stats as st
 
 ALPHA = 0.05
 PAPER_CONDITIONS = ("random", "goa", "etgoa")  # the paper's three; "periodic" is our extra baseline
+
+
+def _scipy_stats():
+    """scipy.stats, imported at the first test: it takes about a second of one core, and an experiment
+    imports this module before it starts its workers but tests only after their episodes."""
+    from scipy import stats
+
+    return stats
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a proportion k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (c - h, c + h)
 
 
 def values(xs) -> np.ndarray:
@@ -45,7 +63,7 @@ def t_test(a, b, welch: bool) -> dict:
         return out
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        r = st.ttest_ind(a, b, equal_var=not welch)
+        r = _scipy_stats().ttest_ind(a, b, equal_var=not welch)
     out.update(t=_num(r.statistic), df=_num(r.df), p=_num(r.pvalue))
     return out
 
@@ -67,7 +85,7 @@ def anova(groups: Mapping[str, Sequence]) -> dict:
         return out
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        r = st.f_oneway(*data)
+        r = _scipy_stats().f_oneway(*data)
     out.update(F=_num(r.statistic), p=_num(r.pvalue))
     return out
 
@@ -81,7 +99,7 @@ def tukey(groups: Mapping[str, Sequence]) -> dict:
     if len(data) >= 2 and all(len(d) >= 2 for d in data):
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
-            res = st.tukey_hsd(*data)
+            res = _scipy_stats().tukey_hsd(*data)
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             diff = float(data[i].mean() - data[j].mean()) if len(data[i]) and len(data[j]) else float("nan")
@@ -119,7 +137,7 @@ def mcnemar(a: Sequence, b: Sequence) -> dict:
     x, y = np.asarray(a, bool), np.asarray(b, bool)
     only_a, only_b = int((x & ~y).sum()), int((~x & y).sum())
     n = only_a + only_b
-    p = float(st.binomtest(only_a, n, 0.5).pvalue) if n else 1.0
+    p = float(_scipy_stats().binomtest(only_a, n, 0.5).pvalue) if n else 1.0
     return {"n": int(len(x)), "only_a": only_a, "only_b": only_b, "p": p}
 
 
