@@ -372,6 +372,26 @@ if AVAILABLE:
         return inside, view
 
     @njit(cache=True)
+    def _sparse_rows(rows):
+        """`_sparse` of (R, C) int32 rows: the pointers, then the cells and counts of the non-zero entries in row order."""
+        R, C = rows.shape
+        ptr = np.zeros(R + 1, np.int64)
+        for r in range(R):
+            n = 0
+            for c in range(C):
+                if rows[r, c] != 0:
+                    n += 1
+            ptr[r + 1] = ptr[r] + n
+        cells, counts = np.empty(ptr[R], np.int64), np.empty(ptr[R], np.int32)
+        e = 0
+        for r in range(R):
+            for c in range(C):
+                if rows[r, c] != 0:
+                    cells[e], counts[e] = c, rows[r, c]
+                    e += 1
+        return ptr, cells, counts
+
+    @njit(cache=True)
     def _hazard_views(vw_xs, vw_los, vw_his, vw_start, H, C):
         """(P, C) whether each prior hazard is in view from each cell."""
         P = vw_start.shape[0] - 1
@@ -485,25 +505,50 @@ def _hazard_part(seen, prior, dropped_always, size, unmapped_r, fov, unit_of) ->
     if len(los):
         hz_cost = np.bincount(np.repeat(np.arange(len(prior)), np.diff(start)), weights=his - los + 1,
                               minlength=len(prior)).astype(np.int64)
-    k = int(np.ceil(unmapped_r + fov)) + 1
-    centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
-    st_in = _all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1)
-    st_vw = _all_spans(centre, float(fov), False, 2 * k + 1, 2 * k + 1)
-    stamp = tuple(a[:st[3][1]] for st in (st_in, st_vw) for a in st[:3]) + (k,)
-    view_mask = np.zeros((2 * k + 1, 2 * k + 1), np.bool_)
-    for x, lo, hi in zip(*stamp[3:6]):
-        view_mask[x, lo:hi + 1] = True
+    stamp, stamp_cost, view_mask = _unmapped_stamp(float(unmapped_r), float(fov))
+    cell_x, cell_y = _cell_xy(W, H)
     return TablePlan(W, H, prior[:, 3].astype(np.int64), ~dropped_always, tuple(prior_spans), base_inside, base_view,
-                     units, unit_view, hazard_view, hz_cost, stamp, int((stamp[2] - stamp[1] + 1).sum()), view_mask,
-                     np.arange(C, dtype=np.int64) // H, np.arange(C, dtype=np.int64) % H, None, None, None, None, None)
+                     units, unit_view, hazard_view, hz_cost, stamp, stamp_cost, view_mask, cell_x, cell_y,
+                     None, None, None, None, None)
+
+
+# A mission has one grid and one unmapped-hazard radius: what depends on those alone is made once, and shared by
+# every plan (the kernels only read it).
+_STAMPS: dict = {}
+_CELL_XY: dict = {}
+
+
+def _unmapped_stamp(unmapped_r: float, fov: float) -> tuple:
+    """(the stamp's spans relative to (k, k): in xs, los, his, view xs, los, his, k; cells inside it; its view mask)."""
+    key = (unmapped_r, fov)
+    if key not in _STAMPS:
+        k = int(np.ceil(unmapped_r + fov)) + 1
+        centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
+        st_in = _all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1)
+        st_vw = _all_spans(centre, fov, False, 2 * k + 1, 2 * k + 1)
+        stamp = tuple(a[:st[3][1]] for st in (st_in, st_vw) for a in st[:3]) + (k,)
+        view_mask = np.zeros((2 * k + 1, 2 * k + 1), np.bool_)
+        for x, lo, hi in zip(*stamp[3:6]):
+            view_mask[x, lo:hi + 1] = True
+        if len(_STAMPS) > 64:
+            _STAMPS.clear()
+        _STAMPS[key] = stamp, int((stamp[2] - stamp[1] + 1).sum()), view_mask
+    return _STAMPS[key]
+
+
+def _cell_xy(W: int, H: int) -> tuple:
+    if (W, H) not in _CELL_XY:
+        if len(_CELL_XY) > 64:
+            _CELL_XY.clear()
+        c = np.arange(W * H, dtype=np.int64)
+        _CELL_XY[W, H] = c // H, c % H
+    return _CELL_XY[W, H]
 
 
 def _sparse(dense: np.ndarray) -> tuple:
     """(U, 2, C) counts as (pointers (2U + 1,), cells, counts) of their non-zero entries, slot u * 2 + kind."""
-    rows = dense.reshape(-1, dense.shape[-1])
-    nz = rows != 0
-    ptr = np.concatenate([[0], np.cumsum(nz.sum(axis=1))]).astype(np.int64)
-    return ptr, np.nonzero(nz)[1].astype(np.int64), rows[nz].astype(np.int32)
+    rows = np.ascontiguousarray(dense.reshape(-1, dense.shape[-1]), np.int32)
+    return _sparse_rows(rows)  # compiled: numpy's mask, nonzero and gather were half of a new hazard part
 
 
 NO_RELOCATION = (np.zeros(0, np.int64),) * 3
