@@ -36,3 +36,12 @@ def write_csv(path: Path, rows: Iterable[Mapping], columns: list[str]) -> None:
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in columns})
+
+
+def shown_path(p: Path) -> str:
+    """`p` as a report shows it: relative to the working directory when inside it, so a report names
+    `mission_specs/populations/shipped.toml`, not the checkout or worktree it ran in."""
+    try:
+        return str(Path(p).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)

@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from etgoa.experiments import calibration_experiment, same_information
+from etgoa.experiments.files import shown_path
 from etgoa.experiments.population import Population
 from etgoa.experiments.weighted_calibration import weighted_calibration
 
@@ -80,7 +81,7 @@ def run(pop: Population, split: str, at: Sequence[int], jobs: int = 1, progress:
     names = [calibration_experiment.spec_name(s) for s in specs]
     w = weights_for(rows, pop, names, n)
     results = {
-        "experiment": "calibration", "population": str(pop.path), "split": split, "seed": seeds.seed,
+        "experiment": "calibration", "population": shown_path(pop.path), "split": split, "seed": seeds.seed,
         "episodes": n, "episodes_declared": seeds.episodes, "at": list(at), "jobs": jobs,
         "weights": {name: m.weight for name, m in zip(names, pop.members)},
         "settings": base["settings"], "rollout_path": "compiled" if compiled_path() else "numpy",

@@ -49,6 +49,7 @@ from mission_specs.model.hazards import CRATER, DUST, apply_event, hazard_keys
 from mission_specs.schema import Belief, MissionSpec
 from sitl_sim.world import DeliveryWorld
 
+from etgoa.experiments.files import shown_path
 from etgoa.experiments.gamma_poisson import fit_counts
 from etgoa.experiments.population import Population
 from etgoa.experiments.progress import Progress
@@ -366,24 +367,17 @@ def _toml_value(v) -> str:
     return str(v)
 
 
-def _shown_path(p: Path) -> str:
-    try:
-        return str(p.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
-
-
 def write(out: Path, pop: Population, values: dict, stale: dict, episodes: int, command: str) -> str:
     """The prior file's text (also written to `out`)."""
     lines = [f"# Fitted by `{command}`: the belief's priors, by empirical Bayes on the training split of",
-             f"# {_shown_path(pop.path)} (etgoa/experiments/prior_fit.py says how each is estimated).", "[prior]"]
+             f"# {shown_path(pop.path)} (etgoa/experiments/prior_fit.py says how each is estimated).", "[prior]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in values.items() if not k.startswith("place_")]
     lines += ["", "[prior.placement]"]
     lines += [f"{c} = {_toml_value(values[f'place_{c}'])}" for c in COMPONENTS]
     lines += ["", "[prior.stale]  # what the fit saw of any change, spawns included; the belief reads change_*"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in stale.items()]
     seeds = pop.seeds("training")
-    prov = {"method": "fit", "population": _shown_path(pop.path),
+    prov = {"method": "fit", "population": shown_path(pop.path),
             "population_sha256": hashlib.sha256(pop.path.read_bytes()).hexdigest(), "split": "training",
             "seed": seeds.seed, "episodes": episodes, "specs": [m.name for m in pop.members],
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), "command": command,
