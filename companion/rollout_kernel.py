@@ -36,7 +36,7 @@ except ImportError:  # the onboard install without the `fast` extra
 PARALLEL_MIN_STEPS = 20_000  # rollouts x horizon below which starting the threads costs more than they save
 # Threads pay only with a core to spare: on this 2-core machine with other work on it (load average 7)
 # two threads took twice one thread's time for 3 x 1000 x 250 rollouts (a thread's share waits for a core);
-# on it quiet they took 0.75-1.0 of it (README, "The compiled rollout path"). So a batch goes parallel only
+# on it quiet they took 0.75-1.0 of it (docs/speed.md, "The compiled rollout path"). So a batch goes parallel only
 # while the 1-minute load average leaves a core idle; `LOAD_AWARE = False` (the benchmark's two-thread
 # column) skips the check. Results do not depend on it: each rollout has its own stream.
 LOAD_AWARE = True
