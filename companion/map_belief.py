@@ -57,6 +57,8 @@ class MapPrior:
     unmapped_radius: float = 7.0  # cells: how far a sighting (or an empty view) informs the rate
     unmapped_global_weight: float = 20.0  # cells: the weight of the rate over all cells seen (at most those), everywhere
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
+    # what a refutation weighs against "moved rather than gone" (`_relocation_inputs`); 1: one observation each
+    relocate_refutation_weight: float = 1.0
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
     # them, near the hazards seen that no map had, anywhere unseen. The spec's prior file sets them
@@ -99,6 +101,7 @@ class MapBelief:
         self.change_unit = prior.change_unit
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
+        self.refutation_weight = prior.relocate_refutation_weight
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
         self.seen = np.zeros((0, 4))
@@ -610,7 +613,9 @@ class MapBelief:
         # refutations with none found say it loses them: r ~ Beta(2 r0 + S, 2 (1 - r0) + R). Then
         # P(a group moved | not found yet): a moved group lands on a cell not yet seen with
         # probability U (the unseen share of the grid), and a gone one is never found.
-        refutations = len(self.refuted_ids) + self.vanished
+        # A refutation shows a group missing, which it is whether it moved or is gone; the fitted `relocate`
+        # is already the share moved of the groups lost, so the prior fit may give refutations weight 0
+        refutations = (len(self.refuted_ids) + self.vanished) * self.refutation_weight
         r = (2.0 * self.relocate + sightings) / (2.0 + sightings + refutations)
         U = len(unseen) / (W * H)
         moved = r * U / (r * U + 1.0 - r) if r < 1.0 else 1.0

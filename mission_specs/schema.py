@@ -260,6 +260,9 @@ class Belief:
     unmapped_radius: float = num(7.0, 0, 1000)  # cells a sighting or an empty view informs
     unmapped_global_weight: float = num(20.0, 0, 1e9)  # cells: pull toward the rate seen over the whole view
     relocate: float = num(0.5, 0, 1)  # once the map shows out of date: P(a missing group of hazards lies elsewhere)
+    # how much each refutation (a-priori hazard refuted, seen one gone) counts against "moved rather than gone";
+    # 1 as before the field existed; the prior fit learns it (etgoa/experiments/prior_fit.py)
+    relocate_refutation_weight: float = num(1.0, 0, 1e6)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
     # when the chart goes stale (companion.map_belief, "the chart's two states"); change_rate 0: the trust is

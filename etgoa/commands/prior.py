@@ -28,6 +28,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     fit.add_argument("--episodes", type=_positive, default=None,
                      help="training episodes per spec (default: the split's count)")
     fit.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    fit.add_argument("--candidate", action="append", default=[], choices=["chart-states", "refutation-weight"],
+                     help="also write the values of a candidate not adopted (prior_fit.NOT_ADOPTED; repeatable): "
+                          "`chart-states` the change_* fields, `refutation-weight` relocate_refutation_weight; "
+                          "docs/experiments.md says why each is off")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -46,10 +50,12 @@ def main(args: argparse.Namespace) -> int:
     except SpecError as e:
         print(f"etgoa prior fit: {e.problems[0]}", file=sys.stderr)
         return 2
+    off = {f for name, names in prior_fit.NOT_ADOPTED.items() if name not in args.candidate for f in names}
+    values = {k: v for k, v in values.items() if k not in off}
     argv = sys.argv[1:]
     command = "etgoa " + " ".join(shlex.quote(a) for a in argv) if argv[:2] == ["prior", "fit"] else \
         f"etgoa prior fit --population {args.population} --out {args.out}" + \
-        (f" --episodes {args.episodes}" if args.episodes else "")
+        (f" --episodes {args.episodes}" if args.episodes else "") + "".join(f" --candidate {c}" for c in args.candidate)
     prior_fit.write(args.out, pop, values, stale, n, command)
     shown = ", ".join(f"{k} {v:.3g}" for k, v in values.items())
     print(f"fitted on {pop.path} training seed {pop.training.seed}, {n} episodes per spec "

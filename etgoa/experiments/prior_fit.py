@@ -14,7 +14,10 @@ stream) is read for
               hazards no chart had (events' and spawns' together) per cell, changed missions and not
               (changed_new_per_cell, unchanged_new_per_cell: the latter with half a hazard in one
               pseudo-mission, so never 0)
-    relocate  of the chart's groups a change removes, the share for which new groups appear
+    relocate  of the chart's groups a change removes, the share for which new groups appear; and
+              relocate_refutation_weight, what a refutation counts against moving: the weight at which the
+              belief's P(moved) with nothing found, 2 r0 / (2 + w n), best fits the missions' shares moved
+              given the n chart hazards each lost (`refutation_weight`)
     placement where each new group (hazards no chart had, grouped as the belief groups them) lands:
               the mixture weights of the belief's three components fitted by EM on the landing cells'
               likelihoods (near goals: `group_placement` of the chart; near sightings: the episode's
@@ -35,6 +38,7 @@ split's seeds are read (asserted against the test split's).
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import hashlib
 import subprocess
 from dataclasses import dataclass, field
@@ -55,6 +59,12 @@ from etgoa.experiments.progress import Progress
 
 COMPONENTS = ("near_goals", "near_sightings", "uniform")
 STRENGTH_FLOOR = 0.5  # pseudo-observations: a Beta needs both counts above zero (as MotionBelief floors them)
+# fitted, but not written by `etgoa prior fit` unless asked (`--candidate NAME`): candidates measured on the
+# training seeds and not adopted (docs/experiments.md), so the shipped file's own command refits it as it is
+NOT_ADOPTED = {"chart-states": ("change_rate", "change_step_lo", "change_step_hi", "changed_trust",
+                                "changed_trust_strength", "changed_new_per_cell", "unchanged_new_per_cell"),
+               "refutation-weight": ("relocate_refutation_weight",)}
+WEIGHT_CAP = 1e3  # relocate_refutation_weight: a refutation worth more than this many missions' moves is no weight
 STRENGTH_CAP = 1e4  # a population that never varies (every spec's truth = its model) gives no finite moment
 SHIFT_CAP = 20.0  # log-odds: [belief] motion_shift's bound
 SIGHT_UNIFORM = 0.01  # the sightings component's share spread over every cell: none is impossible
@@ -70,6 +80,7 @@ class Tally:
     #                                              hazards no chart had per cell)
     lost_groups: float = 0.0  # weighted
     moved_groups: float = 0.0
+    relocations: list = field(default_factory=list)  # (weight, chart hazards lost, share of lost groups moved)
     landings: list = field(default_factory=list)  # (weight, likelihoods (3,))
     unmapped: list = field(default_factory=list)  # (weight, count) per mission and kind
     cells: list = field(default_factory=list)  # (weight, cells of the grid) per mission
@@ -149,6 +160,7 @@ def tally_mission(t: Tally, spec: MissionSpec, world: DeliveryWorld, weight: flo
     if lost_g:
         t.lost_groups += weight * len(lost_g)
         t.moved_groups += weight * min(len(lost_g), n_new_groups)
+        t.relocations.append((weight, len(lost_rows), min(len(lost_g), n_new_groups) / len(lost_g)))
     # unmapped: per kind, hazards that appeared beyond those replacing lost ones
     for k in (CRATER, DUST):
         extra = int((new_rows[:, 3] == k).sum()) - int((lost_rows[:, 3] == k).sum())
@@ -245,6 +257,29 @@ def motion_centre(w: np.ndarray, p_spec: np.ndarray, p_truth: np.ndarray) -> tup
     return float(d), float(np.clip(n0, 1.0, STRENGTH_CAP))
 
 
+def refutation_weight(relocations, r0: float) -> float:
+    """w >= 0 such that the belief's P(moved rather than gone) with nothing found, 2 r0 / (2 + w n), best fits
+    (weighted least squares) the share of lost groups that moved in the training missions that lost n chart
+    hazards: whether missions that lose more of the chart bring less of it back, as counting each refutation
+    against moving assumes. A population whose share moved does not fall with the hazards lost gives 0."""
+    w = np.array([r[0] for r in relocations], float)
+    n = np.array([r[1] for r in relocations], float)
+    share = np.array([r[2] for r in relocations], float)
+
+    def loss(x):
+        return float((w * (share - 2.0 * r0 / (2.0 + x * n)) ** 2).sum())
+    # the prediction falls with x, so the loss is unimodal in x >= 0: a bracketing search on log(1 + x)
+    lo, hi = 0.0, math.log1p(WEIGHT_CAP)
+    for _ in range(100):
+        a, b = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
+        if loss(math.expm1(a)) <= loss(math.expm1(b)):
+            hi = b
+        else:
+            lo = a
+    x = math.expm1(0.5 * (lo + hi))
+    return 0.0 if x < 1e-9 or loss(0.0) <= loss(x) else float(x)  # below 1e-9: the search's rounding, not a weight
+
+
 def estimate(t: Tally) -> tuple[dict, dict]:
     """([prior] values by [belief] name, [prior.stale]) from the tally."""
     values: dict = {}
@@ -254,6 +289,7 @@ def estimate(t: Tally) -> tuple[dict, dict]:
     values["prior_trust_strength"] = float(np.clip(strength, STRENGTH_FLOOR, STRENGTH_CAP))
     if t.lost_groups > 0:
         values["relocate"] = float(np.clip(t.moved_groups / t.lost_groups, 0.0, 1.0))
+        values["relocate_refutation_weight"] = refutation_weight(t.relocations, values["relocate"])
     # unmapped hazards per map and kind: the belief's per-cell Gamma(alpha0, beta0) by maximum marginal
     # likelihood of the per-mission counts (etgoa/experiments/gamma_poisson.py says why not by moments);
     # the belief takes alpha0 = unmapped_per_map / cells * beta0, so unmapped_per_map is the mean count

@@ -130,3 +130,32 @@ def test_the_unmapped_prior_predicts_the_empty_worlds_of_a_population_that_is_mo
     assert values["unmapped_per_map"] == pytest.approx(5.0)
     assert p_zero(alpha0, beta0, 900) == pytest.approx(5 / 6, abs=0.05)
     assert beta0 < 20  # worth fewer cells than one view: the first sightings or empty views overrule it
+
+
+def test_the_refutation_weight_is_what_the_missions_shares_moved_say():
+    """Missions whose share moved falls with the chart hazards lost as 2 r0 / (2 + w n) give w back; missions
+    that bring back as much however much they lost give 0 (a refutation says nothing of moving there)."""
+    r0 = 0.8
+    n = np.arange(1, 121, dtype=float)
+    falling = [(1.0, k, 2.0 * r0 / (2.0 + 0.05 * k)) for k in n]
+    assert prior_fit.refutation_weight(falling, r0) == pytest.approx(0.05, rel=1e-3)
+    flat = [(1.0, k, 0.9 if i % 2 else 0.8) for i, k in enumerate(n)]
+    assert prior_fit.refutation_weight(flat, 0.85) == 0.0
+
+
+def test_the_shipped_fit_writes_no_candidate_not_adopted(tmp_path):
+    """`etgoa prior fit` leaves out the values of candidates that were not adopted (prior_fit.NOT_ADOPTED),
+    so the shipped file's own command gives it back; `--candidate NAME` writes them."""
+    from etgoa import cli
+
+    pop = tmp_path / "pop.toml"
+    pop.write_text('[training]\nseed = 11\nepisodes = 100\n[test]\nseed = 7001\nepisodes = 100\n\n'
+                   '[[specs]]\nspec = "experiment1_dynamic"\nweight = 1\n')
+    plain, cand = tmp_path / "plain.toml", tmp_path / "cand.toml"
+    assert cli.main(["prior", "fit", "--population", str(pop), "--out", str(plain), "--episodes", "2",
+                     "--no-progress"]) == 0
+    assert cli.main(["prior", "fit", "--population", str(pop), "--out", str(cand), "--episodes", "2",
+                     "--no-progress", "--candidate", "refutation-weight"]) == 0
+    off = {f for names in prior_fit.NOT_ADOPTED.values() for f in names}
+    assert not off & set(read_prior(plain).values)
+    assert set(read_prior(cand).values) - set(read_prior(plain).values) == {"relocate_refutation_weight"}
