@@ -521,8 +521,9 @@ class MapBelief:
         P(moved | not found yet) x max(0, 1 - sightings / missing). P(moved | not found yet) =
         r U / (r U + 1 - r), U the share of the grid not yet seen (the more of the world seen without
         finding them, the likelier they are gone), and r the posterior mean of "this world moves
-        hazards rather than loses them", Beta(2 r0 + sightings, 2 (1 - r0) + refutations) with r0 =
-        `relocate`: hazards found that no map had are evidence of moving, refutations of losing."""
+        hazards rather than loses them", Beta(2 r0 + sightings, 2 (1 - r0) + w refutations) with r0 =
+        `relocate` and w = `relocate_refutation_weight` (1 unless the prior sets it): hazards found that no map
+        had are evidence of moving, refutations (at weight w) of losing."""
         inputs = self._relocation_inputs()
         if inputs is None:
             return
