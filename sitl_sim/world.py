@@ -42,6 +42,7 @@ class DeliveryWorld:
         w = self.spec.world
         self.grid = Grid(w.width, w.height)
         self.next_cell = self.grid.next_cell_table()
+        self._reported: tuple = (None, [])  # (the hazards array, its rows' Hazards as made) the sensor reports from
 
     # -- episode
     def reset(self, seed: int = 0, noise_seed: int | None = None) -> Observation:
@@ -181,7 +182,9 @@ class DeliveryWorld:
         v = self.spec.truth_vehicle
         in_dust = bool(self.tables.in_dust[self.cell])
         craters, dust = int(self.tables.craters_fov[self.cell]), int(self.tables.dust_fov[self.cell])
-        seen = detections(self.hazards, x, y, v.fov_radius)
+        if self._reported[0] is not self.hazards:  # every change of the map replaces the array
+            self._reported = (self.hazards, [None] * len(self.hazards))
+        seen = detections(self.hazards, x, y, v.fov_radius, self._reported[1])
         # Dust degrades the sensors (the paper's dust zones): the position fix scatters and hazards in
         # view may go unreported. Both draw from the sensor stream, position first, and only when
         # the truth says so, so a spec without sensor noise keeps every stream as it was.

@@ -243,9 +243,21 @@ def greedy_action_towards(x: int, y: int, tx: int, ty: int) -> int:
     return 2 if dy > 0 else 3
 
 
-def detections(hazards: np.ndarray, x: float, y: float, fov_radius: float) -> tuple[Hazard, ...]:
-    """Hazards the sensor reports from (x, y): every hazard with distance <= r + fov."""
+def detections(hazards: np.ndarray, x: float, y: float, fov_radius: float,
+               objects: list | None = None) -> tuple[Hazard, ...]:
+    """Hazards the sensor reports from (x, y): every hazard with distance <= r + fov. `objects`: a list as long
+    as `hazards`, None where a row's Hazard is not made yet, kept by a caller that reports from one map many
+    times; each row's Hazard is then made once (a frozen dataclass costs about 2 us to build, and a step in
+    view of ten hazards built ten)."""
     if not len(hazards):
         return ()
     d = np.hypot(hazards[:, 0] - x, hazards[:, 1] - y)
-    return as_hazards(hazards[d <= hazards[:, 2] + fov_radius])
+    seen = d <= hazards[:, 2] + fov_radius
+    if objects is None:
+        return as_hazards(hazards[seen])
+    out = []
+    for i in np.flatnonzero(seen).tolist():
+        if objects[i] is None:
+            objects[i] = as_hazards(hazards[i:i + 1])[0]
+        out.append(objects[i])
+    return tuple(out)
