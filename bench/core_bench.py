@@ -51,6 +51,7 @@ from mission_specs.model.seeds import agent_rng
 from mission_specs import Episode, load_spec
 from sitl_sim.world import DeliveryWorld
 
+FIRSTS = 5  # fresh cores whose first re-assessment is timed, per row of `paths`
 AUTHORS_ASSESSMENT_S = 10.0  # one 3-goal GOA at 25 rollouts took 10-12 s in the authors' code (BRIEF §3)
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -158,6 +159,15 @@ def bench_paths(report: dict) -> None:
                 _make_stale(core, obs)
             cores[path] = core
         out[f"{name}_compiled_first_ms"] = 1e3 * _timeit(lambda: cores["compiled"].assess_now(obs, "bench"), 1, 0)[0]
+        # issue 19's "first in-flight assessment within 1.5x the median": one core's first re-assessment is a
+        # single sample, so FIRSTS more fresh cores (each after its initial assessment, as a mission's) give it
+        firsts = [out[f"{name}_compiled_first_ms"]]
+        for _ in range(FIRSTS - 1):
+            _, _, fresh_core = _assessed_core(belief, predictive, True, rollouts)
+            if stale:
+                _make_stale(fresh_core, obs)
+            firsts.append(1e3 * _timeit(lambda: fresh_core.assess_now(obs, "bench"), 1, 0)[0])
+        out[f"{name}_compiled_first_median_ms"] = statistics.median(firsts)
         assessed = {id(c): copy.deepcopy(c.belief.map_belief) for c in cores.values()} if fresh == "step" else {}
         steps = iter(itertools.cycle([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]))
 
@@ -188,8 +198,10 @@ def bench_paths(report: dict) -> None:
             out[f"{name}_{k}_ms"] = 1e3 * statistics.median(v)
         out[f"{name}_speedup"] = out[f"{name}_numpy_ms"] / min(out[f"{name}_compiled_1_thread_ms"],
                                                                out[f"{name}_compiled_all_threads_ms"])
+        out[f"{name}_first_over_median"] = out[f"{name}_compiled_first_median_ms"] / out[f"{name}_compiled_1_thread_ms"]
     out["load_average_after"] = os.getloadavg()[0]
-    out["target"] = "3 goals x 1000 x 250, probabilistic (also out of date): <= 5 ms; at 25 rollouts <= 0.3 ms"
+    out["target"] = ("3 goals x 1000 x 250, probabilistic (also out of date): <= 5 ms; at 25 rollouts <= 0.3 ms; "
+                     "the first in-flight assessment within 1.5x the median (first_over_median <= 1.5)")
     report["paths"] = out
 
 
