@@ -151,7 +151,10 @@ def bench_paths(report: dict) -> None:
             ("probabilistic_25_new_belief_version", "probabilistic", "conditioned", 25, False, True),
             # a step in flight: the belief has just viewed the cells one cell away (~20 new ones), each time
             # from a copy of the same assessed belief (the copy not timed), so what changed is what a step changes
-            ("probabilistic_25_in_flight_step", "probabilistic", "conditioned", 25, False, "step")):
+            ("probabilistic_25_in_flight_step", "probabilistic", "conditioned", 25, False, "step"),
+            # the same with the map known out of date: each new view also remakes where moved groups may land
+            ("probabilistic_out_of_date_25_in_flight_step", "probabilistic", "conditioned", 25, True, "step"),
+            ("probabilistic_out_of_date_1000_in_flight_step", "probabilistic", "conditioned", 1000, True, "step")):
         cores = {}
         for path in ("numpy", "compiled"):
             _, obs, core = _assessed_core(belief, predictive, path == "compiled", rollouts)
