@@ -278,28 +278,68 @@ def bench_si(report: dict) -> None:
                     "target": "marginal tables under 5 us per step (both marginals); conditioned under 2 ms"}
 
 
-def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100) -> None:
-    """All of Experiment 1 on each rollout path, the numpy one as the baseline of the same run."""
-    entry = {"target": "under 120 s with --jobs 2; compiled >= 3x faster than numpy",
+def bench_experiment(report: dict, jobs: int = 2, episodes: int = 100, seed: int = 101) -> None:
+    """All of Experiment 1 on each rollout path, the numpy one as the baseline of the same run; then each
+    strategy's deliveries and assessments on the two paths, episode by episode (the paths draw differently, so
+    issue 19 asks for no significant difference, paired: McNemar on deliveries, a paired t on assessments)."""
+    entry = {"target": "under 120 s with --jobs 2; compiled >= 3x faster than numpy, deliveries and assessments "
+                       "per strategy not significantly different (paired)",
              "quoted_authors_equivalent_min": 97.0 * (2 * 4) / 6}  # 29 min per 180 episodes, scaled to 800
+    results = {}
     for path in ("numpy", "auto"):
         out = ROOT / "out" / f"bench-experiment-{path}"
         cmd = [sys.executable, "-m", "etgoa.cli", "experiment", "performance", "--episodes", str(episodes),
-               "--jobs", str(jobs), "--seed", "101", "--out", str(out), "--calibration-episodes", "0"]
+               "--jobs", str(jobs), "--seed", str(seed), "--out", str(out), "--calibration-episodes", "0"]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env={**os.environ, "ETGOA_ROLLOUTS": path})
         name = "numpy" if path == "numpy" else "compiled"
         entry[f"{name}_wall_s"] = time.perf_counter() - t0
         entry["command"] = " ".join(cmd[1:])
         if proc.returncode == 0 and (out / "results.json").exists():
-            res = json.loads((out / "results.json").read_text())
+            results[name] = json.loads((out / "results.json").read_text())
             entry[f"{name}_deliveries"] = {env: {s: v.get("deliveries") for s, v in strat.items()}
-                                           for env, strat in res.get("environments", {}).items()}
+                                           for env, strat in results[name].get("environments", {}).items()}
         else:
             entry[f"{name}_stderr_tail"] = proc.stderr[-500:]
     if "compiled_wall_s" in entry:
         entry["speedup"] = entry["numpy_wall_s"] / entry["compiled_wall_s"]
+    if len(results) == 2:
+        entry["paired"] = _paths_paired(results["numpy"], results["compiled"], ROOT / "out")
     report["experiment1"] = entry
+
+
+def _paths_paired(numpy_res: dict, compiled_res: dict, out: Path) -> dict:
+    """Per environment and strategy: deliveries (McNemar p) and mean assessments (paired t p), numpy / compiled."""
+    import csv
+
+    from scipy import stats
+
+    from etgoa.experiments.stats import mcnemar
+
+    def assessments(path: str) -> dict:
+        rows = csv.DictReader((out / f"bench-experiment-{path}" / "episodes.csv").open())
+        per: dict = {}
+        for r in rows:
+            per.setdefault((r["group"], r["strategy"]), []).append(int(r["assessments"]))
+        return per
+
+    a_np, a_c = assessments("numpy"), assessments("auto")
+    paired = {}
+    for env, by_s in numpy_res["environments"].items():
+        for strat, v in by_s.items():
+            d_np, d_c = v["delivered"], compiled_res["environments"][env][strat]["delivered"]
+            n_np, n_c = np.array(a_np[(env, strat)], float), np.array(a_c[(env, strat)], float)
+            same = bool(np.array_equal(n_np, n_c))
+            t_p = 1.0 if same else float(stats.ttest_rel(n_np, n_c).pvalue)
+            paired[f"{env}/{strat}"] = {"deliveries": [int(sum(d_np)), int(sum(d_c))],
+                                        "mcnemar_p": mcnemar(d_np, d_c)["p"],
+                                        "assessments_mean": [float(n_np.mean()), float(n_c.mean())],
+                                        "assessments_paired_t_p": t_p}
+    low = min(min(c["mcnemar_p"], c["assessments_paired_t_p"]) for c in paired.values())
+    paired["smallest_p"] = low
+    paired["verdict"] = ("not significantly different at 0.05 (smallest p %.3g of %d tests)" % (low, 2 * (len(paired) - 1))
+                         if low >= 0.05 else "DIFFERENT at 0.05 in at least one (smallest p %.3g)" % low)
+    return paired
 
 
 def _plugin(report: dict, module: str, name: str) -> None:
@@ -345,10 +385,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out" / "bench.json"))
     ap.add_argument("--skip", action="append", default=[], choices=list(SECTIONS))
     ap.add_argument("--only", action="append", default=[], choices=list(SECTIONS))
+    ap.add_argument("--experiment-seed", type=int, default=101, help="run seed of the experiment section (101)")
     args = ap.parse_args(argv)
+    sections = {**SECTIONS, "experiment": lambda r: bench_experiment(r, seed=args.experiment_seed)}
     report = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "platform": platform.platform(),
                           "numpy": np.__version__}, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    for name, fn in SECTIONS.items():
+    for name, fn in sections.items():
         if name in args.skip or (args.only and name not in args.only) or (name in OPT_IN and name not in args.only):
             continue
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)
