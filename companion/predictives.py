@@ -198,9 +198,25 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         return self._table
 
     def absorb(self, k: int, observed: dict[str, int]) -> None:
-        from companion.watch_kernel import absorbed
+        from companion.watch_kernel import absorb_step, absorbed
 
         if not self.covers(k):
+            return
+        if 1 <= len(observed) <= 2:  # one compiled pass: no stacking of the rows, the checks made in it
+            ms = list(observed)
+            es = [int(observed[m]) for m in ms]
+            v0 = self.values[ms[0]]
+            v1 = self.values[ms[-1]]
+            n = max(self.alive.shape[1], 1)
+            table = self._exp_table(0)
+            while True:
+                w, total, status = absorb_step(v0, v1, len(ms), k, es[0], es[-1], self.alive[k - 1], n, table)
+                if status != 2:
+                    break
+                table = self._exp_table(2 * len(table))
+            if status == 1:  # off the table's whole numbers: the numpy rule
+                return ConditionedPredictions.absorb(self, k, observed)
+            self._take(w, total, k)
             return
         es = np.array([int(e) for e in observed.values()], np.int64)
         rows = np.stack([self.values[m][k - 1] for m in observed]) if len(es) else np.zeros((0, self.alive.shape[1]),
@@ -209,12 +225,20 @@ class CompiledConditionedPredictions(ConditionedPredictions):
             return ConditionedPredictions.absorb(self, k, observed)
         table = self._exp_table(int(max(es.max(), rows.max())) if len(es) else 0)
         w, total = absorbed(rows, es, self.alive[k - 1], max(self.alive.shape[1], 1), table)
+        self._take(w, total, k)
+
+    def _take(self, w: np.ndarray, total: float, k: int) -> None:
         # no particle explains it at all: keep the step's survivors rather than divide by zero
         if total > 1e-300:
             self.weights = w / total
         else:
             w_k, t_k = self._w_sum(k)
             self.weights = w_k / t_k
+
+    def outlook_terms(self, delivered: np.ndarray) -> tuple[float, float, float]:
+        from companion.watch_kernel import outlook_terms
+
+        return outlook_terms(self.weights, delivered)
 
 
 def predictive_for(assessment, compiled: bool = False) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:

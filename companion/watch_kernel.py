@@ -126,6 +126,45 @@ if AVAILABLE:
         return w, 0.0 + _pairwise(w, 0, n)
 
     @njit(cache=True)
+    def absorb_step(v0, v1, m, k, e0, e1, alive_row, n_particles, table):
+        """`absorbed` of step k for m (1 or 2) observed marginals, straight from their (T, N) predicted counts v0,
+        v1 and observations e0, e1, in that order, with the numpy rule's checks made in the same pass:
+        (w, total, 0), or status 1 where a count or an observation is negative (the numpy rule applies) or 2 where
+        the table is too short (make it longer and ask again)."""
+        n = alive_row.shape[0]
+        w = np.empty(n)
+        if e0 < 0 or (m > 1 and e1 < 0):
+            return w, 0.0, 1
+        for i in range(n):
+            w[i] = (1.0 if alive_row[i] else 0.0) / n_particles
+        for j in range(m):
+            rows, e = (v0, e0) if j == 0 else (v1, e1)
+            for i in range(n):
+                v = rows[k - 1, i]
+                if v < 0:
+                    return w, 0.0, 1
+                d = abs(v - e)
+                if d >= table.shape[0]:
+                    return w, 0.0, 2
+                w[i] = w[i] * table[d]
+        return w, 0.0 + _pairwise(w, 0, n), 0
+
+    @njit(cache=True)
+    def outlook_terms(weights, delivered):
+        """(sum w, sum (w / sum w) * delivered, sum (w / sum w)^2) by numpy's operations in numpy's order: the
+        outlook's weighted delivery rate and effective sample size (`EtGoaCore._outlook_fell`)."""
+        n = weights.shape[0]
+        total = 0.0 + _pairwise(weights, 0, n)
+        if total <= 0.0:  # the caller asks no more of it
+            return total, 0.0, 0.0
+        a, b = np.empty(n), np.empty(n)
+        for i in range(n):
+            w = weights[i] / total
+            a[i] = w * delivered[i]
+            b[i] = w * w
+        return total, 0.0 + _pairwise(a, 0, n), 0.0 + _pairwise(b, 0, n)
+
+    @njit(cache=True)
     def pairwise_sum(a):
         return 0.0 + _pairwise(a, 0, a.shape[0])
 
@@ -137,4 +176,6 @@ def warm() -> None:
     w, total = step_weights(np.full(3, 1 / 3), np.ones(3, np.bool_))
     si_exact(np.zeros(3, np.int64), w, total, 0)
     absorbed(np.zeros((2, 3), np.int64), np.zeros(2, np.int64), np.ones(3, np.bool_), 3, np.ones(4))
+    absorb_step(np.zeros((1, 3), np.int64), np.zeros((1, 3), np.int64), 2, 1, 0, 0, np.ones(3, np.bool_), 3, np.ones(4))
+    outlook_terms(w, np.ones(3))
     pairwise_sum(w)

@@ -68,3 +68,25 @@ def test_the_compiled_watch_is_chosen_only_where_it_is_the_same():
     A.si_method = "gaussian"
     p = predictive_for(A, compiled=True)(values, alive)
     assert type(p) is ConditionedPredictions and isinstance(p.si, GaussianSI)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_outlooks_terms_are_numpys_floats(seed):
+    """The outlook's weighted delivery rate and effective sample size (EtGoaCore._outlook_fell), one compiled
+    pass against the numpy expressions it replaces on the compiled path."""
+    values, alive, obs, bandwidth = flows(seed)
+    fast = CompiledConditionedPredictions.from_samples(values, alive, ExactSI(), bandwidth)
+    rng = np.random.default_rng(1000 + seed)
+    delivered = (rng.random(alive.shape[1]) < rng.random()).astype(float)
+    for k in range(1, fast.horizon + 1):
+        if not fast.covers(k):
+            continue
+        fast.absorb(k, obs[k - 1])
+        w = fast.weights
+        total = float(w.sum())
+        got = fast.outlook_terms(delivered)
+        assert got[0] == total
+        if total > 0.0:
+            w = w / total
+            assert got[1:] == (float((w * delivered).sum()), float((w * w).sum())), k
+
