@@ -279,7 +279,8 @@ class MapBelief:
         confirmed = []
         n_confirmed = len(self.confirmed_ids)
         if len(p):
-            in_view = np.hypot(p[:, 0] - x, p[:, 1] - y) <= p[:, 2] + fov
+            px, py, reach = _columns(self.__dict__, "_prior_columns", p, fov)
+            in_view = np.hypot(px - x, py - y) <= reach
             if in_view.any():
                 rows, ids = p[in_view], self.prior_ids[in_view]
                 unseen = np.zeros(len(rows), bool)
@@ -301,15 +302,17 @@ class MapBelief:
         s = self.seen
         keep = None
         if len(s):
-            in_view = np.flatnonzero(np.hypot(s[:, 0] - x, s[:, 1] - y) <= s[:, 2] + fov)
+            sx_, sy_, reach = _columns(self.__dict__, "_seen_columns", s, fov)
+            in_view = np.flatnonzero(np.hypot(sx_ - x, sy_ - y) <= reach)
             if len(in_view):
                 if self._seen_keys[0] is not s:
                     self._seen_keys = (s, hazard_keys(s))
                 keys = self._seen_keys[1]
+                origins = self.seen_origin[in_view].tolist()
                 in_view = in_view.tolist()
-                for i, j in zip(in_view, pool.take_all([keys[i] for i in in_view])):
-                    if j >= 0 and self.seen_origin[i] >= 0:
-                        seen_again.append(int(self.seen_origin[i]))
+                for i, j, origin in zip(in_view, pool.take_all([keys[i] for i in in_view]), origins):
+                    if j >= 0 and origin >= 0:
+                        seen_again.append(origin)
                     if j < 0 and not blind:
                         refutations += 1
                         if keep is None:
@@ -318,7 +321,7 @@ class MapBelief:
                         self.vanished += 1
                         self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         unmapped = det[~used] if len(det) else det
-        new_ids = np.array(self.confirmed_ids[n_confirmed:], int)
+        new_ids = np.array(self.confirmed_ids[n_confirmed:], int) if len(self.confirmed_ids) > n_confirmed else _NO_IDS
         W, H = self.size
         if len(unmapped):  # rint rounds half to even, as round() did per row
             cx = np.clip(np.rint(unmapped[:, 0]), 0, W - 1).astype(int)
@@ -678,6 +681,20 @@ def _convolve_same(a: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     s = (W + kw - 1, H + kh - 1)
     full = np.fft.irfft2(np.fft.rfft2(a, s) * np.fft.rfft2(kernel, s), s)
     return full[(kw - 1) // 2:(kw - 1) // 2 + W, (kh - 1) // 2:(kh - 1) // 2 + H]
+
+
+_NO_IDS = np.zeros(0, int)  # read only: concatenated and listed, never written
+
+
+def _columns(cache: dict, slot: str, rows: np.ndarray, fov: float) -> tuple:
+    """(x, y, r + fov) of hazard rows as contiguous arrays, kept in `cache[slot]` while `rows` is the same array
+    (the belief replaces its arrays, never writes them) and the view radius the same: a step measured every
+    row's distance from strided columns and added the radius afresh. The same doubles as computing them."""
+    c = cache.get(slot)
+    if c is None or c[0] is not rows or c[1] != fov:
+        c = cache[slot] = (rows, fov, np.ascontiguousarray(rows[:, 0]), np.ascontiguousarray(rows[:, 1]),
+                           rows[:, 2] + fov)
+    return c[2:]
 
 
 class _Pool:
