@@ -19,6 +19,7 @@ from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
+from companion import watch_kernel as wk  # its kernels exist only with numba; read at call time
 from companion.surprise import ExactSI, SurpriseIndex, si_for
 
 
@@ -177,19 +178,15 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         return p
 
     def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
-        from companion.watch_kernel import step_weights
-
         c = self._step_w
         if c is None or c[0] != k or c[1] is not self.weights:
-            w, total = step_weights(self.weights, self.alive[k - 1])
+            w, total = wk.step_weights(self.weights, self.alive[k - 1])
             c = self._step_w = (k, self.weights, w, total)
         return c[2], c[3]
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
-        from companion.watch_kernel import si_exact
-
         w, total = self._w_sum(k)
-        return si_exact(self.values[marginal][k - 1], w, total, int(value))
+        return wk.si_exact(self.values[marginal][k - 1], w, total, int(value))
 
     def _exp_table(self, reach: int) -> np.ndarray:
         """exp(-d / bandwidth) for d = 0..reach, by numpy's exp of the same numbers the numpy absorb divides."""
@@ -198,8 +195,6 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         return self._table
 
     def absorb(self, k: int, observed: dict[str, int]) -> None:
-        from companion.watch_kernel import absorb_step, absorbed
-
         if not self.covers(k):
             return
         if 1 <= len(observed) <= 2:  # one compiled pass: no stacking of the rows, the checks made in it
@@ -210,7 +205,7 @@ class CompiledConditionedPredictions(ConditionedPredictions):
             n = max(self.alive.shape[1], 1)
             table = self._exp_table(0)
             while True:
-                w, total, status = absorb_step(v0, v1, len(ms), k, es[0], es[-1], self.alive[k - 1], n, table)
+                w, total, status = wk.absorb_step(v0, v1, len(ms), k, es[0], es[-1], self.alive[k - 1], n, table)
                 if status != 2:
                     break
                 table = self._exp_table(2 * len(table))
@@ -224,7 +219,7 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         if len(es) and (es.min() < 0 or rows.min() < 0):  # off the table's whole numbers: the numpy rule
             return ConditionedPredictions.absorb(self, k, observed)
         table = self._exp_table(int(max(es.max(), rows.max())) if len(es) else 0)
-        w, total = absorbed(rows, es, self.alive[k - 1], max(self.alive.shape[1], 1), table)
+        w, total = wk.absorbed(rows, es, self.alive[k - 1], max(self.alive.shape[1], 1), table)
         self._take(w, total, k)
 
     def _take(self, w: np.ndarray, total: float, k: int) -> None:
@@ -236,9 +231,7 @@ class CompiledConditionedPredictions(ConditionedPredictions):
             self.weights = w_k / t_k
 
     def outlook_terms(self, delivered: np.ndarray) -> tuple[float, float, float]:
-        from companion.watch_kernel import outlook_terms
-
-        return outlook_terms(self.weights, delivered)
+        return wk.outlook_terms(self.weights, delivered)
 
 
 def predictive_for(assessment, compiled: bool = False) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
