@@ -59,6 +59,9 @@ class MapPrior:
     relocate: float = 0.5  # once the map is known to be out of date: prior P(a missing group lies elsewhere)
     # what a refutation weighs against "moved rather than gone" (`_relocation_inputs`); 1: one observation each
     relocate_refutation_weight: float = 1.0
+    # 1: one draw per sample decides moved-or-gone for all its lost groups (an event moves the clusters it moves
+    # at once), each group still moved with the same probability; 0: each group on its own draw
+    relocate_together: int = 0
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
     # them, near the hazards seen that no map had, anywhere unseen. The spec's prior file sets them
@@ -102,6 +105,7 @@ class MapBelief:
         self.vanished = 0  # seen hazards a later view did not find
         self.relocate = prior.relocate
         self.refutation_weight = prior.relocate_refutation_weight
+        self.together = bool(prior.relocate_together)
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
         self.seen = np.zeros((0, 4))
@@ -523,7 +527,10 @@ class MapBelief:
         finding them, the likelier they are gone), and r the posterior mean of "this world moves
         hazards rather than loses them", Beta(2 r0 + sightings, 2 (1 - r0) + w refutations) with r0 =
         `relocate` and w = `relocate_refutation_weight` (1 unless the prior sets it): hazards found that no map
-        had are evidence of moving, refutations (at weight w) of losing."""
+        had are evidence of moving, refutations (at weight w) of losing. Each group draws moved-or-gone on its
+        own, or (`relocate_together`) one draw per sample decides for all its lost groups: in the worlds an
+        event moves the clusters together, so by a goal the hazard is all or nothing; each group's marginal
+        probability is the same either way."""
         inputs = self._relocation_inputs()
         if inputs is None:
             return
@@ -545,8 +552,10 @@ class MapBelief:
                 present = np.setdiff1d(self.group[self.prior_ids[prior_in[m]]], self.group[missing])
                 present = np.union1d(present, self.group[self.confirmed_ids])
                 held = set(anchor_of[present[big[present]]].tolist())
+            if self.together and rng.random() >= p_move:
+                continue  # the sample's event moved none of its lost groups
             for g in np.unique(self.group[missing]):
-                if rng.random() >= p_move:
+                if not self.together and rng.random() >= p_move:
                     continue
                 rows = self.origin[missing[self.group[missing] == g]]
                 u = rng.random()  # which component places this group
@@ -644,7 +653,7 @@ class MapBelief:
         if mass is None:  # no goals: no anchors, no exclusive clusters (the near-goals weight is 0)
             mass, anchor_of, big, cdf_anchor = np.ones(1), np.zeros(G, int), np.zeros(G, bool), np.ones((1, 1))
         return (miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_goals,
-                cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive)
+                cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive, self.together)
 
 
 _STRUCTURE: "OrderedDict[tuple, tuple]" = OrderedDict()  # `_map_structure`'s, least recently used first

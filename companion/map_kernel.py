@@ -15,7 +15,8 @@ distribution, other draws.
 
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
 loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group
-moves with probability p_move, picks a placement component by the prior's weights, lands its
+moves with probability p_move (on its own draw, or with `together` one draw per sample for all its
+groups), picks a placement component by the prior's weights, lands its
 centroid on an unseen cell drawn from that component (cumulative sums, or uniform), a large group
 placed near the goals by a goal no other large group holds, hazards landing on seen cells dropped)
 and its own SplitMix64 stream: the same distribution, other draws
@@ -171,10 +172,12 @@ if AVAILABLE:
 
     @njit(cache=True)
     def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight,
-                  weights, unseen, viewed, W, H, moved, sightings, exclusive, seed, out_m, out_cell, out_kind):
+                  weights, unseen, viewed, W, H, moved, sightings, exclusive, together, seed, out_m, out_cell,
+                  out_kind):
         """miss (M, N): origin hazards missing in each sample; present (M, G): groups with a hazard the
-        sample keeps; confirmed (G,): groups a view confirmed. Lists each moved hazard as (sample, cell,
-        kind) in out_* (room for M * N), in sample order; returns how many."""
+        sample keeps; confirmed (G,): groups a view confirmed; together: one moved-or-gone draw per sample
+        for all its missing groups, else one per group. Lists each moved hazard as (sample, cell, kind) in
+        out_* (room for M * N), in sample order; returns how many."""
         M, N = miss.shape
         G = present.shape[1]
         A = mass.shape[0]
@@ -194,6 +197,10 @@ if AVAILABLE:
             if n_missing == 0:
                 continue
             p_move = moved * max(0.0, 1.0 - sightings / n_missing)
+            if together:
+                state += _GAMMA
+                if _uniform(state) >= p_move:
+                    continue  # the sample's event moved none of its missing groups
             n_held = 0
             if exclusive:
                 held[:] = False
@@ -204,9 +211,10 @@ if AVAILABLE:
             for g in range(G):  # ascending, as np.unique orders them
                 if not gmiss[g]:
                     continue
-                state += _GAMMA
-                if _uniform(state) >= p_move:
-                    continue
+                if not together:
+                    state += _GAMMA
+                    if _uniform(state) >= p_move:
+                        continue
                 sx, sy, c = 0.0, 0.0, 0
                 for i in range(N):
                     if miss[m, i] and group[i] == g:
@@ -285,7 +293,7 @@ def miss_present(prior_in, prior_ids, refuted, group, n_groups: int):
 
 
 def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight,
-              weights, unseen, viewed, size, moved: float, sightings: float, exclusive: bool, rng):
+              weights, unseen, viewed, size, moved: float, sightings: float, exclusive: bool, together: bool, rng):
     """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out): the hazards it moves,
     as (sample, cell, kind) arrays in sample order."""
     W, H = size
@@ -297,7 +305,8 @@ def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf
               np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_goals, float),
               np.ascontiguousarray(cdf_sight, float), np.ascontiguousarray(weights, float),
               np.ascontiguousarray(unseen, np.int64), np.ascontiguousarray(viewed.reshape(-1)), W, H, float(moved),
-              float(sightings), bool(exclusive), np.uint64(int(rng.integers(0, 2 ** 63))), out_m, out_cell, out_kind)
+              float(sightings), bool(exclusive), bool(together), np.uint64(int(rng.integers(0, 2 ** 63))), out_m,
+              out_cell, out_kind)
     return out_m[:n], out_cell[:n], out_kind[:n]
 
 
@@ -340,6 +349,6 @@ def warm() -> None:
     one = np.ones((1, 1), np.bool_)
     _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
               np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.ones(9), np.array([0.5, 0.3, 0.2]),
-              np.arange(9, dtype=np.int64), np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, np.uint64(1), np.empty(1, np.int64),
+              np.arange(9, dtype=np.int64), np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, False, np.uint64(1), np.empty(1, np.int64),
               np.empty(1, np.int64), np.empty(1, np.int64))
     _miss_present(one, np.zeros(1, np.int64), np.zeros(1, np.bool_), np.zeros(1, np.int64), 1)

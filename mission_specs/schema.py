@@ -263,6 +263,9 @@ class Belief:
     # how much each refutation (a-priori hazard refuted, seen one gone) counts against "moved rather than gone";
     # 1 as before the field existed; the prior fit learns it (etgoa/experiments/prior_fit.py)
     relocate_refutation_weight: float = num(1.0, 0, 1e6)
+    # 1: one moved-or-gone draw per sample for all its lost groups (an event moves clusters together); 0: a
+    # draw per group, as before the field existed
+    relocate_together: int = num(0, 0, 1, integer=True)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
     # when the chart goes stale (companion.map_belief, "the chart's two states"); change_rate 0: the trust is
