@@ -24,13 +24,14 @@ PLACEMENTS = {"goals": (1.0, 0.0, 0.0), "sightings": (0.0, 1.0, 0.0), "uniform":
               "mixture": (0.5, 0.3, 0.2)}
 
 
-def _stale_belief(placement: str) -> MapBelief:
+def _stale_belief(placement: str, together: int = 0) -> MapBelief:
     """experiment1_dynamic's map for one seed, a cluster refuted where it should be and a hazard no map
     had found elsewhere: every sample has groups to move."""
     spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
     view = AgentView.of(spec)
     w = PLACEMENTS[placement]
-    spec_belief = dataclasses.replace(view.belief, place_near_goals=w[0], place_near_sightings=w[1], place_uniform=w[2])
+    spec_belief = dataclasses.replace(view.belief, place_near_goals=w[0], place_near_sightings=w[1], place_uniform=w[2],
+                                      relocate_together=together)
     b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height),
                   MapPrior.of(spec_belief), view.goal_table.xy)
     hx, hy = b.prior_hazards[0, :2]
@@ -103,3 +104,32 @@ def test_the_comparison_fails_when_the_compiled_rule_is_altered(near, alter, mon
     n_c, where_c = _landings(b, True, 2)
     # the test above would fail
     assert max(abs(_z(n_np[:, None], n_c[:, None])[0]), np.abs(_z(where_np, where_c)).max()) > Z_MAX
+
+
+def _together_z(b: MapBelief, alter=None, monkeypatch=None) -> float:
+    """The largest |z| between the paths over: moved hazards per sample, the share of samples moving none
+    (where one draw per sample and one per group differ at equal means), landings per block."""
+    from companion import map_kernel
+
+    n_np, where_np = _landings(b, False, 1)
+    if alter is not None:
+        real = map_kernel.relocated
+        monkeypatch.setattr(map_kernel, "relocated", lambda *args: real(*alter(list(args))))
+    n_c, where_c = _landings(b, True, 2)
+    assert (n_np > 0).mean() > 0.02  # there is something to compare (P(moved) is low on this map)
+    counts = _z(np.stack([n_np, n_np == 0], 1).astype(float), np.stack([n_c, n_c == 0], 1).astype(float))
+    return float(max(np.abs(counts).max(), np.abs(_z(where_np, where_c)).max()))
+
+
+@pytest.mark.parametrize("near", ["goals", "mixture"])
+def test_compiled_relocation_moves_the_groups_together_as_the_numpy_one(near):
+    assert _together_z(_stale_belief(near, together=1)) < Z_MAX
+
+
+def _apart(args):
+    args[18] = False  # `relocate_together` ignored: a draw per group
+    return args
+
+
+def test_the_together_comparison_fails_when_the_compiled_path_ignores_the_setting(monkeypatch):
+    assert _together_z(_stale_belief("mixture", together=1), _apart, monkeypatch) > Z_MAX
