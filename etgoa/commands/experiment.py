@@ -176,9 +176,10 @@ def main(args: argparse.Namespace) -> int:
     common = dict(episodes=episodes, seed=args.seed, jobs=args.jobs, transport=args.transport,
                   progress=not args.no_progress, scheduler=args.scheduler)
     # The example map needs no results: its episode, its drawing and matplotlib's imports (2-3 s of one
-    # core) run beside the workers' episodes instead of after them
-    with ThreadPoolExecutor(1, thread_name_prefix="map-figure") as beside:
+    # core) run beside the workers' episodes instead of after them, and so do the verdicts' imports
+    with ThreadPoolExecutor(1, thread_name_prefix="beside-the-run") as beside:
         map_figure = beside.submit(module.map_figure, specs, episode_seeds(args.seed, episodes)[0], out)
+        beside.submit(_import_statistics)  # the verdicts' scipy.stats (a second of imports), before they need it
         try:
             if module is performance:
                 results, rows = performance.run(specs, performance.Settings(
@@ -199,6 +200,10 @@ def main(args: argparse.Namespace) -> int:
     (out / "report.md").write_text((report.performance if module is performance else report.difficulty)(results))
     print(summary(results, out))
     return 0
+
+
+def _import_statistics() -> None:
+    from scipy import stats  # noqa: F401  (imported for the verdicts after the run)
 
 
 def _p(p) -> str:
