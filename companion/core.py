@@ -196,17 +196,9 @@ class EtGoaCore:
         p = self.predictions
         if not self._conditioned or not p.covers(k + 1):
             return False
-        if hasattr(p, "outlook_terms"):  # the compiled path's one pass, the same floats
-            total, now, sum_sq = p.outlook_terms(self._delivered)
-            if total <= 0.0:
-                return False
-        else:
-            w = p.weights
-            total = float(w.sum())
-            if total <= 0.0:
-                return False
-            w = w / total
-            now, sum_sq = float((w * self._delivered).sum()), float((w * w).sum())
+        total, now, sum_sq = p.outlook_terms(self._delivered)  # the compiled class: one pass, the same floats
+        if total <= 0.0:
+            return False
         # a claim about the choice needs the agreeing rollouts to carry it: two standard errors of the
         # weighted mean, by its effective sample size (late in an episode few rollouts still run)
         ess = 1.0 / sum_sq

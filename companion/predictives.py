@@ -46,6 +46,9 @@ class ConditionedPredictive(Predictive, Protocol):
     def absorb(self, k: int, observed: dict[str, int]) -> None:
         """Condition on the observation k steps after the assessment."""
 
+    def outlook_terms(self, delivered: np.ndarray) -> tuple[float, float, float]:
+        """(sum w, sum (w / sum w) * delivered, sum (w / sum w)^2): the outlook's weighted rate and its ESS."""
+
 
 @dataclass
 class PredictionTables:
@@ -161,6 +164,14 @@ class ConditionedPredictions:
         total = w.sum()
         # no particle explains it at all: keep the step's survivors rather than divide by zero
         self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
+
+    def outlook_terms(self, delivered: np.ndarray) -> tuple[float, float, float]:
+        """(sum w, sum (w / sum w) * delivered, sum (w / sum w)^2), the latter two 0 when the weights sum to 0."""
+        total = float(self.weights.sum())
+        if total <= 0.0:
+            return total, 0.0, 0.0
+        w = self.weights / total
+        return total, float((w * delivered).sum()), float((w * w).sum())
 
 
 class CompiledConditionedPredictions(ConditionedPredictions):
