@@ -270,10 +270,11 @@ if AVAILABLE:
     @njit(cache=True)
     def _gather(path, col0, n, map_off, base_view, prior_in, varies, pkind, unit_rep, unit_view, hazard_view,
                 st_start, st_cell, st_n, mask, k, cell_x, cell_y, W, H, reach_step, final_hits, done_step, breaking,
-                steps, craters, dust, alive):
-        """`experience.samples` of rollouts col0..col0 + n - 1 with the counts in view worked out at the cells they
-        visit, from what `_views` would have made there: the shared count, less the dropped units' (unit_view
-        (U, 2, C)) or hazards' (hazard_view (P, C)), plus the drawn hazards whose view stamp (mask) covers it."""
+                steps, k0, k1, craters, dust, alive):
+        """Rows k0..k1 - 1 of `experience.samples` of rollouts col0..col0 + n - 1, into craters, dust, alive
+        (k1 - k0, n), with the counts in view worked out at the cells they visit, from what `_views` would have
+        made there: the shared count, less the dropped units' (unit_view (U, 2, C)) or hazards' (hazard_view
+        (P, C)), plus the drawn hazards whose view stamp (mask) covers it."""
         C = W * H
         M, P = prior_in.shape
         n_units = unit_rep.shape[0]
@@ -300,16 +301,12 @@ if AVAILABLE:
                         dropped[nd] = j
                         nd += 1
             d_start[c + 1] = nd
-        # past the last rollout's end every row is the one before, and no rollout is seen
-        k_end = 0
-        for c in range(n):
-            k_end = max(k_end, min(done_step[col0 + c], steps))
         prev = np.full(n, -1, np.int64)
         vc, vd = np.zeros(n, np.int64), np.zeros(n, np.int64)
-        for kk in range(k_end):  # step by step, the rollouts side by side: each output row written in one run
+        for kk in range(k0, k1):  # step by step, the rollouts side by side: each output row written in one run
             for c in range(n):
                 cell = path[col0 + c, kk]
-                if cell != prev[c]:  # a rollout that ended stays on its cell
+                if cell != prev[c]:  # a rollout that ended stays on its cell, so past its end this is skipped
                     prev[c] = cell
                     x, y = cell_x[cell], cell_y[cell]  # looked up: a 64-bit division costs more than the rest
                     m = m_of[c]
@@ -330,13 +327,9 @@ if AVAILABLE:
                             vc[c] = v
                         else:
                             vd[c] = v
-                craters[kk, c] = vc[c]
-                dust[kk, c] = vd[c]
-                alive[kk, c] = kk + 1 <= last[c]
-        for kk in range(k_end, steps):  # every rollout takes a first step, so k_end > 0 unless steps = 0
-            craters[kk] = vc
-            dust[kk] = vd
-            alive[kk] = False
+                craters[kk - k0, c] = vc[c]
+                dust[kk - k0, c] = vd[c]
+                alive[kk - k0, c] = kk + 1 <= last[c]
 
     @njit(cache=True)
     def _rates(n, v, cells, c0, c1, beta0, kappa, share0, share1, shape, rate, h, cum_h):
@@ -621,21 +614,28 @@ class DrawnTables(SampledTables):
         return self._made()[1]
 
     def samples(self, ro, j: int, steps: int, breaking_hits: int):
-        """`experience.samples` on these tables: the counts in view looked up at the cells the rollouts visit
-        while they are fewer than half the cells `_views` would write, else from the tables made whole."""
+        """`experience.samples` on these tables (`rows`, every row at once)."""
+        return self.rows(ro, j, steps, breaking_hits, keep=False).whole()
+
+    def rows(self, ro, j: int, steps: int, breaking_hits: int, keep: bool = True):
+        """`experience.ExperienceRows` on these tables: the counts in view looked up at the cells the rollouts
+        visit while they are fewer than half the cells `_views` would write, else from the tables made whole.
+        `keep`: of copies of what the buffers hold, for rows read after the next draw."""
         from companion import experience
 
         n = ro.n
         path = ro.path.T
         if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or not path.flags.c_contiguous:
-            return experience.samples(ro, j, self, steps, breaking_hits, True, lookup=False)
+            return experience._rows_from(ro, j, self.craters_fov, self.dust_fov, steps, breaking_hits, keep)
         b, p = self._check(), self.plan
-        craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)
-        alive = np.empty((steps, n), np.bool_)
-        _gather(path, j * n, n, ro.map_offset, p.base_view, b.prior_in, p.varies, p.pkind, p.units[0], p.unit_view,
-                p.hazard_view, *b.old, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step,
-                ro.final_hits, ro.done_step, int(breaking_hits), int(steps), craters, dust, alive)
-        return {"craters": craters, "dust": dust}, alive
+        prior_in, drawn = b.prior_in, b.old
+        if keep:  # small: (M, P) flags and the drawn hazards
+            t = drawn[0][-1]
+            prior_in, drawn = prior_in.copy(), (drawn[0].copy(), drawn[1][:t].copy(), drawn[2][:t].copy())
+        args = (path, j * n, n, ro.map_offset, p.base_view, prior_in, p.varies, p.pkind, p.units[0], p.unit_view,
+                p.hazard_view, *drawn, p.view_mask, p.stamp[6], p.cell_x, p.cell_y, p.W, p.H, ro.reach_step,
+                ro.final_hits, ro.done_step, int(breaking_hits), int(steps))
+        return experience.ExperienceRows(n, int(steps), lambda k0, k1, c, d, a: _gather(*args, k0, k1, c, d, a))
 
 
 def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random.Generator, record: bool = False,

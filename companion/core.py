@@ -260,13 +260,14 @@ class EtGoaCore:
         # experience buffer: the chosen goal's predicted FOV counts, step by step, while each rollout runs
         cols = ro.columns(chosen)
         tables = self.model.tables if self.model.sampled is None else self.model.sampled
-        samples, alive = experience.samples(ro, chosen, tables, steps, self.model.breaking_hits, self.model.compiled)
+        rows = experience.rows_for(ro, chosen, tables, steps, self.model.breaking_hits, self.model.compiled)
         q = self.view.vehicle.dust_miss
         if q > 0:  # in dust each hazard in view is reported with probability 1 - q, in the model as in the truth
+            samples, alive = rows.whole()
             P = ro.path[:, cols] if ro.map_offset is None else ro.path[:, cols] + ro.map_offset[cols]
             keep = np.where(tables.in_dust[P], 1.0 - q, 1.0)
-            samples = {m: self.rng.binomial(v, keep) for m, v in samples.items()}
-        self.predictions = self.new_predictive(samples, alive)
+            rows = experience.ArrayRows({m: self.rng.binomial(v, keep) for m, v in samples.items()}, alive)
+        self.predictions = self.new_predictive(rows)
         self._conditioned = _conditioned(self.predictions)
         self._delivered = ro.delivered[cols].astype(float)
         others = [g.success_probability for g in results if g.goal != chosen]

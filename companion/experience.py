@@ -4,7 +4,8 @@ For the chosen goal's n rollouts, step k = 1..T: the craters and dust zones in v
 on its sampled map, and whether the rollout is still running (a rollout that delivers or breaks at step k
 ends there, and so would the episode: the vehicle is not observed at k, so it counts up to k - 1 only).
 The numpy path reads them off the whole (T, n) path with fancy indexing, several passes and a copy each;
-the compiled path in one pass (`_gather`), the same numbers (tests/companion/test_experience.py).
+the compiled path in one pass (`_gather`), the same numbers (tests/companion/test_experience.py), and for
+the watch a few rows at a time as it reads them (`ExperienceRows`).
 """
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ if AVAILABLE:
 
     @njit(cache=True)
     def _gather(path, col0, n, map_off, craters_fov, dust_fov, reach_step, final_hits, done_step, breaking, steps,
-                craters, dust, alive):
+                k0, k1, craters, dust, alive):
+        """Rows k0..k1 - 1 (of `steps`) of rollouts col0..col0 + n - 1 into craters, dust, alive (k1 - k0, n)."""
         last = np.empty(_BLOCK, np.int64)
         off = np.empty(_BLOCK, np.int64)
         for b0 in range(0, n, _BLOCK):
@@ -29,12 +31,96 @@ if AVAILABLE:
                 ended = reach_step[i] <= steps or final_hits[i] >= breaking
                 last[c - b0] = done_step[i] - (1 if ended else 0)
                 off[c - b0] = map_off[i] if map_off.shape[0] else 0
-            for k in range(steps):
+            for k in range(k0, k1):
                 for c in range(b0, b1):
                     cell = off[c - b0] + path[col0 + c, k]
-                    craters[k, c] = craters_fov[cell]
-                    dust[k, c] = dust_fov[cell]
-                    alive[k, c] = k + 1 <= last[c - b0]
+                    craters[k - k0, c] = craters_fov[cell]
+                    dust[k - k0, c] = dust_fov[cell]
+                    alive[k - k0, c] = k + 1 <= last[c - b0]
+
+
+CHUNK = 16  # rows made at a time: the watch reads them in order, one a step, and most are never read
+
+
+class ExperienceRows:
+    """The experience buffer's rows made as the watch reads them: row k - 1 (the counts in view k steps after
+    the assessment, and which rollouts still run) of both marginals comes from a compiled pass over CHUNK steps
+    at a time. Making all T rows at the assessment was a quarter of a 1000-rollout one (4 MB written), and the
+    next assessment comes long before most of them are read. `fill(k0, k1, craters, dust, alive)` writes rows
+    k0..k1 - 1; it must read only what this object holds (copies), since the tables it came from are
+    overwritten by the next draw, which an ask (`EtGoaCore.ask`) may make before this mission's next step."""
+
+    marginals = ("craters", "dust")
+
+    def __init__(self, n: int, horizon: int, fill):
+        self.n, self.horizon, self._fill = n, horizon, fill
+        self._k0, self._rows = 0, None  # the chunk held: rows _k0.. of craters, dust, alive
+
+    def _chunk(self, i: int) -> tuple:
+        """The chunk holding row i (0-based)."""
+        if self._rows is None or not self._k0 <= i < self._k0 + len(self._rows[2]):
+            k0, k1 = i, min(i + CHUNK, self.horizon)
+            rows = (np.empty((k1 - k0, self.n), np.int64), np.empty((k1 - k0, self.n), np.int64),
+                    np.empty((k1 - k0, self.n), np.bool_))
+            self._fill(k0, k1, *rows)
+            self._k0, self._rows = k0, rows
+        return self._rows
+
+    def values(self, marginal: str, k: int) -> np.ndarray:
+        """(n,) predicted counts of `marginal` k steps after the assessment (1 <= k <= horizon)."""
+        return self._chunk(k - 1)[0 if marginal == "craters" else 1][k - 1 - self._k0]
+
+    def alive(self, k: int) -> np.ndarray:
+        """(n,) which rollouts still run k steps after the assessment."""
+        return self._chunk(k - 1)[2][k - 1 - self._k0]
+
+    def whole(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(`samples`' dict of (T, n) counts, alive (T, n)): every row at once."""
+        rows = tuple(np.empty((self.horizon, self.n), dt) for dt in (np.int64, np.int64, np.bool_))
+        self._fill(0, self.horizon, *rows)
+        return {"craters": rows[0], "dust": rows[1]}, rows[2]
+
+
+class ArrayRows:
+    """`ExperienceRows`' reading of whole (T, n) arrays, any marginals (made already, e.g. thinned in dust)."""
+
+    def __init__(self, samples: dict[str, np.ndarray], alive: np.ndarray):
+        self.samples = {m: np.ascontiguousarray(v) for m, v in samples.items()}
+        self._alive = np.ascontiguousarray(alive, np.bool_)
+        self.horizon, self.n = self._alive.shape
+
+    def values(self, marginal: str, k: int) -> np.ndarray:
+        return self.samples[marginal][k - 1]
+
+    def alive(self, k: int) -> np.ndarray:
+        return self._alive[k - 1]
+
+    def whole(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        return self.samples, self._alive
+
+
+def rows_for(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool = False):
+    """Goal column j's experience buffer as the predictives read it: on the compiled path `ExperienceRows` (made
+    as they are read), else `ArrayRows` of `samples`."""
+    if compiled and AVAILABLE and ro.path.T.flags.c_contiguous:
+        if hasattr(tables, "rows"):
+            return tables.rows(ro, j, steps, breaking_hits)
+        return _rows_from(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits)
+    return ArrayRows(*samples(ro, j, tables, steps, breaking_hits, compiled))
+
+
+def _rows_from(ro, j: int, craters_fov: np.ndarray, dust_fov: np.ndarray, steps: int, breaking_hits: int,
+               keep: bool = True):
+    """`ExperienceRows` read off whole counts in view; `keep`: of copies of them (a sampled belief's arrays are
+    the next draw's), for rows read later."""
+    n = ro.n
+    path = np.ascontiguousarray(ro.path.T)  # a view unless the path came from the numpy rollouts
+    map_off = np.zeros(0, np.int32) if ro.map_offset is None else ro.map_offset
+    if keep:
+        craters_fov, dust_fov = craters_fov.copy(), dust_fov.copy()
+    args = (path, j * n, n, map_off, craters_fov, dust_fov, ro.reach_step, ro.final_hits, ro.done_step,
+            int(breaking_hits), int(steps))
+    return ExperienceRows(n, int(steps), lambda k0, k1, c, d, a: _gather(*args, k0, k1, c, d, a))
 
 
 def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool = False, lookup: bool = True):
@@ -44,14 +130,7 @@ def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool =
     if compiled and lookup and hasattr(tables, "samples"):
         return tables.samples(ro, j, steps, breaking_hits)
     if compiled and AVAILABLE and ro.path.T.flags.c_contiguous:
-        n = ro.n
-        craters, dust = np.empty((steps, n), np.int64), np.empty((steps, n), np.int64)
-        alive = np.empty((steps, n), np.bool_)
-        no_off = np.zeros(0, np.int32)
-        _gather(ro.path.T, j * n, n, no_off if ro.map_offset is None else ro.map_offset, tables.craters_fov,
-                tables.dust_fov, ro.reach_step, ro.final_hits, ro.done_step, int(breaking_hits), int(steps), craters,
-                dust, alive)
-        return {"craters": craters, "dust": dust}, alive
+        return _rows_from(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits, keep=False).whole()
     cols = ro.columns(j)
     P = ro.path[:, cols]
     ended = (ro.reach_step[cols] <= steps) | (ro.final_hits[cols] >= breaking_hits)
@@ -70,5 +149,5 @@ def warm() -> None:
     fov = np.zeros(4, np.int32)
     i64 = np.ones(2, np.int64)
     for off in (np.zeros(0, np.int32), np.zeros(2, np.int32)):
-        _gather(path, 0, 2, off, fov, fov, i64, i64, i64, 5, 3, np.empty((3, 2), np.int64), np.empty((3, 2), np.int64),
+        _gather(path, 0, 2, off, fov, fov, i64, i64, i64, 5, 3, 0, 3, np.empty((3, 2), np.int64), np.empty((3, 2), np.int64),
                 np.empty((3, 2), np.bool_))

@@ -138,13 +138,24 @@ class ConditionedPredictions:
     def horizon(self) -> int:
         return int(self.alive.shape[0])
 
+    @property
+    def n(self) -> int:
+        """Rollouts (particles) of the chosen goal."""
+        return int(self.alive.shape[1])
+
+    def _row(self, marginal: str, k: int) -> np.ndarray:
+        return self.values[marginal][k - 1]
+
+    def _alive(self, k: int) -> np.ndarray:
+        return self.alive[k - 1]
+
     def _w(self, k: int) -> np.ndarray:
         return self._w_sum(k)[0]
 
     def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
         c = self._step_w
         if c is None or c[0] != k or c[1] is not self.weights:
-            w = self.weights * self.alive[k - 1]
+            w = self.weights * self._alive(k)
             c = self._step_w = (k, self.weights, w, w.sum())
         return c[2], c[3]
 
@@ -152,15 +163,15 @@ class ConditionedPredictions:
         return 1 <= k <= self.horizon and self._w_sum(k)[1] > 1e-300
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
-        return self.si.weighted(self.values[marginal][k - 1], self._w(k), value)
+        return self.si.weighted(self._row(marginal, k), self._w(k), value)
 
     def absorb(self, k: int, observed: dict[str, int]) -> None:
         """Condition on the observation at step k (call after its surprise was checked)."""
         if not self.covers(k):
             return
-        w = self.alive[k - 1] / max(self.alive.shape[1], 1)  # the last step only: see the class doc
+        w = self._alive(k) / max(self.n, 1)  # the last step only: see the class doc
         for m, e in observed.items():
-            w = w * np.exp(-np.abs(self.values[m][k - 1] - int(e)) / self.bandwidth)
+            w = w * np.exp(-np.abs(self._row(m, k) - int(e)) / self.bandwidth)
         total = w.sum()
         # no particle explains it at all: keep the step's survivors rather than divide by zero
         self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
@@ -177,27 +188,50 @@ class ConditionedPredictions:
 class CompiledConditionedPredictions(ConditionedPredictions):
     """`ConditionedPredictions` on the compiled path (`companion.watch_kernel`): the same weights and SIs, bit for
     bit, from compiled loops instead of a few dozen numpy calls per step. Exact SI only (the Gaussian reads
-    moments, which the numpy class works out in a handful of calls)."""
+    moments, which the numpy class works out in a handful of calls). Its rows come from `rows`
+    (`experience.ExperienceRows`: made as they are read), not from whole (T, N) arrays."""
+
+    rows: Any = None  # experience.ExperienceRows or experience.ArrayRows
+
+    @classmethod
+    def from_rows(cls, rows, si: SurpriseIndex = ExactSI(), bandwidth=1.0):
+        p = cls({}, None, np.full(rows.n, 1.0 / max(rows.n, 1)), bandwidth, si)
+        p.rows = rows
+        p._table = np.ones(0)
+        return p
 
     @classmethod
     def from_samples(cls, samples: dict[str, np.ndarray], alive: np.ndarray, si: SurpriseIndex = ExactSI(),
                      bandwidth=1.0):
-        p = super().from_samples(samples, alive, si, bandwidth)
-        p.alive = np.ascontiguousarray(p.alive, np.bool_)
-        p.values = {m: np.ascontiguousarray(v) for m, v in p.values.items()}
-        p._table = np.ones(0)
-        return p
+        from companion.experience import ArrayRows
+
+        return cls.from_rows(ArrayRows({m: np.asarray(v, np.int64) for m, v in samples.items()}, alive), si,
+                             bandwidth)
+
+    @property
+    def horizon(self) -> int:
+        return self.rows.horizon
+
+    @property
+    def n(self) -> int:
+        return self.rows.n
+
+    def _row(self, marginal: str, k: int) -> np.ndarray:
+        return self.rows.values(marginal, k)
+
+    def _alive(self, k: int) -> np.ndarray:
+        return self.rows.alive(k)
 
     def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
         c = self._step_w
         if c is None or c[0] != k or c[1] is not self.weights:
-            w, total = wk.step_weights(self.weights, self.alive[k - 1])
+            w, total = wk.step_weights(self.weights, self.rows.alive(k))
             c = self._step_w = (k, self.weights, w, total)
         return c[2], c[3]
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
         w, total = self._w_sum(k)
-        return wk.si_exact(self.values[marginal][k - 1], w, total, int(value))
+        return wk.si_exact(self.rows.values(marginal, k), w, total, int(value))
 
     def _exp_table(self, reach: int) -> np.ndarray:
         """exp(-d / bandwidth) for d = 0..reach, by numpy's exp of the same numbers the numpy absorb divides."""
@@ -211,12 +245,12 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         if 1 <= len(observed) <= 2:  # one compiled pass: no stacking of the rows, the checks made in it
             ms = list(observed)
             es = [int(observed[m]) for m in ms]
-            v0 = self.values[ms[0]]
-            v1 = self.values[ms[-1]]
-            n = max(self.alive.shape[1], 1)
+            v0 = self.rows.values(ms[0], k)
+            v1 = self.rows.values(ms[-1], k)
+            alive, n = self.rows.alive(k), max(self.rows.n, 1)
             table = self._exp_table(0)
             while True:
-                w, total, status = wk.absorb_step(v0, v1, len(ms), k, es[0], es[-1], self.alive[k - 1], n, table)
+                w, total, status = wk.absorb_step(v0, v1, len(ms), es[0], es[-1], alive, n, table)
                 if status != 2:
                     break
                 table = self._exp_table(2 * len(table))
@@ -225,12 +259,12 @@ class CompiledConditionedPredictions(ConditionedPredictions):
             self._take(w, total, k)
             return
         es = np.array([int(e) for e in observed.values()], np.int64)
-        rows = np.stack([self.values[m][k - 1] for m in observed]) if len(es) else np.zeros((0, self.alive.shape[1]),
-                                                                                           np.int64)
+        rows = np.stack([self.rows.values(m, k) for m in observed]) if len(es) else np.zeros((0, self.rows.n),
+                                                                                             np.int64)
         if len(es) and (es.min() < 0 or rows.min() < 0):  # off the table's whole numbers: the numpy rule
             return ConditionedPredictions.absorb(self, k, observed)
         table = self._exp_table(int(max(es.max(), rows.max())) if len(es) else 0)
-        w, total = wk.absorbed(rows, es, self.alive[k - 1], max(self.alive.shape[1], 1), table)
+        w, total = wk.absorbed(rows, es, self.rows.alive(k), max(self.rows.n, 1), table)
         self._take(w, total, k)
 
     def _take(self, w: np.ndarray, total: float, k: int) -> None:
@@ -245,14 +279,20 @@ class CompiledConditionedPredictions(ConditionedPredictions):
         return wk.outlook_terms(self.weights, delivered)
 
 
-def predictive_for(assessment, compiled: bool = False) -> Callable[[dict[str, np.ndarray], np.ndarray], Predictive]:
-    """How each assessment's rollouts become the predictive the spec's [assessment] names (predictive,
-    si_method, gaussian_sigma_floor, bandwidth): a maker of one from (samples, alive). `compiled`: the
-    conditioned one with the exact SI watches on the compiled path (`CompiledConditionedPredictions`)."""
+def predictive_for(assessment, compiled: bool = False) -> Callable[[Any], Predictive]:
+    """How each assessment's experience buffer (`experience.rows_for`) becomes the predictive the spec's
+    [assessment] names (predictive, si_method, gaussian_sigma_floor, bandwidth): a maker of one from the rows.
+    `compiled`: the conditioned one with the exact SI watches on the compiled path
+    (`CompiledConditionedPredictions`, which reads rows as it needs them; the others take them whole)."""
     si = si_for(assessment.si_method, assessment.gaussian_sigma_floor)
     if assessment.predictive == "conditioned":
-        kind = CompiledConditionedPredictions if compiled and isinstance(si, ExactSI) else ConditionedPredictions
-        return partial(kind.from_samples, si=si, bandwidth=assessment.bandwidth)
+        if compiled and isinstance(si, ExactSI):
+            return partial(CompiledConditionedPredictions.from_rows, si=si, bandwidth=assessment.bandwidth)
+        return partial(_of_whole, ConditionedPredictions.from_samples, si=si, bandwidth=assessment.bandwidth)
     if assessment.predictive == "marginal":
-        return partial(PredictionTables.from_samples, si=si)
+        return partial(_of_whole, PredictionTables.from_samples, si=si)
     raise ValueError(f"unknown predictive {assessment.predictive!r}")
+
+
+def _of_whole(make, rows, **settings) -> Predictive:
+    return make(*rows.whole(), **settings)

@@ -126,8 +126,8 @@ if AVAILABLE:
         return w, 0.0 + _pairwise(w, 0, n)
 
     @njit(cache=True)
-    def absorb_step(v0, v1, m, k, e0, e1, alive_row, n_particles, table):
-        """`absorbed` of step k for m (1 or 2) observed marginals, straight from their (T, N) predicted counts v0,
+    def absorb_step(v0, v1, m, e0, e1, alive_row, n_particles, table):
+        """`absorbed` of one step for m (1 or 2) observed marginals, straight from their (N,) predicted counts v0,
         v1 and observations e0, e1, in that order, with the numpy rule's checks made in the same pass:
         (w, total, 0), or status 1 where a count or an observation is negative (the numpy rule applies) or 2 where
         the table is too short (make it longer and ask again)."""
@@ -140,7 +140,7 @@ if AVAILABLE:
         for j in range(m):
             rows, e = (v0, e0) if j == 0 else (v1, e1)
             for i in range(n):
-                v = rows[k - 1, i]
+                v = rows[i]
                 if v < 0:
                     return w, 0.0, 1
                 d = abs(v - e)
@@ -176,6 +176,6 @@ def warm() -> None:
     w, total = step_weights(np.full(3, 1 / 3), np.ones(3, np.bool_))
     si_exact(np.zeros(3, np.int64), w, total, 0)
     absorbed(np.zeros((2, 3), np.int64), np.zeros(2, np.int64), np.ones(3, np.bool_), 3, np.ones(4))
-    absorb_step(np.zeros((1, 3), np.int64), np.zeros((1, 3), np.int64), 2, 1, 0, 0, np.ones(3, np.bool_), 3, np.ones(4))
+    absorb_step(np.zeros(3, np.int64), np.zeros(3, np.int64), 2, 0, 0, np.ones(3, np.bool_), 3, np.ones(4))
     outlook_terms(w, np.ones(3))
     pairwise_sum(w)

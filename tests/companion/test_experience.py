@@ -84,3 +84,36 @@ def test_counts_in_view_looked_up_along_the_rollouts_are_the_tables(change_unit,
                 assert np.array_equal(got[m], ref[m]), m
             assert got["craters"].any() and got["dust"].any()
     assert looked_up == 4  # the first goal of each draw, before the numpy read made the tables whole
+
+
+@pytest.mark.parametrize("n", [25, 400])  # counts looked up along the rollouts; read off tables made whole
+@pytest.mark.parametrize("stale", [False, True])
+def test_rows_made_as_the_watch_reads_them_are_the_whole_buffer_after_the_next_draw_too(n, stale):
+    """The compiled predictive's rows (`experience.rows_for`) come a chunk at a time, possibly after the belief
+    drew again into the buffers they were made from (an ask does): every row, read in order and out of it,
+    is the numpy path's."""
+    spec = dataclasses.replace(load_spec(DYNAMIC), episode=Episode(steps=250, delivery_budget=250))
+    view = AgentView.of(spec)
+    core = EtGoaCore(view, spec_policies(spec), agent_rng(0), "etgoa")
+    core.belief = core.new_belief(a_priori_map(spec, 3))
+    x, y = view.world.start
+    if stale:
+        core.belief.map_belief.update(x, y, np.array([[x + 2.0, y, 2.0, 0.0], [x, y + 3.0, 2.0, 1.0]]))
+    rng = np.random.default_rng(4)
+    core.belief.load(core.model, rng)
+    tables = core.model.sampled
+    ro = simulate_compiled(core.model, core.model.grid.cell(x, y), 0, np.arange(core.model.policies.shape[0]), n,
+                           250, 250, rng)
+    j = len(ro.goals) - 1
+    rows = experience.rows_for(ro, j, tables, 250, core.model.breaking_hits, True)
+    assert isinstance(rows, experience.ExperienceRows)
+    ref, ref_alive = experience.samples(ro, j, tables, 250, core.model.breaking_hits, False)
+    for _ in range(2):  # the next draws, into the same buffers, their counts in view made whole
+        core.belief.load(core.model, rng)
+        core.model.sampled.craters_fov
+    order = list(range(1, 251)) + list(np.random.default_rng(0).permutation(np.arange(1, 251)))
+    for k in order:
+        assert np.array_equal(rows.alive(k), ref_alive[k - 1]), k
+        for m in ("craters", "dust"):
+            assert np.array_equal(rows.values(m, k), ref[m][k - 1]), (m, k)
+    assert ref_alive[0].all() and not ref_alive[-1].all() and ref["craters"].any()

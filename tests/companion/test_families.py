@@ -10,6 +10,7 @@ import pytest
 
 from companion.belief import ProbabilisticBelief, belief_for
 from companion.certain_belief import BeliefMap
+from companion.experience import ArrayRows
 from companion.predictives import ConditionedPredictions, ConditionedPredictive, PredictionTables, predictive_for
 from companion.rollouts import Model
 from companion.surprise import ExactSI, GaussianSI, si_for
@@ -44,11 +45,11 @@ def test_either_belief_loads_the_model_it_is_given():
 
 def test_the_predictive_and_si_factories_build_what_the_spec_names():
     spec = small_spec()
-    samples, alive = {"craters": np.zeros((3, 4), int)}, np.ones((3, 4), bool)
+    rows = ArrayRows({"craters": np.zeros((3, 4), int)}, np.ones((3, 4), bool))
     for predictive, cls in (("marginal", PredictionTables), ("conditioned", ConditionedPredictions)):
         for method, si in (("exact", ExactSI()), ("gaussian", GaussianSI(2.0))):
             a = replace(spec.assessment, predictive=predictive, si_method=method, gaussian_sigma_floor=2.0)
-            p = predictive_for(a)(samples, alive)
+            p = predictive_for(a)(rows)
             assert type(p) is cls and p.si == si
             # only the predictive that conditions on the path is handed each step
             assert isinstance(p, ConditionedPredictive) == (predictive == "conditioned")

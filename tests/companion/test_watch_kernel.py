@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from companion.experience import ArrayRows
 from companion.predictives import CompiledConditionedPredictions, ConditionedPredictions, predictive_for
 from companion.rollout_kernel import AVAILABLE
 from companion.surprise import ExactSI, GaussianSI
@@ -62,11 +63,11 @@ def test_no_particle_explains_it_keeps_the_survivors_on_both_paths():
 def test_the_compiled_watch_is_chosen_only_where_it_is_the_same():
     class A:
         predictive, si_method, gaussian_sigma_floor, bandwidth = "conditioned", "exact", 1.0, 1.0
-    values, alive = {"craters": np.zeros((2, 3), np.int64)}, np.ones((2, 3), bool)
-    assert type(predictive_for(A, compiled=True)(values, alive)) is CompiledConditionedPredictions
-    assert type(predictive_for(A)(values, alive)) is ConditionedPredictions
+    rows = ArrayRows({"craters": np.zeros((2, 3), np.int64)}, np.ones((2, 3), bool))
+    assert type(predictive_for(A, compiled=True)(rows)) is CompiledConditionedPredictions
+    assert type(predictive_for(A)(rows)) is ConditionedPredictions
     A.si_method = "gaussian"
-    p = predictive_for(A, compiled=True)(values, alive)
+    p = predictive_for(A, compiled=True)(rows)
     assert type(p) is ConditionedPredictions and isinstance(p.si, GaussianSI)
 
 
