@@ -124,6 +124,13 @@ def _make_stale(core, obs) -> None:
     assert b.out_of_date and b.refuted_ids
 
 
+def _in_view(seen: np.ndarray, x: float, y: float, fov: float) -> np.ndarray:
+    """The hazards the belief has seen that a view from (x, y) reports again (a step of a world that is as
+    seen): reporting none would make them vanish, which changes the hazards every sample shares, not a step's
+    usual new cells."""
+    return seen[np.hypot(seen[:, 0] - x, seen[:, 1] - y) <= seen[:, 2] + fov]
+
+
 def bench_paths(report: dict) -> None:
     """The whole 3-goal assessment (belief samples to confidences) on the compiled path beside the numpy
     path, both measured here, interleaved one assessment each in turn (the machine's speed drifts): numpy,
@@ -178,7 +185,7 @@ def bench_paths(report: dict) -> None:
             if fresh == "step":
                 b = core.belief.map_belief = copy.deepcopy(assessed[id(core)])
                 dx, dy = next(steps)
-                assert b.update(obs.x + dx, obs.y + dy, [])
+                assert b.update(obs.x + dx, obs.y + dy, _in_view(b.seen, obs.x + dx, obs.y + dy, b.fov_radius))
             elif fresh:
                 core.belief.map_belief.version += 1
             t0 = time.perf_counter()

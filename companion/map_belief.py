@@ -466,13 +466,14 @@ class MapBelief:
 
         prior_in = self._draw_prior_in(n_maps, rng)
         relocated = belief_kernel.NO_RELOCATION
+        plan = self._table_plan()
         if self._relocating:
-            inputs = self._relocation_inputs()
+            inputs = self._relocation_inputs(plan)
             if inputs is not None:
                 relocated = map_kernel.relocated(*self._relocation_masks(prior_in, inputs), rng)
         if self._buffers is None:
             self._buffers = belief_kernel.TableBuffers()
-        return belief_kernel.sampled_tables(self._table_plan(), prior_in, relocated, rng, buffers=self._buffers)
+        return belief_kernel.sampled_tables(plan, prior_in, relocated, rng, buffers=self._buffers)
 
     def _table_plan(self):
         if self._plan_key != self.version:
@@ -585,15 +586,17 @@ class MapBelief:
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
 
-    def _relocation_inputs(self):
+    def _relocation_inputs(self, plan=None):
         """What `_relocate` draws from, the same for every sample of a belief version (cached): (unseen cells,
         P(moved | not found yet), sightings, exclusive, placement weights, cdf_goals, cdf_sight, cdf_anchor,
-        mass, anchor_of, big, refuted), or None when nothing can move."""
+        mass, anchor_of, big, refuted), or None when nothing can move. `plan`: this version's
+        `belief_kernel.TablePlan` (the compiled path), whose rates at the unseen cells give the same sums in one
+        compiled pass (`map_kernel.placement_cdfs`): numpy's were most of a new view's cost on a stale map."""
         if self._reloc_key == self.version:
             return self._reloc
         self._reloc_key, self._reloc = self.version, None
         W, H = self.size
-        unseen = np.flatnonzero(~self.viewed.reshape(-1))
+        unseen = np.flatnonzero(~self.viewed.reshape(-1)) if plan is None else plan.unseen
         if not len(unseen) or self.relocate <= 0.0:
             return None
         weights = self.placement_weights.copy()
@@ -603,22 +606,28 @@ class MapBelief:
             weights[:] = (0.0, 0.0, 1.0)
         weights /= weights.sum()
         exclusive, big, anchor_of, mass, cdf_anchor, cdf_goals = False, None, None, None, None, None
+        # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the edge of a
+        # moved cluster) rather than anywhere
+        if plan is not None and self._placement is not None:
+            from companion.map_kernel import placement_cdfs
+
+            mass, cdf_goals, cdf_anchor, cdf_sight = placement_cdfs(self._placement[0], unseen, plan.shape, plan.rate)
+        else:
+            cdf_sight = np.cumsum(sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen])
         if self._placement is not None:
             # where the a-priori map keeps its groups, relative to the mission's goals
             per_anchor, anchor_of, size_of = self._placement
-            per_anchor = per_anchor[:, unseen]
-            mass = per_anchor.sum(axis=1)
-            cdf_goals = np.cumsum(per_anchor.sum(axis=0))
+            if mass is None:
+                per_anchor = per_anchor[:, unseen]
+                mass = per_anchor.sum(axis=1)
+                cdf_goals = np.cumsum(per_anchor.sum(axis=0))
+                # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
+                cdf_anchor = np.cumsum(per_anchor, axis=1)
             # where the map's large groups each hold a goal of their own, a large group lands by a goal
             # no other large group holds (in this sample): the map shows its clusters keep apart
             big = size_of >= BIG_GROUP
             holders = np.bincount(anchor_of[np.flatnonzero(big)], minlength=len(mass))
             exclusive = bool(len(holders)) and holders.max() <= 1
-            # cumulative sums drawn from by bisection: one rng.choice(p=...) per moved group re-sums U cells
-            cdf_anchor = np.cumsum(per_anchor, axis=1)
-        # in proportion to the unmapped-hazard rate, so near hazards found that no map had (the edge of a
-        # moved cluster) rather than anywhere
-        cdf_sight = np.cumsum(sum(shape / r for shape, r in (self.rate(k) for k in KINDS)).reshape(-1)[unseen])
         if cdf_goals is None:
             cdf_goals = cdf_sight  # weight 0: never drawn from
         sightings = float(sum(v.sum() for v in self.unmapped_seen.values()))

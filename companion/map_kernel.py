@@ -34,6 +34,7 @@ if AVAILABLE:
     from numba import njit
 
     from companion.rollout_kernel import _GAMMA, _mix  # one SplitMix64 for both kernels
+    from companion.watch_kernel import _pairwise  # numpy's summation order
 
     _F53 = 1.0 / 9007199254740992.0
 
@@ -277,6 +278,44 @@ if AVAILABLE:
         return miss, present
 
 
+    @njit(cache=True)
+    def _placement_cdfs(per_anchor, unseen, shape, rate):
+        """`MapBelief._relocation_inputs`' sums over the unseen cells in numpy's order (its gather
+        per_anchor[:, unseen] of several anchors is column-major, so it adds up each anchor's masses in order, and
+        the anchors per cell in order, as the cumulative sums; one anchor's row it sums pairwise), so the same doubles (tests/companion/test_relocation_kernel.py): (mass (A,), cdf_goals, cdf_anchor (A, U), cdf_sight
+        of the unmapped-hazard rates shape / rate (2, U) at the unseen cells, both kinds)."""
+        A, U = per_anchor.shape[0], unseen.shape[0]
+        sub = np.empty((A, U))
+        for a in range(A):
+            for j in range(U):
+                sub[a, j] = per_anchor[a, unseen[j]]
+        cdf_goals, cdf_sight, cdf_anchor = np.empty(U), np.empty(U), np.empty((A, U))
+        run_g, run_s = 0.0, 0.0
+        for j in range(U):
+            col = sub[0, j] if A else 0.0
+            for a in range(1, A):
+                col += sub[a, j]
+            run_g += col
+            cdf_goals[j] = run_g
+            for a in range(A):
+                cdf_anchor[a, j] = (cdf_anchor[a, j - 1] if j else 0.0) + sub[a, j]
+            run_s += shape[0, j] / rate[0, j] + shape[1, j] / rate[1, j]
+            cdf_sight[j] = run_s
+        mass = np.zeros(A)
+        if A == 1:  # one row is contiguous either way, and numpy sums it pairwise
+            mass[0] = 0.0 + _pairwise(sub[0], 0, U)
+        elif U:  # the column-major gather's rows numpy sums in order: each row's cumulative sum, ended
+            mass[:] = cdf_anchor[:, U - 1]
+        return mass, cdf_goals, cdf_anchor, cdf_sight
+
+
+def placement_cdfs(per_anchor: np.ndarray, unseen: np.ndarray, shape: np.ndarray, rate: np.ndarray) -> tuple:
+    """`_placement_cdfs`: per_anchor (A, C) each anchor's placement mass per cell, unseen (U,) flat cells,
+    shape and rate (2, U) the unmapped-hazard rates' Gammas there."""
+    return _placement_cdfs(np.ascontiguousarray(per_anchor, np.float64), np.ascontiguousarray(unseen, np.int64),
+                           np.ascontiguousarray(shape, np.float64), np.ascontiguousarray(rate, np.float64))
+
+
 def scatter(relocated_hazards, unmapped: dict) -> None:
     """Add `relocated`'s (sample, cell, kind) hazards to the (M, W, H) counts per kind, in place."""
     m, cell, kind = relocated_hazards
@@ -352,3 +391,4 @@ def warm() -> None:
               np.arange(9, dtype=np.int64), np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, False, np.uint64(1), np.empty(1, np.int64),
               np.empty(1, np.int64), np.empty(1, np.int64))
     _miss_present(one, np.zeros(1, np.int64), np.zeros(1, np.bool_), np.zeros(1, np.int64), 1)
+    placement_cdfs(np.ones((1, 9)), np.arange(9), np.ones((2, 9)), np.ones((2, 9)))

@@ -133,3 +133,40 @@ def _apart(args):
 
 def test_the_together_comparison_fails_when_the_compiled_path_ignores_the_setting(monkeypatch):
     assert _together_z(_stale_belief("mixture", together=1), _apart, monkeypatch) > Z_MAX
+
+
+@pytest.mark.parametrize("placement", ["goals", "mixture"])
+def test_the_compiled_placement_sums_are_numpys_doubles(placement):
+    """`_relocation_inputs` on the compiled path (its sums from `map_kernel.placement_cdfs`, the rates from the
+    table plan) gives every array numpy's expressions give, to the bit: the draws bisect these sums."""
+    b = _stale_belief(placement)
+    ref = b._relocation_inputs()
+    b._reloc_key = None
+    fast = b._relocation_inputs(b._table_plan())
+    assert len(ref) == len(fast)
+    for i, (x, y) in enumerate(zip(ref, fast)):
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y), i
+        else:
+            assert x == y, i
+
+
+@pytest.mark.parametrize("anchors", [1, 2, 3, 4])
+def test_placement_sums_follow_numpys_order_for_any_number_of_anchors(anchors):
+    """numpy sums one anchor's gathered row pairwise and several anchors' (a column-major gather) in order:
+    the kernel follows both, so on random masses every sum is the same double."""
+    from companion.map_kernel import placement_cdfs
+
+    rng = np.random.default_rng(anchors)
+    for _ in range(40):
+        C = int(rng.integers(1, 3000))
+        U = int(rng.integers(1, C + 1))
+        pa = rng.random((anchors, C)) * rng.random() ** 3
+        unseen = np.sort(rng.choice(C, U, replace=False))
+        shape, rate = rng.random((2, U)) * 3.0, rng.random((2, U)) + 0.1
+        mass, cdf_goals, cdf_anchor, cdf_sight = placement_cdfs(pa, unseen, shape, rate)
+        p = pa[:, unseen]
+        assert np.array_equal(mass, p.sum(axis=1))
+        assert np.array_equal(cdf_goals, np.cumsum(p.sum(axis=0)))
+        assert np.array_equal(cdf_anchor, np.cumsum(p, axis=1))
+        assert np.array_equal(cdf_sight, np.cumsum(shape[0] / rate[0] + shape[1] / rate[1]))
