@@ -545,6 +545,9 @@ def _sparse(dense: np.ndarray) -> tuple:
 
 
 NO_RELOCATION = (np.zeros(0, np.int64),) * 3
+# rollouts up to which the experience rows look their counts up along the rollouts (a step in flight makes a
+# chunk of them: 16 x 64 lookups, some tens of us); more, and the counts in view are made whole at the assessment
+LOOKUP_ROLLOUTS = 64
 
 
 class TableBuffers:
@@ -619,13 +622,15 @@ class DrawnTables(SampledTables):
 
     def rows(self, ro, j: int, steps: int, breaking_hits: int, keep: bool = True):
         """`experience.ExperienceRows` on these tables: the counts in view looked up at the cells the rollouts
-        visit while they are fewer than half the cells `_views` would write, else from the tables made whole.
+        visit while they are fewer than half the cells `_views` would write and few enough per row that the
+        steps making the rows stay short, else from the tables made whole (at the assessment).
         `keep`: of copies of what the buffers hold, for rows read after the next draw."""
         from companion import experience
 
         n = ro.n
         path = ro.path.T
-        if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or not path.flags.c_contiguous:
+        if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or n > LOOKUP_ROLLOUTS \
+                or not path.flags.c_contiguous:
             return experience._rows_from(ro, j, self.craters_fov, self.dust_fov, steps, breaking_hits, keep)
         b, p = self._check(), self.plan
         prior_in, drawn = b.prior_in, b.old

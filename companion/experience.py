@@ -39,12 +39,15 @@ if AVAILABLE:
                     alive[k - k0, c] = k + 1 <= last[c - b0]
 
 
-CHUNK = 16  # rows made at a time: the watch reads them in order, one a step, and most are never read
+# rows made at a time: the watch reads them in order, one a step, and most are never read. Up to CHUNK, and
+# no more than CHUNK_COUNTS counts per marginal, so that the step that makes a chunk stays short (1000
+# rollouts: a row a step, ~25 us in flight, where the tables it reads from are no longer in the caches)
+CHUNK, CHUNK_COUNTS = 16, 1024
 
 
 class ExperienceRows:
     """The experience buffer's rows made as the watch reads them: row k - 1 (the counts in view k steps after
-    the assessment, and which rollouts still run) of both marginals comes from a compiled pass over CHUNK steps
+    the assessment, and which rollouts still run) of both marginals comes from a compiled pass over a few steps
     at a time. Making all T rows at the assessment was a quarter of a 1000-rollout one (4 MB written), and the
     next assessment comes long before most of them are read. `fill(k0, k1, craters, dust, alive)` writes rows
     k0..k1 - 1; it must read only what this object holds (copies), since the tables it came from are
@@ -54,17 +57,22 @@ class ExperienceRows:
 
     def __init__(self, n: int, horizon: int, fill):
         self.n, self.horizon, self._fill = n, horizon, fill
-        self._k0, self._rows = 0, None  # the chunk held: rows _k0.. of craters, dust, alive
+        self._k0, self._k1 = 0, 0  # the chunk held: rows _k0.._k1 - 1
+        self._buffers = None  # (craters, dust, alive), (CHUNK, n) each: filled again for each chunk
 
     def _chunk(self, i: int) -> tuple:
-        """The chunk holding row i (0-based)."""
-        if self._rows is None or not self._k0 <= i < self._k0 + len(self._rows[2]):
-            k0, k1 = i, min(i + CHUNK, self.horizon)
-            rows = (np.empty((k1 - k0, self.n), np.int64), np.empty((k1 - k0, self.n), np.int64),
-                    np.empty((k1 - k0, self.n), np.bool_))
-            self._fill(k0, k1, *rows)
-            self._k0, self._rows = k0, rows
-        return self._rows
+        """The chunk holding row i (0-based). A row read is valid until the next read of another chunk: the
+        buffers are written again rather than allocated (fresh pages cost more than the gather)."""
+        if not self._k0 <= i < self._k1:
+            if self._buffers is None:
+                size = max(min(CHUNK, CHUNK_COUNTS // max(self.n, 1), self.horizon), 1)
+                self._buffers = (np.empty((size, self.n), np.int64), np.empty((size, self.n), np.int64),
+                                 np.empty((size, self.n), np.bool_))
+            k0 = min(i, max(self.horizon - len(self._buffers[2]), 0))  # a whole chunk, ending at the horizon
+            k1 = k0 + len(self._buffers[2])
+            self._fill(k0, k1, *self._buffers)
+            self._k0, self._k1 = k0, k1
+        return self._buffers
 
     def values(self, marginal: str, k: int) -> np.ndarray:
         """(n,) predicted counts of `marginal` k steps after the assessment (1 <= k <= horizon)."""
