@@ -143,10 +143,12 @@ class ConditionedPredictions:
         """Rollouts (particles) of the chosen goal."""
         return int(self.alive.shape[1])
 
-    def _row(self, marginal: str, k: int) -> np.ndarray:
+    def predicted(self, marginal: str, k: int) -> np.ndarray:
+        """(N,) each rollout's predicted count of `marginal` k steps after the assessment."""
         return self.values[marginal][k - 1]
 
-    def _alive(self, k: int) -> np.ndarray:
+    def running(self, k: int) -> np.ndarray:
+        """(N,) which rollouts still run k steps after the assessment."""
         return self.alive[k - 1]
 
     def _w(self, k: int) -> np.ndarray:
@@ -155,7 +157,7 @@ class ConditionedPredictions:
     def _w_sum(self, k: int) -> tuple[np.ndarray, float]:
         c = self._step_w
         if c is None or c[0] != k or c[1] is not self.weights:
-            w = self.weights * self._alive(k)
+            w = self.weights * self.running(k)
             c = self._step_w = (k, self.weights, w, w.sum())
         return c[2], c[3]
 
@@ -163,15 +165,15 @@ class ConditionedPredictions:
         return 1 <= k <= self.horizon and self._w_sum(k)[1] > 1e-300
 
     def surprise(self, k: int, marginal: str, value: int) -> float:
-        return self.si.weighted(self._row(marginal, k), self._w(k), value)
+        return self.si.weighted(self.predicted(marginal, k), self._w(k), value)
 
     def absorb(self, k: int, observed: dict[str, int]) -> None:
         """Condition on the observation at step k (call after its surprise was checked)."""
         if not self.covers(k):
             return
-        w = self._alive(k) / max(self.n, 1)  # the last step only: see the class doc
+        w = self.running(k) / max(self.n, 1)  # the last step only: see the class doc
         for m, e in observed.items():
-            w = w * np.exp(-np.abs(self._row(m, k) - int(e)) / self.bandwidth)
+            w = w * np.exp(-np.abs(self.predicted(m, k) - int(e)) / self.bandwidth)
         total = w.sum()
         # no particle explains it at all: keep the step's survivors rather than divide by zero
         self.weights = w / total if total > 1e-300 else self._w(k) / self._w(k).sum()
@@ -216,10 +218,10 @@ class CompiledConditionedPredictions(ConditionedPredictions):
     def n(self) -> int:
         return self.rows.n
 
-    def _row(self, marginal: str, k: int) -> np.ndarray:
+    def predicted(self, marginal: str, k: int) -> np.ndarray:
         return self.rows.values(marginal, k)
 
-    def _alive(self, k: int) -> np.ndarray:
+    def running(self, k: int) -> np.ndarray:
         return self.rows.alive(k)
 
     def _w_sum(self, k: int) -> tuple[np.ndarray, float]:

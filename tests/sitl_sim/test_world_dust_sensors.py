@@ -106,7 +106,7 @@ def test_the_rollouts_predict_the_hazards_a_dusty_sensor_reports(belief):
         view = AgentView.of(spec)
         core = new_core(view, spec_policies(spec), "etgoa", 0)
         core.reset(w.reset(0), a_priori_map(spec, 0))
-        v = core.predictions.values["craters"][0][core.predictions.alive[0]]  # step 1, still in dust
+        v = core.predictions.predicted("craters", 1)[core.predictions.running(1)]  # step 1, still in dust
         means[q] = v.mean()
     assert means[0.0] > 0 and abs(means[0.5] / means[0.0] - 0.5) < 0.1
 
