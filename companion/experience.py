@@ -53,7 +53,7 @@ class ExperienceRows:
     k0..k1 - 1; it must read only what this object holds (copies), since the tables it came from are
     overwritten by the next draw, which an ask (`EtGoaCore.ask`) may make before this mission's next step."""
 
-    marginals = ("craters", "dust")
+    _ROW = {"craters": 0, "dust": 1}  # the marginals it makes (an Observation's field names)
 
     def __init__(self, n: int, horizon: int, fill):
         self.n, self.horizon, self._fill = n, horizon, fill
@@ -76,7 +76,7 @@ class ExperienceRows:
 
     def values(self, marginal: str, k: int) -> np.ndarray:
         """(n,) predicted counts of `marginal` k steps after the assessment (1 <= k <= horizon)."""
-        return self._chunk(k - 1)[0 if marginal == "craters" else 1][k - 1 - self._k0]
+        return self._chunk(k - 1)[self._ROW[marginal]][k - 1 - self._k0]
 
     def alive(self, k: int) -> np.ndarray:
         """(n,) which rollouts still run k steps after the assessment."""
