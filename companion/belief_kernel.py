@@ -631,7 +631,7 @@ class DrawnTables(SampledTables):
         path = ro.path.T
         if self._views is not None or n * steps > self.n_maps * self.n_cells // 2 or n > LOOKUP_ROLLOUTS \
                 or not path.flags.c_contiguous:
-            return experience._rows_from(ro, j, self.craters_fov, self.dust_fov, steps, breaking_hits, keep)
+            return experience.rows_of_tables(ro, j, self.craters_fov, self.dust_fov, steps, breaking_hits, keep)
         b, p = self._check(), self.plan
         prior_in, drawn = b.prior_in, b.old
         if keep:  # small: (M, P) flags and the drawn hazards

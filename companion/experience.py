@@ -113,11 +113,11 @@ def rows_for(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool 
     if compiled and AVAILABLE and ro.path.T.flags.c_contiguous:
         if hasattr(tables, "rows"):
             return tables.rows(ro, j, steps, breaking_hits)
-        return _rows_from(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits)
+        return rows_of_tables(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits)
     return ArrayRows(*samples(ro, j, tables, steps, breaking_hits, compiled))
 
 
-def _rows_from(ro, j: int, craters_fov: np.ndarray, dust_fov: np.ndarray, steps: int, breaking_hits: int,
+def rows_of_tables(ro, j: int, craters_fov: np.ndarray, dust_fov: np.ndarray, steps: int, breaking_hits: int,
                keep: bool = True):
     """`ExperienceRows` read off whole counts in view; `keep`: of copies of them (a sampled belief's arrays are
     the next draw's), for rows read later."""
@@ -138,7 +138,7 @@ def samples(ro, j: int, tables, steps: int, breaking_hits: int, compiled: bool =
     if compiled and lookup and hasattr(tables, "samples"):
         return tables.samples(ro, j, steps, breaking_hits)
     if compiled and AVAILABLE and ro.path.T.flags.c_contiguous:
-        return _rows_from(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits, keep=False).whole()
+        return rows_of_tables(ro, j, tables.craters_fov, tables.dust_fov, steps, breaking_hits, keep=False).whole()
     cols = ro.columns(j)
     P = ro.path[:, cols]
     ended = (ro.reach_step[cols] <= steps) | (ro.final_hits[cols] >= breaking_hits)
