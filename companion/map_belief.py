@@ -62,6 +62,10 @@ class MapPrior:
     # 1: one draw per sample decides moved-or-gone for all its lost groups (an event moves the clusters it moves
     # at once), each group still moved with the same probability; 0: each group on its own draw
     relocate_together: int = 0
+    # 1: a sample's lost groups that the map holds by one goal (`group_placement`'s anchor) move as one unit,
+    # keeping their offsets, a unit with a large group by a goal no other large group holds (the map shows its
+    # strays by their cluster and its clusters apart); 0: each group placed on its own draw
+    relocate_jointly: int = 0
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
     # them, near the hazards seen that no map had, anywhere unseen. The spec's prior file sets them
@@ -106,6 +110,7 @@ class MapBelief:
         self.relocate = prior.relocate
         self.refutation_weight = prior.relocate_refutation_weight
         self.together = bool(prior.relocate_together)
+        self.jointly = bool(prior.relocate_jointly)
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
         self.seen = np.zeros((0, 4))
@@ -534,7 +539,11 @@ class MapBelief:
         had are evidence of moving, refutations (at weight w) of losing. Each group draws moved-or-gone on its
         own, or (`relocate_together`) one draw per sample decides for all its lost groups: in the worlds an
         event moves the clusters together, so by a goal the hazard is all or nothing; each group's marginal
-        probability is the same either way."""
+        probability is the same either way. With `relocate_jointly` the unit that moves is not the group but a
+        sample's lost groups the map holds by one goal (`_units`): they move on one draw, by one placement, as
+        one rigid shape (its centroid on the drawn cell, each hazard at its offset from it), a unit with a large
+        group in it by a goal no other large group holds: the map shows its strays by their cluster and its
+        clusters by goals of their own, so a moved cluster takes its strays with it."""
         inputs = self._relocation_inputs()
         if inputs is None:
             return
@@ -547,6 +556,7 @@ class MapBelief:
         (unseen, moved, sightings, exclusive, weights, cdf_goals, cdf_sight, cdf_anchor, mass, anchor_of, big,
          refuted) = inputs
         c_goals, c_sight = weights[0], weights[0] + weights[1]
+        unit_of = self._units()
         for m in range(prior_in.shape[0]):
             missing = np.concatenate([refuted, self.prior_ids[~prior_in[m]]])
             if not len(missing):
@@ -558,13 +568,15 @@ class MapBelief:
                 held = set(anchor_of[present[big[present]]].tolist())
             if self.together and rng.random() >= p_move:
                 continue  # the sample's event moved none of its lost groups
-            for g in np.unique(self.group[missing]):
+            units = unit_of[self.group[missing]]
+            for g in np.unique(units):
                 if not self.together and rng.random() >= p_move:
                     continue
-                rows = self.origin[missing[self.group[missing] == g]]
-                u = rng.random()  # which component places this group
+                in_unit = units == g
+                rows = self.origin[missing[in_unit]]
+                u = rng.random()  # which component places this unit
                 if u < c_goals:
-                    if exclusive and big[g]:
+                    if exclusive and big[self.group[missing[in_unit]]].any():
                         free = np.array([a for a in range(len(mass)) if a not in held]) if len(held) < len(mass) \
                             else np.arange(len(mass))
                         a = free[rng.choice(len(free), p=mass[free] / mass[free].sum())]
@@ -585,6 +597,14 @@ class MapBelief:
                     sel = ok & (kinds == k)
                     np.add.at(unmapped[k][m], (xy[sel, 0], xy[sel, 1]), 1)
 
+
+    def _units(self) -> np.ndarray:
+        """Each group's unit of relocation: its own (one per group), or with `relocate_jointly` the goal the
+        a-priori map holds it by (`group_placement`'s anchor), so a sample's lost groups by one goal move as one."""
+        G = int(self.group.max()) + 1 if len(self.origin) else 1
+        if self.jointly and self._placement is not None:
+            return self._placement[1]
+        return np.arange(G)
 
     def _relocation_inputs(self, plan=None):
         """What `_relocate` draws from, the same for every sample of a belief version (cached): (unseen cells,
@@ -665,7 +685,8 @@ class MapBelief:
         if mass is None:  # no goals: no anchors, no exclusive clusters (the near-goals weight is 0)
             mass, anchor_of, big, cdf_anchor = np.ones(1), np.zeros(G, int), np.zeros(G, bool), np.ones((1, 1))
         return (miss, self.group, present, confirmed, self.origin, big, anchor_of, mass, cdf_anchor, cdf_goals,
-                cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive, self.together)
+                cdf_sight, weights, unseen, self.viewed, self.size, moved, sightings, exclusive, self.together,
+                self._units())
 
 
 _STRUCTURE: "OrderedDict[tuple, tuple]" = OrderedDict()  # `_map_structure`'s, least recently used first

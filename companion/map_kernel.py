@@ -16,7 +16,7 @@ distribution, other draws.
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
 loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group
 moves with probability p_move (on its own draw, or with `together` one draw per sample for all its
-groups), picks a placement component by the prior's weights, lands its
+groups; with `unit_of` the groups by one anchor as one unit), picks a placement component by the prior's weights, lands its
 centroid on an unseen cell drawn from that component (cumulative sums, or uniform), a large group
 placed near the goals by a goal no other large group holds, hazards landing on seen cells dropped)
 and its own SplitMix64 stream: the same distribution, other draws
@@ -173,18 +173,25 @@ if AVAILABLE:
 
     @njit(cache=True)
     def _relocate(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight,
-                  weights, unseen, viewed, W, H, moved, sightings, exclusive, together, seed, out_m, out_cell,
-                  out_kind):
+                  weights, unseen, viewed, W, H, moved, sightings, exclusive, together, unit_of, seed, out_m,
+                  out_cell, out_kind):
         """miss (M, N): origin hazards missing in each sample; present (M, G): groups with a hazard the
         sample keeps; confirmed (G,): groups a view confirmed; together: one moved-or-gone draw per sample
-        for all its missing groups, else one per group. Lists each moved hazard as (sample, cell, kind) in
-        out_* (room for M * N), in sample order; returns how many."""
+        for all its missing groups, else one per unit; unit_of (G,): each group's unit of relocation (its
+        own, or its anchor: the lost groups of a unit move as one rigid shape, a unit with a missing large
+        group is placed as a large group). Lists each moved hazard as (sample, cell, kind) in out_* (room
+        for M * N), in sample order; returns how many."""
         M, N = miss.shape
         G = present.shape[1]
         A = mass.shape[0]
+        n_units = 0
+        for g in range(G):
+            n_units = max(n_units, unit_of[g] + 1)
         state = _mix(seed)
         n_out = 0
         gmiss = np.zeros(G, np.bool_)
+        umiss = np.zeros(n_units, np.bool_)
+        ubig = np.zeros(n_units, np.bool_)
         held = np.zeros(max(A, 1), np.bool_)
         U = unseen.shape[0]
         c_goals, c_sight = weights[0], weights[0] + weights[1]
@@ -209,8 +216,15 @@ if AVAILABLE:
                     if big[g] and ((present[m, g] and not gmiss[g]) or confirmed[g]) and not held[anchor_of[g]]:
                         held[anchor_of[g]] = True
                         n_held += 1
-            for g in range(G):  # ascending, as np.unique orders them
-                if not gmiss[g]:
+            umiss[:] = False
+            ubig[:] = False
+            for g in range(G):
+                if gmiss[g]:
+                    umiss[unit_of[g]] = True
+                    if big[g]:
+                        ubig[unit_of[g]] = True
+            for g in range(n_units):  # ascending, as np.unique orders them
+                if not umiss[g]:
                     continue
                 if not together:
                     state += _GAMMA
@@ -218,7 +232,7 @@ if AVAILABLE:
                         continue
                 sx, sy, c = 0.0, 0.0, 0
                 for i in range(N):
-                    if miss[m, i] and group[i] == g:
+                    if miss[m, i] and unit_of[group[i]] == g:
                         sx += origin[i, 0]
                         sy += origin[i, 1]
                         c += 1
@@ -230,7 +244,7 @@ if AVAILABLE:
                     t = unseen[min(int(u * U), U - 1)]
                 elif u_c >= c_goals:
                     t = unseen[_pick(cdf_sight, u)]
-                elif exclusive and big[g]:
+                elif exclusive and ubig[g]:
                     every = n_held >= A  # every goal held: any may take it
                     total = 0.0
                     for a in range(A):
@@ -252,7 +266,7 @@ if AVAILABLE:
                     t = unseen[_pick(cdf_goals, u)]
                 shift_x, shift_y = t // H - sx / c, t % H - sy / c
                 for i in range(N):
-                    if miss[m, i] and group[i] == g:
+                    if miss[m, i] and unit_of[group[i]] == g:
                         x = int(np.rint(origin[i, 0] + shift_x))
                         y = int(np.rint(origin[i, 1] + shift_y))
                         if 0 <= x < W and 0 <= y < H and not viewed[x * H + y]:
@@ -332,7 +346,8 @@ def miss_present(prior_in, prior_ids, refuted, group, n_groups: int):
 
 
 def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf_anchor, cdf_goals, cdf_sight,
-              weights, unseen, viewed, size, moved: float, sightings: float, exclusive: bool, together: bool, rng):
+              weights, unseen, viewed, size, moved: float, sightings: float, exclusive: bool, together: bool,
+              unit_of, rng):
     """`MapBelief._relocate`'s loop on the compiled path (arguments as it works them out): the hazards it moves,
     as (sample, cell, kind) arrays in sample order."""
     W, H = size
@@ -344,8 +359,8 @@ def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf
               np.ascontiguousarray(cdf_anchor, float), np.ascontiguousarray(cdf_goals, float),
               np.ascontiguousarray(cdf_sight, float), np.ascontiguousarray(weights, float),
               np.ascontiguousarray(unseen, np.int64), np.ascontiguousarray(viewed.reshape(-1)), W, H, float(moved),
-              float(sightings), bool(exclusive), bool(together), np.uint64(int(rng.integers(0, 2 ** 63))), out_m,
-              out_cell, out_kind)
+              float(sightings), bool(exclusive), bool(together), np.ascontiguousarray(unit_of, np.int64),
+              np.uint64(int(rng.integers(0, 2 ** 63))), out_m, out_cell, out_kind)
     return out_m[:n], out_cell[:n], out_kind[:n]
 
 
@@ -388,7 +403,8 @@ def warm() -> None:
     one = np.ones((1, 1), np.bool_)
     _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
               np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.ones(9), np.array([0.5, 0.3, 0.2]),
-              np.arange(9, dtype=np.int64), np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, False, np.uint64(1), np.empty(1, np.int64),
+              np.arange(9, dtype=np.int64), np.zeros(9, np.bool_), 3, 3, 1.0, 0.0, True, False, np.zeros(1, np.int64),
+              np.uint64(1), np.empty(1, np.int64),
               np.empty(1, np.int64), np.empty(1, np.int64))
     _miss_present(one, np.zeros(1, np.int64), np.zeros(1, np.bool_), np.zeros(1, np.int64), 1)
     placement_cdfs(np.ones((1, 9)), np.arange(9), np.ones((2, 9)), np.ones((2, 9)))

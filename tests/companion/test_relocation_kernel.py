@@ -24,14 +24,14 @@ PLACEMENTS = {"goals": (1.0, 0.0, 0.0), "sightings": (0.0, 1.0, 0.0), "uniform":
               "mixture": (0.5, 0.3, 0.2)}
 
 
-def _stale_belief(placement: str, together: int = 0) -> MapBelief:
+def _stale_belief(placement: str, together: int = 0, jointly: int = 0) -> MapBelief:
     """experiment1_dynamic's map for one seed, a cluster refuted where it should be and a hazard no map
     had found elsewhere: every sample has groups to move."""
     spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
     view = AgentView.of(spec)
     w = PLACEMENTS[placement]
     spec_belief = dataclasses.replace(view.belief, place_near_goals=w[0], place_near_sightings=w[1], place_uniform=w[2],
-                                      relocate_together=together)
+                                      relocate_together=together, relocate_jointly=jointly)
     b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height),
                   MapPrior.of(spec_belief), view.goal_table.xy)
     hx, hy = b.prior_hazards[0, :2]
@@ -170,3 +170,32 @@ def test_placement_sums_follow_numpys_order_for_any_number_of_anchors(anchors):
         assert np.array_equal(cdf_goals, np.cumsum(p.sum(axis=0)))
         assert np.array_equal(cdf_anchor, np.cumsum(p, axis=1))
         assert np.array_equal(cdf_sight, np.cumsum(shape[0] / rate[0] + shape[1] / rate[1]))
+
+
+def _jointly_z(b: MapBelief, alter=None, monkeypatch=None) -> float:
+    """The largest |z| between the paths over: moved hazards per sample, the share moving none, the blocks a
+    sample's moved hazards fall in (fewer when the groups by one goal move as one shape), landings per block."""
+    from companion import map_kernel
+
+    n_np, where_np = _landings(b, False, 1)
+    if alter is not None:
+        real = map_kernel.relocated
+        monkeypatch.setattr(map_kernel, "relocated", lambda *args: real(*alter(list(args))))
+    n_c, where_c = _landings(b, True, 2)
+    assert (n_np > 0).mean() > 0.02
+    stats = [np.stack([n, n == 0, (w > 0).sum(axis=1)], 1).astype(float) for n, w in ((n_np, where_np), (n_c, where_c))]
+    return float(max(np.abs(_z(*stats)).max(), np.abs(_z(where_np, where_c)).max()))
+
+
+@pytest.mark.parametrize("near", ["goals", "mixture"])
+def test_compiled_relocation_moves_the_groups_by_one_goal_jointly_as_the_numpy_one(near):
+    assert _jointly_z(_stale_belief(near, jointly=1)) < Z_MAX
+
+
+def _each_on_its_own(args):
+    args[19] = np.arange(len(args[19]))  # `relocate_jointly` ignored: every group its own unit
+    return args
+
+
+def test_the_jointly_comparison_fails_when_the_compiled_path_ignores_the_setting(monkeypatch):
+    assert _jointly_z(_stale_belief("goals", jointly=1), _each_on_its_own, monkeypatch) > Z_MAX
