@@ -14,11 +14,12 @@ cell and sample, inverted against that pmf, replaces a gamma and a Poisson draw:
 distribution, other draws.
 
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
-loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group
-moves with probability p_move (on its own draw, or with `together` one draw per sample for all its
-groups; with `unit_of` the groups by one anchor as one unit), picks a placement component by the prior's weights, lands its
-centroid on an unseen cell drawn from that component (cumulative sums, or uniform), a large group
-placed near the goals by a goal no other large group holds, hazards landing on seen cells dropped)
+loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group,
+or with `unit_of` the groups the map holds by one anchor as one unit, moves with probability p_move (on
+its own draw, or with `together` one draw per sample for all of them), picks a placement component by
+the prior's weights, lands its centroid on an unseen cell drawn from that component (cumulative sums,
+or uniform), a large group (a unit with one) placed near the goals by a goal no other large group
+holds, hazards landing on seen cells dropped)
 and its own SplitMix64 stream: the same distribution, other draws
 (tests/companion/test_relocation_kernel.py).
 """
