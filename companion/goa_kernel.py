@@ -26,6 +26,32 @@ if AVAILABLE:
         return max(int(np.ceil(q * size - 1e-9)) - 1, 0)
 
     @njit(cache=True)
+    def _quantiles_into(values, size, qs, out, g):
+        """out[g, j] = the value at `_position(qs[j], size)` of values[:size] sorted, as np.sort would give it: by
+        counting when the values span a short range (hits up to the breaking count, arrival steps up to the
+        horizon: two sorts of 1000 per goal were most of a 1000-rollout GOA), else by sorting."""
+        lo, hi = values[0], values[0]
+        for c in range(1, size):
+            v = values[c]
+            lo = min(lo, v)
+            hi = max(hi, v)
+        if hi - lo > 4 * size + 64:
+            ordered = np.sort(values[:size])
+            for j in range(qs.shape[0]):
+                out[g, j] = ordered[_position(qs[j], size)]
+            return
+        hist = np.zeros(hi - lo + 1, np.int64)
+        for c in range(size):
+            hist[values[c] - lo] += 1
+        for j in range(qs.shape[0]):
+            pos = _position(qs[j], size)
+            seen, v = 0, 0
+            while seen + hist[v] <= pos:  # the first value whose count takes the running total past pos
+                seen += hist[v]
+                v += 1
+            out[g, j] = lo + v
+
+    @njit(cache=True)
     def _scores(delivered, final_hits, reach_step, n, codes, edges, edge_start, breaking, qs, counts, n_delivered,
                 hits_q, steps_q):
         """counts (O, G, K) of each outcome's classes per goal, n_delivered (G,), and per goal the quantiles qs of
@@ -62,13 +88,9 @@ if AVAILABLE:
                             rank = min(max(E - below, 0), E)
                     counts[o, g, rank] += 1
             n_delivered[g] = k
-            hits_sorted = np.sort(hits)
-            for j in range(qs.shape[0]):
-                hits_q[g, j] = hits_sorted[_position(qs[j], n)]
+            _quantiles_into(hits, n, qs, hits_q, g)
             if k:
-                arrived_sorted = np.sort(arrived[:k])
-                for j in range(qs.shape[0]):
-                    steps_q[g, j] = arrived_sorted[_position(qs[j], k)]
+                _quantiles_into(arrived, k, qs, steps_q, g)
 
 
 _coded: dict = {}

@@ -55,14 +55,15 @@ def test_all_goals_at_once_equal_goal_by_goal(mapping, compiled):
         assert all(type(v) is int for a in got for k in ("hits", "steps_to_goal") for v in a.forecast[k] or [])
 
 
+@pytest.mark.parametrize("spread", [3, 100])  # the compiled loop counts short ranges and sorts long ones
 @pytest.mark.parametrize("compiled", [False, True])
-def test_forecast_quantiles_are_numpy_inverted_cdf_on_distinct_values(compiled):
+def test_forecast_quantiles_are_numpy_inverted_cdf_on_distinct_values(compiled, spread):
     """Arrival steps all different, so a quantile one position off shows (the cases above have many ties)."""
     if compiled:
         pytest.importorskip("numba")
     rng = np.random.default_rng(3)
-    for n in (7, 10, 25, 30, 60, 70):
-        r = rng.permutation(np.arange(1, n + 1)) * 3
+    for n in (7, 10, 25, 30, 60, 70, 1000):
+        r = rng.permutation(np.arange(1, n + 1)) * spread
         ro = Rollouts(np.arange(1), n, None, np.ones(n, bool), np.zeros(n, np.int64), r, r)
         got = goa.assess_goals(ro, ["g"], [Outcome("delivered")], "margin", 5, compiled)[0].forecast
         want = np.quantile(r, goa.FORECAST_QUANTILES, method="inverted_cdf").astype(int).tolist()
