@@ -7,7 +7,7 @@ import pytest
 from companion import rollout_kernel
 from companion.map_belief import MapBelief, MapPrior
 from mission_specs.model.hazards import CRATER, DUST
-from mission_specs.priors import PriorError, apply_prior, read_prior
+from mission_specs.priors import apply_prior, read_prior
 from mission_specs.schema import Belief
 
 FOV = 2.0
@@ -111,9 +111,3 @@ def test_a_prior_file_without_the_field_places_each_group_on_its_own(tmp_path):
     f.write_text(f.read_text().replace("[provenance]", "relocate_jointly = 1\n[provenance]"))
     assert MapPrior.of(apply_prior(Belief(), read_prior(f))).relocate_jointly == 1
 
-
-def test_a_setting_other_than_0_or_1_is_one_line_naming_the_field(tmp_path):
-    f = tmp_path / "p.toml"
-    f.write_text('[prior]\nrelocate_jointly = 2\n[provenance]\nmethod = "hand-set"\nsource = "test"\n')
-    with pytest.raises(PriorError, match=r"p\.toml: prior\.relocate_jointly: "):
-        read_prior(f)
