@@ -85,7 +85,9 @@ def test_an_operator_hold_mid_run_stands_the_companion_down_until_auto_is_restor
         assert _command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, HOLD).result == mav.MAV_RESULT_ACCEPTED
         t_hold = time.monotonic()
         down = wait_for(lambda: watch.events("rover1", "stand_down"), 10, "stand_down")[0]
-        held = [t for t in watch.of("rover1", "telemetry") if t["mode"] == "HOLD"]
+        # the event and the telemetry are separate zenoh samples: the event may arrive first
+        held = wait_for(lambda: [t for t in watch.of("rover1", "telemetry") if t["mode"] == "HOLD"], 10,
+                        "telemetry in HOLD")
         assert down["step"] <= held[0]["step"] + 1, (down, held[0])  # within one step of seeing HOLD
         assert down["detail"]["reason"] == "mode HOLD set by the operator"
         wait_for(lambda: "ETGOA standing down: mode HOLD set by the operator" in _texts(gcs, t_hold), 5,
