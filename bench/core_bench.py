@@ -178,6 +178,9 @@ def bench_paths(report: dict) -> None:
                 _make_stale(fresh_core, obs)
             firsts.append(1e3 * _timeit(lambda: fresh_core.assess_now(obs, "bench"), 1, 0)[0])
         out[f"{name}_compiled_first_median_ms"] = statistics.median(firsts)
+        # the process's very first against later cores' firsts, the same work: what is left of a compile or a
+        # warm-up in flight, apart from the work a first assessment after a new view does anyway
+        out[f"{name}_first_over_same_work"] = firsts[0] / statistics.median(firsts[1:])
         assessed = {id(c): copy.deepcopy(c.belief.map_belief) for c in cores.values()} if fresh == "step" else {}
         steps = iter(itertools.cycle([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]))
 
@@ -211,7 +214,8 @@ def bench_paths(report: dict) -> None:
         out[f"{name}_first_over_median"] = out[f"{name}_compiled_first_median_ms"] / out[f"{name}_compiled_1_thread_ms"]
     out["load_average_after"] = os.getloadavg()[0]
     out["target"] = ("3 goals x 1000 x 250, probabilistic (also out of date): <= 5 ms; at 25 rollouts <= 0.3 ms; "
-                     "the first in-flight assessment within 1.5x the median (first_over_median <= 1.5)")
+                     "the first in-flight assessment within 1.5x the median (first_over_median <= 1.5; "
+                     "first_over_same_work: the process's first over later cores' firsts)")
     report["paths"] = out
 
 
