@@ -95,13 +95,17 @@ def baseline_rollouts(model, cell: int, hits: int, goals, n: int, steps: int, bu
     return np.array(delivered)
 
 
+def _row_spec(belief: str, predictive: str, rollouts: int | None):
+    spec = _bench_spec()
+    a = dataclasses.replace(spec.assessment, predictive=predictive, rollouts=rollouts or spec.assessment.rollouts)
+    return dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief), assessment=a)
+
+
 def _assessed_core(belief: str = "certain", predictive: str = "marginal", compiled: bool | None = None,
                    rollouts: int | None = None):
     """A core that has made its initial assessment on the benchmark spec, and its observation; `compiled`
     picks the rollout path (None: as ETGOA_ROLLOUTS says)."""
-    spec = _bench_spec()
-    a = dataclasses.replace(spec.assessment, predictive=predictive, rollouts=rollouts or spec.assessment.rollouts)
-    spec = dataclasses.replace(spec, belief=dataclasses.replace(spec.belief, kind=belief), assessment=a)
+    spec = _row_spec(belief, predictive, rollouts)
     policies = spec_policies(spec)
     world = DeliveryWorld(spec, policies)
     obs = world.reset(0)
@@ -139,6 +143,7 @@ def bench_paths(report: dict) -> None:
         report["paths"] = {"skipped": "numba not installed (pip install 'etgoa[fast]')"}
         return
     from companion import belief_kernel, experience, goa_kernel
+    from companion.warmup import warm
 
     rollout_kernel.warm()
     map_kernel.warm()
@@ -162,6 +167,10 @@ def bench_paths(report: dict) -> None:
             # the same with the map known out of date: each new view also remakes where moved groups may land
             ("probabilistic_out_of_date_25_in_flight_step", "probabilistic", "conditioned", 25, True, "step"),
             ("probabilistic_out_of_date_1000_in_flight_step", "probabilistic", "conditioned", 1000, True, "step")):
+        # what the companion runs before its first frame, on this row's settings: the first figures below are
+        # of assessments after it, as a mission's are
+        spec = _row_spec(belief, predictive, rollouts)
+        warm(AgentView.of(spec), spec_policies(spec), a_priori_map(spec, 0))
         cores = {}
         for path in ("numpy", "compiled"):
             _, obs, core = _assessed_core(belief, predictive, path == "compiled", rollouts)
