@@ -14,7 +14,9 @@ belief keeps, per hazard kind k (crater, dust):
                 hazards come in clusters, so new ones are likelier where new ones were seen), shrunk
                 toward g = N / V over the whole view with a weight of kappa = min(kappa0, V) cells;
                 lambda_k(c) ~ Gamma(pi_k (2 alpha0 + N(c) + kappa g), beta0 + V(c) + kappa), the kind's
-                part, pi_k = (1 + n_k) / (2 + n) its share so far: Gamma(alpha0, beta0) with nothing seen
+                part, pi_k = (1 + n_k) / (2 + n) its share so far: Gamma(alpha0, beta0) with nothing seen;
+                with `unmapped_explained`, while moved a-priori hazards may explain sightings, the sightings
+                count at the share they do not explain (`_unexplained`)
 
 A refuted prior hazard in view so lowers the trust in the prior out of view, and new hazards
 in view raise the expected density where the sensor has not looked. A map sample (what the
@@ -66,6 +68,10 @@ class MapPrior:
     # keeping their offsets, a unit with a large group by a goal no other large group holds (the map shows its
     # strays by their cluster and its clusters apart); 0: each group placed on its own draw
     relocate_jointly: int = 0
+    # 1: while the belief relocates, the sightings no map had that the a-priori hazards missing in every sample
+    # account for (`_unexplained`) are left out of the unmapped-hazard rate: a moved hazard found is not evidence
+    # of hazards no map had; 0: every sighting feeds the rate, as before the field existed
+    unmapped_explained: int = 0
     group_link: float = 4.0  # cells: a-priori hazards this close belong to one group (a cluster)
     # where a moved group lands, a mixture (weights normalised): near the goals as the map's groups lie from
     # them, near the hazards seen that no map had, anywhere unseen. The spec's prior file sets them
@@ -111,6 +117,8 @@ class MapBelief:
         self.refutation_weight = prior.relocate_refutation_weight
         self.together = bool(prior.relocate_together)
         self.jointly = bool(prior.relocate_jointly)
+        self.explained = bool(prior.unmapped_explained)
+        self._unexplained_key, self._unexplained_value = None, 1.0
         self.placement_weights = np.array([prior.place_near_goals, prior.place_near_sightings, prior.place_uniform],
                                           float)
         self.seen = np.zeros((0, 4))
@@ -174,6 +182,9 @@ class MapBelief:
         # (a cluster's dust surrounds its craters), so one kind's sightings foretell the other's;
         # the kind's share pi_k = (1 + n_k) / (2 + n) then splits the rate
         total = {k: self.unmapped_seen[k].sum() for k in KINDS}
+        f = self._unexplained()
+        if f < 1.0:  # the share of the sightings the rate counts (`unmapped_explained`), each kind alike
+            total = {k: f * total[k] for k in KINDS}
         return {k: (1.0 + total[k]) / (2.0 + total[CRATER] + total[DUST]) for k in KINDS}
 
     def _pooled(self, n, v, g) -> tuple:
@@ -196,8 +207,37 @@ class MapBelief:
             # shrink toward the rate seen over the whole view, worth `unmapped_global_weight` cells: a world
             # that has shown many hazards no map had probably holds more where nobody has looked
             g = seen.sum() / max(float(self.viewed.sum()), 1.0)
+            f = self._unexplained()
+            if f < 1.0:  # after the counts: `_near_counts` adds whole sightings to the last version's
+                n, g = f * n, f * g
             self._smoothed_key, self._smoothed_value = self.version, (n, v, g)
         return self._smoothed_value
+
+    def _unexplained(self) -> float:
+        """The share of the sightings no map had that the unmapped-hazard rate counts (N(c), g and the kinds'
+        shares alike): 1, or with `unmapped_explained` while the belief relocates 1 - min(S, L) / S, S the
+        sightings, L the a-priori hazards missing in every sample (the refuted ones, and with `change_unit` "group"
+        the unseen rest of a group found changed, which `_draw_prior_in` drops from every sample).
+
+        `_relocate` already counts the sightings as moved hazards found: a sample missing `missing` a-priori hazards
+        moves each group with P(moved) (1 - S / missing), the S sightings standing for that many of them. L is the
+        part of `missing` no sample goes without, so no sighting is left out of the rate that some sample's
+        relocation does not take for a moved hazard; which sightings are those is not known, so each counts for the
+        same share (the rate's shape is linear in the counts). Unchanged: the sightings' part in P(moved), in the
+        factor 1 - S / missing and in the trust."""
+        if not self.explained or self.relocate <= 0.0:
+            return 1.0
+        if self._unexplained_key != self.version:
+            f = 1.0
+            if self._relocating:
+                S = float(sum(v.sum() for v in self.unmapped_seen.values()))
+                L = len(self.refuted_ids)
+                if self.change_unit == "group" and len(self.prior_hazards):
+                    L += int(self._groups()[2].sum())
+                if S > 0.0 and L > 0:
+                    f = 1.0 - min(S, float(L)) / S
+            self._unexplained_key, self._unexplained_value = self.version, f
+        return self._unexplained_value
 
     def _near_counts(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The sightings and the cells seen within `unmapped_radius` of each cell, (W, H) whole numbers in floats.

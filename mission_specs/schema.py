@@ -269,6 +269,9 @@ class Belief:
     # 1: a sample's lost groups the map holds by one goal move as one rigid unit, units with a large group by
     # goals of their own (strays with their cluster, clusters apart); 0: each group placed on its own, as before
     relocate_jointly: int = num(0, 0, 1, integer=True)
+    # 1: while the belief relocates, the sightings the a-priori hazards missing in every sample account for are left
+    # out of the unmapped-hazard rate (a moved hazard found is no evidence of new ones); 0: all count, as before
+    unmapped_explained: int = num(0, 0, 1, integer=True)
     group_link: float = num(4.0, 0, 1000)  # cells: a-priori hazards this close move as one group
     change_unit: str = text("group", CHANGE_UNITS)  # what an out-of-date map loses or moves: whole groups or single hazards
     # when the chart goes stale (companion.map_belief, "the chart's two states"); change_rate 0: the trust is

@@ -24,10 +24,10 @@ from tests.support import ROOT  # noqa: E402
 Z = 5.0  # per cell or class; ~250 comparisons on fixed seeds: a false alarm below 1e-4
 
 
-def _belief(change_unit: str, stale: bool) -> MapBelief:
+def _belief(change_unit: str, stale: bool, **belief) -> MapBelief:
     spec = load_spec(ROOT / "mission_specs" / "experiment1_dynamic.toml")
     view = AgentView.of(spec)
-    prior = MapPrior.of(dataclasses.replace(view.belief, change_unit=change_unit))
+    prior = MapPrior.of(dataclasses.replace(view.belief, change_unit=change_unit, **belief))
     b = MapBelief(a_priori_map(spec, 3), view.vehicle.fov_radius, (view.world.width, view.world.height), prior,
                   view.goal_table.xy)
     b.update(5.0, 5.0, np.array([[6.0, 5.0, 2.0, 0.0]]) if stale else [])
@@ -140,11 +140,13 @@ def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale):
     assert changed_in_place >= 5
 
 
-def test_the_plans_rates_are_the_beliefs_rates_to_the_bit():
+@pytest.mark.parametrize("explained", [0, 1])
+def test_the_plans_rates_are_the_beliefs_rates_to_the_bit(explained):
     """The compiled plan works the Gamma rates out at the unseen cells itself (`rate_tables`): the same doubles
     as `MapBelief.rate` there, and its -log P(none) and running sum the numpy ones, over views with and without
-    sightings no map had."""
-    b = _belief("group", True)
+    sightings no map had; with `unmapped_explained` too (here the refuted chart's groups explain every sighting:
+    tests/companion/test_map_belief_explained.py compares the two at a share strictly between 0 and 1)."""
+    b = _belief("group", True, unmapped_explained=explained)
     views = [(5.0, 5.0, []), (9.0, 6.0, []), (20.0, 20.0, [[21.0, 20.0, 2.0, 1.0], [18.0, 22.0, 2.0, 0.0]]),
              (21.0, 22.0, []), (30.0, 8.0, [[31.0, 9.0, 2.0, 0.0]])]
     for x, y, seen in views:
@@ -158,6 +160,7 @@ def test_the_plans_rates_are_the_beliefs_rates_to_the_bit():
             h = shape * np.log1p(1.0 / rate)
             assert np.array_equal(p.h[k], h) and np.array_equal(p.cum_h[k], np.cumsum(h)), k
     assert b.unmapped_seen[0].any() and b.unmapped_seen[1].any()
+    assert b._unexplained() == (0.0 if explained else 1.0)
 
 
 def test_with_the_charts_two_states_a_map_not_yet_out_of_date_moves_its_dropped_groups_on_both_paths():

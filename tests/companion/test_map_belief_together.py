@@ -63,9 +63,11 @@ def test_a_prior_file_without_the_field_moves_each_group_on_its_own_draw(tmp_pat
 
 
 @pytest.mark.parametrize("field, value, message", [("relocate_together", "0.5", "expected a whole number"),
-                                                    ("relocate_jointly", "2", "")])
+                                                    ("relocate_jointly", "2", ""),
+                                                    ("unmapped_explained", "-1", "")])
 def test_a_setting_other_than_0_or_1_is_one_line_naming_the_field(tmp_path, field, value, message):
-    """The prior file's 0-or-1 switches of the relocation (this file's and test_map_belief_jointly.py's)."""
+    """The prior file's 0-or-1 switches of the relocation (this file's, test_map_belief_jointly.py's and
+    test_map_belief_explained.py's)."""
     f = tmp_path / "p.toml"
     f.write_text(f'[prior]\n{field} = {value}\n[provenance]\nmethod = "hand-set"\nsource = "test"\n')
     with pytest.raises(PriorError, match=rf"p\.toml: prior\.{field}: {message}"):
