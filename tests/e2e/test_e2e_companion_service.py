@@ -30,9 +30,11 @@ def test_a_stop_signal_says_so_and_leaves_the_vehicle_as_the_policy_says(procs, 
     assert f"outcome: stopped" in out and f"stopped by {sig.name}, vehicle {left}" in out, out
     wait_for(lambda: any(f"ETGOA companion stopping ({sig.name}): vehicle {left}" == x
                          for _, x in gcs.texts(COMPANION_COMPID, since=t)), 5, "the stopping text")
-    time.sleep(1.5)
-    mode = gcs.of("HEARTBEAT", time.monotonic() - 1.0, compid=1)[-1].custom_mode
-    assert mode == (HOLD if left == "held" else AUTO)
+    # the vehicle as it was left, 1.5 s on: the first heartbeat after that (a window of one 1 Hz
+    # heartbeat period, as this read before, can hold none when a beat is a few ms late)
+    settled = time.monotonic() + 1.5
+    beats = wait_for(lambda: gcs.of("HEARTBEAT", settled, compid=1), 10, "a vehicle heartbeat after the stop")
+    assert beats[0].custom_mode == (HOLD if left == "held" else AUTO)
 
 
 def test_service_from_a_config_file_runs_two_episodes_against_a_restarted_sitl(procs, tmp_path):
