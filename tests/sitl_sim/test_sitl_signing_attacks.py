@@ -97,7 +97,9 @@ def test_unsigned_heartbeats_do_not_move_the_reply_address(sitl):
     for _ in range(20):
         attacker.send(beats, s.companion.peer)
         attacker.send(beats, s.gcs.peer)
-    got = s.companion.collect(1.0)
+    # two heartbeat periods and a margin: a window of one 1 Hz period (1.0 s, as before) holds no
+    # heartbeat whenever the next one is a few ms late, however well the vehicle is doing
+    got = s.companion.collect(2.2)
     assert [m for m in got if m.get_type() == "HEARTBEAT"]  # the onboard stream still comes to its client
     assert attacker.received() == 0
     assert s.companion.param_get("SIM_SIG_REJECT").param_value == 80
