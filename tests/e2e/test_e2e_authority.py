@@ -63,6 +63,9 @@ def _unchanged_for(gcs, seconds: float) -> None:
     """The vehicle stays as the SITL starts: disarmed, HOLD, no mission."""
     t = time.monotonic()
     time.sleep(seconds)
+    # up to the first heartbeat after the window: at 1 Hz, a window of a second or so can hold
+    # none (a beat late by a few ms on a loaded machine), and the state at its end is the point
+    wait_for(lambda: _vehicle_beats(gcs, t + seconds), 5, "a vehicle heartbeat after the window")
     beats = _vehicle_beats(gcs, t)
     assert beats and all(b.custom_mode == HOLD and not b.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED for b in beats)
     assert _mission_count(gcs) == 1
