@@ -107,7 +107,8 @@ def test_an_operator_hold_mid_run_stands_the_companion_down_until_auto_is_restor
         assert _command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, AUTO).result == mav.MAV_RESULT_ACCEPTED
         resumed = wait_for(lambda: watch.events("rover1", "resumed"), 10, "resumed")[0]
         assert resumed["detail"]["by"] == "mode"
-        assert "ETGOA resumed: operator set AUTO" in _texts(gcs, t_hold)
+        # the text goes out first, but over UDP and through the SITL's relay: the zenoh event can beat it
+        wait_for(lambda: "ETGOA resumed: operator set AUTO" in _texts(gcs, t_hold), 5, "the resumed text")
         wait_for(lambda: any(t["step"] > resumed["step"] + 2 and t["mode"] == "AUTO"
                              for t in watch.of("rover1", "telemetry")), 20, "driving again")
     finally:
@@ -205,7 +206,9 @@ def test_propose_waits_for_the_operators_acknowledgement_then_drives(procs, mavg
     wait_for(lambda: any(b.custom_mode == AUTO and b.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
                          for b in _vehicle_beats(gcs, t_yes)), 10, "AUTO, armed")
     assert _mission_count(gcs) == 2
-    assert f"ETGOA driving to {goal}" in _texts(gcs, t_yes)
+    # the vehicle's heartbeat shows AUTO, armed as soon as it arms, before the companion has its
+    # ack and says where it drives: the text can come after the heartbeat and the mission download
+    wait_for(lambda: f"ETGOA driving to {goal}" in _texts(gcs, t_yes), 5, "the driving text")
 
 
 def test_a_vehicle_that_is_not_the_projects_sitl_is_only_advised(procs):
