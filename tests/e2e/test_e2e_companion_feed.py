@@ -95,6 +95,10 @@ def test_reports_reach_the_gcs_link_and_the_zenoh_feed(procs, mavgcs, tmp_path, 
         assert [r["compute_ms"] for r in records] == [a["compute_ms"] for a in assessments]
 
         # ---- the GCS link: the companion's STATUSTEXT, routed by the vehicle, severity by confidence
+        # (its last text, the delivery, goes through the SITL's relay: the companion's exit does not
+        # wait for it to reach the GCS)
+        wait_for(lambda: (mav.MAV_SEVERITY_INFO, "ETGOA delivered at A1 t=75") in gcs.texts(compid=COMPANION_COMPID),
+                 5, "the delivered text on the GCS link")
         texts = gcs.texts(compid=COMPANION_COMPID)
         short = [(sev, t) for sev, t in texts if t.startswith("ETGOA A")]
         assert len(short) == len(expected)
