@@ -61,7 +61,9 @@ def test_sitl_killed_and_restarted_gives_link_lost_then_a_new_episode(procs, mav
         t_kill = time.monotonic()
         sitl.kill()
         wait_for(lambda: _arrival(watch, "rover1", "link_lost"), 10, "link_lost")
-        killed_at = watch.of("rover1", "telemetry")[-1]["step"]  # (the event follows the last telemetry)
+        # the event follows the last telemetry: one thread publishes both, at one zenoh priority, and
+        # zenoh keeps a priority's messages in order on a link (docs/feed.md, QoS)
+        killed_at = watch.of("rover1", "telemetry")[-1]["step"]
         assert _arrival(watch, "rover1", "link_lost") - t_kill <= LOST_WITHIN_S
         lost = watch.events("rover1", "link_lost")[0]
         assert lost["step"] is None and lost["detail"]["last_step"] == killed_at
@@ -147,7 +149,8 @@ def test_companion_killed_vehicle_keeps_its_mission_and_a_new_companion_resumes(
                          if len({(m.lat, m.lon) for m in gcs.of("GLOBAL_POSITION_INT", t_kill + 0.3)}) >= 3 else None,
                          15, "the vehicle moving without its companion")
         assert len(moved) >= 3
-        beats = gcs.of("HEARTBEAT", t_kill + 0.3, compid=1)
+        # the positions take ~0.7 s, less than the 1 Hz heartbeat's period: wait for one in the window
+        beats = wait_for(lambda: gcs.of("HEARTBEAT", t_kill + 0.3, compid=1), 5, "a vehicle heartbeat after the kill")
         assert beats and all(b.custom_mode == AUTO and b.base_mode & 128 for b in beats)  # 128: SAFETY_ARMED
         assert all(m.seq == 1 for m in gcs.of("MISSION_CURRENT", t_kill + 0.3))
 
