@@ -60,6 +60,7 @@ def test_reports_reach_the_gcs_link_and_the_zenoh_feed(procs, mavgcs, tmp_path, 
         assert companion.wait(60) == 0, companion.output()
         assert "outcome: delivered at A1 after step 75" in companion.output()
         wait_for(lambda: watch.alive("rover1") == ["PUT", "DELETE"], 10, "the token withdrawn at exit")
+        watch.ended("rover1")  # (neither the exit nor the token's withdrawal waits for the last messages)
         assert sitl.alive()
 
         # ---- zenoh: one assessment per in-process assessment, with the documented fields

@@ -56,11 +56,8 @@ def test_two_vehicles_through_a_router_side_by_side_in_one_gcs(procs):
 
         for vid, proc in companions.items():
             assert proc.wait(60) == 0, proc.output()
-        # a companion's exit does not wait for its last feed messages to cross the router (nor can
-        # the tokens' withdrawal vouch for them: zenoh sends declarations at its Control priority,
-        # which may overtake queued data)
-        ends = {"delivered", "broken"}
-        wait_for(lambda: all(any(e["kind"] in ends for e in watch.events(v)) for v in VEHICLES), 10, "both ends")
+        for vid in VEHICLES:  # (a companion's exit does not wait for its last feed messages to cross the router)
+            watch.ended(vid, timeout=10)
         for vid, (sysid, seed) in VEHICLES.items():
             ref = run_episode(SPEC, policies, "etgoa", seed)
             got = [(a["step"], a["trigger"], a["chosen"]) for a in watch.of(vid, "assessment")]

@@ -74,6 +74,7 @@ def test_sitl_killed_and_restarted_gives_link_lost_then_a_new_episode(procs, mav
         procs.sitl(DEMO, onboard, gcs_port, "--lockstep", "--speedup", 0, seed=SEED)  # same port, same seed
         assert companion.wait(60) == 0, companion.output()
         assert "outcome: delivered at A1 after step 75" in companion.output()
+        watch.ended("rover1")  # (the exit does not wait for the last feed messages to arrive)
 
         kinds = [e["kind"] for e in watch.of("rover1", "event")]
         assert kinds[:3] == ["started", "link_lost", "link_restored"] and kinds[-1] == "delivered"
@@ -111,6 +112,7 @@ def test_sitl_frozen_then_resumed_is_the_same_episode_after_a_resync(procs, tmp_
             sitl.proc.send_signal(18)  # SIGCONT: the same boot is back
         wait_for(lambda: watch.events("rover1", "link_restored"), 10, "link_restored")
         assert companion.wait(60) == 0, companion.output()
+        watch.ended("rover1")  # (the exit does not wait for the last feed messages to arrive)
         # not a new episode: one `started`, and the whole run equals the in-process episode
         assert [e["kind"] for e in watch.of("rover1", "event")] == [
             "started", "link_lost", "link_restored", "goal_changed", "delivered"]

@@ -53,10 +53,9 @@ def test_companion_retargets_and_delivers_on_a_mavsdk_autopilot(procs, feedwatch
     assert comp.wait(90) == 0, comp.output()
     out = comp.output()
     assert "outcome: delivered at A1" in out, out
-    # the companion's exit does not wait for its last feed messages (the delivery, then that step's
-    # telemetry) or its last text (printed by the vehicle process) to arrive
-    last = wait_for(lambda: watch.events("mav1", "delivered"), 5, "the delivered event")[0]["step"]
-    wait_for(lambda: any(t["step"] == last for t in watch.of("mav1", "telemetry")), 5, "the last telemetry")
+    # the companion's exit does not wait for its last feed messages or its last text (printed by
+    # the vehicle process) to arrive
+    watch.ended("mav1")
     wait_for(lambda: "ETGOA delivered at A1 t=" in " ".join(statustexts(vehicle)), 5, "the delivered text")
     kinds = [(e["kind"], e.get("detail", {})) for e in watch.events("mav1")]
     assert kinds[0][0] == "started" and kinds[0][1]["goal"] == "A2"
@@ -92,7 +91,7 @@ def test_companion_survives_a_restart_of_the_mavsdk_vehicle(procs, feedwatch, en
     out = comp.output()
     assert "outcome: delivered at A2" in out, out
     assert "vehicle restarted" in out
-    wait_for(lambda: watch.events("mav2", "delivered"), 5, "the delivered event")  # (sent just before the exit)
+    watch.ended("mav2")  # (the exit does not wait for the last feed messages to arrive)
     started = watch.events("mav2", "started")
     assert [s["detail"]["episode"] for s in started] == [1, 2]
     assert started[1]["detail"]["vehicle_restarts"] == 1 and started[1]["detail"]["resumed"] is False

@@ -69,8 +69,7 @@ def _delivered_once(watch, gcs, since: float) -> dict:
     """The one `delivered` event (recovered, at A2, no hit) and its one STATUSTEXT, since `since`."""
     # read once both are in: the companion's exit does not wait for its feed message or its text
     # (relayed by the SITL) to arrive, and the two take separate ways
-    wait_for(lambda: any(e["kind"] == "delivered" for t, e in watch.arrivals("rover1", "event") if t >= since),
-             5, "the delivered event")
+    watch.ended("rover1", since)
     wait_for(lambda: any(t.startswith("ETGOA delivered") for t in _companion_texts(gcs, since)), 5,
              "the delivered text")
     events = [e for t, e in watch.arrivals("rover1", "event") if t >= since]
@@ -186,9 +185,7 @@ def test_companion_started_after_the_rover_broke_believes_it_from_the_heartbeat(
         out, t_second = _second_companion_after_the_end(procs, gcs, gcs_port, ep, broken_seed,
                                                         "outcome: broken at A", critical)
         assert "outcome: broken" in out, out
-        # (its exit does not wait for the feed message to arrive)
-        wait_for(lambda: any(e["kind"] == "broken" for t, e in watch.arrivals("rover1", "event") if t >= t_second),
-                 5, "the broken event")
+        watch.ended("rover1", t_second)  # (its exit does not wait for the feed messages to arrive)
         assert [e["kind"] for t, e in watch.arrivals("rover1", "event") if t >= t_second][-1] == "broken"
     finally:
         watch.close()
@@ -322,10 +319,7 @@ def test_an_outage_over_the_reach_still_ends_delivered(procs, mavgcs, mode):
         assert companion.wait(40) == 0, companion.output()
         out = companion.output()
         assert "outcome: delivered at A2 after step" in out, out
-        # the companion's exit does not wait for its last feed messages to arrive: the delivery, then
-        # that step's telemetry
-        last = wait_for(lambda: watch.events("rover1", "delivered"), 5, "the delivered event")[0]["step"]
-        wait_for(lambda: any(t["step"] == last for t in watch.of("rover1", "telemetry")), 5, "the last telemetry")
+        watch.ended("rover1")  # (the exit does not wait for the last feed messages to arrive)
 
         kinds = [e["kind"] for e in watch.of("rover1", "event")]
         assert kinds == (["started", "link_lost", "link_restored", "delivered"] if mode == "link"

@@ -34,6 +34,7 @@ from tests.support import DEMO, DYNAMIC, PYTHON, ROOT  # noqa: E402
 
 COMPANION_COMPID = 191
 AUTO = 10
+END_KINDS = ("delivered", "broken", "stopped")  # the events that end an episode (companion.live.actions.finish)
 
 
 def wait_for(predicate, timeout: float, what: str, step: float = 0.02):
@@ -286,6 +287,20 @@ class FeedWatch:
 
     def events(self, vehicle: str, kind: str | None = None, since: float = 0.0) -> list[dict]:
         return [e for e in self.of(vehicle, "event", since) if kind is None or e.get("kind") == kind]
+
+    def ended(self, vehicle: str, since: float = 0.0, timeout: float = 5.0) -> dict:
+        """The first episode end (delivered, broken, stopped) arrived since `since`, once its step's
+        telemetry, published after it, is in too.
+
+        A companion's exit waits for neither to arrive (nor does its token's withdrawal vouch for
+        them: zenoh sends declarations at its Control priority, ahead of queued data, and this
+        watch hears tokens on a thread of their own), so a test reading the feed after the
+        process has ended waits here first."""
+        end = wait_for(lambda: next((e for e in self.of(vehicle, "event", since) if e.get("kind") in END_KINDS),
+                                    None), timeout, f"{vehicle}'s episode end on the feed")
+        wait_for(lambda: any(t["step"] == end["step"] for t in self.of(vehicle, "telemetry", since)), timeout,
+                 f"{vehicle}'s telemetry of step {end['step']}")
+        return end
 
     def arrivals(self, vehicle: str, leaf: str) -> list[tuple[float, dict]]:
         key = f"{self.prefix}/{vehicle}/{leaf}"
