@@ -34,9 +34,9 @@ def test_a_stream_that_does_not_arrive_is_named(procs):
     comp = procs.companion(DEMO, port, "rover1", "--no-feed", "--authority", "advise")
     vehicle = SilentOnUpload(port)  # heartbeats and frames only: no position, no mission state, no answers
     try:
-        wait_for(lambda: "no GLOBAL_POSITION_INT from the vehicle" in comp.output(), 30, "the missing-stream line")
-        out = comp.output()
+        # both lines: they are written one after the other, and the file can be read between them
+        out = wait_for(lambda: (o := comp.output()) if "no MISSION_CURRENT from the vehicle" in o
+                       and "no GLOBAL_POSITION_INT from the vehicle" in o else None, 30, "the missing-stream lines")
         assert "asking with REQUEST_DATA_STREAM" in out and "SRn_POSITION" in out
-        assert "no MISSION_CURRENT from the vehicle" in out
     finally:
         vehicle.close()
