@@ -35,8 +35,11 @@ def test_a_stream_that_does_not_arrive_is_named(procs):
     vehicle = SilentOnUpload(port)  # heartbeats and frames only: no position, no mission state, no answers
     try:
         # both lines: they are written one after the other, and the file can be read between them
-        out = wait_for(lambda: (o := comp.output()) if "no MISSION_CURRENT from the vehicle" in o
-                       and "no GLOBAL_POSITION_INT from the vehicle" in o else None, 30, "the missing-stream lines")
+        def both_named():
+            out = comp.output()
+            return out if all(f"no {m} from the vehicle" in out for m in ("GLOBAL_POSITION_INT", "MISSION_CURRENT")) \
+                else None
+        out = wait_for(both_named, 30, "the missing-stream lines")
         assert "asking with REQUEST_DATA_STREAM" in out and "SRn_POSITION" in out
     finally:
         vehicle.close()
