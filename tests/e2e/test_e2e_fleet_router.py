@@ -56,6 +56,8 @@ def test_two_vehicles_through_a_router_side_by_side_in_one_gcs(procs):
 
         for vid, proc in companions.items():
             assert proc.wait(60) == 0, proc.output()
+        for vid in VEHICLES:  # (a companion's exit does not wait for its last feed messages to cross the router)
+            watch.ended(vid, timeout=10)
         for vid, (sysid, seed) in VEHICLES.items():
             ref = run_episode(SPEC, policies, "etgoa", seed)
             got = [(a["step"], a["trigger"], a["chosen"]) for a in watch.of(vid, "assessment")]

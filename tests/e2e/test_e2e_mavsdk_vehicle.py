@@ -53,6 +53,10 @@ def test_companion_retargets_and_delivers_on_a_mavsdk_autopilot(procs, feedwatch
     assert comp.wait(90) == 0, comp.output()
     out = comp.output()
     assert "outcome: delivered at A1" in out, out
+    # the companion's exit does not wait for its last feed messages or its last text (printed by
+    # the vehicle process) to arrive
+    watch.ended("mav1")
+    wait_for(lambda: "ETGOA delivered at A1 t=" in " ".join(statustexts(vehicle)), 5, "the delivered text")
     kinds = [(e["kind"], e.get("detail", {})) for e in watch.events("mav1")]
     assert kinds[0][0] == "started" and kinds[0][1]["goal"] == "A2"
     changed = [d for k, d in kinds if k == "goal_changed"]
@@ -87,6 +91,7 @@ def test_companion_survives_a_restart_of_the_mavsdk_vehicle(procs, feedwatch, en
     out = comp.output()
     assert "outcome: delivered at A2" in out, out
     assert "vehicle restarted" in out
+    watch.ended("mav2")  # (the exit does not wait for the last feed messages to arrive)
     started = watch.events("mav2", "started")
     assert [s["detail"]["episode"] for s in started] == [1, 2]
     assert started[1]["detail"]["vehicle_restarts"] == 1 and started[1]["detail"]["resumed"] is False
