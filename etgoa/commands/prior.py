@@ -28,10 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     fit.add_argument("--episodes", type=_positive, default=None,
                      help="training episodes per spec (default: the split's count)")
     fit.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    fit.add_argument("--candidate", action="append", default=[], choices=["chart-states", "refutation-weight"],
+    fit.add_argument("--candidate", action="append", default=[], choices=["chart-states"],
                      help="also write the values of a candidate not adopted (prior_fit.NOT_ADOPTED; repeatable): "
-                          "`chart-states` the change_* fields, `refutation-weight` relocate_refutation_weight; "
-                          "docs/experiments.md says why each is off")
+                          "`chart-states` the change_* fields; docs/experiments.md says why it is off")
 
 
 def main(args: argparse.Namespace) -> int:

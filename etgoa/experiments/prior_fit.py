@@ -63,8 +63,10 @@ STRENGTH_FLOOR = 0.5  # pseudo-observations: a Beta needs both counts above zero
 # fitted, but not written by `etgoa prior fit` unless asked (`--candidate NAME`): candidates measured on the
 # training seeds and not adopted (docs/experiments.md), so the shipped file's own command refits it as it is
 NOT_ADOPTED = {"chart-states": ("change_rate", "change_step_lo", "change_step_hi", "changed_trust",
-                                "changed_trust_strength", "changed_new_per_cell", "unchanged_new_per_cell"),
-               "refutation-weight": ("relocate_refutation_weight",)}
+                                "changed_trust_strength", "changed_new_per_cell", "unchanged_new_per_cell")}
+# the belief's structure, not fitted: candidate E of docs/experiments.md ("Sightings a moved group explains")
+# passed its rule on the training split, with the fitted refutation weight (written since then too)
+STRUCTURE = {"relocate_jointly": 1, "unmapped_explained": 1}
 WEIGHT_CAP = 1e3  # relocate_refutation_weight: a refutation worth more than this many missions' moves is no weight
 STRENGTH_CAP = 1e4  # a population that never varies (every spec's truth = its model) gives no finite moment
 SHIFT_CAP = 20.0  # log-odds: [belief] motion_shift's bound
@@ -408,6 +410,8 @@ def write(out: Path, pop: Population, values: dict, stale: dict, episodes: int, 
     lines = [f"# Fitted by `{command}`: the belief's priors, by empirical Bayes on the training split of",
              f"# {shown_path(pop.path)} (etgoa/experiments/prior_fit.py says how each is estimated).", "[prior]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in values.items() if not k.startswith("place_")]
+    lines += ["# not fitted: the structure a rule adopted (prior_fit.STRUCTURE, docs/experiments.md)"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in STRUCTURE.items()]
     lines += ["", "[prior.placement]"]
     lines += [f"{c} = {_toml_value(values[f'place_{c}'])}" for c in COMPONENTS]
     lines += ["", "[prior.stale]  # what the fit saw of any change, spawns included; the belief reads change_*"]

@@ -143,9 +143,10 @@ def test_the_refutation_weight_is_what_the_missions_shares_moved_say():
     assert prior_fit.refutation_weight(flat, 0.85) == 0.0
 
 
-def test_the_shipped_fit_writes_no_candidate_not_adopted(tmp_path):
-    """`etgoa prior fit` leaves out the values of candidates that were not adopted (prior_fit.NOT_ADOPTED),
-    so the shipped file's own command gives it back; `--candidate NAME` writes them."""
+def test_the_shipped_fit_writes_what_was_adopted_and_no_candidate_that_was_not(tmp_path):
+    """`etgoa prior fit` leaves out the values of candidates that were not adopted (prior_fit.NOT_ADOPTED) and
+    writes the structure a rule adopted (prior_fit.STRUCTURE) and the refutation weight, so the shipped file's
+    own command gives it back; `--candidate NAME` writes a candidate's values."""
     from etgoa import cli
 
     pop = tmp_path / "pop.toml"
@@ -155,7 +156,12 @@ def test_the_shipped_fit_writes_no_candidate_not_adopted(tmp_path):
     assert cli.main(["prior", "fit", "--population", str(pop), "--out", str(plain), "--episodes", "2",
                      "--no-progress"]) == 0
     assert cli.main(["prior", "fit", "--population", str(pop), "--out", str(cand), "--episodes", "2",
-                     "--no-progress", "--candidate", "refutation-weight"]) == 0
+                     "--no-progress", "--candidate", "chart-states"]) == 0
     off = {f for names in prior_fit.NOT_ADOPTED.values() for f in names}
-    assert not off & set(read_prior(plain).values)
-    assert set(read_prior(cand).values) - set(read_prior(plain).values) == {"relocate_refutation_weight"}
+    written = read_prior(plain).values
+    assert not off & set(written)
+    assert {k: written[k] for k in prior_fit.STRUCTURE} == prior_fit.STRUCTURE == {"relocate_jointly": 1,
+                                                                                   "unmapped_explained": 1}
+    assert "relocate_refutation_weight" in written
+    extra = set(read_prior(cand).values) - set(written)
+    assert extra and extra <= off
