@@ -27,6 +27,7 @@ rather than one per unseen cell (tests/companion/test_belief_kernel.py).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +36,7 @@ from companion.rollout_kernel import AVAILABLE
 from companion.sampled_tables import SampledTables
 
 if AVAILABLE:
-    from numba import njit
+    from numba import njit, prange
 
     from companion.map_kernel import _all_spans
     from companion.rollout_kernel import _GAMMA, _mix
@@ -140,6 +141,74 @@ if AVAILABLE:
         return t
 
     @njit(cache=True)
+    def _tables_of(m, prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, base_inside,
+                   unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost, W, H,
+                   st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust):
+        """`_tables` for sample m alone: it writes only sample m's slices of counts and the inside tables."""
+        P = prior_in.shape[1]
+        C = W * H
+        n_units = unit_rep.shape[0]
+        n_in = st_in_xs.shape[0]
+        for kind in range(2):
+            inside = in_crater if kind == 0 else in_dust
+            slot = m * 2 + kind
+            vbase, cbase = m * C, slot * C
+            rebuild = fresh
+            if not rebuild:  # the cells a change would touch, against a new copy's
+                cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
+                for g in range(n_units):
+                    if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                        cost += ui_ptr[g * 2 + kind + 1] - ui_ptr[g * 2 + kind]
+                for j in range(P if n_units == 0 else 0):
+                    if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                        cost += hz_cost[j]
+                rebuild = 2 * cost > C
+            if rebuild:
+                counts[cbase:cbase + C] = base_inside[kind]
+            else:
+                for t in range(old_start[slot], old_start[slot + 1]):  # the last draw's hazards out
+                    _stamp(counts, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, -old_n[t])
+            # what this sample keeps otherwise than the tables it starts from (the base keeps everything)
+            for g in range(n_units):
+                now = prior_in[m, unit_rep[g]]
+                if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                    continue
+                d = 1 if now else -1
+                q = g * 2 + kind
+                for e in range(ui_ptr[q], ui_ptr[q + 1]):
+                    counts[cbase + ui_idx[e]] += d * ui_val[e]
+            for j in range(P if n_units == 0 else 0):
+                if not varies[j] or pkind[j] != kind:
+                    continue
+                now = prior_in[m, j]
+                if (now if rebuild else now == old_in[m, j]):
+                    continue
+                _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H,
+                           1 if now else -1)
+            for t in range(st_start[slot], st_start[slot + 1]):  # this draw's hazards in
+                _stamp(counts, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, st_n[t])
+            if rebuild:
+                for c in range(C):
+                    inside[vbase + c] = counts[cbase + c] > 0
+                continue
+            # inside again where a count changed
+            for g in range(n_units):
+                if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
+                    q = g * 2 + kind
+                    for e in range(ui_ptr[q], ui_ptr[q + 1]):
+                        inside[vbase + ui_idx[e]] = counts[cbase + ui_idx[e]] > 0
+            for j in range(P if n_units == 0 else 0):
+                if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
+                    _inside_spans(inside, counts, vbase, cbase, in_xs, in_los, in_his, in_start[j],
+                                  in_start[j + 1], H)
+            for t in range(old_start[slot], old_start[slot + 1]):
+                _inside_at(inside, counts, vbase, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
+                           W, H)
+            for t in range(st_start[slot], st_start[slot + 1]):
+                _inside_at(inside, counts, vbase, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
+                           W, H)
+
+    @njit(cache=True)
     def _tables(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, base_inside,
                 unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost, W, H,
                 st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust):
@@ -152,69 +221,66 @@ if AVAILABLE:
         changed from the last draw's the arrays still hold (old_in, old_*): the units kept in one draw and not
         the other, the last draw's hazards out and this one's in, so only the cells those touch are written.
         The same integers either way; the second wherever it touches fewer cells."""
-        M, P = prior_in.shape
+        for m in range(prior_in.shape[0]):
+            _tables_of(m, prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
+                       base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost,
+                       W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust)
+
+    @njit(cache=True, parallel=True)
+    def _tables_parallel(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
+                         base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k,
+                         stamp_cost, W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater,
+                         in_dust):
+        """`_tables` with the samples spread over the threads (each writes only its own slices)."""
+        for m in prange(prior_in.shape[0]):
+            _tables_of(m, prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
+                       base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost,
+                       W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust)
+
+    @njit(cache=True)
+    def _views_of(m, stamp_cost, prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view,
+                  unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n,
+                  old_start, old_cell, old_n, craters_fov, dust_fov):
+        """`_views` for sample m alone (stamp_cost: the cells one drawn hazard's stamp writes)."""
+        P = prior_in.shape[1]
         C = W * H
         n_units = unit_rep.shape[0]
-        n_in = st_in_xs.shape[0]
-        for m in range(M):
-            for kind in range(2):
-                inside = in_crater if kind == 0 else in_dust
-                slot = m * 2 + kind
-                vbase, cbase = m * C, slot * C
-                rebuild = fresh
-                if not rebuild:  # the cells a change would touch, against a new copy's
-                    cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
-                    for g in range(n_units):
-                        if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
-                            cost += ui_ptr[g * 2 + kind + 1] - ui_ptr[g * 2 + kind]
-                    for j in range(P if n_units == 0 else 0):
-                        if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
-                            cost += hz_cost[j]
-                    rebuild = 2 * cost > C
-                if rebuild:
-                    counts[cbase:cbase + C] = base_inside[kind]
-                else:
-                    for t in range(old_start[slot], old_start[slot + 1]):  # the last draw's hazards out
-                        _stamp(counts, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, -old_n[t])
-                # what this sample keeps otherwise than the tables it starts from (the base keeps everything)
-                for g in range(n_units):
-                    now = prior_in[m, unit_rep[g]]
-                    if (now if rebuild else now == old_in[m, unit_rep[g]]):
-                        continue
-                    d = 1 if now else -1
-                    q = g * 2 + kind
-                    for e in range(ui_ptr[q], ui_ptr[q + 1]):
-                        counts[cbase + ui_idx[e]] += d * ui_val[e]
-                for j in range(P if n_units == 0 else 0):
-                    if not varies[j] or pkind[j] != kind:
-                        continue
-                    now = prior_in[m, j]
-                    if (now if rebuild else now == old_in[m, j]):
-                        continue
-                    _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H,
-                               1 if now else -1)
-                for t in range(st_start[slot], st_start[slot + 1]):  # this draw's hazards in
-                    _stamp(counts, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, st_n[t])
-                if rebuild:
-                    for c in range(C):
-                        inside[vbase + c] = counts[cbase + c] > 0
-                    continue
-                # inside again where a count changed
+        n_vw = st_vw_xs.shape[0]
+        for kind in range(2):
+            view = craters_fov if kind == 0 else dust_fov
+            slot, base = m * 2 + kind, m * C
+            rebuild = fresh
+            if not rebuild:
+                cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
                 for g in range(n_units):
                     if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
-                        q = g * 2 + kind
-                        for e in range(ui_ptr[q], ui_ptr[q + 1]):
-                            inside[vbase + ui_idx[e]] = counts[cbase + ui_idx[e]] > 0
+                        cost += uv_ptr[g * 2 + kind + 1] - uv_ptr[g * 2 + kind]
                 for j in range(P if n_units == 0 else 0):
                     if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
-                        _inside_spans(inside, counts, vbase, cbase, in_xs, in_los, in_his, in_start[j],
-                                      in_start[j + 1], H)
+                        cost += 2 * (vw_start[j + 1] - vw_start[j]) * k
+                rebuild = cost > C
+            if rebuild:
+                view[base:base + C] = base_view[kind]
+            else:
                 for t in range(old_start[slot], old_start[slot + 1]):
-                    _inside_at(inside, counts, vbase, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
-                               W, H)
-                for t in range(st_start[slot], st_start[slot + 1]):
-                    _inside_at(inside, counts, vbase, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
-                               W, H)
+                    _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
+            for g in range(n_units):
+                now = prior_in[m, unit_rep[g]]
+                if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                    continue
+                d = 1 if now else -1
+                q = g * 2 + kind
+                for e in range(uv_ptr[q], uv_ptr[q + 1]):
+                    view[base + uv_idx[e]] += d * uv_val[e]
+            for j in range(P if n_units == 0 else 0):
+                if not varies[j] or pkind[j] != kind:
+                    continue
+                now = prior_in[m, j]
+                if (now if rebuild else now == old_in[m, j]):
+                    continue
+                _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
+            for t in range(st_start[slot], st_start[slot + 1]):
+                _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
 
     @njit(cache=True)
     def _views(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr,
@@ -223,49 +289,30 @@ if AVAILABLE:
         """Both kinds' counts in view of every sample, (M * C,) each, whole: the shared ones less what the sample
         dropped, plus its drawn hazards' stamps; unless `fresh`, changed from the draw they were last made for
         (old_in, old_*) as `_tables` changes the inside tables, wherever that writes fewer cells."""
-        M, P = prior_in.shape
-        C = W * H
-        n_units = unit_rep.shape[0]
-        n_vw = st_vw_xs.shape[0]
-        stamp_cost = 0
-        for s in range(n_vw):
-            stamp_cost += st_vw_his[s] - st_vw_los[s] + 1
-        for m in range(M):
-            for kind in range(2):
-                view = craters_fov if kind == 0 else dust_fov
-                slot, base = m * 2 + kind, m * C
-                rebuild = fresh
-                if not rebuild:
-                    cost = (old_start[slot + 1] - old_start[slot] + st_start[slot + 1] - st_start[slot]) * stamp_cost
-                    for g in range(n_units):
-                        if prior_in[m, unit_rep[g]] != old_in[m, unit_rep[g]]:
-                            cost += uv_ptr[g * 2 + kind + 1] - uv_ptr[g * 2 + kind]
-                    for j in range(P if n_units == 0 else 0):
-                        if varies[j] and pkind[j] == kind and prior_in[m, j] != old_in[m, j]:
-                            cost += 2 * (vw_start[j + 1] - vw_start[j]) * k
-                    rebuild = cost > C
-                if rebuild:
-                    view[base:base + C] = base_view[kind]
-                else:
-                    for t in range(old_start[slot], old_start[slot + 1]):
-                        _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
-                for g in range(n_units):
-                    now = prior_in[m, unit_rep[g]]
-                    if (now if rebuild else now == old_in[m, unit_rep[g]]):
-                        continue
-                    d = 1 if now else -1
-                    q = g * 2 + kind
-                    for e in range(uv_ptr[q], uv_ptr[q + 1]):
-                        view[base + uv_idx[e]] += d * uv_val[e]
-                for j in range(P if n_units == 0 else 0):
-                    if not varies[j] or pkind[j] != kind:
-                        continue
-                    now = prior_in[m, j]
-                    if (now if rebuild else now == old_in[m, j]):
-                        continue
-                    _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
-                for t in range(st_start[slot], st_start[slot + 1]):
-                    _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
+        stamp_cost = _stamp_cells(st_vw_los, st_vw_his)
+        for m in range(prior_in.shape[0]):
+            _views_of(m, stamp_cost, prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start,
+                      base_view, unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start,
+                      st_cell, st_n, old_start, old_cell, old_n, craters_fov, dust_fov)
+
+    @njit(cache=True, parallel=True)
+    def _views_parallel(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view,
+                        unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell,
+                        st_n, old_start, old_cell, old_n, craters_fov, dust_fov):
+        """`_views` with the samples spread over the threads (each writes only its own slices)."""
+        stamp_cost = _stamp_cells(st_vw_los, st_vw_his)
+        for m in prange(prior_in.shape[0]):
+            _views_of(m, stamp_cost, prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start,
+                      base_view, unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start,
+                      st_cell, st_n, old_start, old_cell, old_n, craters_fov, dust_fov)
+
+    @njit(cache=True, inline="always")
+    def _stamp_cells(los, his):
+        """The cells a stamp of these row spans writes."""
+        n = 0
+        for s in range(los.shape[0]):
+            n += his[s] - los[s] + 1
+        return n
 
     @njit(cache=True)
     def _gather(path, col0, n, map_off, base_view, prior_in, varies, pkind, unit_rep, unit_view, hazard_view,
@@ -548,6 +595,18 @@ NO_RELOCATION = (np.zeros(0, np.int64),) * 3
 # rollouts up to which the experience rows look their counts up along the rollouts (a step in flight makes a
 # chunk of them: 16 x 64 lookups, some tens of us); more, and the counts in view are made whole at the assessment
 LOOKUP_ROLLOUTS = 64
+# cells a draw's stamps write (drawn hazards in and out, times a stamp's cells) from which the samples' tables are
+# spread over the threads: a map known out of date relocates most of its ~60 chart hazards in every sample, some
+# 2,300 stamps at 25 samples, 1 ms of view stamps on one thread; the few unmapped hazards of a fresh map stay on one
+SPREAD_MIN_CELLS = 20_000
+
+
+def _spread(cells: int) -> bool:
+    """Whether stamping this many cells is worth the kernel's threads (and a core is free for them)."""
+    from companion import rollout_kernel
+
+    return cells >= SPREAD_MIN_CELLS and rollout_kernel.threads() > 1 and (
+        not rollout_kernel.LOAD_AWARE or rollout_kernel._core_to_spare())
 
 
 class TableBuffers:
@@ -581,10 +640,11 @@ class DrawnTables(SampledTables):
     the next draw into them), the counts in view are made on first read, or looked up along the rollouts that
     need them (`samples`), which at 25 rollouts reads a few hundred cells rather than making 25 x C."""
 
-    def __init__(self, p: TablePlan, buffers: TableBuffers):
+    def __init__(self, p: TablePlan, buffers: TableBuffers, spread: bool | None = None):
         self.n_maps, self.n_cells = buffers.M, p.W * p.H
         self.in_crater, self.in_dust = buffers.inside
         self.plan, self.buffers, self.draw = p, buffers, buffers.draws
+        self.spread = spread  # the views over the threads (None: as their stamps' cells say)
         self._views = None
 
     def _check(self) -> TableBuffers:
@@ -601,7 +661,11 @@ class DrawnTables(SampledTables):
                 M, C = self.n_maps, self.n_cells
                 b.views = (np.empty(M * C, np.int32), np.empty(M * C, np.int32))
                 b.views_in = np.zeros_like(b.prior_in)
-            _views(b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
+            spread = self.spread
+            if spread is None:  # the stamps out (the draw the views hold) and in (this one), each its view stamp
+                spread = _spread(int(b.old[0][-1] + b.views_of[0][-1]) * int(p.view_mask.sum()))
+            (_views_parallel if spread else _views)(
+                b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
                    *p.units[4:], *p.stamp[3:], p.W, p.H, *b.old, *b.views_of, *b.views)
             b.views_in[:] = b.prior_in
             b.views_of = tuple(a.copy() for a in b.old)  # the hazards the views now hold (`old` is reused)
@@ -644,11 +708,13 @@ class DrawnTables(SampledTables):
 
 
 def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random.Generator, record: bool = False,
-                   buffers: TableBuffers | None = None):
+                   buffers: TableBuffers | None = None, spread: bool | None = None):
     """The `DrawnTables` of M samples: prior_in (M, P) the prior hazards each keeps, `relocated` (sample, cell,
     kind) arrays of the moved hazards in sample order, one draw of `rng` for the unmapped hazards' stream.
     With `record`, also the (M, 2, W, H) unmapped and relocated hazards per sample (as `MapSamples` holds them).
-    `buffers`: the last draw's, changed in place where this one differs (the same tables as made afresh)."""
+    `buffers`: the last draw's, changed in place where this one differs (the same tables as made afresh).
+    `spread`: the samples' tables over the kernel's threads (None: when the stamps are many, `_spread`); the same
+    integers either way, each sample's written by one thread."""
     M, C = prior_in.shape[0], p.W * p.H
     b = TableBuffers() if buffers is None else buffers
     fresh = not b.holds(p, M)
@@ -663,12 +729,15 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
         b.st = (b.st[0], np.empty(2 * n, np.int64), np.empty(2 * n, np.int64))
         rec[:] = 0
     prior_in = np.ascontiguousarray(prior_in, np.bool_)
-    _tables(prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside,
-            *p.units[:4], *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside)
+    # the last draw's hazards out and this one's in (the views decide for themselves, `DrawnTables._made`)
+    spread_tables = _spread(int(b.st[0][-1] + b.old[0][-1]) * p.stamp_cost) if spread is None else spread
+    (_tables_parallel if spread_tables else _tables)(
+        prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside, *p.units[:4],
+        *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside)
     b.st, b.old = b.old, b.st  # `old` now holds this draw's hazards
     b.prior_in[:] = prior_in
     b.draws += 1
-    t = DrawnTables(p, b)
+    t = DrawnTables(p, b, spread)
     return (t, rec.reshape(M, 2, p.W, p.H)) if record else t
 
 
@@ -684,11 +753,11 @@ def warm() -> None:
     i64 = np.ones(1, np.int64)
     ro = Rollouts(np.zeros(1, np.int64), 1, path.T, np.zeros(1, bool), i64, i64, i64, np.zeros(1, np.int32))
     rate_tables(np.zeros(9), np.zeros(9), np.arange(1, 9), 0.1, 2.0, 1.0, 0.0, (0.5, 0.5))
-    for unit_of in (None, np.zeros(1, np.int64)):
+    for unit_of, spread in itertools.product((None, np.zeros(1, np.int64)), (False, True)):
         p = plan(np.zeros((0, 4)), one, np.zeros(1, bool), (3, 3), 1.0, 1.0, rates, np.arange(1, 9), unit_of)
         buffers = TableBuffers()
         for _ in range(2):
             t, _ = sampled_tables(p, np.ones((1, 1), bool), NO_RELOCATION, np.random.default_rng(0), record=True,
-                                  buffers=buffers)
+                                  buffers=buffers, spread=spread)
             t.samples(ro, 0, 3, 5)
         t.craters_fov

@@ -112,10 +112,11 @@ def test_the_comparison_sees_a_flattened_hazard(monkeypatch):
 
 @pytest.mark.parametrize("change_unit", ["group", "hazard"])
 @pytest.mark.parametrize("stale", [False, True])
-def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale):
+@pytest.mark.parametrize("spread", [False, True])
+def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale, spread):
     """The buffers a belief keeps between draws, changed where the next draw differs, hold what a draw made from
     nothing holds: over draws of one belief version, of versions that only viewed new cells, and past a view that
-    changed the hazards themselves (a new plan's base)."""
+    changed the hazards themselves (a new plan's base); also with the samples spread over the threads."""
     b = _belief(change_unit, stale)
     buffers = belief_kernel.TableBuffers()
     rng = np.random.default_rng(11)
@@ -133,8 +134,8 @@ def test_tables_changed_in_place_are_the_tables_made_afresh(change_unit, stale):
             moved = map_kernel.relocated(*b._relocation_masks(prior_in, b._relocation_inputs()), rng)
         seed_rng = np.random.default_rng(int(rng.integers(2 ** 32)))
         changed_in_place += buffers.holds(p, 25)
-        got = belief_kernel.sampled_tables(p, prior_in, moved, copy.deepcopy(seed_rng), buffers=buffers)
-        ref = belief_kernel.sampled_tables(p, prior_in, moved, seed_rng)
+        got = belief_kernel.sampled_tables(p, prior_in, moved, copy.deepcopy(seed_rng), buffers=buffers, spread=spread)
+        ref = belief_kernel.sampled_tables(p, prior_in, moved, seed_rng, spread=False)
         for f in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
             assert np.array_equal(getattr(ref, f), getattr(got, f)), (step, f)
     assert changed_in_place >= 5
