@@ -67,6 +67,18 @@ if AVAILABLE:
                     arr[row + yy] += d
 
     @njit(cache=True, inline="always")
+    def _span_ends(ends, cell, d, xs, los, his, n_spans, k, W, H):
+        """`_stamp`'s spans as +d at their first cell and -d past their last, rows H + 1 long (clipped alike)."""
+        x, y = cell // H, cell % H
+        for s in range(n_spans):
+            cx = x + xs[s] - k
+            if 0 <= cx < W:
+                lo, hi = max(y + los[s] - k, 0), min(y + his[s] - k, H - 1)
+                if lo <= hi:
+                    ends[cx * (H + 1) + lo] += d
+                    ends[cx * (H + 1) + hi + 1] -= d
+
+    @njit(cache=True, inline="always")
     def _inside_at(inside, counts, vbase, cbase, cell, xs, los, his, n_spans, k, W, H):
         """inside = counts > 0 over an unmapped hazard's inside stamp on `cell` (clipped as `_stamp` clips)."""
         x, y = cell // H, cell % H
@@ -246,6 +258,7 @@ if AVAILABLE:
         C = W * H
         n_units = unit_rep.shape[0]
         n_vw = st_vw_xs.shape[0]
+        scratch = np.empty(W * (H + 1), np.int64)
         for kind in range(2):
             view = craters_fov if kind == 0 else dust_fov
             slot, base = m * 2 + kind, m * C
@@ -261,9 +274,6 @@ if AVAILABLE:
                 rebuild = cost > C
             if rebuild:
                 view[base:base + C] = base_view[kind]
-            else:
-                for t in range(old_start[slot], old_start[slot + 1]):
-                    _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
             for g in range(n_units):
                 now = prior_in[m, unit_rep[g]]
                 if (now if rebuild else now == old_in[m, unit_rep[g]]):
@@ -279,8 +289,29 @@ if AVAILABLE:
                 if (now if rebuild else now == old_in[m, j]):
                     continue
                 _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
-            for t in range(st_start[slot], st_start[slot + 1]):
-                _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
+            # the last draw's hazards out (unless rebuilt), this one's in: a stamp at a time, or, when they write
+            # more than twice the grid (a map out of date relocates most chart hazards in every sample), each
+            # stamp's row spans as their two ends, summed along each row once: the same integers, 2 (2k + 1)
+            # writes a stamp instead of its (2k + 1)^2 cells
+            o0, o1 = old_start[slot], old_start[slot] if rebuild else old_start[slot + 1]
+            i0, i1 = st_start[slot], st_start[slot + 1]
+            if (o1 - o0 + i1 - i0) * stamp_cost > 2 * C:
+                scratch[:] = 0
+                for t in range(o0, o1):
+                    _span_ends(scratch, old_cell[t], -old_n[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H)
+                for t in range(i0, i1):
+                    _span_ends(scratch, st_cell[t], st_n[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H)
+                for cx in range(W):
+                    acc = 0
+                    row, srow = base + cx * H, cx * (H + 1)
+                    for yy in range(H):
+                        acc += scratch[srow + yy]
+                        view[row + yy] += acc
+            else:
+                for t in range(o0, o1):
+                    _stamp(view, base, old_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, -old_n[t])
+                for t in range(i0, i1):
+                    _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
 
     @njit(cache=True)
     def _views(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr,
