@@ -67,6 +67,29 @@ if AVAILABLE:
                     arr[row + yy] += d
 
     @njit(cache=True, inline="always")
+    def _kept_changes(arr, base, m, kind, rebuild, prior_in, old_in, varies, pkind, unit_rep, u_ptr, u_idx, u_val,
+                      xs, los, his, start, H):
+        """Into sample m's table `arr` (from `base`) of this kind: what it keeps otherwise than the table it starts
+        from, the base (`rebuild`: every unit or prior hazard it drops) or the last draw's (what changed), by units'
+        sparse rows (u_*) or, without units, prior hazards' row spans (xs, los, his from start[j])."""
+        n_units = unit_rep.shape[0]
+        for g in range(n_units):
+            now = prior_in[m, unit_rep[g]]
+            if (now if rebuild else now == old_in[m, unit_rep[g]]):
+                continue
+            d = 1 if now else -1
+            q = g * 2 + kind
+            for e in range(u_ptr[q], u_ptr[q + 1]):
+                arr[base + u_idx[e]] += d * u_val[e]
+        for j in range(prior_in.shape[1] if n_units == 0 else 0):
+            if not varies[j] or pkind[j] != kind:
+                continue
+            now = prior_in[m, j]
+            if (now if rebuild else now == old_in[m, j]):
+                continue
+            _add_spans(arr, base, xs, los, his, start[j], start[j + 1], H, 1 if now else -1)
+
+    @njit(cache=True, inline="always")
     def _span_ends(ends, cell, d, xs, los, his, n_spans, k, W, H):
         """`_stamp`'s spans as +d at their first cell and -d past their last, rows H + 1 long (clipped alike)."""
         x, y = cell // H, cell % H
@@ -181,22 +204,8 @@ if AVAILABLE:
                 for t in range(old_start[slot], old_start[slot + 1]):  # the last draw's hazards out
                     _stamp(counts, cbase, old_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, -old_n[t])
             # what this sample keeps otherwise than the tables it starts from (the base keeps everything)
-            for g in range(n_units):
-                now = prior_in[m, unit_rep[g]]
-                if (now if rebuild else now == old_in[m, unit_rep[g]]):
-                    continue
-                d = 1 if now else -1
-                q = g * 2 + kind
-                for e in range(ui_ptr[q], ui_ptr[q + 1]):
-                    counts[cbase + ui_idx[e]] += d * ui_val[e]
-            for j in range(P if n_units == 0 else 0):
-                if not varies[j] or pkind[j] != kind:
-                    continue
-                now = prior_in[m, j]
-                if (now if rebuild else now == old_in[m, j]):
-                    continue
-                _add_spans(counts, cbase, in_xs, in_los, in_his, in_start[j], in_start[j + 1], H,
-                           1 if now else -1)
+            _kept_changes(counts, cbase, m, kind, rebuild, prior_in, old_in, varies, pkind, unit_rep, ui_ptr, ui_idx,
+                          ui_val, in_xs, in_los, in_his, in_start, H)
             for t in range(st_start[slot], st_start[slot + 1]):  # this draw's hazards in
                 _stamp(counts, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k, W, H, st_n[t])
             if rebuild:
@@ -274,21 +283,8 @@ if AVAILABLE:
                 rebuild = cost > C
             if rebuild:
                 view[base:base + C] = base_view[kind]
-            for g in range(n_units):
-                now = prior_in[m, unit_rep[g]]
-                if (now if rebuild else now == old_in[m, unit_rep[g]]):
-                    continue
-                d = 1 if now else -1
-                q = g * 2 + kind
-                for e in range(uv_ptr[q], uv_ptr[q + 1]):
-                    view[base + uv_idx[e]] += d * uv_val[e]
-            for j in range(P if n_units == 0 else 0):
-                if not varies[j] or pkind[j] != kind:
-                    continue
-                now = prior_in[m, j]
-                if (now if rebuild else now == old_in[m, j]):
-                    continue
-                _add_spans(view, base, vw_xs, vw_los, vw_his, vw_start[j], vw_start[j + 1], H, 1 if now else -1)
+            _kept_changes(view, base, m, kind, rebuild, prior_in, old_in, varies, pkind, unit_rep, uv_ptr, uv_idx,
+                          uv_val, vw_xs, vw_los, vw_his, vw_start, H)
             # the last draw's hazards out (unless rebuilt), this one's in: a stamp at a time, or, when they write
             # more than twice the grid (a map out of date relocates most chart hazards in every sample), each
             # stamp's row spans as their two ends, summed along each row once: the same integers, 2 (2k + 1)
