@@ -32,11 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion import kernel_threads
 from companion.rollout_kernel import AVAILABLE
 from companion.sampled_tables import SampledTables
 
 if AVAILABLE:
-    from numba import njit, prange
+    from numba import njit
 
     from companion.map_kernel import _all_spans
     from companion.rollout_kernel import _GAMMA, _mix
@@ -229,10 +230,10 @@ if AVAILABLE:
                 _inside_at(inside, counts, vbase, cbase, st_cell[t], st_in_xs, st_in_los, st_in_his, n_in, k,
                            W, H)
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def _tables(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start, base_inside,
                 unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost, W, H,
-                st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust):
+                st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust, part, parts):
         """Both kinds' inside tables of every sample, (M * C,) each, and the counts they come from `counts`
         (M * 2 * C,): from the units (without units, the prior hazards) sample m keeps, prior_in, and the
         hazards drawn for it (`_draw`'s st_*).
@@ -241,19 +242,9 @@ if AVAILABLE:
         prior hazard a sample can keep) less what it dropped plus what was drawn for it, or, unless `fresh`,
         changed from the last draw's the arrays still hold (old_in, old_*): the units kept in one draw and not
         the other, the last draw's hazards out and this one's in, so only the cells those touch are written.
-        The same integers either way; the second wherever it touches fewer cells."""
-        for m in range(prior_in.shape[0]):
-            _tables_of(m, prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
-                       base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost,
-                       W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust)
-
-    @njit(cache=True, parallel=True)
-    def _tables_parallel(prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
-                         base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k,
-                         stamp_cost, W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater,
-                         in_dust):
-        """`_tables` with the samples spread over the threads (each writes only its own slices)."""
-        for m in prange(prior_in.shape[0]):
+        The same integers either way; the second wherever it touches fewer cells. Samples part, part + parts, ...
+        (`companion.kernel_threads.spread`): each writes only its own slices."""
+        for m in range(part, prior_in.shape[0], parts):
             _tables_of(m, prior_in, old_in, fresh, varies, pkind, hz_cost, in_xs, in_los, in_his, in_start,
                        base_inside, unit_rep, ui_ptr, ui_idx, ui_val, st_in_xs, st_in_los, st_in_his, k, stamp_cost,
                        W, H, st_start, st_cell, st_n, old_start, old_cell, old_n, counts, in_crater, in_dust)
@@ -309,26 +300,16 @@ if AVAILABLE:
                 for t in range(i0, i1):
                     _stamp(view, base, st_cell[t], st_vw_xs, st_vw_los, st_vw_his, n_vw, k, W, H, st_n[t])
 
-    @njit(cache=True)
+    @njit(cache=True, nogil=True)
     def _views(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view, unit_rep, uv_ptr,
                uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell, st_n, old_start, old_cell,
-               old_n, craters_fov, dust_fov):
+               old_n, craters_fov, dust_fov, part, parts):
         """Both kinds' counts in view of every sample, (M * C,) each, whole: the shared ones less what the sample
         dropped, plus its drawn hazards' stamps; unless `fresh`, changed from the draw they were last made for
-        (old_in, old_*) as `_tables` changes the inside tables, wherever that writes fewer cells."""
+        (old_in, old_*) as `_tables` changes the inside tables, wherever that writes fewer cells. Samples part,
+        part + parts, ... as `_tables`."""
         stamp_cost = _stamp_cells(st_vw_los, st_vw_his)
-        for m in range(prior_in.shape[0]):
-            _views_of(m, stamp_cost, prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start,
-                      base_view, unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start,
-                      st_cell, st_n, old_start, old_cell, old_n, craters_fov, dust_fov)
-
-    @njit(cache=True, parallel=True)
-    def _views_parallel(prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start, base_view,
-                        unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start, st_cell,
-                        st_n, old_start, old_cell, old_n, craters_fov, dust_fov):
-        """`_views` with the samples spread over the threads (each writes only its own slices)."""
-        stamp_cost = _stamp_cells(st_vw_los, st_vw_his)
-        for m in prange(prior_in.shape[0]):
+        for m in range(part, prior_in.shape[0], parts):
             _views_of(m, stamp_cost, prior_in, old_in, fresh, varies, pkind, vw_xs, vw_los, vw_his, vw_start,
                       base_view, unit_rep, uv_ptr, uv_idx, uv_val, st_vw_xs, st_vw_los, st_vw_his, k, W, H, st_start,
                       st_cell, st_n, old_start, old_cell, old_n, craters_fov, dust_fov)
@@ -691,9 +672,9 @@ class DrawnTables(SampledTables):
             spread = self.spread
             if spread is None:  # the stamps out (the draw the views hold) and in (this one), each its view stamp
                 spread = _spread(int(b.old[0][-1] + b.views_of[0][-1]) * int(p.view_mask.sum()))
-            (_views_parallel if spread else _views)(
-                b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
-                   *p.units[4:], *p.stamp[3:], p.W, p.H, *b.old, *b.views_of, *b.views)
+            kernel_threads.spread(
+                _views, b.prior_in, b.views_in, fresh, p.varies, p.pkind, *p.prior_spans[4:], p.base_view, p.units[0],
+                *p.units[4:], *p.stamp[3:], p.W, p.H, *b.old, *b.views_of, *b.views, parts=None if spread else 1)
             b.views_in[:] = b.prior_in
             b.views_of = tuple(a.copy() for a in b.old)  # the hazards the views now hold (`old` is reused)
             self._views = b.views
@@ -758,9 +739,10 @@ def sampled_tables(p: TablePlan, prior_in: np.ndarray, relocated, rng: np.random
     prior_in = np.ascontiguousarray(prior_in, np.bool_)
     # the last draw's hazards out and this one's in (the views decide for themselves, `DrawnTables._made`)
     spread_tables = _spread(int(b.st[0][-1] + b.old[0][-1]) * p.stamp_cost) if spread is None else spread
-    (_tables_parallel if spread_tables else _tables)(
-        prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside, *p.units[:4],
-        *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside)
+    kernel_threads.spread(
+        _tables, prior_in, b.prior_in, fresh, p.varies, p.pkind, p.hz_cost, *p.prior_spans[:4], p.base_inside,
+        *p.units[:4], *p.stamp[:3], p.stamp[6], p.stamp_cost, p.W, p.H, *b.st, *b.old, b.counts, *b.inside,
+        parts=None if spread_tables else 1)
     b.st, b.old = b.old, b.st  # `old` now holds this draw's hazards
     b.prior_in[:] = prior_in
     b.draws += 1

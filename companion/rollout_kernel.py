@@ -26,9 +26,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from companion import kernel_threads
+
 try:
     import numba
-    from numba import njit, prange
+    from numba import njit
     AVAILABLE = True
 except ImportError:  # the onboard install without the `fast` extra
     AVAILABLE = False
@@ -100,34 +102,25 @@ if AVAILABLE:
         final_hits[i] = min(h, breaking)
         done_step[i] = k
 
-    @njit(cache=True)
-    def _rollouts_serial(start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
-                         in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits,
-                         reach_step, done_step):
-        for i in range(goal_off.shape[0]):
-            _one(i, start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
-                 in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
-                 done_step)
-
-    @njit(cache=True, parallel=True)
-    def _rollouts_parallel(start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach,
-                           next_cell, in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered,
-                           final_hits, reach_step, done_step):
-        for i in prange(goal_off.shape[0]):
+    @njit(cache=True, nogil=True)
+    def _rollouts(start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell, in_dust,
+                  in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
+                  done_step, part, parts):
+        """Rollouts part, part + parts, ... (`companion.kernel_threads.spread`; all of them with (0, 1))."""
+        for i in range(part, goal_off.shape[0], parts):
             _one(i, start, hits0, goal_off, map_off, noise_of, pa, inv_a, pd, inv_d, policy, reach, next_cell,
                  in_dust, in_crater, breaking, steps, budget, seed, uniforms, path, delivered, final_hits, reach_step,
                  done_step)
 
 
 def threads() -> int:
-    """Threads a parallel rollout batch may use (1 without numba)."""
-    return numba.get_num_threads() if AVAILABLE else 1
+    """Threads a spread rollout batch may use (1 without numba)."""
+    return kernel_threads.threads() if AVAILABLE else 1
 
 
 def use_threads(n: int) -> None:
-    """Cap the kernel's threads, e.g. to 1 in experiment workers that already fill the cores."""
-    if AVAILABLE:
-        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    """Cap the kernels' threads, e.g. to 1 in experiment workers that already fill the cores."""
+    kernel_threads.use_threads(n)
 
 
 def noise_inputs(p, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -176,15 +169,16 @@ def run(model, cell: int, hits: int, goals, n: int, steps: int, budget: int, see
     path = np.empty((N, steps), np.int32)
     delivered = np.empty(N, np.bool_)
     final_hits, reach_step, done_step = (np.empty(N, np.int64) for _ in range(3))
-    if parallel is None:  # the step count first: asking numba for its threads costs more than a small batch's glue
+    if parallel is None:  # the step count first: the load average costs more than a small batch's glue
         parallel = N * steps >= PARALLEL_MIN_STEPS and threads() > 1 and (not LOAD_AWARE or _core_to_spare())
-    fn = _rollouts_parallel if parallel else _rollouts_serial
     # the dtypes the model holds anyway (no copies), and the ones `warm` compiles for
-    fn(np.int64(cell), np.int64(hits), goal_off, map_off, map_of, pa, inv_a, pd, inv_d, _flat(model.policies, np.int8),
-       _flat(model.reach, np.bool_), _flat(model.next_cell, np.int32), _flat(t.in_dust, np.bool_),
-       _flat(t.in_crater, np.bool_), np.int64(model.breaking_hits), np.int64(steps), np.int64(budget),
-       np.uint64(seed), NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32),
-       path, delivered, final_hits, reach_step, done_step)
+    kernel_threads.spread(
+        _rollouts, np.int64(cell), np.int64(hits), goal_off, map_off, map_of, pa, inv_a, pd, inv_d,
+        _flat(model.policies, np.int8), _flat(model.reach, np.bool_), _flat(model.next_cell, np.int32),
+        _flat(t.in_dust, np.bool_), _flat(t.in_crater, np.bool_), np.int64(model.breaking_hits), np.int64(steps),
+        np.int64(budget), np.uint64(seed),
+        NO_UNIFORMS if uniforms is None else np.ascontiguousarray(uniforms, np.float32), path, delivered, final_hits,
+        reach_step, done_step, parts=None if parallel else 1)
     return path, delivered, final_hits, reach_step, done_step, (None if model.sampled is None else map_off32)
 
 
