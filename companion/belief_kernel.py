@@ -1,8 +1,8 @@
 """The compiled path from the map belief to the rollouts' per-cell tables in one call, no map samples between.
 
-`MapBelief.sample` draws M maps (an (M, P) keep mask and dense (M, W, H) unmapped counts per kind),
-then `companion.map_kernel.sampled_tables` stamps every sample's hazards afresh. At 25 rollouts that
-was most of an assessment. Here what does not change between assessments of one belief version is
+`MapBelief.sample` (the numpy path) draws M maps (an (M, P) keep mask and dense (M, W, H) unmapped
+counts per kind), then `SampledTables.build` convolves every sample's hazards afresh; stamping those
+samples' tables in a compiled loop was still most of a 25-rollout assessment. Here what does not change between assessments of one belief version is
 worked out once (`TablePlan`): the tables of the seen hazards plus every prior hazard a sample can
 keep, each prior hazard's row spans, the stamp of an unmapped hazard, and the cumulative hazard of
 the unseen cells. A sample's tables are those shared ones less the prior hazards (or units of them)
@@ -22,7 +22,7 @@ H_j = h_1 + ... + h_j, P(cells 1..j all zero) = exp(-H_j), so the first non-zero
 with H_j > E, E ~ Exp(1); after a non-zero cell at j the next is the first j' with H_j' - H_j > E',
 E' ~ Exp(1) afresh (the cells are independent), and a non-zero cell's count is drawn from the
 negative binomial conditioned on >= 1. The same distribution as one draw per cell (the numpy path's
-gamma and Poisson, `map_kernel.unmapped_counts`' inversion), from a handful of uniforms per sample
+gamma and Poisson), from a handful of uniforms per sample
 rather than one per unseen cell (tests/companion/test_belief_kernel.py).
 """
 from __future__ import annotations

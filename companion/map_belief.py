@@ -437,24 +437,20 @@ class MapBelief:
         return out
 
     # -- sampling maps for the rollouts
-    def sample(self, n_maps: int, rng: np.random.Generator, compiled: bool = False) -> MapSamples:
-        """n_maps maps drawn from the belief (`compiled`: the unmapped hazards by `companion.map_kernel`, the
-        same distribution from other draws)."""
+    def sample(self, n_maps: int, rng: np.random.Generator) -> MapSamples:
+        """n_maps maps drawn from the belief (the numpy path's; the compiled one tabulates straight from the
+        belief's statistics, `sampled_tables`)."""
         prior_in = self._draw_prior_in(n_maps, rng)
         unseen = ~self.viewed
         unmapped = {}
         for k in KINDS:
             shape, rate = self.rate(k)
             counts = np.zeros((n_maps, *self.size), np.int32)
-            if compiled:
-                from companion.map_kernel import unmapped_counts
-                counts[:, unseen] = unmapped_counts(shape[unseen], rate[unseen], n_maps, rng)
-            else:
-                lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
-                counts[:, unseen] = rng.poisson(lam)
+            lam = rng.gamma(shape[unseen], 1.0 / rate[unseen], (n_maps, int(unseen.sum())))
+            counts[:, unseen] = rng.poisson(lam)
             unmapped[k] = counts
         if self._relocating:
-            self._relocate(prior_in, unmapped, rng, compiled)
+            self._relocate(prior_in, unmapped, rng)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
     def _draw_prior_in(self, n_maps: int, rng: np.random.Generator) -> np.ndarray:

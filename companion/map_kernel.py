@@ -1,17 +1,8 @@
-"""The compiled path of the map samples: their per-cell tables, and the unmapped hazards each sample draws.
+"""The compiled pieces of the map belief's samples: hazards' row spans, and where missing groups move.
 
-Tables. `SampledTables.build` convolves each sample's count grid with a hazard's stamp by FFT;
-here every hazard (with its multiplicity) is stamped row by row into a difference array, one
-span per grid row (worked out once per call, not per sample), and a cumulative sum along y turns the spans into counts. A span's ends are
-checked with the very predicate `MapTables` uses, sqrt((x - hx)^2 + (y - hy)^2) < r (inside)
-or <= r + fov (in view), so the tables are identical to the numpy path's, whatever the
-hazard's centre or radius (tests/companion/test_rollout_kernel.py compares them).
-
-Unmapped hazards. Per unseen cell the belief's count is Poisson(lambda), lambda ~ Gamma(shape,
-rate): a negative binomial, P(0) = (rate / (1 + rate))^shape and
-P(k + 1) = P(k) (shape + k) / (k + 1) / (1 + rate). Nearly every cell draws 0, so one uniform per
-cell and sample, inverted against that pmf, replaces a gamma and a Poisson draw: the same
-distribution, other draws.
+Spans. A hazard's cells, row by row, are found with the very predicate `MapTables` uses,
+sqrt((x - hx)^2 + (y - hy)^2) < r (inside) or <= r + fov (in view), so tables stamped from them
+(`companion.belief_kernel`) are identical to the numpy path's, whatever the hazard's centre or radius.
 
 Relocation. `MapBelief._relocate` moves each sample's missing a-priori groups elsewhere, a Python
 loop over samples and groups; `relocated` here is that loop compiled, with the same rule (a group,
@@ -83,77 +74,6 @@ if AVAILABLE:
             n = _spans(rows[k, 0], rows[k, 1], rows[k, 2] + extra, strict, W, H, xs[b:], los[b:], his[b:])
             start[k + 1] = b + n
         return xs, los, his, start
-
-    @njit(cache=True)
-    def _kind_tables(rows, member, unmapped, unmapped_r, fov, W, H, inside_out, view_out):
-        """One kind's tables for every sample: rows (K, 4) present where member (M, K); unmapped (M, W, H).
-
-        A hazard's spans are the same in every sample, and an unmapped hazard on cell (x, y) has the spans
-        of one on (0, 0) shifted (its distances are the same integers): both are worked out once."""
-        M = member.shape[0]
-        span_sets = (_all_spans(rows, 0.0, True, W, H), _all_spans(rows, fov, False, W, H))
-        # the stamp of an unmapped hazard, relative to its cell, unclipped: centred on a big enough grid
-        k = int(np.ceil(unmapped_r + fov)) + 1
-        centre = np.array([[float(k), float(k), unmapped_r, 0.0]])
-        stamps = (_all_spans(centre, 0.0, True, 2 * k + 1, 2 * k + 1),
-                  _all_spans(centre, fov, False, 2 * k + 1, 2 * k + 1))
-        diffs = (np.zeros((W, H + 1), np.int32), np.zeros((W, H + 1), np.int32))
-        for m in range(M):
-            for t in range(2):
-                d = diffs[t]
-                d[:] = 0
-                xs, los, his, start = span_sets[t]
-                for j in range(rows.shape[0]):
-                    if member[m, j]:
-                        for e in range(start[j], start[j + 1]):
-                            d[xs[e], los[e]] += 1
-                            d[xs[e], his[e] + 1] -= 1
-                sx, slo, shi, sstart = stamps[t]
-                for x in range(W):
-                    for y in range(H):
-                        n = unmapped[m, x, y]
-                        if n:
-                            for e in range(sstart[0], sstart[1]):
-                                cx = x + sx[e] - k
-                                if 0 <= cx < W:
-                                    lo, hi = max(y + slo[e] - k, 0), min(y + shi[e] - k, H - 1)
-                                    if lo <= hi:
-                                        d[cx, lo] += n
-                                        d[cx, hi + 1] -= n
-            for x in range(W):
-                a, b = 0, 0
-                for y in range(H):
-                    a += diffs[0][x, y]
-                    b += diffs[1][x, y]
-                    inside_out[m, x * H + y] = a > 0
-                    view_out[m, x * H + y] = b
-
-    @njit(cache=True)
-    def _negative_binomial(shape, rate, n_maps, seed, out):
-        """out[m, j] ~ Poisson(Gamma(shape[j], rate[j])) for every sample m, by inversion of one uniform."""
-        U = shape.shape[0]
-        p0 = np.empty(U)
-        q = np.empty(U)
-        for j in range(U):
-            p0[j] = np.exp(shape[j] * np.log(rate[j] / (1.0 + rate[j])))
-            q[j] = 1.0 / (1.0 + rate[j])
-        state = _mix(seed)
-        for m in range(n_maps):
-            for j in range(U):
-                state += _GAMMA
-                u = np.float64(_mix(state) >> np.uint64(11)) * _F53
-                if u < p0[j]:  # nearly every cell
-                    out[m, j] = 0
-                    continue
-                pmf = p0[j]
-                cdf = pmf
-                k = 0
-                while u >= cdf and pmf > 1e-300:  # the tail beyond 1e-300 is never drawn
-                    pmf *= (shape[j] + k) / (k + 1.0) * q[j]
-                    k += 1
-                    cdf += pmf
-                out[m, j] = k
-
 
     @njit(cache=True, inline="always")
     def _uniform(state):
@@ -365,42 +285,12 @@ def relocated(miss, group, present, confirmed, origin, big, anchor_of, mass, cdf
     return out_m[:n], out_cell[:n], out_kind[:n]
 
 
-def unmapped_counts(shape: np.ndarray, rate: np.ndarray, n_maps: int, rng: np.random.Generator) -> np.ndarray:
-    """(n_maps, U) unmapped hazards per sample and unseen cell, Gamma-Poisson as `MapBelief.sample` draws them."""
-    out = np.empty((n_maps, len(shape)), np.int32)
-    _negative_binomial(np.ascontiguousarray(shape, float), np.ascontiguousarray(rate, float), n_maps,
-                       np.uint64(int(rng.integers(0, 2 ** 63))), out)
-    return out
-
-
-def sampled_tables(grid, samples, fov_radius: float):
-    """`SampledTables.build` on the compiled path: the same four tables."""
-    from companion.sampled_tables import SampledTables
-
-    M, W, H = samples.n_maps, grid.width, grid.height
-    C = W * H
-    out = {}
-    for kind in (CRATER, DUST):
-        base = samples.base[samples.base[:, 3] == kind]
-        pcols = samples.prior[:, 3] == kind
-        rows = np.ascontiguousarray(np.vstack([base, samples.prior[pcols]]), float)
-        member = np.ascontiguousarray(np.hstack([np.ones((M, len(base)), bool), samples.prior_in[:, pcols]]))
-        unmapped = samples.unmapped.get(kind)
-        unmapped = np.zeros((M, W, H), np.int32) if unmapped is None else np.ascontiguousarray(unmapped, np.int32)
-        inside, view = np.empty((M, C), bool), np.empty((M, C), np.int32)
-        _kind_tables(rows, member, unmapped, float(samples.unmapped_r), float(fov_radius), W, H, inside, view)
-        out[kind] = (inside.reshape(-1), view.reshape(-1))
-    return SampledTables(M, C, out[CRATER][0], out[DUST][0], out[CRATER][1], out[DUST][1])
-
-
 def warm() -> None:
-    """Compile (or load from the cache) both kernels on a tiny map."""
+    """Compile (or load from the cache) the kernels on a tiny map."""
     if not AVAILABLE:
         return
     rows = np.array([[1.0, 1.0, 1.0, 0.0]])
-    inside, view = np.empty((1, 9), bool), np.empty((1, 9), np.int32)
-    _kind_tables(rows, np.ones((1, 1), bool), np.zeros((1, 3, 3), np.int32), 1.0, 1.0, 3, 3, inside, view)
-    _negative_binomial(np.ones(2), np.ones(2), 1, np.uint64(1), np.empty((1, 2), np.int32))
+    _all_spans(rows, 0.0, True, 3, 3)
     one = np.ones((1, 1), np.bool_)
     _relocate(one, np.zeros(1, np.int64), one, np.ones(1, np.bool_), rows, np.ones(1, np.bool_),
               np.zeros(1, np.int64), np.ones(1), np.ones((1, 9)), np.ones(9), np.ones(9), np.array([0.5, 0.3, 0.2]),

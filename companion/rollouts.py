@@ -34,7 +34,7 @@ class Model:
     # sampled motion noise: sampled tables (M * C,) and (p_a, p_d) per map; None with a certain map.
     sampled: SampledTables | None = field(default=None)
     noise: tuple[np.ndarray, np.ndarray] | None = field(default=None)
-    compiled: bool = False  # build sampled tables (and draw unmapped hazards) on the compiled path
+    compiled: bool = False  # the belief tabulates its samples on the compiled path (`belief_kernel`)
 
     @classmethod
     def for_spec(cls, spec, policies) -> "Model":
@@ -53,9 +53,6 @@ class Model:
         """Drive the next rollouts through sampled maps (or their tables, made already), each with its own (p_a, p_d)."""
         if isinstance(samples, SampledTables):
             self.sampled = samples
-        elif self.compiled:
-            from companion.map_kernel import sampled_tables
-            self.sampled = sampled_tables(self.grid, samples, self.fov_radius)
         else:
             self.sampled = SampledTables.build(self.grid, samples, self.fov_radius)
         self.noise = (np.asarray(action_noise, float), np.asarray(dust_slip, float))

@@ -16,9 +16,7 @@ pytest.importorskip("numba")
 from companion import map_kernel, rollout_kernel  # noqa: E402
 from companion import rollouts as numpy_rollouts  # noqa: E402
 from companion.core import EtGoaCore  # noqa: E402
-from companion.map_samples import MapSamples  # noqa: E402
 from companion.rollouts import simulate  # noqa: E402
-from companion.sampled_tables import SampledTables  # noqa: E402
 from mission_specs import Episode, load_spec  # noqa: E402
 from mission_specs.model.agent_view import AgentView  # noqa: E402
 from mission_specs.model.kernel import N_ACTIONS, noise_offsets  # noqa: E402
@@ -158,36 +156,24 @@ def test_noise_inputs_match_noise_offsets():
         assert np.array_equal(mine, noise_offsets(u, p))
 
 
-def test_sampled_tables_are_the_fft_builds(assessed):
-    core, _ = assessed
-    model = core.model
-    belief = core.belief.map_belief
+def test_hazard_spans_are_the_cells_map_tables_count():
+    """`map_kernel._all_spans`, which every compiled table is stamped from, against `MapTables` (its own
+    per-cell distance test): hazards on and off whole cells, of several radii, partly off the grid."""
+    from mission_specs.model.kernel import Grid, MapTables
+
     rng = np.random.default_rng(3)
-    cases = [belief.sample(25, rng)]
-    for _ in range(10):  # hazards off whole cells and of other radii take the direct path there
-        base = np.column_stack([rng.uniform(-3, 53, 40), rng.uniform(-3, 53, 40),
-                                rng.choice([0.5, 1.5, 2.0, 2.7, 3.0], 40), rng.integers(0, 2, 40)])
-        prior = np.column_stack([rng.integers(0, 50, 30), rng.integers(0, 50, 30), rng.choice([2.0, 1.0, 2.5], 30),
-                                 rng.integers(0, 2, 30)]).astype(float)
-        unmapped = {k: rng.poisson(0.01, (5, 50, 50)).astype(np.int32) for k in (0, 1)}
-        cases.append(MapSamples(5, base, prior, rng.random((5, 30)) < 0.5, unmapped, 2.0))
-    for s in cases:
-        a = SampledTables.build(model.grid, s, model.fov_radius)
-        b = map_kernel.sampled_tables(model.grid, s, model.fov_radius)
-        for f in ("in_crater", "in_dust", "craters_fov", "dust_fov"):
-            assert np.array_equal(getattr(a, f), getattr(b, f)), f
-
-
-def test_unmapped_counts_are_gamma_poisson():
-    n = 400_000
-    for shape, rate in ((0.02, 40.0), (2.0, 3.0), (5.0, 0.5)):
-        rng = np.random.default_rng(7)
-        ref = rng.poisson(rng.gamma(shape, 1.0 / rate, n))
-        got = map_kernel.unmapped_counts(np.full(n, shape), np.full(n, rate), 1, np.random.default_rng(8))[0]
-        for k in range(4):
-            p1, p2 = (ref == k).mean(), (got == k).mean()
-            se = np.sqrt(max((p1 + p2) / 2 * (1 - (p1 + p2) / 2), 1e-12) * 2 / n)
-            assert abs(p1 - p2) <= Z * se, (shape, rate, k, p1, p2)
+    W, H, fov = 50, 40, 3.0
+    for _ in range(10):
+        xy = np.column_stack([rng.uniform(-3, W + 3, 30), rng.uniform(-3, H + 3, 30)])
+        xy[:15] = np.round(xy[:15])  # on whole cells, where a cell at exactly r decides the strict test
+        rows = np.column_stack([xy, rng.choice([0.5, 1.5, 2.0, 2.7, 3.0], 30), np.zeros(30)])
+        ref = MapTables.build(Grid(W, H), rows, fov)
+        for extra, strict, want in ((0.0, True, ref.in_crater), (fov, False, ref.craters_fov)):
+            counts = np.zeros(W * H, np.int64)
+            xs, los, his, start = map_kernel._all_spans(rows, extra, strict, W, H)
+            for e in range(start[-1]):
+                counts[xs[e] * H + los[e]:xs[e] * H + his[e] + 1] += 1
+            assert np.array_equal(counts if not strict else counts > 0, np.asarray(want).reshape(-1)), (extra, strict)
 
 
 def _path_in_child(env: dict, code: str) -> str:
