@@ -9,6 +9,12 @@
     near_goals = 0.8                 # near the goals, at the distances the map's groups lie from them
     near_sightings = 0.1             # near the hazards seen that no map had
     uniform = 0.1                    # anywhere not yet seen
+    [[prior.motion_components]]      # optional: the motion prior as a mixture, one table a component
+    weight = 0.5                     #   (normalised on use), > 0
+    shift = 0.0                      #   log-odds on [vehicle] action_noise, as motion_shift
+    dust_shift = 0.0                 #   log-odds on the total slip in dust, as motion_dust_shift
+    strength = 1e4                   #   pseudo-observations, as motion_strength
+    dust_strength = 1e4              #   as motion_dust_strength
     [prior.stale]                    # what the fit saw of stale maps (descriptive; the belief reads trust)
     rate = 0.17                      # share of missions whose map changes within the episode
     step_quantiles = [10, 10, 10]    # 10 %, 50 %, 90 % of the first change's step
@@ -40,6 +46,9 @@ from mission_specs.schema import Belief, Num, declared
 
 PRIORS_DIR = Path(__file__).parent / "priors"
 DEFAULT_PRIOR = "shipped"
+# a [[prior.motion_components]] table's keys, in the order of a [belief] motion_components tuple, and their bounds
+MOTION_COMPONENT = {"weight": Num(0, 1e9, lo_open=True), "shift": Num(-20, 20), "dust_shift": Num(-20, 20),
+                    "strength": Num(0, 1e9, lo_open=True), "dust_strength": Num(0, 1e9, lo_open=True)}
 # [prior.placement] key -> the [belief] field it sets
 PLACEMENT = {"near_goals": "place_near_goals", "near_sightings": "place_near_sightings", "uniform": "place_uniform"}
 # relocate_near = "X" in a spec (kept for old specs): the pure mixture it stands for
@@ -124,7 +133,7 @@ def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
     checks = _numeric_fields()
     placement_fields = set(PLACEMENT.values())
     values_allowed = {k for k in checks if k not in placement_fields and k != "map_samples"}
-    _unknown(path, "prior", t, values_allowed | {"placement", "stale"})
+    _unknown(path, "prior", t, values_allowed | {"placement", "stale", "motion_components"})
     values = {k: _number(path, f"prior.{k}", v, checks[k]) for k, v in t.items() if k in values_allowed}
     if "placement" in t:
         pl = _table(path, "[prior.placement]", t["placement"])
@@ -133,6 +142,8 @@ def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
             values[PLACEMENT[k]] = _number(path, f"prior.placement.{k}", v, Num(0, 1))
         if sum(values[PLACEMENT[k]] for k in pl) <= 0:
             raise PriorError(f"{path}: prior.placement: the weights sum to 0; give one a weight > 0")
+    if "motion_components" in t:
+        values["motion_components"] = _motion_components(path, t["motion_components"])
     stale = dict(_table(path, "[prior.stale]", t.get("stale", {})))
     prov = _table(path, "[provenance]", doc.get("provenance")) if "provenance" in doc else None
     if prov is None:
@@ -147,6 +158,22 @@ def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
         if prov["split"] != "training":
             raise PriorError(f"{path}: provenance.split: a prior is fitted on the training split, got {prov['split']!r}")
     return Prior(path, values, stale, dict(prov))
+
+
+def _motion_components(path, value) -> tuple:
+    """[[prior.motion_components]] as (weight, shift, dust_shift, strength, dust_strength) tuples."""
+    if not isinstance(value, list) or not value:
+        raise PriorError(f"{path}: prior.motion_components: expected one or more [[prior.motion_components]] tables")
+    out = []
+    for i, c in enumerate(value):
+        where = f"prior.motion_components[{i}]"
+        c = _table(path, f"[{where}]", c)
+        _unknown(path, where, c, MOTION_COMPONENT)
+        for k in MOTION_COMPONENT:
+            if k not in c:
+                raise PriorError(f"{path}: {where}.{k}: missing")
+        out.append(tuple(_number(path, f"{where}.{k}", c[k], check) for k, check in MOTION_COMPONENT.items()))
+    return tuple(out)
 
 
 def apply_prior(belief: Belief, prior: Prior, explicit=frozenset()) -> Belief:

@@ -297,6 +297,9 @@ class Belief:
     # their specs say is learnt by the prior fit (0: centred on [vehicle], as before the centres were fitted)
     motion_shift: float = num(0.0, -20, 20)  # on action_noise
     motion_dust_shift: float = num(0.0, -20, 20)  # on the total slip inside dust (motion_belief.dust_total_slip)
+    # a prior file's [[prior.motion_components]], (weight, shift, dust_shift, strength, dust_strength) each: the motion
+    # prior as a mixture of such pairs of Betas (companion.motion_belief); () the one pair above, as before the field
+    motion_components: tuple = ()
     prior: str = text("shipped")  # the prior file the values this table leaves out come from (mission_specs.priors)
     prior_path: str = ""  # that file, resolved (set by the reader)
     explicit: frozenset = frozenset()  # the fields this spec's [belief] set itself: they win over the prior file's

@@ -28,9 +28,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     fit.add_argument("--episodes", type=_positive, default=None,
                      help="training episodes per spec (default: the split's count)")
     fit.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    fit.add_argument("--candidate", action="append", default=[], choices=["chart-states"],
+    fit.add_argument("--candidate", action="append", default=[], choices=["chart-states", "motion-mixture"],
                      help="also write the values of a candidate not adopted (prior_fit.NOT_ADOPTED; repeatable): "
-                          "`chart-states` the change_* fields; docs/experiments.md says why it is off")
+                          "`chart-states` the change_* fields, `motion-mixture` [[prior.motion_components]]; "
+                          "docs/experiments.md says why each is off")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -56,7 +57,7 @@ def main(args: argparse.Namespace) -> int:
         f"etgoa prior fit --population {args.population} --out {args.out}" + \
         (f" --episodes {args.episodes}" if args.episodes else "") + "".join(f" --candidate {c}" for c in args.candidate)
     prior_fit.write(args.out, pop, values, stale, n, command)
-    shown = ", ".join(f"{k} {v:.3g}" for k, v in values.items())
+    shown = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {len(v)}" for k, v in values.items())
     print(f"fitted on {pop.path} training seed {pop.training.seed}, {n} episodes per spec "
           f"({time.perf_counter() - t0:.1f}s): {shown}")
     print(f"  stale maps: {stale}")

@@ -30,7 +30,10 @@ stream) is read for
               and (total slip) in it: the centre, a shift d of the spec's value on the log-odds scale
               such that the prior means c = expit(logit(p_spec) + d) average to the truths' mean, then
               the Beta pseudo-counts by moments about it, n0 = E[c (1 - c)] / E[(p_truth - c)^2] - 1
-              (`motion_centre`; before the centres were fitted, c = p_spec and a bias counted as spread)
+              (`motion_centre`; before the centres were fitted, c = p_spec and a bias counted as spread);
+              and the population's own mixture (`motion_components`): one component per distinct pair of
+              shifts of the specs' truths, at the specs' weights, each worth STRENGTH_CAP (a spec's truth does
+              not vary between its missions: the fit sees no spread within a component)
 
 Each mission counts with its spec's population weight over the episodes run of it. Only the training
 split's seeds are read (asserted against the test split's).
@@ -49,6 +52,7 @@ import numpy as np
 from companion.map_samples import group_placement, hazard_groups
 from companion.motion_belief import dust_total_slip
 from mission_specs import load_spec
+from mission_specs.priors import MOTION_COMPONENT
 from mission_specs.model.hazards import CRATER, DUST, apply_event, hazard_keys
 from mission_specs.schema import Belief, MissionSpec
 from sitl_sim.world import DeliveryWorld
@@ -63,7 +67,8 @@ STRENGTH_FLOOR = 0.5  # pseudo-observations: a Beta needs both counts above zero
 # fitted, but not written by `etgoa prior fit` unless asked (`--candidate NAME`): candidates measured on the
 # training seeds and not adopted (docs/experiments.md), so the shipped file's own command refits it as it is
 NOT_ADOPTED = {"chart-states": ("change_rate", "change_step_lo", "change_step_hi", "changed_trust",
-                                "changed_trust_strength", "changed_new_per_cell", "unchanged_new_per_cell")}
+                                "changed_trust_strength", "changed_new_per_cell", "unchanged_new_per_cell"),
+               "motion-mixture": ("motion_components",)}
 # the belief's structure, not fitted: candidate E of docs/experiments.md ("Sightings a moved group explains")
 # passed its rule on the training split, with the fitted refutation weight (written since then too)
 STRUCTURE = {"relocate_jointly": 1, "unmapped_explained": 1}
@@ -260,6 +265,28 @@ def motion_centre(w: np.ndarray, p_spec: np.ndarray, p_truth: np.ndarray) -> tup
     return float(d), float(np.clip(n0, 1.0, STRENGTH_CAP))
 
 
+def _logit_shift(p_spec: float, p_truth: float) -> float:
+    """The log-odds shift that takes the spec's value to the truth's (`motion_belief.shifted`'s inverse): 0 for a
+    spec at 0 or 1, which no shift moves; a truth at 0 or 1 at the shift's bound."""
+    if not 0.0 < p_spec < 1.0:
+        return 0.0
+    q = min(max(p_truth, 1e-12), 1.0 - 1e-12)
+    d = math.log(q / (1.0 - q)) - math.log(p_spec / (1.0 - p_spec))
+    return float(np.clip(d, -SHIFT_CAP, SHIFT_CAP))
+
+
+def motion_components(motion) -> list[tuple]:
+    """(weight, shift, dust_shift, strength, dust_strength) per distinct truth of the training specs, from `Tally.motion`
+    rows (weight, p_spec, p_truth, s_spec, s_truth): the empirical distribution of the truths, which is the maximum
+    likelihood mixing distribution when the fit reads each truth exactly; equal shifts (to 1e-9) are merged."""
+    total = sum(r[0] for r in motion)
+    merged: dict = {}
+    for w, p0, pt, s0, st in motion:
+        key = (round(_logit_shift(p0, pt), 9), round(_logit_shift(s0, st), 9))
+        merged[key] = merged.get(key, 0.0) + w / total
+    return [(float(w), d, dd, STRENGTH_CAP, STRENGTH_CAP) for (d, dd), w in sorted(merged.items())]
+
+
 def refutation_weight(relocations, r0: float) -> float:
     """w >= 0 such that the belief's P(moved rather than gone) with nothing found, 2 r0 / (2 + w n), best fits
     (weighted least squares) the share of lost groups that moved in the training missions that lost n chart
@@ -306,6 +333,7 @@ def estimate(t: Tally) -> tuple[dict, dict]:
             w = np.array([r[0] for r in t.motion])
             d, n0 = motion_centre(w, np.array([r[cols[0]] for r in t.motion]), np.array([r[cols[1]] for r in t.motion]))
             values[strength], values[shift] = n0, d
+        values["motion_components"] = motion_components(t.motion)
     if t.change:
         w_all = sum(w for w, _, _, _ in t.change)
         lost = [(w, s, a) for w, s, a, _ in t.change if s is not None]
@@ -409,11 +437,15 @@ def write(out: Path, pop: Population, values: dict, stale: dict, episodes: int, 
     """The prior file's text (also written to `out`)."""
     lines = [f"# Fitted by `{command}`: the belief's priors, by empirical Bayes on the training split of",
              f"# {shown_path(pop.path)} (etgoa/experiments/prior_fit.py says how each is estimated).", "[prior]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in values.items() if not k.startswith("place_")]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()
+              if not k.startswith("place_") and k != "motion_components"]
     lines += ["# not fitted: the structure a rule adopted (prior_fit.STRUCTURE, docs/experiments.md)"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in STRUCTURE.items()]
     lines += ["", "[prior.placement]"]
     lines += [f"{c} = {_toml_value(values[f'place_{c}'])}" for c in COMPONENTS]
+    for comp in values.get("motion_components", ()):  # the motion prior as the population's mixture
+        lines += ["", "[[prior.motion_components]]"]
+        lines += [f"{k} = {_toml_value(float(v))}" for k, v in zip(MOTION_COMPONENT, comp)]
     lines += ["", "[prior.stale]  # what the fit saw of any change, spawns included; the belief reads change_*"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in stale.items()]
     seeds = pop.seeds("training")
