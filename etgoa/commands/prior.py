@@ -57,7 +57,7 @@ def main(args: argparse.Namespace) -> int:
         f"etgoa prior fit --population {args.population} --out {args.out}" + \
         (f" --episodes {args.episodes}" if args.episodes else "") + "".join(f" --candidate {c}" for c in args.candidate)
     prior_fit.write(args.out, pop, values, stale, n, command)
-    shown = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {len(v)}" for k, v in values.items())
+    shown = ", ".join(f"{k} {len(v)}" if isinstance(v, (list, tuple)) else f"{k} {v:.3g}" for k, v in values.items())
     print(f"fitted on {pop.path} training seed {pop.training.seed}, {n} episodes per spec "
           f"({time.perf_counter() - t0:.1f}s): {shown}")
     print(f"  stale maps: {stale}")

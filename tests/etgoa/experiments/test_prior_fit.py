@@ -165,3 +165,23 @@ def test_the_shipped_fit_writes_what_was_adopted_and_no_candidate_that_was_not(t
     assert "relocate_refutation_weight" in written
     extra = set(read_prior(cand).values) - set(written)
     assert extra and extra <= off
+
+
+def test_the_motion_mixture_is_written_only_as_a_candidate_and_reads_back(tmp_path):
+    """`--candidate motion-mixture` writes the training truths as [[prior.motion_components]] (docs/experiments.md,
+    candidate F), which read back as the belief's components; without it the file has none."""
+    from etgoa import cli
+
+    pop = tmp_path / "pop.toml"
+    pop.write_text('[training]\nseed = 11\nepisodes = 100\n[test]\nseed = 7001\nepisodes = 100\n\n'
+                   '[[specs]]\nspec = "experiment1_static"\nweight = 3\n\n'
+                   '[[specs]]\nspec = "mismatch_truth_both"\nweight = 1\n')
+    plain, cand = tmp_path / "plain.toml", tmp_path / "cand.toml"
+    for out, extra in ((plain, []), (cand, ["--candidate", "motion-mixture"])):
+        assert cli.main(["prior", "fit", "--population", str(pop), "--out", str(out), "--episodes", "2",
+                         "--no-progress", *extra]) == 0
+    assert "motion_components" not in read_prior(plain).values
+    comps = read_prior(cand).values["motion_components"]
+    assert [c[0] for c in comps] == pytest.approx([0.75, 0.25], abs=1e-6)
+    assert comps[0][1:3] == (0.0, 0.0)
+    assert comps[1][1] == pytest.approx(math.log(0.25 / 0.75) - math.log(0.1 / 0.9), rel=1e-5)
