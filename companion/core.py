@@ -31,7 +31,7 @@ import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from mission_specs.model.agent_view import AgentView
 from mission_specs.model.navigation import navigation_policies
 from mission_specs.model.observation import Observation
 from mission_specs.model.seeds import agent_rng
+from mission_specs.recalibration import Seen, reported_probability
 
 
 @dataclass(frozen=True)
@@ -123,6 +124,7 @@ class EtGoaCore:
         # process CPU of watching for a trigger (SIs, the trigger, the outlook, absorbing the step):
         # with the assessments' cpu_ms, what deciding when to re-assess costs (the compute frontier)
         self.watch_cpu_ms = 0.0
+        self.dust_seen = bool(obs.in_dust)  # a cell of the reported probability's recalibration
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs), obs.step)
         if self.strategy == "random":
             previous = self.goal
@@ -134,6 +136,7 @@ class EtGoaCore:
     def update(self, obs: Observation) -> Decision:
         """One observation in, one decision out."""
         self._learn_motion(obs)
+        self.dust_seen = self.dust_seen or bool(obs.in_dust)
         self.belief.update(obs.x, obs.y, obs.detections, self._blind(obs), obs.step)
         if self.strategy == "random":
             return Decision(obs.step, self.goal, False, self._no_si())
@@ -187,6 +190,15 @@ class EtGoaCore:
     def map_contradicted(self) -> bool:
         """Whether what the sensor reported has contradicted the a-priori map so far."""
         return self.belief.out_of_date
+
+    def seen(self, step: int) -> Seen:
+        """What the agent has seen by `step`: the cell of its reported probability's recalibration and the
+        calibration report's subgroups (None for what a belief keeps no account of)."""
+        mb = getattr(self.belief, "map_belief", None)
+        if mb is None:
+            return Seen(None, None, self.dust_seen, step)
+        return Seen(bool(len(mb.refuted_ids)) or mb.vanished > 0,
+                    any(bool(v.any()) for v in mb.unmapped_seen.values()), self.dust_seen, step)
 
     def _outlook_fell(self, k: int) -> bool:
         """Whether the last assessment's rollouts that agree with what the vehicle sees now say its goal
@@ -257,6 +269,11 @@ class EtGoaCore:
         ro = self.simulate(self.model, cell, obs.hits, goals, a.rollouts, steps, budget, self.rng)
         results = assess_goals(ro, self.names, a.outcomes, a.mapping, self.model.breaking_hits, self.model.compiled)
         chosen = choose_goal(results, self.view.goal_table.xy, obs.x, obs.y)
+        recal = self.view.belief.recalibration
+        if recal is not None:  # what is reported; the choice above and the outlook below read the raw fractions
+            seen = self.seen(obs.step)
+            results = [replace(g, success_probability=reported_probability(recal, g.success_probability, seen),
+                               raw_probability=g.success_probability) for g in results]
         # experience buffer: the chosen goal's predicted FOV counts, step by step, while each rollout runs
         cols = ro.columns(chosen)
         tables = self.model.tables if self.model.sampled is None else self.model.sampled
@@ -270,7 +287,7 @@ class EtGoaCore:
         self.predictions = self.new_predictive(rows)
         self._conditioned = _conditioned(self.predictions)
         self._delivered = ro.delivered[cols].astype(float)
-        others = [g.success_probability for g in results if g.goal != chosen]
+        others = [g.rollout_probability for g in results if g.goal != chosen]
         self._alternative = max(others) if others else None
         ms, cpu_ms = (time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3
         rec = AssessmentRecord(obs.step, trigger, dict(si), tuple(results), chosen, self.goal, a.rollouts, steps, ms,

@@ -84,6 +84,14 @@ class GoalAssessment:
     success_probability: float  # P(delivered), reported beside the mapped confidence
     outcomes: tuple[OutcomeAssessment, ...]
     forecast: dict | None = None  # the rollouts' spread, for a fan chart (`rollout_forecast`)
+    # the rollouts' own fraction when a prior's recalibration reports another (mission_specs.recalibration); None:
+    # success_probability is that fraction
+    raw_probability: float | None = None
+
+    @property
+    def rollout_probability(self) -> float:
+        """The rollouts' fraction that deliver, whatever is reported: what the core's own comparisons read."""
+        return self.success_probability if self.raw_probability is None else self.raw_probability
 
     @property
     def confidence(self) -> float:
@@ -96,6 +104,7 @@ class GoalAssessment:
     def as_dict(self) -> dict:
         return {"name": self.name, "confidence": self.confidence, "label": self.label,
                 "success_probability": self.success_probability,
+                **({"raw_probability": self.raw_probability} if self.raw_probability is not None else {}),
                 "outcomes": {o.name: o.as_dict() for o in self.outcomes},
                 **({"forecast": self.forecast} if self.forecast is not None else {})}
 

@@ -15,6 +15,18 @@
     dust_shift = 0.0                 #   log-odds on the total slip in dust, as motion_dust_shift
     strength = 1e4                   #   pseudo-observations, as motion_strength
     dust_strength = 1e4              #   as motion_dust_strength
+    [prior.recalibration]            # optional: the reported probability's monotone map per cell (etgoa prior recalibrate)
+    eps = 0.0005                     #   raw p clipped to [eps, 1 - eps] before the logit, 0 < eps < 0.5
+    step_edges = [10, 20, 30]        #   step buckets: [0, 10), [10, 20), [20, 30), [30, ...)
+    [[prior.recalibration.cells]]    #   one a cell; a cell not listed reports the raw p
+    refuted = true                   #   an a-priori hazard refuted (or a seen one gone) by then
+    unmapped_seen = false            #   a hazard no map had seen by then
+    dust_seen = false                #   dust seen by then
+    step_from = 10                   #   the bucket: 0 or one of step_edges
+    shift = -0.31                    #   q = sigmoid(shift + slope logit(p)); slope > 0
+    slope = 0.82
+    n = 412                          #   training records behind it (optional, descriptive)
+    [prior.recalibration.provenance] #   what it was fitted on: population, split = "training", seed, episodes, date, command
     [prior.stale]                    # what the fit saw of stale maps (descriptive; the belief reads trust)
     rate = 0.17                      # share of missions whose map changes within the episode
     step_quantiles = [10, 10, 10]    # 10 %, 50 %, 90 % of the first change's step
@@ -42,6 +54,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from mission_specs import toml_file
+from mission_specs.recalibration import CellMap, Recalibration
 from mission_specs.schema import Belief, Num, declared
 
 PRIORS_DIR = Path(__file__).parent / "priors"
@@ -55,6 +68,8 @@ PLACEMENT = {"near_goals": "place_near_goals", "near_sightings": "place_near_sig
 RELOCATE_NEAR_WEIGHTS = {"goals": (1.0, 0.0, 0.0), "sightings": (0.0, 1.0, 0.0), "uniform": (0.0, 0.0, 1.0)}
 METHODS = ("fit", "hand-set")
 _FIT_REQUIRED = ("population", "population_sha256", "split", "seed", "episodes", "date", "command")
+_RECAL_REQUIRED = ("population", "split", "seed", "episodes", "date", "command")
+RECAL_FLAGS = ("refuted", "unmapped_seen", "dust_seen")
 
 
 class PriorError(ValueError):
@@ -133,7 +148,7 @@ def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
     checks = _numeric_fields()
     placement_fields = set(PLACEMENT.values())
     values_allowed = {k for k in checks if k not in placement_fields and k != "map_samples"}
-    _unknown(path, "prior", t, values_allowed | {"placement", "stale", "motion_components"})
+    _unknown(path, "prior", t, values_allowed | {"placement", "stale", "motion_components", "recalibration"})
     values = {k: _number(path, f"prior.{k}", v, checks[k]) for k, v in t.items() if k in values_allowed}
     if "placement" in t:
         pl = _table(path, "[prior.placement]", t["placement"])
@@ -144,6 +159,8 @@ def _read_cached(name: str, _mtime: int, _size: int) -> Prior:
             raise PriorError(f"{path}: prior.placement: the weights sum to 0; give one a weight > 0")
     if "motion_components" in t:
         values["motion_components"] = _motion_components(path, t["motion_components"])
+    if "recalibration" in t:
+        values["recalibration"] = _recalibration(path, t["recalibration"])
     stale = dict(_table(path, "[prior.stale]", t.get("stale", {})))
     prov = _table(path, "[provenance]", doc.get("provenance")) if "provenance" in doc else None
     if prov is None:
@@ -174,6 +191,59 @@ def _motion_components(path, value) -> tuple:
                 raise PriorError(f"{path}: {where}.{k}: missing")
         out.append(tuple(_number(path, f"{where}.{k}", c[k], check) for k, check in MOTION_COMPONENT.items()))
     return tuple(out)
+
+
+def _recalibration(path, value) -> Recalibration:
+    """[prior.recalibration] as a Recalibration; every problem one line naming the field."""
+    where = "prior.recalibration"
+    t = _table(path, f"[{where}]", value)
+    _unknown(path, where, t, {"eps", "step_edges", "cells", "provenance"})
+    for k in ("eps", "step_edges", "cells", "provenance"):
+        if k not in t:
+            raise PriorError(f"{path}: {where}.{k}: missing")
+    eps = _number(path, f"{where}.eps", t["eps"], Num(0, 0.5, lo_open=True))
+    if eps >= 0.5:
+        raise PriorError(f"{path}: {where}.eps: must be < 0.5, got {eps!r}")
+    edges = t["step_edges"]
+    if not isinstance(edges, list):
+        raise PriorError(f"{path}: {where}.step_edges: expected a list of whole numbers, got {edges!r}")
+    edges = tuple(int(_number(path, f"{where}.step_edges[{i}]", e, Num(1, 1e9, integer=True)))
+                  for i, e in enumerate(edges))
+    if any(b <= a for a, b in zip(edges, edges[1:])):
+        raise PriorError(f"{path}: {where}.step_edges: must increase, got {list(edges)}")
+    cells_in = t["cells"]
+    if not isinstance(cells_in, list):
+        raise PriorError(f"{path}: {where}.cells: expected [[{where}.cells]] tables")
+    cells, keys = [], set()
+    for i, c in enumerate(cells_in):
+        w = f"{where}.cells[{i}]"
+        c = _table(path, f"[{w}]", c)
+        _unknown(path, w, c, {*RECAL_FLAGS, "step_from", "shift", "slope", "n"})
+        for k in (*RECAL_FLAGS, "step_from", "shift", "slope"):
+            if k not in c:
+                raise PriorError(f"{path}: {w}.{k}: missing")
+        for k in RECAL_FLAGS:
+            if not isinstance(c[k], bool):
+                raise PriorError(f"{path}: {w}.{k}: expected true or false, got {c[k]!r}")
+        step_from = int(_number(path, f"{w}.step_from", c["step_from"], Num(0, 1e9, integer=True)))
+        if step_from != 0 and step_from not in edges:
+            raise PriorError(f"{path}: {w}.step_from: expected 0 or one of step_edges {list(edges)}, got {step_from}")
+        shift = _number(path, f"{w}.shift", c["shift"], Num(-50, 50))
+        slope = _number(path, f"{w}.slope", c["slope"], Num(0, 50, lo_open=True))
+        n = int(_number(path, f"{w}.n", c.get("n", 0), Num(0, 1e12, integer=True)))
+        key = (c["refuted"], c["unmapped_seen"], c["dust_seen"], step_from)
+        if key in keys:
+            raise PriorError(f"{path}: {w}: a second map for the cell {key}")
+        keys.add(key)
+        cells.append(CellMap(*key, shift, slope, n))
+    prov = _table(path, f"[{where}.provenance]", t["provenance"])
+    for k in _RECAL_REQUIRED:
+        if k not in prov:
+            raise PriorError(f"{path}: {where}.provenance.{k}: missing")
+    if prov["split"] != "training":
+        raise PriorError(f"{path}: {where}.provenance.split: a recalibration is fitted on the training split, "
+                         f"got {prov['split']!r}")
+    return Recalibration(eps, edges, tuple(cells), tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in prov.items())))
 
 
 def apply_prior(belief: Belief, prior: Prior, explicit=frozenset()) -> Belief:

@@ -300,6 +300,9 @@ class Belief:
     # a prior file's [[prior.motion_components]], (weight, shift, dust_shift, strength, dust_strength) each: the motion
     # prior as a mixture of such pairs of Betas (companion.motion_belief); () the one pair above, as before the field
     motion_components: tuple = ()
+    # a prior file's [prior.recalibration] (mission_specs.recalibration.Recalibration): a monotone map of the reported
+    # probability of delivery per cell of what the agent has seen; None: the raw probability, as before the field
+    recalibration: object = None
     prior: str = text("shipped")  # the prior file the values this table leaves out come from (mission_specs.priors)
     prior_path: str = ""  # that file, resolved (set by the reader)
     explicit: frozenset = frozenset()  # the fields this spec's [belief] set itself: they win over the prior file's

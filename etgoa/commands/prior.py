@@ -1,5 +1,10 @@
 """`etgoa prior fit --population FILE --out PRIORS.toml`: the belief's priors fitted on a population's
-training missions (etgoa/experiments/prior_fit.py), written with their provenance (mission_specs/priors.py)."""
+training missions (etgoa/experiments/prior_fit.py), written with their provenance (mission_specs/priors.py).
+
+`etgoa prior recalibrate --records DIR/results.json --prior PRIORS.toml --out PRIORS.toml`: the reported
+probability's recalibration fitted on a training calibration run's records (etgoa/experiments/recalibration_fit.py),
+written into the prior file as its [prior.recalibration]; `--cross-fit DIR` writes instead the out-of-sample
+report of the training split's two halves."""
 from __future__ import annotations
 
 import argparse
@@ -32,9 +37,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
                      help="also write the values of a candidate not adopted (prior_fit.NOT_ADOPTED; repeatable): "
                           "`chart-states` the change_* fields, `motion-mixture` [[prior.motion_components]]; "
                           "docs/experiments.md says why each is off")
+    rc = sub.add_parser("recalibrate", help="fit the reported probability's recalibration on a training calibration "
+                                            "run's records and write it into a prior file")
+    rc.add_argument("--records", type=Path, required=True,
+                    help="results.json of `etgoa experiment calibration --population P --split training`")
+    rc.add_argument("--prior", default="shipped", help="the prior file the run used, to add the table to "
+                                                       "(default: shipped)")
+    rc.add_argument("--out", type=Path, default=None, help="the prior file to write (TOML)")
+    rc.add_argument("--cross-fit", type=Path, default=None, metavar="DIR",
+                    help="write no prior: fit on each half of the episodes, report the other half (DIR/report.md)")
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.action == "recalibrate":
+        from etgoa.commands.recalibrate import main as recalibrate
+        return recalibrate(args)
     from etgoa.experiments import prior_fit
     from etgoa.experiments.population import PopulationError, read_population
     from mission_specs import SpecError

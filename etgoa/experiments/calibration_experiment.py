@@ -51,7 +51,7 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
     results = {
         "experiment": "calibration", "seed": seed, "episodes": episodes, "at": list(at), "jobs": jobs,
         "settings": assessment_settings(specs),
-        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered",
+        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "raw_predicted", "delivered",
                                               "dust_steps", "map_contradicted", "refuted", "unmapped_seen",
                                               "received")} for r in rows],
         "summary": summarize(names, at, per_spec),

@@ -59,13 +59,11 @@ class Received:
         return self.h.copy().hexdigest()[:20]
 
 
-def _seen(core: EtGoaCore) -> dict:
-    """What the map belief has been shown by now (None with a belief that keeps no such account)."""
-    mb = getattr(core.belief, "map_belief", None)
-    if mb is None:
-        return {"refuted": None, "unmapped_seen": None}
-    return {"refuted": bool(len(mb.refuted_ids)) or mb.vanished > 0,
-            "unmapped_seen": any(bool(v.any()) for v in mb.unmapped_seen.values())}
+def _seen(core: EtGoaCore, step: int) -> dict:
+    """What the map belief has been shown by now (None with a belief that keeps no such account): the flags
+    of the report's subgroups, the same the reported probability's recalibration reads (`EtGoaCore.seen`)."""
+    s = core.seen(step)
+    return {"refuted": s.refuted, "unmapped_seen": s.unmapped_seen}
 
 
 def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k: int, dust_steps: int = 0,
@@ -81,10 +79,11 @@ def _asked_now(core: EtGoaCore, world: DeliveryWorld, obs, spec: MissionSpec, k:
     while not w.done and w.t < spec.episode.steps:
         o = w.step(goal)
     return {"at": k, "goal": spec.goals[goal].name, "predicted": float(rec.chosen_assessment.success_probability),
+            "raw_predicted": float(rec.chosen_assessment.rollout_probability),  # before any recalibration
             "confidence": float(rec.chosen_assessment.confidence),
             "delivered": delivered(o.reached, o.broken, o.step, spec.episode.delivery_budget),
             # what the agent had seen by k: whether it could have known (reported split in report.md)
-            "dust_steps": int(dust_steps), "map_contradicted": bool(core.map_contradicted), **_seen(core),
+            "dust_steps": int(dust_steps), "map_contradicted": bool(core.map_contradicted), **_seen(core, k),
             "received": None if received is None else received.digest()}
 
 
