@@ -21,7 +21,7 @@ from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
 
-CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered", "dust_steps",
+CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "raw_predicted", "confidence", "delivered", "dust_steps",
                "map_contradicted", "refuted", "unmapped_seen", "received"]
 TARGET_ECE = verdicts.TARGET_ECE
 TARGET_Z = verdicts.TARGET_Z
