@@ -57,6 +57,7 @@ def main(args: argparse.Namespace) -> int:
                f"etgoa prior recalibrate --records {args.records} --prior {args.prior} --out {args.out}")
     prov = {"population": res["population"], "split": res["split"], "seed": res["seed"],
             "episodes": res["episodes"], "records": len(recs), "at": list(res.get("at", [])),
+            "records_command": res.get("command", ""), "rollout_path": res.get("rollout_path", ""),
             "sigma_shift": rf.SIGMA_SHIFT, "sigma_log_slope": rf.SIGMA_LOG_SLOPE,
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), "command": command}
     commit = prior_fit._commit()
