@@ -105,3 +105,35 @@ def test_decisions_and_deliveries_are_unchanged_by_the_map(name, shift, slope):
         assert [(r["step"], r["trigger"], r["goal"], r["confidence"]) for r in ea["records"]] == \
                [(r["step"], r["trigger"], r["goal"], r["confidence"]) for r in eb["records"]]
     assert moved > 0  # the map did act on what was reported
+
+
+def _results(tmp_path, split="training"):
+    import json
+    recs = _synthetic(3000, -0.6, 0.7, 6) + _synthetic(3000, 0.3, 1.2, 7, refuted=False, at=35)
+    res = {"population": "mission_specs/populations/shipped.toml", "split": split, "seed": 11, "episodes": 3000,
+           "at": [15, 35], "weights": {"s": 1.0}, "records": recs, "command": "etgoa experiment calibration ..."}
+    p = tmp_path / "results.json"
+    p.write_text(json.dumps(res))
+    return p, recs
+
+
+def test_the_command_writes_the_fit_into_the_prior_file(tmp_path):
+    from etgoa import cli
+    from mission_specs.priors import read_prior
+    src, recs = _results(tmp_path)
+    out = tmp_path / "p.toml"
+    assert cli.main(["prior", "recalibrate", "--records", str(src), "--prior", "shipped", "--out", str(out)]) == 0
+    recal = read_prior(out).values["recalibration"]
+    assert [(c.refuted, c.step_from) for c in recal.cells] == \
+        [(False, 30), (True, 10)]
+    assert recal.cells == rf.fit(recs, np.full(len(recs), 1.0 / 3000)).cells  # the run's weights: pi_s / N_s
+    prov = dict(recal.provenance)
+    assert prov["split"] == "training" and prov["seed"] == 11 and prov["command"].startswith("etgoa prior recalibrate")
+
+
+def test_the_command_refuses_a_test_split(tmp_path, capsys):
+    from etgoa import cli
+    src, _ = _results(tmp_path, "test")
+    assert cli.main(["prior", "recalibrate", "--records", str(src), "--out", str(tmp_path / "p.toml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{src}: split: a recalibration is fitted on the training split" in err
