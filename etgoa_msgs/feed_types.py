@@ -41,7 +41,8 @@ class GoalAssessment:
     name: Optional[str]
     confidence: Number
     label: Optional[str]
-    success_probability: Number
+    success_probability: Number  # as reported: recalibrated when the prior has a [prior.recalibration]
+    raw_probability: Optional[Number]  # then the rollouts' own fraction (absent otherwise)
     outcomes: dict[str, dict[str, Any]]  # shape set by the companion
     forecast: Forecast
 

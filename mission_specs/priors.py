@@ -87,9 +87,16 @@ class Prior:
         """One line: which file, fitted on what."""
         p = self.provenance
         if p.get("method") == "fit":
-            return (f"prior {self.path} (fitted on {p['population']} {p['split']} seed {p['seed']}, "
+            text = (f"prior {self.path} (fitted on {p['population']} {p['split']} seed {p['seed']}, "
                     f"{p['episodes']} episodes per spec, {p['date']})")
-        return f"prior {self.path} ({p.get('method')}: {p.get('source', '')})"
+        else:
+            text = f"prior {self.path} ({p.get('method')}: {p.get('source', '')})"
+        recal = self.values.get("recalibration")
+        if recal is not None:
+            r = dict(recal.provenance)
+            text += (f"; reported P(delivered) recalibrated in {len(recal.cells)} cells (fitted on {r['population']} "
+                     f"{r['split']} seed {r['seed']}, {r['date']})")
+        return text
 
 
 def _numeric_fields() -> dict:
