@@ -36,8 +36,8 @@ def test_the_table_round_trips_through_the_prior_file(tmp_path):
     spec = with_prior(load_spec(DYNAMIC), p)
     assert spec.belief.recalibration == recal
     # the rest of the prior is the shipped file's
-    shipped = read_prior("shipped").values
-    assert {k: v for k, v in read_prior(p).values.items() if k != "recalibration"} == shipped
+    rest = lambda prior: {k: v for k, v in prior.values.items() if k != "recalibration"}
+    assert rest(read_prior(p)) == rest(read_prior("shipped"))
 
 
 def test_absent_the_belief_holds_none():

@@ -83,7 +83,8 @@ def _all_cells(shift=-0.8, slope=0.6) -> Recalibration:
 @pytest.mark.parametrize("name", ["experiment1_dynamic", "mismatch_truth_both", "random_spawns"])
 @pytest.mark.parametrize("shift, slope", [(-0.8, 0.6), (2.0, 0.5)])  # down, and up: the outlook's alternative rises
 def test_decisions_and_deliveries_are_unchanged_by_the_map(name, shift, slope):
-    spec = load_spec(mission_specs.resolve(name))
+    shipped = load_spec(mission_specs.resolve(name))
+    spec = replace(shipped, belief=replace(shipped.belief, recalibration=None))  # the raw probabilities
     mapped = replace(spec, belief=replace(spec.belief, recalibration=_all_cells(shift, slope)))
     moved = 0
     for seed in SEEDS:
