@@ -21,7 +21,7 @@ from etgoa.experiments.in_mission import at_strategy, summarize
 from etgoa.experiments.runner import EpisodeRunner, episode_seeds, tasks_for
 from mission_specs import MissionSpec
 
-CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "confidence", "delivered", "dust_steps",
+CSV_COLUMNS = ["spec", "episode", "seed", "at", "goal", "predicted", "raw_predicted", "confidence", "delivered", "dust_steps",
                "map_contradicted", "refuted", "unmapped_seen", "received"]
 TARGET_ECE = verdicts.TARGET_ECE
 TARGET_Z = verdicts.TARGET_Z
@@ -51,7 +51,7 @@ def run(specs: Sequence[MissionSpec], episodes: int, seed: int, at: Sequence[int
     results = {
         "experiment": "calibration", "seed": seed, "episodes": episodes, "at": list(at), "jobs": jobs,
         "settings": assessment_settings(specs),
-        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "delivered",
+        "records": [{k: r[k] for k in ("spec", "episode", "at", "goal", "predicted", "raw_predicted", "delivered",
                                               "dust_steps", "map_contradicted", "refuted", "unmapped_seen",
                                               "received")} for r in rows],
         "summary": summarize(names, at, per_spec),
