@@ -437,9 +437,10 @@ class MapBelief:
         return out
 
     # -- sampling maps for the rollouts
-    def sample(self, n_maps: int, rng: np.random.Generator) -> MapSamples:
+    def sample(self, n_maps: int, rng: np.random.Generator, compiled: bool = False) -> MapSamples:
         """n_maps maps drawn from the belief (the numpy path's; the compiled one tabulates straight from the
-        belief's statistics, `sampled_tables`)."""
+        belief's statistics, `sampled_tables`). `compiled`: the missing groups relocated by
+        `companion.map_kernel`, the same distribution from other draws."""
         prior_in = self._draw_prior_in(n_maps, rng)
         unseen = ~self.viewed
         unmapped = {}
@@ -450,7 +451,7 @@ class MapBelief:
             counts[:, unseen] = rng.poisson(lam)
             unmapped[k] = counts
         if self._relocating:
-            self._relocate(prior_in, unmapped, rng)
+            self._relocate(prior_in, unmapped, rng, compiled)
         return MapSamples(n_maps, self.seen.copy(), self.prior_hazards.copy(), prior_in, unmapped, self.typical_r)
 
     def _draw_prior_in(self, n_maps: int, rng: np.random.Generator) -> np.ndarray:
