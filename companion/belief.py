@@ -85,6 +85,7 @@ def belief_for(view: AgentView, model: Model) -> Callable[[np.ndarray], Belief]:
     def fresh(known_hazards: np.ndarray) -> ProbabilisticBelief:
         motion = MotionBelief(v.action_noise, v.dust_slip, b.motion_strength, b.motion_dust_strength,
                               b.motion_shift, b.motion_dust_shift) if b.motion == "learnt" else None
-        return ProbabilisticBelief(MapBelief(known_hazards, v.fov_radius, size, prior, view.goal_table.xy), motion,
+        return ProbabilisticBelief(MapBelief(known_hazards, v.fov_radius, size, prior, view.goal_table.xy,
+                                              model.compiled), motion,
                                    b.map_samples)
     return fresh

@@ -97,8 +97,10 @@ class MapPrior:
 
 class MapBelief:
     def __init__(self, hazards: np.ndarray, fov_radius: float, size: tuple[int, int], prior: MapPrior = MapPrior(),
-                 anchors: np.ndarray | None = None):
+                 anchors: np.ndarray | None = None, compiled: bool = False):
         h = np.asarray(hazards, float).reshape(-1, 4).copy()
+        # the compiled path folds a step's detections in by `companion.sighting_kernel` (the same answers)
+        self.compiled = compiled
         self.fov_radius = fov_radius
         self.size = size
         W, H = size
@@ -307,68 +309,47 @@ class MapBelief:
         if len(detections) and hasattr(detections[0], "kind"):  # Hazard objects, as an Observation has them
             detections = as_array(detections)
         det = np.asarray(detections, float).reshape(-1, 4)
-        fov = self.fov_radius
-        changed = False
         self.step = self.step + 1 if step is None else int(step)
         seen_again, refutations = [], 0  # of the chart, for the chart's two states
-        # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
-        # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
-        if not blind:
-            box = self._view_box(x, y, self.typical_r + fov)
-            if box is not None:
-                sx, sy, near = box
-                newly = near & ~self.viewed[sx, sy]
-                if newly.any():
-                    self.viewed[sx, sy] |= newly
-                    changed = True
-        used = np.zeros(len(det), bool)
-        pool = _Pool(det, used)
+        if self.compiled:
+            changed, prior_in, prior_js, seen_in, seen_js, used = self._matched_compiled(x, y, det, blind)
+        else:
+            changed, prior_in, prior_js, seen_in, seen_js, used = self._matched(x, y, det, blind)
         # a-priori hazards in view: confirmed if reported, refuted if not
         p = self.prior_hazards
         confirmed = []
         n_confirmed = len(self.confirmed_ids)
-        if len(p):
-            px, py, reach = _columns(self.__dict__, "_prior_columns", p, fov)
-            in_view = np.hypot(px - x, py - y) <= reach
-            if in_view.any():
-                rows, ids = p[in_view], self.prior_ids[in_view]
-                unseen = np.zeros(len(rows), bool)
-                keys = [self._origin_keys[i] for i in ids.tolist()]
-                for i, (kind, j) in enumerate(zip(rows[:, 3].astype(int).tolist(), pool.take_all(keys))):
-                    self.a[kind] += j >= 0
-                    self.b[kind] += j < 0 and not blind
-                    if j >= 0:
-                        confirmed.append(det[j])
-                        self.confirmed_ids.append(int(ids[i]))
-                    elif not blind:
-                        self.refuted_ids.append(int(ids[i]))
-                        refutations += 1
-                    unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
-                self.prior_hazards = np.vstack([p[~in_view], rows[unseen]])
-                self.prior_ids = np.concatenate([self.prior_ids[~in_view], ids[unseen]])
-                changed = True
+        if prior_in is not None:
+            rows, ids = p[prior_in], self.prior_ids[prior_in]
+            unseen = np.zeros(len(rows), bool)
+            for i, (kind, j) in enumerate(zip(rows[:, 3].astype(int).tolist(), prior_js)):
+                self.a[kind] += j >= 0
+                self.b[kind] += j < 0 and not blind
+                if j >= 0:
+                    confirmed.append(det[j])
+                    self.confirmed_ids.append(int(ids[i]))
+                elif not blind:
+                    self.refuted_ids.append(int(ids[i]))
+                    refutations += 1
+                unseen[i] = j < 0 and blind  # missed, perhaps: it stays a prior hazard
+            self.prior_hazards = np.vstack([p[~prior_in], rows[unseen]])
+            self.prior_ids = np.concatenate([self.prior_ids[~prior_in], ids[unseen]])
+            changed = True
         # seen hazards in view must be reported again; one that is not has gone
         s = self.seen
         keep = None
-        if len(s):
-            sx_, sy_, reach = _columns(self.__dict__, "_seen_columns", s, fov)
-            in_view = np.flatnonzero(np.hypot(sx_ - x, sy_ - y) <= reach)
-            if len(in_view):
-                if self._seen_keys[0] is not s:
-                    self._seen_keys = (s, hazard_keys(s))
-                keys = self._seen_keys[1]
-                origins = self.seen_origin[in_view].tolist()
-                in_view = in_view.tolist()
-                for i, j, origin in zip(in_view, pool.take_all([keys[i] for i in in_view]), origins):
-                    if j >= 0 and origin >= 0:
-                        seen_again.append(origin)
-                    if j < 0 and not blind:
-                        refutations += 1
-                        if keep is None:
-                            keep = np.ones(len(s), bool)
-                        keep[i] = False
-                        self.vanished += 1
-                        self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
+        if seen_in:
+            origins = self.seen_origin[seen_in].tolist()
+            for i, j, origin in zip(seen_in, seen_js, origins):
+                if j >= 0 and origin >= 0:
+                    seen_again.append(origin)
+                if j < 0 and not blind:
+                    refutations += 1
+                    if keep is None:
+                        keep = np.ones(len(s), bool)
+                    keep[i] = False
+                    self.vanished += 1
+                    self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
         unmapped = det[~used] if len(det) else det
         new_ids = np.array(self.confirmed_ids[n_confirmed:], int) if len(self.confirmed_ids) > n_confirmed else _NO_IDS
         W, H = self.size
@@ -397,6 +378,65 @@ class MapBelief:
         if changed:
             self.version += 1
         return changed
+
+    def _matched(self, x: float, y: float, det: np.ndarray, blind: bool) -> tuple:
+        """The step's view and matches: (whether a cell was newly viewed, the a-priori rows in view (a mask, None
+        when none is), the detection each takes (-1: none), the seen rows in view (their indices), theirs, which
+        detections were taken). `viewed` is marked here."""
+        fov = self.fov_radius
+        changed = False
+        # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
+        # around the rover can be in view, so only it is read and written (a step's cost was whole-grid masks)
+        if not blind:
+            box = self._view_box(x, y, self.typical_r + fov)
+            if box is not None:
+                sx, sy, near = box
+                newly = near & ~self.viewed[sx, sy]
+                if newly.any():
+                    self.viewed[sx, sy] |= newly
+                    changed = True
+        used = np.zeros(len(det), bool)
+        pool = _Pool(det, used)
+        p = self.prior_hazards
+        prior_in, prior_js = None, []
+        if len(p):
+            px, py, reach = _columns(self.__dict__, "_prior_columns", p, fov)
+            in_view = np.hypot(px - x, py - y) <= reach
+            if in_view.any():
+                prior_in = in_view
+                prior_js = pool.take_all([self._origin_keys[i] for i in self.prior_ids[in_view].tolist()])
+        s = self.seen
+        seen_in, seen_js = [], []
+        if len(s):
+            sx_, sy_, reach = _columns(self.__dict__, "_seen_columns", s, fov)
+            in_view = np.flatnonzero(np.hypot(sx_ - x, sy_ - y) <= reach)
+            if len(in_view):
+                if self._seen_keys[0] is not s:
+                    self._seen_keys = (s, hazard_keys(s))
+                keys = self._seen_keys[1]
+                seen_in = in_view.tolist()
+                seen_js = pool.take_all([keys[i] for i in seen_in])
+        return changed, prior_in, prior_js, seen_in, seen_js, used
+
+    def _matched_compiled(self, x: float, y: float, det: np.ndarray, blind: bool) -> tuple:
+        """`_matched` by `companion.sighting_kernel` (the same answers): the seen rows in view are listed only
+        when one went unreported or the chart's two states count the reported ones, as nothing else reads them."""
+        from companion import sighting_kernel
+
+        reach = self.typical_r + self.fov_radius
+        disk, K = self._disk(reach)
+        newly, prior_j, n_prior, seen_j, missed, used = sighting_kernel.fold(
+            x, y, np.ascontiguousarray(det), self.prior_hazards, self.seen, self.fov_radius, blind, reach,
+            self.viewed, disk, K)
+        prior_in, prior_js = None, []
+        if n_prior:
+            prior_in = prior_j != sighting_kernel.NOT_IN_VIEW
+            prior_js = prior_j[prior_in].tolist()
+        seen_in, seen_js = [], []
+        if missed or self.chart_state is not None:
+            seen_in = np.flatnonzero(seen_j != sighting_kernel.NOT_IN_VIEW).tolist()
+            seen_js = seen_j[seen_in].tolist()
+        return newly, prior_in, prior_js, seen_in, seen_js, used
 
     def _view_box(self, x: float, y: float, reach: float):
         """(x slice, y slice, mask) of the cells whose centre is within `reach` of (x, y), over the box around

@@ -24,7 +24,8 @@ WARM_REASSESSMENTS = 2  # after the reset's assessment: one was enough in every 
 def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
     """Compile or load the kernels, then assess once from the start, on a throwaway generator and the
     a-priori map `chart` (any episode's: only the shapes matter); the times."""
-    from companion import belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, watch_kernel
+    from companion import (belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, sighting_kernel,
+                           watch_kernel)
     from companion.allocator import keep_freed_memory
     from companion.core import EtGoaCore
 
@@ -38,6 +39,7 @@ def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
         experience.warm()
         goa_kernel.warm()
         watch_kernel.warm()
+        sighting_kernel.warm()
     t1 = time.perf_counter()
     core = EtGoaCore(view, policies, np.random.default_rng(0), "etgoa")
     x, y = view.world.start

@@ -61,7 +61,7 @@ def warm_worker(threads: int | None) -> None:
     belief's and the experience buffer's cost it 7 s of CPU on a cold cache (the frontier's episode 0
     on 2026-12-23), which that episode's CPU then carries.
     threads=1 where the executor already fills the cores with one worker process each."""
-    from companion import belief_kernel, experience, map_kernel, rollout_kernel, watch_kernel
+    from companion import belief_kernel, experience, map_kernel, rollout_kernel, sighting_kernel, watch_kernel
 
     if threads is not None:
         rollout_kernel.use_threads(threads)
@@ -71,6 +71,7 @@ def warm_worker(threads: int | None) -> None:
         belief_kernel.warm()
         experience.warm()
         watch_kernel.warm()
+        sighting_kernel.warm()
 
 
 def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:
