@@ -312,9 +312,9 @@ class MapBelief:
         self.step = self.step + 1 if step is None else int(step)
         seen_again, refutations = [], 0  # of the chart, for the chart's two states
         if self.compiled:
-            changed, prior_in, prior_js, seen_in, seen_js, used = self._matched_compiled(x, y, det, blind)
+            changed, prior_in, prior_js, seen_in, seen_js, unmapped = self._matched_compiled(x, y, det, blind)
         else:
-            changed, prior_in, prior_js, seen_in, seen_js, used = self._matched(x, y, det, blind)
+            changed, prior_in, prior_js, seen_in, seen_js, unmapped = self._matched(x, y, det, blind)
         # a-priori hazards in view: confirmed if reported, refuted if not
         p = self.prior_hazards
         confirmed = []
@@ -350,7 +350,6 @@ class MapBelief:
                     keep[i] = False
                     self.vanished += 1
                     self.b[int(s[i, 3])] += 1.0  # the world changes: remembered maps are worth less
-        unmapped = det[~used] if len(det) else det
         new_ids = np.array(self.confirmed_ids[n_confirmed:], int) if len(self.confirmed_ids) > n_confirmed else _NO_IDS
         W, H = self.size
         if len(unmapped):  # rint rounds half to even, as round() did per row
@@ -381,8 +380,8 @@ class MapBelief:
 
     def _matched(self, x: float, y: float, det: np.ndarray, blind: bool) -> tuple:
         """The step's view and matches: (whether a cell was newly viewed, the a-priori rows in view (a mask, None
-        when none is), the detection each takes (-1: none), the seen rows in view (their indices), theirs, which
-        detections were taken). `viewed` is marked here."""
+        when none is), the detection each takes (-1: none), the seen rows in view (their indices), theirs, the
+        detections no believed hazard took: the unmapped ones). `viewed` is marked here."""
         fov = self.fov_radius
         changed = False
         # cells whose centre would be in view: their emptiness is evidence about the density. Only the box
@@ -416,7 +415,7 @@ class MapBelief:
                 keys = self._seen_keys[1]
                 seen_in = in_view.tolist()
                 seen_js = pool.take_all([keys[i] for i in seen_in])
-        return changed, prior_in, prior_js, seen_in, seen_js, used
+        return changed, prior_in, prior_js, seen_in, seen_js, det[~used] if len(det) else det
 
     def _matched_compiled(self, x: float, y: float, det: np.ndarray, blind: bool) -> tuple:
         """`_matched` by `companion.sighting_kernel` (the same answers): the seen rows in view are listed only
@@ -425,9 +424,9 @@ class MapBelief:
 
         reach = self.typical_r + self.fov_radius
         disk, K = self._disk(reach)
-        newly, prior_j, n_prior, seen_j, missed, used = sighting_kernel.fold(
-            x, y, np.ascontiguousarray(det), self.prior_hazards, self.seen, self.fov_radius, blind, reach,
-            self.viewed, disk, K)
+        newly, prior_j, n_prior, seen_j, missed, used, unused = sighting_kernel.fold(
+            x, y, np.ascontiguousarray(det, np.float64), np.ascontiguousarray(self.prior_hazards, np.float64),
+            np.ascontiguousarray(self.seen, np.float64), self.fov_radius, blind, reach, self.viewed, disk, K)
         prior_in, prior_js = None, []
         if n_prior:
             prior_in = prior_j != sighting_kernel.NOT_IN_VIEW
@@ -436,7 +435,7 @@ class MapBelief:
         if missed or self.chart_state is not None:
             seen_in = np.flatnonzero(seen_j != sighting_kernel.NOT_IN_VIEW).tolist()
             seen_js = seen_j[seen_in].tolist()
-        return newly, prior_in, prior_js, seen_in, seen_js, used
+        return newly, prior_in, prior_js, seen_in, seen_js, det[~used] if unused else det[:0]
 
     def _view_box(self, x: float, y: float, reach: float):
         """(x slice, y slice, mask) of the cells whose centre is within `reach` of (x, y), over the box around

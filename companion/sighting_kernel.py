@@ -64,12 +64,14 @@ if AVAILABLE:
         return newly
 
     @njit(cache=True)
-    def _fold(x, y, det, prior, seen, fov, blind, view_reach, viewed, disk, K, prior_j, seen_j, used):
+    def _fold(x, y, det, prior, seen, fov, blind, view_reach, viewed, disk, K):
         newly = False if blind else _view(x, y, view_reach, viewed, disk, K)
         keys = np.empty((det.shape[0], 4), np.int64)
         for j in range(det.shape[0]):
             for c in range(4):
                 keys[j, c] = _key(det[j, c])
+        used = np.zeros(det.shape[0], np.bool_)
+        prior_j = np.empty(prior.shape[0], np.int64)
         n_prior = 0
         for i in range(prior.shape[0]):
             if math.hypot(prior[i, 0] - x, prior[i, 1] - y) <= prior[i, 2] + fov:
@@ -77,6 +79,7 @@ if AVAILABLE:
                 n_prior += 1
             else:
                 prior_j[i] = -2
+        seen_j = np.empty(seen.shape[0], np.int64)
         missed = 0
         for i in range(seen.shape[0]):
             if math.hypot(seen[i, 0] - x, seen[i, 1] - y) <= seen[i, 2] + fov:
@@ -85,22 +88,20 @@ if AVAILABLE:
                 missed += j < 0
             else:
                 seen_j[i] = -2
-        return newly, n_prior, missed
+        unused = 0
+        for j in range(det.shape[0]):
+            unused += not used[j]
+        return newly, prior_j, n_prior, seen_j, missed, used, unused
 
 
 def fold(x: float, y: float, det: np.ndarray, prior: np.ndarray, seen: np.ndarray, fov: float, blind: bool,
          view_reach: float, viewed: np.ndarray, disk: np.ndarray, K: int):
     """One step: `viewed` marked in place (not when `blind`); (whether a cell was newly viewed, each a-priori
     row's answer, how many are in view, each seen row's answer, how many in view went unreported, each
-    detection's use). An answer is the detection's index, UNMATCHED or NOT_IN_VIEW."""
-    prior_j = np.empty(len(prior), np.int64)
-    seen_j = np.empty(len(seen), np.int64)
-    used = np.zeros(len(det), np.bool_)
-    # C-contiguous float64 rows always: another layout would be another signature, compiled in flight
-    prior, seen = np.ascontiguousarray(prior, np.float64), np.ascontiguousarray(seen, np.float64)
-    newly, n_prior, missed = _fold(float(x), float(y), np.ascontiguousarray(det, np.float64), prior, seen, float(fov), bool(blind), float(view_reach),
-                                   viewed, disk, int(K), prior_j, seen_j, used)
-    return newly, prior_j, n_prior, seen_j, missed, used
+    detection's use, how many were not used). An answer is the detection's index, UNMATCHED or NOT_IN_VIEW.
+    The rows C-contiguous float64 (another layout would be another signature, compiled in flight)."""
+    return _fold(float(x), float(y), det, prior, seen, float(fov), bool(blind), float(view_reach), viewed, disk,
+                 int(K))
 
 
 def warm() -> None:
