@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 MOVE_VAR = 1.0  # cells^2 per step: one grid move
+_KNOWN_P = np.eye(2) * 1e-9  # the covariance of a position known exactly: copied, never handed out (eye() a step cost 3 us)
 
 
 class KalmanFilter:
@@ -48,7 +49,7 @@ class PositionEstimator:
         self.kf.x = np.array([float(x), float(y)])  # state: position in cells
         self.kf.F = np.eye(2)  # x' = x (+ process noise)
         self.kf.H = np.eye(2)  # z = x (+ measurement noise)
-        self.kf.P = np.eye(2) * 1e-9  # the start cell is known
+        self.kf.P = _KNOWN_P.copy()  # the start cell is known
         self.kf.Q = np.eye(2) * MOVE_VAR  # Q: one move per step
         self.dust_var = float(dust_sigma_cells) ** 2
         self.width, self.height = width, height
@@ -66,7 +67,7 @@ class PositionEstimator:
             # exact report: the posterior is the measurement whatever the prior (K = I), so the
             # predict step is skipped too (it would only be overwritten); no 0/0 of a 0-variance update
             self.kf.x = np.array([float(x), float(y)])
-            self.kf.P = np.eye(2) * 1e-9
+            self.kf.P = _KNOWN_P.copy()
             ex, ey = float(x), float(y)
         else:
             self.kf.predict()  # P = FPF' + Q
