@@ -3,7 +3,7 @@
 `MapBelief.update` marks the cells newly in view, finds the a-priori and the seen hazards in view, and takes
 for each of them an equal detection (same centre, radius and kind on the 1/1000 grid `hazard_keys` keys on),
 one to one, the lowest free index first, a-priori rows before seen rows, each in row order. In Python that
-was a dozen small numpy calls and a dictionary of keys built per step for ~10 detections: 130 us a step,
+was a dozen small numpy calls and a dictionary of keys built per step for ~10 detections: 100-160 us a step,
 more than the truth world's step. `fold` does the same comparisons of the same doubles in one call (hypot
 from the same libm, x - hx and r + fov as numpy rounds them, the keys by rint as `np.round` makes them), so
 its answers are the Python path's (tests/companion/test_sighting_kernel.py holds them equal on recorded and
