@@ -6,8 +6,8 @@ one to one, the lowest free index first, a-priori rows before seen rows, each in
 was a dozen small numpy calls and a dictionary of keys built per step for ~10 detections: 100-160 us a step,
 more than the truth world's step. `fold` does the same comparisons of the same doubles in one call (hypot
 from the same libm, x - hx and r + fov as numpy rounds them, the keys by rint as `np.round` makes them), so
-its answers are the Python path's (tests/companion/test_sighting_kernel.py holds them equal on recorded and
-adversarial steps); what the answers change in the belief stays in `MapBelief.update`.
+its answers are the Python path's (tests/companion/test_sighting_kernel.py holds them equal over walks through
+changing worlds and at the view's exact edge); what the answers change in the belief stays in `MapBelief.update`.
 """
 from __future__ import annotations
 
