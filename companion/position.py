@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 MOVE_VAR = 1.0  # cells^2 per step: one grid move
-_KNOWN_P = np.eye(2) * 1e-9  # the covariance of a position known exactly: copied, never handed out (eye() a step cost 3 us)
+# the covariance of a position known exactly: copied, never handed out (eye() a step cost 3 us)
+_KNOWN_P = np.eye(2) * 1e-9
 
 
 class KalmanFilter:
