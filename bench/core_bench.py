@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion import map_kernel, rollout_kernel
+from companion import rollout_kernel
 from companion.core import EtGoaCore
 from companion.rollout_kernel import rollouts_for
 from companion.rollouts import simulate
@@ -142,14 +142,9 @@ def bench_paths(report: dict) -> None:
     if not rollout_kernel.AVAILABLE:
         report["paths"] = {"skipped": "numba not installed (pip install 'etgoa[fast]')"}
         return
-    from companion import belief_kernel, experience, goa_kernel
-    from companion.warmup import warm
+    from companion.warmup import warm, warm_kernels
 
-    rollout_kernel.warm()
-    map_kernel.warm()
-    belief_kernel.warm()
-    experience.warm()
-    goa_kernel.warm()
+    warm_kernels()
     all_threads = rollout_kernel.threads()
     out = {"threads": all_threads, "load_average_before": os.getloadavg()[0]}
     for name, belief, predictive, rollouts, stale, fresh in (

@@ -9,6 +9,7 @@ what the later ones do.
 """
 from __future__ import annotations
 
+import importlib
 import logging
 import time
 
@@ -19,13 +20,26 @@ from mission_specs.model.observation import Observation
 
 log = logging.getLogger("companion.warmup")
 WARM_REASSESSMENTS = 2  # after the reset's assessment: one was enough in every measured run
+# every module of compiled kernels an assessment or a step calls: the one list the companion, the experiments'
+# workers, the benchmarks and scripts/test warm (each copy of it had come to leave out a different module)
+KERNEL_MODULES = ("rollout_kernel", "map_kernel", "belief_kernel", "experience", "goa_kernel", "watch_kernel",
+                  "sighting_kernel")
+
+
+def kernel_modules() -> list:
+    return [importlib.import_module(f"companion.{name}") for name in KERNEL_MODULES]
+
+
+def warm_kernels() -> None:
+    """Compile every kernel, or load it from numba's disk cache (each module's `warm`; nothing without numba)."""
+    for module in kernel_modules():
+        module.warm()
 
 
 def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
     """Compile or load the kernels, then assess once from the start, on a throwaway generator and the
     a-priori map `chart` (any episode's: only the shapes matter); the times."""
-    from companion import (belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, sighting_kernel,
-                           watch_kernel)
+    from companion import rollout_kernel
     from companion.allocator import keep_freed_memory
     from companion.core import EtGoaCore
 
@@ -33,13 +47,7 @@ def warm(view: AgentView, policies, chart: np.ndarray) -> dict:
     kept = keep_freed_memory()
     compiled = rollout_kernel.compiled_path()
     if compiled:
-        rollout_kernel.warm()
-        map_kernel.warm()
-        belief_kernel.warm()
-        experience.warm()
-        goa_kernel.warm()
-        watch_kernel.warm()
-        sighting_kernel.warm()
+        warm_kernels()
     t1 = time.perf_counter()
     core = EtGoaCore(view, policies, np.random.default_rng(0), "etgoa")
     x, y = view.world.start

@@ -61,17 +61,13 @@ def warm_worker(threads: int | None) -> None:
     belief's and the experience buffer's cost it 7 s of CPU on a cold cache (the frontier's episode 0
     on 2026-12-23), which that episode's CPU then carries.
     threads=1 where the executor already fills the cores with one worker process each."""
-    from companion import belief_kernel, experience, map_kernel, rollout_kernel, sighting_kernel, watch_kernel
+    from companion import rollout_kernel
+    from companion.warmup import warm_kernels
 
     if threads is not None:
         rollout_kernel.use_threads(threads)
     if rollout_kernel.compiled_path():
-        rollout_kernel.warm()
-        map_kernel.warm()
-        belief_kernel.warm()
-        experience.warm()
-        watch_kernel.warm()
-        sighting_kernel.warm()
+        warm_kernels()
 
 
 def _init_worker(specs: Sequence[MissionSpec], transport_name: str, threads: int | None = None) -> None:

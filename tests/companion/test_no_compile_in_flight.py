@@ -13,8 +13,8 @@ pytest.importorskip("numba")
 
 CODE = """
 from numba.core.registry import CPUDispatcher
-from companion import belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, sighting_kernel, watch_kernel
-from companion.warmup import warm
+from companion import rollout_kernel
+from companion.warmup import kernel_modules, warm
 from bench.agent_bench import in_process_updates
 from mission_specs import load_spec
 from mission_specs.model.agent_view import AgentView
@@ -22,7 +22,7 @@ from mission_specs.model.chart import a_priori_map
 from mission_specs.model.policies import spec_policies
 
 assert rollout_kernel.compiled_path()
-mods = (belief_kernel, experience, goa_kernel, map_kernel, rollout_kernel, sighting_kernel, watch_kernel)
+mods = kernel_modules()
 def signatures():
     return {m.__name__ + "." + k: len(v.signatures) for m in mods for k, v in vars(m).items()
             if isinstance(v, CPUDispatcher)}
